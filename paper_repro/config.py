@@ -1,0 +1,266 @@
+"""Experiment configs: ``experiments/*.toml`` with ``base = "..."`` inheritance, read into frozen dataclasses.
+
+Every hyperparameter lives in a TOML file, never in code: the dataclasses below declare only names and
+types, and ``experiments/base.toml`` gives every value. A profile names its parent with
+``base = "base.toml"`` (relative to itself); tables merge key by key, arrays and scalars replace.
+Unknown keys, missing keys and wrong types raise :class:`~paper_repro.errors.ConfigError` naming the
+file and the dotted key. ``--set section.key=value`` on the command line overrides a value (TOML syntax).
+
+Relative paths inside a config are relative to the folder the kit is run from (the repository root
+for the Make targets).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+from paper_repro.errors import ConfigError
+
+# --------------------------------------------------------------------------------------------------------
+# Schema
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    source: str  # "tum" (downloaded archives) or "synthetic" (the embedded default)
+    root: str  # folder holding one folder per sequence
+    frame_rate_hz: float  # the paper samples RGB-D at 10 Hz
+    max_diff_s: float  # association window for rgb/depth/ground truth
+    image_height: int
+    image_width: int
+    depth_clip_m: float  # depth in metres clipped to [0, depth_clip_m]
+    cache_dir: str  # on-disk cache of preprocessed frames
+
+
+@dataclasses.dataclass(frozen=True)
+class IMUConfig:
+    rate_hz: float
+    sigma_acc: float  # m/s^2, white noise per sample
+    sigma_gyro: float  # rad/s, white noise per sample
+    bias_acc: tuple[float, ...]  # constant bias, m/s^2, camera frame
+    bias_gyro: tuple[float, ...]  # constant bias, rad/s, camera frame
+    gravity_world: tuple[float, ...]  # gravity vector in the ground-truth world frame, m/s^2
+    max_gap_s: float  # a ground-truth gap longer than this splits the spline fit
+    seed: int
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthSequenceConfig:
+    name: str  # folder name under synth.root
+    trajectory: str  # a real TUM groundtruth.txt
+    camera: str  # fr1 | fr2 | fr3
+    start_s: float  # offset into the trajectory
+    duration_s: float
+    role: str  # train | test
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthConfig:
+    root: str
+    rate_hz: float
+    seed: int
+    textures: str  # folder searched for real TUM colour frames (*/rgb/*.png)
+    sequences: tuple[SynthSequenceConfig, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class SplitConfig:
+    train: tuple[str, ...]
+    test: tuple[str, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluateConfig:
+    max_diff_s: float  # TUM's ATE association window
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    name: str  # derived from the file name unless given
+    description: str
+    seed: int
+    data: DataConfig
+    imu: IMUConfig
+    synth: SynthConfig
+    splits: dict[str, SplitConfig]
+    evaluate: EvaluateConfig
+
+    def split(self, name: str) -> SplitConfig:
+        if name not in self.splits:
+            raise ConfigError(
+                f"experiments/{self.name}.toml",
+                f"unknown split {name!r}; expected one of: {', '.join(sorted(self.splits)) or 'none defined'}",
+            )
+        return self.splits[name]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Loading
+
+
+def _merge(base: dict, override: dict) -> dict:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    path = path.resolve()
+    if path in seen:
+        raise ConfigError(path, f"inheritance cycle: {' -> '.join(str(p) for p in (*seen, path))}")
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(path, "experiment config not found") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(path, f"not valid TOML: {e}") from None
+    parent = data.pop("base", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise ConfigError(path, f"'base' must be a file name string. Received: {parent!r}")
+    return _merge(_read_toml(path.parent / parent, (*seen, path)), data)
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _build(tp: Any, value: Any, key: str, path: Path) -> Any:
+    """Convert a TOML value to ``tp``, checking types; ``key`` is the dotted name for messages."""
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(path, f"{key} must be a table. Received: {value!r}")
+        return _build_dataclass(tp, value, key, path)
+    if origin is dict:
+        _, value_type = typing.get_args(tp)
+        if not isinstance(value, dict):
+            raise ConfigError(path, f"{key} must be a table. Received: {value!r}")
+        return {k: _build(value_type, v, f"{key}.{k}", path) for k, v in value.items()}
+    if origin is tuple:
+        (item_type, _ellipsis) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ConfigError(path, f"{key} must be an array. Received: {value!r}")
+        return tuple(_build(item_type, v, f"{key}[{i}]", path) for i, v in enumerate(value))
+    if origin in (types.UnionType, typing.Union):
+        options = typing.get_args(tp)
+        if value is None or (isinstance(value, str) and value == "" and type(None) in options):
+            return None
+        inner = [o for o in options if o is not type(None)]
+        return _build(inner[0], value, key, path)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(path, f"{key} must be a number. Received: {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(path, f"{key} must be an integer. Received: {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(path, f"{key} must be true or false. Received: {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(path, f"{key} must be a string. Received: {value!r}")
+        return value
+    if tp is Any:
+        return value
+    raise TypeError(f"config schema type {tp!r} at {key} is not supported")
+
+
+def _build_dataclass(cls: type, data: dict, prefix: str, path: Path) -> Any:
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = f"{prefix}." if prefix else ""
+        raise ConfigError(
+            path,
+            f"unknown key {where}{unknown[0]!r}; expected one of: {', '.join(sorted(fields))}",
+        )
+    kwargs = {}
+    for name, field in fields.items():
+        key = f"{prefix}.{name}" if prefix else name
+        if name not in data:
+            if field.default is not dataclasses.MISSING or field.default_factory is not dataclasses.MISSING:
+                continue
+            raise ConfigError(path, f"missing key {key!r} ({_type_name(hints[name])})")
+        kwargs[name] = _build(hints[name], data[name], key, path)
+    return cls(**kwargs)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``section.key=value`` (value in TOML syntax; bare words are strings) -> (dotted key, value)."""
+    if "=" not in text:
+        raise ConfigError("--set", f"expected section.key=value. Received: {text!r}")
+    key, raw = text.split("=", 1)
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.strip().split("."), value
+
+
+def load_experiment(path: str | os.PathLike, overrides: typing.Sequence[str] = ()) -> ExperimentConfig:
+    """Read ``path`` with its inheritance chain and ``--set`` overrides into an :class:`ExperimentConfig`."""
+    path = Path(path)
+    data = _read_toml(path)
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = data
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ConfigError(path, f"--set {text}: {k} is not a table")
+        node[keys[-1]] = value
+    data.setdefault("name", path.stem)
+    return _build_dataclass(ExperimentConfig, data, "", path)
+
+
+def config_to_dict(config: Any) -> dict:
+    """A plain dictionary of a config dataclass (tuples become lists), ready for TOML or JSON."""
+
+    def convert(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: convert(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, dict):
+            return {k: convert(x) for k, x in v.items()}
+        if isinstance(v, tuple | list):
+            return [convert(x) for x in v]
+        return v
+
+    return convert(config)
+
+
+def dump_experiment(config: ExperimentConfig) -> str:
+    """The resolved config as TOML text: loading it again gives an equal config."""
+    import tomli_w
+
+    def drop_none(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: drop_none(x) for k, x in v.items() if x is not None}
+        if isinstance(v, list):
+            return [drop_none(x) for x in v]
+        return v
+
+    return tomli_w.dumps(drop_none(config_to_dict(config)))
+
+
+def write_resolved(config: ExperimentConfig, path: str | os.PathLike) -> Path:
+    from paper_repro.atomic import atomic_write_text
+
+    header = f"# Resolved config of experiment {config.name!r}, written by paper_repro; loadable as an experiment.\n"
+    return atomic_write_text(path, header + dump_experiment(config))

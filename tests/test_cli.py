@@ -1,0 +1,57 @@
+"""The command line turns bad input into one line on stderr and exit status 2, never a traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from paper_repro.cli import main
+
+GOOD = "1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 1 1 0 0 0 0 1\n4.0 0 1 1 0 0 0 1\n"
+
+
+@pytest.mark.parametrize(
+    ("bad", "expected"),
+    [
+        ("1.0 0 0 0 0 0 1\n", "est.txt:1: found 7 entries, expected 8 per row"),
+        ("1.0 0 0 x 0 0 0 1\n", "est.txt:1: column 4 is 'x', expected a number"),
+        ("2.0 0 0 0 0 0 0 1\n1.0 0 0 0 0 0 0 1\n", "est.txt:2: timestamp 1.000000 is earlier than"),
+        ("1.0 0 0 0 0 0 0 1\n1.0 0 0 0 0 0 0 1\n", "est.txt:2: duplicated timestamp"),
+        ("1.0 0 0 0 0 0 0 3\n", "est.txt:1: quaternion (qx qy qz qw) has norm 3.0000, expected unit length"),
+        ("", "est.txt: holds no data rows"),
+    ],
+)
+def test_bad_trajectory_gives_one_line_and_exit_2(tmp_path, capsys, bad, expected):
+    (tmp_path / "gt.txt").write_text(GOOD)
+    (tmp_path / "est.txt").write_text(bad)
+    code = main(["evaluate", str(tmp_path / "gt.txt"), str(tmp_path / "est.txt")])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("paper-repro evaluate: error: ")
+    assert expected in lines[0]
+
+
+def test_missing_file_through_a_real_process(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "paper_repro", "evaluate", str(tmp_path / "gt.txt"), str(tmp_path / "e.txt")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip() == f"paper-repro evaluate: error: {tmp_path / 'gt.txt'}: file not found"
+
+
+def test_no_json_written_on_error(tmp_path):
+    (tmp_path / "gt.txt").write_text(GOOD)
+    (tmp_path / "est.txt").write_text("1.0 0 0 0 0 0 1\n")
+    assert (
+        main(["evaluate", str(tmp_path / "gt.txt"), str(tmp_path / "est.txt"), "--json", str(tmp_path / "m.json")]) == 2
+    )
+    assert not (tmp_path / "m.json").exists()

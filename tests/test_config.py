@@ -1,0 +1,86 @@
+from __future__ import annotations
+
+import pytest
+
+from paper_repro.cli import main
+from paper_repro.config import load_experiment, write_resolved
+from paper_repro.errors import ConfigError
+
+from .conftest import REPO
+
+EXPERIMENTS = REPO / "experiments"
+
+
+def test_paper_profile_has_the_papers_values():
+    cfg = load_experiment(EXPERIMENTS / "paper.toml")
+    assert cfg.name == "paper"
+    assert (cfg.data.image_width, cfg.data.image_height) == (640, 448)
+    assert cfg.data.frame_rate_hz == 10.0 and cfg.imu.rate_hz == 100.0
+    assert cfg.imu.sigma_acc == 0.5 and cfg.imu.sigma_gyro == 0.5
+    assert cfg.split("fr1").test == ("freiburg1_room",)
+    assert "freiburg3_long_office_household" not in cfg.split("fr3").train
+
+
+@pytest.mark.parametrize("profile", sorted(p.name for p in EXPERIMENTS.glob("*.toml")))
+def test_every_profile_loads_and_round_trips(tmp_path, profile):
+    cfg = load_experiment(EXPERIMENTS / profile)
+    again = load_experiment(write_resolved(cfg, tmp_path / "resolved.toml"))
+    assert again == cfg
+
+
+def _profile(tmp_path, text):
+    (tmp_path / "base.toml").write_text((EXPERIMENTS / "base.toml").read_text())
+    path = tmp_path / "child.toml"
+    path.write_text('base = "base.toml"\n' + text)
+    return path
+
+
+
+
+def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
+    cfg = load_experiment(_profile(tmp_path, "[data]\nimage_width = 160\n"), ["imu.sigma_acc=0.1"])
+    assert cfg.data.image_width == 160
+    assert cfg.data.image_height == 448
+    assert cfg.imu.sigma_acc == 0.1
+    assert cfg.name == "child"
+
+
+@pytest.mark.parametrize(
+    ("text", "overrides", "expected"),
+    [
+        ("[data]\nimage_widht = 160\n", [], "unknown key data.'image_widht'; expected one of:"),
+        ("[data]\nimage_width = '160'\n", [], "data.image_width must be an integer. Received: '160'"),
+        ("[imu]\nsigma_acc = true\n", [], "imu.sigma_acc must be a number"),
+        ("", ["train.nope=1"], "unknown key 'train'"),
+        ("[data\n", [], "not valid TOML"),
+    ],
+)
+def test_bad_configs_name_the_file_and_key(tmp_path, text, overrides, expected):
+    path = _profile(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path, overrides)
+    assert str(path) in str(info.value) or "base.toml" in str(info.value)
+    assert expected in str(info.value)
+
+
+def test_missing_key_and_cycle(tmp_path):
+    (tmp_path / "a.toml").write_text('base = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('base = "a.toml"\n')
+    with pytest.raises(ConfigError, match="inheritance cycle"):
+        load_experiment(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text('description = "x"\n')
+    with pytest.raises(ConfigError, match="missing key 'seed'"):
+        load_experiment(tmp_path / "c.toml")
+
+
+def test_unknown_split_is_a_clear_error():
+    cfg = load_experiment(EXPERIMENTS / "paper.toml")
+    with pytest.raises(ConfigError, match="unknown split 'fr9'; expected one of: fr1, fr2, fr3"):
+        cfg.split("fr9")
+
+
+def test_config_command_prints_resolved_toml(capsys):
+    assert main(["config", "--experiment", str(EXPERIMENTS / "paper.toml"), "--set", "data.image_width=320"]) == 0
+    out = capsys.readouterr().out
+    assert "image_width = 320" in out
+    assert main(["config", "--experiment", str(EXPERIMENTS / "missing.toml")]) == 2
