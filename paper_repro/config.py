@@ -99,6 +99,13 @@ class ExperimentConfig:
             )
         return self.splits[name]
 
+    def sequence_names(self) -> tuple[str, ...]:
+        """Every sequence any split uses, training and test, in first-mention order."""
+        names: dict[str, None] = {}
+        for split in self.splits.values():
+            names.update(dict.fromkeys((*split.train, *split.test)))
+        return tuple(names)
+
 
 # --------------------------------------------------------------------------------------------------------
 # Loading

@@ -35,8 +35,6 @@ def _profile(tmp_path, text):
     return path
 
 
-
-
 def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
     cfg = load_experiment(_profile(tmp_path, "[data]\nimage_width = 160\n"), ["imu.sigma_acc=0.1"])
     assert cfg.data.image_width == 160
@@ -84,3 +82,14 @@ def test_config_command_prints_resolved_toml(capsys):
     out = capsys.readouterr().out
     assert "image_width = 320" in out
     assert main(["config", "--experiment", str(EXPERIMENTS / "missing.toml")]) == 2
+
+
+def test_sequence_names_lists_each_once():
+    cfg = load_experiment(EXPERIMENTS / "paper.toml")
+    assert cfg.sequence_names() == (
+        "freiburg1_360",
+        "freiburg1_room",
+        "freiburg2_360_hemisphere",
+        "freiburg2_desk",
+        "freiburg3_long_office_household",
+    )

@@ -1,0 +1,35 @@
+"""Where sequences live on disk: ``<root>/<name>/`` in the TUM layout.
+
+A sequence folder holds ``rgb.txt``, ``depth.txt``, ``groundtruth.txt``, ``rgb/`` and ``depth/`` exactly as
+TUM's archives do, plus the kit's ``imu.txt`` once synthesised. Downloaded sequences and synthetic ones
+share this layout, so every later stage treats them alike. A downloaded archive's own folder name
+(``rgbd_dataset_freiburg1_room``) is found too, for users who extracted TUM archives by hand.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from paper_repro.errors import PaperReproError
+
+REQUIRED_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt")
+
+
+def sequence_dir(root: str | os.PathLike, name: str) -> Path:
+    """The folder of sequence ``name`` under ``root``; raises if it is missing or incomplete."""
+    root = Path(root)
+    candidates = [root / name, root / f"rgbd_dataset_{name}"]
+    for folder in candidates:
+        if folder.is_dir():
+            missing = [f for f in REQUIRED_FILES if not (folder / f).is_file()]
+            if missing:
+                raise PaperReproError(
+                    f"{folder}: not a complete TUM sequence folder (missing {', '.join(missing)}); "
+                    "expected rgb.txt, depth.txt, groundtruth.txt, rgb/ and depth/"
+                )
+            return folder
+    raise PaperReproError(
+        f"sequence {name!r} not found: expected a folder {candidates[0]} "
+        "(run `make download` for TUM data or `make synth` for the synthetic default)"
+    )

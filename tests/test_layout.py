@@ -1,0 +1,36 @@
+from __future__ import annotations
+
+import pytest
+
+from paper_repro.errors import PaperReproError
+from paper_repro.tum.layout import sequence_dir
+from paper_repro.tum.sequences import get_sequence
+
+
+def test_finds_plain_and_archive_names(tmp_path):
+    for name in ("a", "rgbd_dataset_b"):
+        folder = tmp_path / name
+        folder.mkdir()
+        for f in ("rgb.txt", "depth.txt", "groundtruth.txt"):
+            (folder / f).write_text("")
+    assert sequence_dir(tmp_path, "a") == tmp_path / "a"
+    assert sequence_dir(tmp_path, "b") == tmp_path / "rgbd_dataset_b"
+
+
+def test_missing_and_incomplete(tmp_path):
+    with pytest.raises(PaperReproError, match="sequence 'x' not found"):
+        sequence_dir(tmp_path, "x")
+    (tmp_path / "y").mkdir()
+    (tmp_path / "y" / "rgb.txt").write_text("")
+    with pytest.raises(PaperReproError, match="missing depth.txt, groundtruth.txt"):
+        sequence_dir(tmp_path, "y")
+
+
+def test_registry_names():
+    s = get_sequence("fr1/room")
+    assert s.name == "freiburg1_room" and s.camera == "fr1" and s.role == "test"
+    assert get_sequence("rgbd_dataset_freiburg2_desk").short_name == "fr2/desk"
+    assert s.archive_url() == "https://vision.in.tum.de/rgbd/dataset/freiburg1/rgbd_dataset_freiburg1_room.tgz"
+    assert get_sequence("freiburg3_long_office_household").intrinsics.fx == 535.4
+    with pytest.raises(PaperReproError, match="unknown TUM sequence 'fr9/x'"):
+        get_sequence("fr9/x")
