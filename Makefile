@@ -8,9 +8,13 @@ CONFIG := experiments/$(EXP).toml
 PY := $(VENV)/bin/python
 CLI := $(PY) -m paper_repro
 STAMP := $(VENV)/.installed-$(TF_VARIANT)
+# `make download` fetches these into $(TUM_ROOT); `paper` is the paper's six train and test sequences.
+SEQUENCES ?= paper
+TUM_ROOT ?= data/tum
+MIRROR ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint
+.PHONY: help venv test lint download
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -36,3 +40,6 @@ test: $(STAMP)  ## run the test suite
 lint: $(STAMP)  ## ruff: lint and formatting
 	$(PY) -m ruff check paper_repro tests
 	$(PY) -m ruff format --check paper_repro tests
+
+download: $(STAMP)  ## fetch, verify and extract TUM sequences into data/tum (SEQUENCES="fr1/room fr2/desk", MIRROR=URL)
+	$(CLI) download $(SEQUENCES) --root $(TUM_ROOT) $(if $(MIRROR),--mirror $(MIRROR))

@@ -87,10 +87,75 @@ def _run_config(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# download
+
+
+def _add_download(sub: argparse._SubParsersAction) -> None:
+    from paper_repro.tum.sequences import TUM_HOST, TUM_MIRROR_HOST
+
+    p = sub.add_parser(
+        "download",
+        help="download, verify and extract TUM RGB-D sequences (resumes, idempotent)",
+        description="Fetch each sequence's archive (resuming a partial one), check its size, gzip tar "
+        "structure and sha256 (recorded in ROOT/SHA256SUMS the first time), and extract it atomically "
+        "into ROOT/<name>/. A sequence already there is left alone.",
+    )
+    p.add_argument(
+        "sequences",
+        nargs="+",
+        metavar="SEQUENCE",
+        help="freiburg1_room or fr1/room; 'paper' stands for the paper's six train and test sequences",
+    )
+    p.add_argument("--root", type=Path, default=Path("data/tum"), help="data root (default: data/tum)")
+    p.add_argument(
+        "--mirror",
+        default=TUM_HOST,
+        metavar="URL",
+        help=f"host that replaces {TUM_HOST} in the archive URLs, e.g. {TUM_MIRROR_HOST}, a proxy or file:///copy",
+    )
+    p.add_argument("--keep-archive", action="store_true", help="keep the .tgz under ROOT/.downloads/")
+    p.add_argument("--timeout", type=float, default=30.0, metavar="S", help="socket timeout in seconds (default 30)")
+    p.set_defaults(run=_run_download)
+
+
+def _run_download(args: argparse.Namespace) -> int:
+    from paper_repro.tum.download import download_sequence
+    from paper_repro.tum.sequences import PAPER_SEQUENCES, get_sequence
+
+    names = [n for name in args.sequences for n in (PAPER_SEQUENCES if name == "paper" else [name])]
+    infos = [get_sequence(name) for name in dict.fromkeys(names)]
+    failed = 0
+    for info in infos:
+        try:
+            result = download_sequence(
+                info,
+                args.root,
+                host=args.mirror,
+                keep_archive=args.keep_archive,
+                timeout_s=args.timeout,
+                progress=sys.stderr,
+            )
+        except PaperReproError as e:
+            # One line per sequence, then on to the next: one unreachable archive should not stop the others.
+            print(f"paper-repro download: error: {' '.join(str(e).split())}", file=sys.stderr)
+            failed += 1
+            continue
+        if result.already_complete:
+            print(f"{info.name}: already complete in {result.folder}; nothing downloaded")
+        else:
+            print(
+                f"{info.name}: downloaded {result.fetched_bytes / 1e6:.1f} MB, sha256 {result.sha256}, "
+                f"extracted to {result.folder}"
+            )
+    return EXIT_USAGE if failed else 0
+
+
+# --------------------------------------------------------------------------------------------------------
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_evaluate,
     _add_config,
+    _add_download,
 ]
 
 

@@ -29,3 +29,7 @@ class TUMFormatError(InputFileError):
 
 class ConfigError(InputFileError):
     """An experiment config is malformed: unknown key, missing key, wrong type."""
+
+
+class DownloadError(PaperReproError):
+    """Fetching, verifying or extracting a dataset archive failed; the message names the URL or the file."""
