@@ -151,10 +151,133 @@ def _run_download(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# train / predict
+
+
+def _add_split_seed_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--split", action="append", help="split name (repeatable; default: every split of the experiment)")
+    p.add_argument("--seed", type=int, action="append", help="training seed (repeatable; default: train.seeds)")
+
+
+def _splits_and_seeds(cfg, args: argparse.Namespace) -> tuple[list[str], list[int]]:
+    splits = args.split or list(cfg.splits)
+    for name in splits:
+        cfg.split(name)  # a clear error for an unknown split before any work starts
+    return splits, args.seed or list(cfg.train.seeds)
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train one modality's pose network (rgb, depth, imu, rgbd, fused)")
+    _add_experiment_args(p)
+    _add_split_seed_args(p)
+    p.add_argument("--modality", required=True, help="rgb | depth | imu | rgbd | fused")
+    p.add_argument("--force", action="store_true", help="train again even if the run is complete")
+    p.set_defaults(run=_run_train)
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from paper_repro.train import check_modality, train
+
+    cfg = _load_config(args)
+    check_modality(args.modality)
+    splits, seeds = _splits_and_seeds(cfg, args)
+    for split in splits:
+        for seed in seeds:
+            train(cfg, split, args.modality, seed=seed, force=args.force)
+    return 0
+
+
+def _add_predict(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("predict", help="run trained networks over test sequences and write TUM trajectories")
+    _add_experiment_args(p)
+    _add_split_seed_args(p)
+    p.add_argument("--sequence", action="append", help="test sequence (repeatable; default: the split's test set)")
+    p.add_argument(
+        "--modality", action="append", help="modality (repeatable; default: every modality with a trained model)"
+    )
+    p.set_defaults(run=_run_predict)
+
+
+def _run_predict(args: argparse.Namespace) -> int:
+    from paper_repro.predict import predict
+    from paper_repro.train import MODALITIES, check_modality, model_path
+
+    cfg = _load_config(args)
+    splits, seeds = _splits_and_seeds(cfg, args)
+    for m in args.modality or []:
+        check_modality(m)
+    done = 0
+    for split in splits:
+        for sequence in args.sequence or cfg.split(split).test:
+            for seed in seeds:
+                for modality in args.modality or MODALITIES:
+                    if not args.modality and not model_path(cfg, split, modality, seed).is_file():
+                        continue
+                    predict(cfg, split, sequence, modality, seed=seed)
+                    done += 1
+    if done == 0:
+        raise PaperReproError(f"no trained model found under {cfg.train.runs_root}/{cfg.name}/; train first")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
+# evaluate-all / table2 / figure5
+
+
+def _add_evaluate_all(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evaluate-all", help="ATE and RPE of every trajectory of an experiment -> metrics.json")
+    _add_experiment_args(p)
+    p.set_defaults(run=_run_evaluate_all)
+
+
+def _run_evaluate_all(args: argparse.Namespace) -> int:
+    from paper_repro.report.metrics import evaluate_all
+
+    print(f"wrote {evaluate_all(_load_config(args))}")
+    return 0
+
+
+def _add_table2(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("table2", help="Table II from metrics.json -> table2.{md,csv,tex}")
+    _add_experiment_args(p)
+    p.set_defaults(run=_run_table2)
+
+
+def _run_table2(args: argparse.Namespace) -> int:
+    from paper_repro.report.metrics import results_dir
+    from paper_repro.report.table2 import write_table2
+
+    out = results_dir(_load_config(args))
+    paths = write_table2(out / "metrics.json", out)
+    sys.stdout.write(paths[0].read_text())
+    print("\n".join(f"wrote {p}" for p in paths))
+    return 0
+
+
+def _add_figure5(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("figure5", help="Figure 5: trajectories vs ground truth and reconstructions")
+    _add_experiment_args(p)
+    p.set_defaults(run=_run_figure5)
+
+
+def _run_figure5(args: argparse.Namespace) -> int:
+    from paper_repro.report.figure5 import make_figure5
+
+    for path in make_figure5(_load_config(args)):
+        print(f"wrote {path}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_evaluate,
     _add_config,
+    _add_train,
+    _add_predict,
+    _add_evaluate_all,
+    _add_table2,
+    _add_figure5,
     _add_download,
 ]
 
@@ -180,6 +303,10 @@ def main(argv: list[str] | None = None) -> int:
     except PaperReproError as e:
         print(f"paper-repro {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as e:
+        # Disk full, permission denied, a folder where a file should be: one line, not a traceback.
+        print(f"paper-repro {args.command}: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"paper-repro {args.command}: interrupted", file=sys.stderr)
         return 130

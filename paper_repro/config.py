@@ -76,6 +76,45 @@ class SplitConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    epochs: int
+    batch_size: int  # windows per optimizer step
+    learning_rate: float
+    window: int  # T: consecutive frame pairs per training sample (LSTM unroll length)
+    window_stride: int  # training windows start every window_stride pairs
+    rotation: str  # pose target rotation: "rotvec" or "euler" (paper_repro.geometry)
+    rotation_weight: float  # loss = MSE(translation) + rotation_weight * MSE(rotation)
+    shuffle: bool
+    seeds: tuple[int, ...]  # one run per seed; tables report the median over seeds
+    deterministic: bool  # tf.config.experimental.enable_op_determinism
+    strategy: str  # "default", "mirrored" or "multi_worker" (tf.distribute)
+    cpu_replicas: int  # logical CPU devices for "mirrored" on a machine without GPUs
+    prefetch: int  # batches prepared ahead by tf.data
+    runs_root: str  # runs/<experiment>/<split>/<modality>/seed<k>/
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictConfig:
+    results_root: str  # results/<experiment>/...
+    batch_size: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Figure5Config:
+    method: str  # whose trajectory Figure 5 shows (a modality: "fused" as in the paper)
+    every_k_frames: int  # back-project every k-th estimated frame into the point cloud
+    pixel_step: int  # and every pixel_step-th pixel of it in each direction
+    voxel_m: float  # voxel edge of the downsampled cloud
+    max_depth_m: float  # ignore depth beyond this (Kinect noise grows with depth squared)
+    max_plot_points: int  # points drawn in the PNG (the PLY keeps all)
+    point_size: float
+    view_elevation_deg: float
+    view_azimuth_deg: float
+    dpi: int
+    seed: int  # which points are drawn when there are more than max_plot_points
+
+
+@dataclasses.dataclass(frozen=True)
 class EvaluateConfig:
     max_diff_s: float  # TUM's ATE association window
 
@@ -89,7 +128,10 @@ class ExperimentConfig:
     imu: IMUConfig
     synth: SynthConfig
     splits: dict[str, SplitConfig]
+    train: TrainConfig
+    predict: PredictConfig
     evaluate: EvaluateConfig
+    figure5: Figure5Config
 
     def split(self, name: str) -> SplitConfig:
         if name not in self.splits:

@@ -33,3 +33,20 @@ def sequence_dir(root: str | os.PathLike, name: str) -> Path:
         f"sequence {name!r} not found: expected a folder {candidates[0]} "
         "(run `make download` for TUM data or `make synth` for the synthetic default)"
     )
+
+
+def sequence_camera(folder: str | os.PathLike, name: str):
+    """The pinhole camera of a sequence folder: a synthetic sequence names it in ``synth.json``; a TUM
+    sequence's camera comes from the registry."""
+    import json
+
+    from paper_repro.tum.sequences import CAMERAS, get_sequence
+
+    meta = Path(folder) / "synth.json"
+    if meta.is_file():
+        camera = json.loads(meta.read_text()).get("camera")
+        key = camera.get("name") if isinstance(camera, dict) else camera
+        if key not in CAMERAS:
+            raise PaperReproError(f"{meta}: camera {key!r} is not one of {', '.join(CAMERAS)}")
+        return CAMERAS[key]
+    return get_sequence(name).intrinsics

@@ -1,0 +1,436 @@
+"""Training and prediction samples from TUM-layout sequence folders, and their tf.data pipelines.
+
+From a sequence folder (downloaded TUM data or the synthetic default, same layout):
+
+1. associate ``rgb.txt`` with ``depth.txt`` (TUM's rules, ``data.max_diff_s``);
+2. keep frames at ``data.frame_rate_hz`` (10 Hz, as the paper does) where the ground truth and the IMU
+   cover them; a hole in the ground truth or the IMU breaks the chain of frames into segments;
+3. for each pair of consecutive kept frames (i, i+1): the relative-pose target ``T_i^-1 T_{i+1}`` from the
+   ground truth interpolated at the frame stamps (as a 6-vector, :func:`paper_repro.geometry.pose_to_vector`),
+   and the IMU samples between the two frames (``imu.rate_hz / data.frame_rate_hz`` = 10 of them);
+4. windows of ``train.window`` consecutive pairs inside one segment are the training samples.
+
+Preprocessing follows DESIGN.md section 3: frames resized from 640x480 to the configured size (640x448 for
+the paper), RGB kept as 0..255 (the model subtracts the training set's per-channel mean, which it stores),
+depth in metres clipped to ``[0, data.depth_clip_m]``. Each frame is decoded and resized once, into an
+on-disk cache keyed by the sequence's files and the preprocessing settings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro import geometry
+from paper_repro.atomic import atomic_output_path, atomic_write_text
+from paper_repro.errors import PaperReproError
+from paper_repro.imu import imu_window
+from paper_repro.tum.associate import associate
+from paper_repro.tum.files import (
+    DEPTH_UNITS_PER_M,
+    IMUData,
+    load_depth,
+    load_rgb,
+    read_frame_list,
+    read_groundtruth,
+    read_imu,
+)
+from paper_repro.tum.layout import sequence_dir
+
+CACHE_VERSION = 1
+INPUTS_OF = {
+    "rgb": ("rgb",),
+    "depth": ("depth",),
+    "imu": ("imu",),
+    "rgbd": ("rgb", "depth"),
+    "fused": ("rgb", "depth", "imu"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Preprocessing:
+    """How frames are turned into network inputs (part of the cache key)."""
+
+    image_height: int
+    image_width: int
+    depth_clip_m: float
+
+    @classmethod
+    def from_config(cls, cfg) -> Preprocessing:
+        return cls(cfg.data.image_height, cfg.data.image_width, cfg.data.depth_clip_m)
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceSamples:
+    """The 10 Hz frames of one sequence and its frame-pair samples.
+
+    frame_stamps_s: (F,) RGB stamps of the kept frames, seconds.
+    rgb_files, depth_files: F paths relative to ``folder``.
+    frame_poses: (F, 4, 4) ground-truth camera-to-world poses interpolated at ``frame_stamps_s``.
+    pair_first: (P,) index of the earlier frame of each pair; the later one is ``pair_first + 1``.
+    pair_targets: (P, 6) float64 relative-pose targets ``[t (m), rotation (rad)]``.
+    pair_imu: (P, S, 6) float32 IMU samples between the two frames ``[accel m/s^2, gyro rad/s]``.
+    pair_segment: (P,) id of the gap-free chain each pair belongs to.
+    """
+
+    name: str
+    folder: Path
+    frame_stamps_s: np.ndarray
+    rgb_files: tuple[str, ...]
+    depth_files: tuple[str, ...]
+    frame_poses: np.ndarray
+    pair_first: np.ndarray
+    pair_targets: np.ndarray
+    pair_imu: np.ndarray
+    pair_segment: np.ndarray
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.pair_first)
+
+    def window_starts(self, window: int, stride: int = 1) -> np.ndarray:
+        """Indices of pairs that start a run of ``window`` consecutive pairs inside one segment."""
+        if window < 1:
+            raise ValueError(f"window must be >= 1. Received: {window}")
+        p = self.n_pairs
+        if p < window:
+            return np.zeros(0, dtype=np.int64)
+        starts = np.arange(p - window + 1)
+        same_segment = self.pair_segment[starts] == self.pair_segment[starts + window - 1]
+        contiguous = self.pair_first[starts + window - 1] - self.pair_first[starts] == window - 1
+        return starts[same_segment & contiguous][::stride]
+
+    def cover_windows(self, window: int) -> list[tuple[int, int, int]]:
+        """(start pair, length, new pairs) windows covering every pair exactly once, for prediction.
+
+        Each segment is cut into consecutive windows of ``window`` pairs; a segment's last window is moved
+        back to end on the segment's last pair (it then overlaps the previous window, and only its last
+        ``new`` pairs are used), so every window the model sees has the training length. A segment shorter
+        than ``window`` is one shorter window.
+        """
+        out = []
+        for seg in np.unique(self.pair_segment):
+            idx = np.flatnonzero(self.pair_segment == seg)
+            first, n = int(idx[0]), len(idx)
+            if n <= window:
+                out.append((first, n, n))
+                continue
+            done = 0
+            while done < n:
+                start = min(done, n - window)
+                out.append((first + start, window, start + window - done))
+                done = start + window
+        return out
+
+
+# --------------------------------------------------------------------------------------------------------
+# Frames and samples
+
+
+def select_frames(stamps_s: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pick frames about ``1 / rate_hz`` apart from a faster stream.
+
+    Walking forward from the first frame, each next frame is the one closest to one period after the
+    previous pick. A step further than half a period from the period (a hole in the stream) starts a new
+    segment. Returns (indices into ``stamps_s``, segment id per pick).
+    """
+    period = 1.0 / rate_hz
+    if len(stamps_s) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    picks, segments = [0], [0]
+    segment = 0
+    i = 0
+    while True:
+        target = stamps_s[i] + period
+        j = int(np.searchsorted(stamps_s, target))
+        candidates = [k for k in (j - 1, j) if i < k < len(stamps_s)]
+        if not candidates:
+            break
+        k = min(candidates, key=lambda c: abs(stamps_s[c] - target))
+        if abs(stamps_s[k] - stamps_s[i] - period) > 0.5 * period:
+            segment += 1
+            k = max(candidates)  # resume after the hole
+        picks.append(k)
+        segments.append(segment)
+        i = k
+    return np.asarray(picks, dtype=np.int64), np.asarray(segments, dtype=np.int64)
+
+
+def _covered(query_s: np.ndarray, stamps_s: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """Which query times lie between two samples of ``stamps_s`` that are at most ``max_gap_s`` apart."""
+    j = np.searchsorted(stamps_s, query_s, side="right")
+    inside = (j > 0) & (j < len(stamps_s))
+    jj = np.clip(j, 1, len(stamps_s) - 1)
+    exact = np.isin(query_s, stamps_s)
+    return exact | (inside & (stamps_s[jj] - stamps_s[jj - 1] <= max_gap_s))
+
+
+def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = None) -> SequenceSamples:
+    """Build the 10 Hz frames and pair samples of one sequence folder. See the module docstring."""
+    folder = Path(folder)
+    name = name or folder.name
+    imu_path = folder / "imu.txt"
+    if not imu_path.is_file():
+        raise PaperReproError(
+            f"{imu_path}: no IMU file; synthesise it from the ground truth first "
+            f"(`paper-repro imu {folder}` or `make imu`)"
+        )
+    rgb = read_frame_list(folder / "rgb.txt")
+    depth = read_frame_list(folder / "depth.txt")
+    gt = read_groundtruth(folder / "groundtruth.txt")
+    imu = read_imu(imu_path)
+
+    pairs = associate(rgb.timestamps_s, depth.timestamps_s, max_difference_s=cfg.data.max_diff_s)
+    if len(pairs) == 0:
+        raise PaperReproError(f"{folder}: no RGB frame has a depth frame within {cfg.data.max_diff_s} s")
+    stamps = rgb.timestamps_s[pairs[:, 0]]
+    # A frame is usable where both the ground truth and the IMU cover its stamp.
+    usable = _covered(stamps, gt.timestamps_s, cfg.imu.max_gap_s) & _covered(
+        stamps, imu.timestamps_s, 1.5 / cfg.imu.rate_hz
+    )
+    pairs, stamps = pairs[usable], stamps[usable]
+    picks, segments = select_frames(stamps, cfg.data.frame_rate_hz)
+    frame_stamps = stamps[picks]
+    frame_pairs = pairs[picks]
+    if len(frame_stamps) < 2:
+        raise PaperReproError(
+            f"{folder}: only {len(frame_stamps)} usable frame(s) at {cfg.data.frame_rate_hz:g} Hz "
+            "(frames need ground truth and IMU around their stamps); expected at least 2"
+        )
+    poses = geometry.interpolate_poses(frame_stamps, gt.timestamps_s, gt.poses)
+
+    samples_per_pair = round(cfg.imu.rate_hz / cfg.data.frame_rate_hz)
+    first = np.flatnonzero(segments[1:] == segments[:-1])
+    rel = geometry.relative_poses(poses)[first]
+    targets = geometry.pose_to_vector(rel, cfg.train.rotation)
+    imu_windows = np.stack(
+        [imu_window(imu, frame_stamps[i], frame_stamps[i + 1], samples_per_pair) for i in first]
+    ).astype(np.float32) if len(first) else np.zeros((0, samples_per_pair, 6), np.float32)
+    return SequenceSamples(
+        name=name,
+        folder=folder,
+        frame_stamps_s=frame_stamps,
+        rgb_files=tuple(rgb.files[i] for i in frame_pairs[:, 0]),
+        depth_files=tuple(depth.files[j] for j in frame_pairs[:, 1]),
+        frame_poses=poses,
+        pair_first=first.astype(np.int64),
+        pair_targets=targets,
+        pair_imu=imu_windows,
+        pair_segment=segments[first],
+    )
+
+
+def load_split_samples(cfg, names: Sequence[str]) -> list[SequenceSamples]:
+    """Samples of each named sequence under ``cfg.data.root``."""
+    return [load_sequence_samples(sequence_dir(cfg.data.root, n), cfg, name=n) for n in names]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Preprocessed frame cache
+
+
+def preprocess_rgb(rgb: np.ndarray, pre: Preprocessing) -> np.ndarray:
+    """(480, 640, 3) uint8 -> (H, W, 3) uint8 (area interpolation, the right filter for shrinking)."""
+    import cv2
+
+    if rgb.shape[:2] == (pre.image_height, pre.image_width):
+        return rgb
+    return cv2.resize(rgb, (pre.image_width, pre.image_height), interpolation=cv2.INTER_AREA)
+
+
+def preprocess_depth_units(depth_m: np.ndarray, pre: Preprocessing) -> np.ndarray:
+    """(480, 640) metres -> (H, W) uint16 TUM units, clipped to ``depth_clip_m``.
+
+    Nearest-neighbour resizing: averaging would blend valid depth with holes (0) across edges.
+    """
+    import cv2
+
+    clipped = np.clip(depth_m, 0.0, pre.depth_clip_m)
+    if clipped.shape != (pre.image_height, pre.image_width):
+        clipped = cv2.resize(clipped, (pre.image_width, pre.image_height), interpolation=cv2.INTER_NEAREST)
+    return np.rint(clipped * DEPTH_UNITS_PER_M).astype(np.uint16)
+
+
+def _cache_key(samples: SequenceSamples, pre: Preprocessing) -> str:
+    h = hashlib.sha256()
+    h.update(json.dumps([CACHE_VERSION, dataclasses.asdict(pre), str(samples.folder.resolve())]).encode())
+    for rel in ("rgb.txt", "depth.txt"):
+        st = (samples.folder / rel).stat()
+        h.update(f"{rel}:{st.st_size}:{st.st_mtime_ns}".encode())
+    h.update("\n".join(samples.rgb_files + samples.depth_files).encode())
+    return h.hexdigest()[:16]
+
+
+@dataclasses.dataclass(frozen=True)
+class FrameCache:
+    """Preprocessed frames of one sequence, memory-mapped from the cache.
+
+    rgb: (F, H, W, 3) uint8. depth_units: (F, H, W) uint16, 5000 per metre.
+    """
+
+    rgb: np.ndarray
+    depth_units: np.ndarray
+    folder: Path
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: str | os.PathLike) -> FrameCache:
+    """Decode and resize every kept frame once; reuse the cache when its key matches."""
+    folder = Path(cache_dir) / f"{samples.name}-{_cache_key(samples, pre)}"
+    rgb_path, depth_path = folder / "rgb.npy", folder / "depth.npy"
+    if not (rgb_path.is_file() and depth_path.is_file()):
+        folder.mkdir(parents=True, exist_ok=True)
+        n = len(samples.frame_stamps_s)
+        rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
+        depth = np.empty((n, pre.image_height, pre.image_width), np.uint16)
+        start = time.monotonic()
+        for k, (rf, df) in enumerate(zip(samples.rgb_files, samples.depth_files, strict=True)):
+            rgb[k] = preprocess_rgb(load_rgb(samples.folder / rf), pre)
+            depth[k] = preprocess_depth_units(load_depth(samples.folder / df), pre)
+            if (k + 1) % 200 == 0 or k + 1 == n:
+                _log(f"  cache {samples.name}: {k + 1}/{n} frames ({(k + 1) / (time.monotonic() - start):.0f}/s)")
+        for path, array in ((depth_path, depth), (rgb_path, rgb)):  # rgb last: its presence marks completion
+            with atomic_output_path(path) as tmp:
+                np.save(tmp, array)
+        atomic_write_text(
+            folder / "meta.json",
+            json.dumps({"sequence": str(samples.folder), "frames": n, **dataclasses.asdict(pre)}, indent=2),
+        )
+    return FrameCache(np.load(rgb_path, mmap_mode="r"), np.load(depth_path, mmap_mode="r"), folder)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Window tensors
+
+
+@dataclasses.dataclass(frozen=True)
+class WindowSource:
+    """Everything needed to cut windows from a list of sequences (samples plus their frame caches)."""
+
+    samples: list[SequenceSamples]
+    caches: list[FrameCache]
+    window: int
+    inputs: tuple[str, ...]
+
+    def window_arrays(self, seq: int, start: int, length: int | None = None) -> dict[str, np.ndarray]:
+        """Inputs and target of ``length`` (default ``window``) pairs from pair ``start`` of sequence ``seq``.
+
+        rgb: (T, H, W, 6) uint8, frames i and i+1 stacked on channels; depth: (T, H, W, 2) float32 metres;
+        imu: (T, S, 6) float32; pose: (T, 6) float32 target.
+        """
+        t = self.window if length is None else length
+        s, cache = self.samples[seq], self.caches[seq]
+        first = s.pair_first[start : start + t]
+        out: dict[str, np.ndarray] = {"pose": s.pair_targets[start : start + t].astype(np.float32)}
+        if "rgb" in self.inputs:
+            frames = np.asarray(cache.rgb[first[0] : first[-1] + 2])
+            local = first - first[0]
+            out["rgb"] = np.concatenate([frames[local], frames[local + 1]], axis=-1)
+        if "depth" in self.inputs:
+            frames = np.asarray(cache.depth_units[first[0] : first[-1] + 2]).astype(np.float32)
+            frames *= np.float32(1.0 / DEPTH_UNITS_PER_M)
+            local = first - first[0]
+            out["depth"] = np.stack([frames[local], frames[local + 1]], axis=-1)
+        if "imu" in self.inputs:
+            out["imu"] = s.pair_imu[start : start + t]
+        return out
+
+
+def training_windows(samples: Sequence[SequenceSamples], window: int, stride: int) -> np.ndarray:
+    """(N, 2) [sequence index, start pair] of every training window."""
+    rows = [np.stack([np.full(len(w), k), w], axis=1) for k, s in enumerate(samples) if len(w := s.window_starts(window, stride))]
+    if not rows:
+        longest = max((s.n_pairs for s in samples), default=0)
+        raise PaperReproError(
+            f"no training window of {window} consecutive frame pairs: the longest gap-free run has {longest} "
+            f"pairs; shorten train.window or use longer sequences"
+        )
+    return np.concatenate(rows).astype(np.int64)
+
+
+def epoch_orders(n_windows: int, batch_size: int, seed: int, epochs: range, shuffle: bool) -> np.ndarray:
+    """Window indices for the given epochs, one seeded permutation per epoch, whole batches only.
+
+    The order of epoch ``e`` depends only on (seed, e), so a run resumed at epoch k sees exactly the
+    batches an uninterrupted run sees from epoch k on.
+    """
+    steps = n_windows // batch_size
+    if steps == 0:
+        raise PaperReproError(
+            f"train.batch_size {batch_size} exceeds the {n_windows} training windows; lower the batch size"
+        )
+    parts = []
+    for e in epochs:
+        order = np.random.default_rng([seed, e]).permutation(n_windows) if shuffle else np.arange(n_windows)
+        parts.append(order[: steps * batch_size])
+    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+
+
+def make_dataset(source: WindowSource, windows: np.ndarray, order: np.ndarray, batch_size: int, prefetch: int):
+    """A tf.data pipeline of (inputs dict, pose target) batches in the given order.
+
+    The order is fixed up front (see :func:`epoch_orders`), so the pipeline itself draws nothing random;
+    frames are gathered from the memory-mapped cache by a parallel, order-preserving map.
+    """
+    import tensorflow as tf
+
+    t = source.window
+    probe = source.window_arrays(int(windows[0, 0]), int(windows[0, 1]))
+    names = [k for k in ("rgb", "depth", "imu") if k in source.inputs] + ["pose"]
+    dtypes = [tf.as_dtype(probe[k].dtype) for k in names]
+    shapes = [probe[k].shape for k in names]
+
+    def fetch(i):
+        seq, start = windows[int(i)]
+        arrays = source.window_arrays(int(seq), int(start), t)
+        return [arrays[k] for k in names]
+
+    def load(i):
+        values = tf.numpy_function(fetch, [i], dtypes, stateful=False)
+        for v, shape in zip(values, shapes, strict=True):
+            v.set_shape(shape)
+        features = {k: v for k, v in zip(names[:-1], values[:-1], strict=True)}
+        if "rgb" in features:
+            features["rgb"] = tf.cast(features["rgb"], tf.float32)
+        return features, values[-1]
+
+    ds = tf.data.Dataset.from_tensor_slices(order.astype(np.int64))
+    ds = ds.map(load, num_parallel_calls=tf.data.AUTOTUNE, deterministic=True)
+    ds = ds.batch(batch_size, drop_remainder=True).prefetch(prefetch)
+    options = tf.data.Options()
+    options.experimental_distribute.auto_shard_policy = tf.data.experimental.AutoShardPolicy.DATA
+    options.deterministic = True
+    return ds.with_options(options)
+
+
+def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameCache]) -> dict[str, np.ndarray]:
+    """Per-channel RGB mean (0..255) over every training frame and IMU mean / std per channel."""
+    total = np.zeros(3)
+    count = 0
+    for cache in caches:
+        for chunk in range(0, len(cache.rgb), 64):
+            block = np.asarray(cache.rgb[chunk : chunk + 64], dtype=np.float64)
+            total += block.sum(axis=(0, 1, 2))
+            count += block.shape[0] * block.shape[1] * block.shape[2]
+    imu = np.concatenate([s.pair_imu.reshape(-1, 6) for s in samples])
+    return {
+        "rgb_mean": (total / max(count, 1)).astype(np.float32),
+        "imu_mean": imu.mean(axis=0).astype(np.float32),
+        "imu_std": np.maximum(imu.std(axis=0), 1e-6).astype(np.float32),
+    }
+
+
+def imu_of(data: IMUData) -> np.ndarray:
+    """(N, 6) ``[accel, gyro]`` rows of an :class:`IMUData`."""
+    return np.hstack([data.accel_mps2, data.gyro_radps])

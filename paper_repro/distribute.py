@@ -1,0 +1,89 @@
+"""tf.distribute strategies for training: ``default``, ``mirrored`` (one machine, several devices) and
+``multi_worker`` (several processes or machines, described by the ``TF_CONFIG`` environment variable).
+
+Keras 3's ``fit`` does not yet run under ``MultiWorkerMirroredStrategy`` as shipped (keras-team/keras#20585):
+it reduces a sample batch and the scalar logs with cross-worker collectives that fail on eager tensors.
+:func:`prepare_model_for_strategy` works around both spots for that strategy only; gradients are still
+all-reduced across workers by the strategy, which is what makes the training data-parallel.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+from paper_repro.errors import PaperReproError
+
+STRATEGIES = ("default", "mirrored", "multi_worker")
+
+
+def configure_devices(strategy: str, cpu_replicas: int) -> None:
+    """Before TensorFlow starts: on a machine without GPUs, ``mirrored`` splits the CPU into logical devices.
+
+    Must run before any TensorFlow op; afterwards TensorFlow refuses to change devices.
+    """
+    import tensorflow as tf
+
+    if strategy != "mirrored" or tf.config.list_physical_devices("GPU"):
+        return
+    cpus = tf.config.list_physical_devices("CPU")
+    try:
+        tf.config.set_logical_device_configuration(
+            cpus[0], [tf.config.LogicalDeviceConfiguration() for _ in range(cpu_replicas)]
+        )
+    except RuntimeError:
+        if len(tf.config.list_logical_devices("CPU")) != cpu_replicas:
+            raise PaperReproError(
+                f"train.strategy = 'mirrored' over {cpu_replicas} CPU devices must be set up before TensorFlow "
+                "starts; run training in a fresh process"
+            ) from None
+
+
+def make_strategy(strategy: str):
+    """The tf.distribute strategy named by the config (``train.strategy``)."""
+    import tensorflow as tf
+
+    if strategy not in STRATEGIES:
+        raise PaperReproError(f"train.strategy must be one of {', '.join(STRATEGIES)}. Received: {strategy!r}")
+    if strategy == "default":
+        return tf.distribute.get_strategy()
+    if strategy == "mirrored":
+        gpus = tf.config.list_logical_devices("GPU")
+        devices = [d.name for d in gpus] or [d.name for d in tf.config.list_logical_devices("CPU")]
+        return tf.distribute.MirroredStrategy(devices)
+    if "TF_CONFIG" not in os.environ:
+        raise PaperReproError(
+            "train.strategy = 'multi_worker' needs the TF_CONFIG environment variable describing the cluster "
+            '(e.g. {"cluster": {"worker": ["host1:port", "host2:port"]}, "task": {"type": "worker", "index": 0}})'
+        )
+    return tf.distribute.MultiWorkerMirroredStrategy()
+
+
+def worker_index() -> int:
+    """This process's index in a multi-worker cluster (0 = chief; 0 without TF_CONFIG)."""
+    task = json.loads(os.environ.get("TF_CONFIG", "{}")).get("task", {})
+    return int(task.get("index", 0)) if task.get("type", "worker") in ("worker", "chief") else 0
+
+
+def is_chief() -> bool:
+    return worker_index() == 0
+
+
+def prepare_model_for_strategy(model, strategy, sample_batch) -> None:
+    """Work around keras-team/keras#20585 for MultiWorkerMirroredStrategy (no-op for other strategies).
+
+    ``sample_batch`` is one local (inputs, targets) batch used to build the model's metrics symbolically.
+    """
+    import tensorflow as tf
+
+    if not isinstance(strategy, tf.distribute.MultiWorkerMirroredStrategy):
+        return
+    from keras.src.backend.tensorflow import trainer as keras_tf_trainer
+
+    def symbolic_build(iterator=None, data_batch=None):
+        with strategy.scope():
+            model._symbolic_build(data_batch=sample_batch)
+
+    model._maybe_symbolic_build = symbolic_build
+    # Logs (loss, metrics) are then averaged over this worker's replicas only; gradients stay global.
+    keras_tf_trainer._collective_all_reduce_multi_worker = lambda _strategy: False

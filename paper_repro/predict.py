@@ -1,0 +1,97 @@
+"""Running a trained pose network over a whole test sequence and writing its trajectory.
+
+The sequence's frame pairs are cut into windows of the training length that cover every pair exactly
+once (:meth:`paper_repro.data.SequenceSamples.cover_windows`); the predicted relative poses are integrated
+from the identity at the first frame (no ground truth enters the estimate) and written as a TUM trajectory
+at the frame stamps to ``results/<experiment>/trajectories/<split>/<sequence>/<method>.txt``. Where the
+frame chain breaks (a hole in the data) the estimate holds its pose across the hole.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro import geometry
+from paper_repro.config import ExperimentConfig
+from paper_repro.errors import PaperReproError
+from paper_repro.tum.files import Trajectory, write_trajectory
+
+
+def trajectory_dir(cfg: ExperimentConfig, split: str, sequence: str) -> Path:
+    return Path(cfg.predict.results_root) / cfg.name / "trajectories" / split / sequence
+
+
+def method_name(modality: str, seed: int) -> str:
+    return f"{modality}-seed{seed}"
+
+
+def trajectory_from_relative(frame_stamps_s: np.ndarray, pair_first: np.ndarray, rel_vectors: np.ndarray,
+                             rotation: str) -> Trajectory:
+    """Integrate per-pair 6-vectors into a trajectory over all frames (identity across chain breaks)."""
+    rel = np.tile(np.eye(4), (len(frame_stamps_s) - 1, 1, 1))
+    rel[pair_first] = geometry.vector_to_pose(rel_vectors, rotation)
+    return Trajectory.from_poses(frame_stamps_s, geometry.integrate_relative(rel))
+
+
+def predict_relative(model, source, samples_index: int, window: int, batch_size: int) -> np.ndarray:
+    """(P, 6) predicted relative-pose vectors for every pair of one sequence."""
+    samples = source.samples[samples_index]
+    out = np.full((samples.n_pairs, 6), np.nan)
+    by_length: dict[int, list[tuple[int, int]]] = {}
+    for start, length, new in samples.cover_windows(window):
+        by_length.setdefault(length, []).append((start, new))
+    for length, group in by_length.items():
+        for b in range(0, len(group), batch_size):
+            chunk = group[b : b + batch_size]
+            arrays = [source.window_arrays(samples_index, start, length) for start, _ in chunk]
+            inputs = {k: np.stack([a[k] for a in arrays]).astype(np.float32) for k in source.inputs}
+            pred = np.asarray(model(inputs, training=False), dtype=np.float64)
+            for (start, new), p in zip(chunk, pred, strict=True):
+                out[start + length - new : start + length] = p[length - new :]
+    if np.isnan(out).any():
+        raise AssertionError("cover_windows left pairs without a prediction")
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictResult:
+    trajectory_path: Path
+    n_frames: int
+
+
+def predict(cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, seed: int | None = None) -> PredictResult:
+    """Predict one test sequence with the trained model of (split, modality, seed)."""
+    from paper_repro import data
+    from paper_repro.train import check_modality, load_trained, model_path, sha256_file
+
+    check_modality(modality)
+    split_cfg = cfg.split(split)
+    if sequence not in split_cfg.test:
+        raise PaperReproError(
+            f"sequence {sequence!r} is not a test sequence of split {split!r}; expected one of: "
+            f"{', '.join(split_cfg.test)}"
+        )
+    seed = cfg.train.seeds[0] if seed is None else seed
+    model = load_trained(cfg, split, modality, seed)
+    from paper_repro.tum.layout import sequence_dir
+
+    samples = data.load_sequence_samples(sequence_dir(cfg.data.root, sequence), cfg, name=sequence)
+    inputs = data.INPUTS_OF[modality]
+    pre = data.Preprocessing.from_config(cfg)
+    cache = data.build_frame_cache(samples, pre, cfg.data.cache_dir) if {"rgb", "depth"} & set(inputs) else None
+    source = data.WindowSource([samples], [cache], cfg.train.window, inputs)
+    rel = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size)
+    traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
+    path = trajectory_dir(cfg, split, sequence) / f"{method_name(modality, seed)}.txt"
+    mp = model_path(cfg, split, modality, seed)
+    write_trajectory(path, traj, header=[
+        f"estimated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
+        f"model {mp} sha256 {sha256_file(mp)}",
+        f"data source {cfg.data.source}",
+    ])
+    print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
+    return PredictResult(path, len(traj))

@@ -1,0 +1,98 @@
+"""``evaluate-all``: ATE and RPE of every trajectory file of an experiment -> ``results/<experiment>/metrics.json``.
+
+Trajectory files live at ``results/<experiment>/trajectories/<split>/<sequence>/<method>.txt``; a learned
+method is named ``<modality>-seed<k>``, a baseline by its name (``opencv``, ``zero``). Each entry records the
+data source (``tum`` or ``synthetic``), the trajectory file and its sha256, the ground truth used and its
+sha256, so every number can be traced to, and recomputed from, the files it came from.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import sys
+from pathlib import Path
+
+from paper_repro.config import ExperimentConfig, write_resolved
+from paper_repro.errors import PaperReproError
+from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.tum.files import read_groundtruth, read_trajectory
+from paper_repro.tum.layout import sequence_dir
+
+METHOD_PATTERN = re.compile(r"^(?P<method>[a-z0-9_]+?)(?:-seed(?P<seed>\d+))?$")
+METRICS_VERSION = 1
+
+
+def results_dir(cfg: ExperimentConfig) -> Path:
+    return Path(cfg.predict.results_root) / cfg.name
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def parse_method(stem: str) -> tuple[str, int | None]:
+    m = METHOD_PATTERN.match(stem)
+    if not m:
+        raise PaperReproError(f"trajectory file name {stem!r}: expected <method> or <method>-seed<k>")
+    return m["method"], int(m["seed"]) if m["seed"] is not None else None
+
+
+def evaluate_entry(gt_path: Path, trajectory: Path, max_diff_s: float) -> dict:
+    metrics = evaluate_trajectory(read_groundtruth(gt_path), read_trajectory(trajectory), max_diff_s)
+    return {
+        "trajectory": str(trajectory),
+        "trajectory_sha256": sha256_file(trajectory),
+        "groundtruth": str(gt_path),
+        "groundtruth_sha256": sha256_file(gt_path),
+        **metrics,
+    }
+
+
+def evaluate_all(cfg: ExperimentConfig) -> Path:
+    """Evaluate every trajectory of the experiment and write metrics.json (and the resolved config)."""
+    out = results_dir(cfg)
+    entries = []
+    for split_name, split in cfg.splits.items():
+        for sequence in split.test:
+            folder = out / "trajectories" / split_name / sequence
+            files = sorted(folder.glob("*.txt")) if folder.is_dir() else []
+            if not files:
+                continue
+            gt = sequence_dir(cfg.data.root, sequence) / "groundtruth.txt"
+            for path in files:
+                method, seed = parse_method(path.stem)
+                entry = {"split": split_name, "sequence": sequence, "method": method, "seed": seed,
+                         "data_source": cfg.data.source}
+                entry.update(evaluate_entry(gt, path, cfg.evaluate.max_diff_s))
+                entries.append(entry)
+                print(f"{split_name}/{sequence}/{path.stem}: ate_rmse_m {entry['ate_rmse_m']:.4f}", file=sys.stderr)
+    if not entries:
+        raise PaperReproError(
+            f"no trajectory files under {out / 'trajectories'}; run `make predict` and `make baselines` first"
+        )
+    write_resolved(cfg, out / "config.toml")
+    record = {
+        "version": METRICS_VERSION,
+        "experiment": cfg.name,
+        "data_source": cfg.data.source,
+        "config": str(out / "config.toml"),
+        "max_diff_s": cfg.evaluate.max_diff_s,
+        "entries": entries,
+    }
+    from paper_repro.atomic import atomic_write_text
+
+    return atomic_write_text(out / "metrics.json", json.dumps(record, indent=2) + "\n")
+
+
+def read_metrics(path: Path) -> dict:
+    try:
+        record = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise PaperReproError(f"{path}: not found; run `paper-repro evaluate-all` (make evaluate-all) first") from None
+    except json.JSONDecodeError as e:
+        raise PaperReproError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
+    if record.get("version") != METRICS_VERSION or "entries" not in record:
+        raise PaperReproError(f"{path}: expected a metrics.json of version {METRICS_VERSION} with 'entries'")
+    return record

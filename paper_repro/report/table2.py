@@ -1,0 +1,176 @@
+"""Table II (ATE RMSE per test sequence) from ``metrics.json`` only -> ``table2.{md,csv,tex}``.
+
+Columns: the paper's numbers, quoted and marked so, then the kit's measurements: the fused network
+(RGB-D + IMU; median over seeds with the min-max), the ablations the paper's conclusion claims (RGB only,
+depth only, IMU only, RGB-D), the OpenCV RGB-D odometry baseline and zero motion. Rows are the
+experiment's test sequences; synthetic rows say so in their names, and a table holds one data source.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro.atomic import atomic_write_text
+from paper_repro.errors import PaperReproError
+from paper_repro.report.quoted import PAPER_ROWS, QUOTED_ATE_RMSE_M, QUOTED_MISMATCHES, QUOTED_SOURCES
+
+# (metrics.json method, column title)
+MEASURED_COLUMNS = [
+    ("fused", "RGB-D + IMU (fused)"),
+    ("rgb", "RGB only"),
+    ("depth", "Depth only"),
+    ("imu", "IMU only"),
+    ("rgbd", "RGB-D"),
+    ("opencv", "OpenCV RGB-D odometry"),
+    ("zero", "Zero motion"),
+]
+QUOTED_COLUMNS = list(QUOTED_ATE_RMSE_M)
+
+
+def _row_label(split: str, sequence: str, source: str) -> str:
+    if source == "synthetic":
+        return f"{sequence} (synthetic, split {split})"
+    from paper_repro.tum.sequences import get_sequence
+
+    try:
+        short = get_sequence(sequence).short_name
+    except PaperReproError:
+        short = sequence
+    return f"{short} (TUM, split {split})"
+
+
+def build_rows(record: dict) -> list[dict]:
+    """One dict per (split, test sequence): quoted values and measured summaries (median, min, max, n)."""
+    sources = {e["data_source"] for e in record["entries"]}
+    if len(sources) != 1:
+        raise PaperReproError(f"metrics.json mixes data sources {sorted(sources)}; a table holds one")
+    source = sources.pop()
+    keys = list(dict.fromkeys((e["split"], e["sequence"]) for e in record["entries"]))
+    rows = []
+    for split, sequence in keys:
+        row: dict = {"split": split, "sequence": sequence, "data_source": source,
+                     "label": _row_label(split, sequence, source)}
+        for col in QUOTED_COLUMNS:
+            row[f"quoted:{col}"] = QUOTED_ATE_RMSE_M[col].get(sequence) if source == "tum" else None
+        for method, _ in MEASURED_COLUMNS:
+            values = [e["ate_rmse_m"] for e in record["entries"]
+                      if e["split"] == split and e["sequence"] == sequence and e["method"] == method]
+            row[method] = (
+                {"median": float(np.median(values)), "min": float(min(values)), "max": float(max(values)),
+                 "n": len(values)} if values else None
+            )
+        rows.append(row)
+    return rows
+
+
+def _fmt(value: float | None) -> str:
+    return "–" if value is None else f"{value:.3f}"
+
+
+def _cell(summary: dict | None) -> str:
+    if summary is None:
+        return "–"
+    if summary["n"] == 1:
+        return f"{summary['median']:.3f}"
+    return f"{summary['median']:.3f} [{summary['min']:.3f}–{summary['max']:.3f}]"
+
+
+def _footnotes(rows: list[dict]) -> list[str]:
+    notes = [f"[q{k + 1}] {col}: {QUOTED_SOURCES[col]}" for k, col in enumerate(QUOTED_COLUMNS)]
+    for col, sequence, text in QUOTED_MISMATCHES:
+        notes.append(f"[{col}, {PAPER_ROWS.get(sequence, sequence)}] {text}")
+    return notes
+
+
+def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
+    source = rows[0]["data_source"]
+    seeds = max((r[m]["n"] for r in rows for m, _ in MEASURED_COLUMNS[:5] if r[m]), default=0)
+    head = ["Sequence"] + [f"{c} (quoted [q{k + 1}])" for k, c in enumerate(QUOTED_COLUMNS)]
+    head += [f"{title} (measured)" for _, title in MEASURED_COLUMNS]
+    lines = [
+        f"# Table II: ATE RMSE (m), experiment `{record['experiment']}`",
+        "",
+        f"Data: **{'synthetic sequences (the embedded default), not TUM' if source == 'synthetic' else 'TUM RGB-D'}**."
+        + (" The quoted columns are the paper's TUM numbers and do not apply to these rows." if source == "synthetic"
+           else ""),
+        f"Measured columns: computed by this kit from the trajectory files listed in `{metrics_path}` "
+        f"(TUM protocol: association within {record['max_diff_s']} s, rigid alignment without scale). "
+        + (f"Learned methods: median over {seeds} seed(s) [min–max]." if seeds > 1
+           else "Learned methods: one seed each."),
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|",
+    ]
+    for r in rows:
+        cells = [r["label"]] + [_fmt(r[f"quoted:{c}"]) for c in QUOTED_COLUMNS]
+        cells += [_cell(r[m]) for m, _ in MEASURED_COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Notes:", ""]
+    lines += [f"- {n}" for n in _footnotes(rows)]
+    return "\n".join(lines) + "\n"
+
+
+def render_csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    fields = ["split", "sequence", "data_source"]
+    fields += [f"quoted_{c.lower().replace(' ', '_').replace('-', '').replace('(', '').replace(')', '')}_m"
+               for c in QUOTED_COLUMNS]
+    for m, _ in MEASURED_COLUMNS:
+        fields += [f"{m}_median_m", f"{m}_min_m", f"{m}_max_m", f"{m}_n"]
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(fields)
+    for r in rows:
+        values = [r["split"], r["sequence"], r["data_source"]]
+        values += ["" if r[f"quoted:{c}"] is None else r[f"quoted:{c}"] for c in QUOTED_COLUMNS]
+        for m, _ in MEASURED_COLUMNS:
+            s = r[m]
+            values += ["", "", "", 0] if s is None else [f"{s['median']:.6f}", f"{s['min']:.6f}", f"{s['max']:.6f}", s["n"]]
+        writer.writerow(values)
+    return buf.getvalue()
+
+
+def _tex_escape(text: str) -> str:
+    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"), ("#", r"\#"),
+                 ("–", "--")):
+        text = text.replace(a, b)
+    return text
+
+
+def render_tex(record: dict, rows: list[dict]) -> str:
+    n_q, n_m = len(QUOTED_COLUMNS), len(MEASURED_COLUMNS)
+    lines = [
+        "% Table II built by paper_repro from metrics.json; quoted columns are the paper's numbers.",
+        r"\begin{tabular}{l" + "r" * (n_q + n_m) + "}",
+        r"\toprule",
+        rf" & \multicolumn{{{n_q}}}{{c}}{{Quoted from the paper}} & \multicolumn{{{n_m}}}{{c}}{{Measured by the kit "
+        rf"({_tex_escape(rows[0]['data_source'])} data)}} \\",
+        "Sequence & " + " & ".join(_tex_escape(c) + f"$^{{q{k + 1}}}$" for k, c in enumerate(QUOTED_COLUMNS))
+        + " & " + " & ".join(_tex_escape(t) for _, t in MEASURED_COLUMNS) + r" \\",
+        r"\midrule",
+    ]
+    for r in rows:
+        cells = [_tex_escape(r["label"])] + [_fmt(r[f"quoted:{c}"]).replace("–", "--") for c in QUOTED_COLUMNS]
+        cells += [_tex_escape(_cell(r[m])) for m, _ in MEASURED_COLUMNS]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", ""]
+    lines += [f"% {_tex_escape(n)}" for n in _footnotes(rows)]
+    return "\n".join(lines) + "\n"
+
+
+def write_table2(metrics_path: Path, out_dir: Path) -> list[Path]:
+    """Write table2.md, table2.csv and table2.tex next to metrics.json; returns their paths."""
+    from paper_repro.report.metrics import read_metrics
+
+    record = read_metrics(metrics_path)
+    rows = build_rows(record)
+    if not rows:
+        raise PaperReproError(f"{metrics_path}: no entries to tabulate")
+    return [
+        atomic_write_text(out_dir / "table2.md", render_markdown(record, rows, str(metrics_path))),
+        atomic_write_text(out_dir / "table2.csv", render_csv(rows)),
+        atomic_write_text(out_dir / "table2.tex", render_tex(record, rows)),
+    ]
