@@ -48,6 +48,11 @@ class IMUConfig:
     gravity_world: tuple[float, ...]  # gravity vector in the ground-truth world frame, m/s^2
     max_gap_s: float  # a ground-truth gap longer than this splits the spline fit
     seed: int
+    position_cutoff_hz: float  # smoothing-spline cutoff (gain 1/2) of the fitted positions
+    rotation_cutoff_hz: float  # smoothing-spline cutoff of the fitted quaternions
+    edge_trim_s: float  # samples this close to a segment's ends are omitted (spline end effects)
+    check_bandwidth_hz: float  # imu-check: common low-pass of synthesised and real accelerometer
+    check_max_offset_s: float  # imu-check: time offsets searched, +-
 
 
 @dataclasses.dataclass(frozen=True)
