@@ -37,5 +37,5 @@ lint: $(STAMP)  ## ruff: lint and formatting
 	$(PY) -m ruff check paper_repro tests
 	$(PY) -m ruff format --check paper_repro tests
 
-imu: $(STAMP)  ## synthesise imu.txt (100 Hz accel + gyro from ground truth) for every sequence of $(CONFIG)
+imu: $(STAMP)  ## synthesise imu.txt (100 Hz accel + gyro from ground truth) for every sequence of experiments/EXP.toml
 	$(CLI) imu --experiment $(CONFIG)
