@@ -369,3 +369,13 @@ def test_cli_experiment_does_every_sequence(tum, tmp_path):
 def test_cli_without_sequences_or_experiment_is_an_error(capsys):
     assert main(["imu"]) == 2
     assert "give SEQUENCE_DIR... or --experiment FILE" in capsys.readouterr().err
+
+
+def test_cli_imu_check_prints_every_candidate_and_the_best(tum, capsys):
+    argv = ["imu-check", str(tum / "fr1_xyz"), "--set", "imu.check_max_offset_s=0.02"]  # a short offset search
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.strip()[:2] in gravity_candidates(9.81)]
+    assert [r[0] for r in rows] == list(gravity_candidates(9.81))
+    assert "(configured)" in [line for line in out.splitlines() if line.strip().startswith("-z")][0]
+    assert "best fit: gravity -z" in out
