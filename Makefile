@@ -14,7 +14,7 @@ TUM_ROOT ?= data/tum
 MIRROR ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint download
+.PHONY: help venv test lint download imu
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -43,3 +43,5 @@ lint: $(STAMP)  ## ruff: lint and formatting
 
 download: $(STAMP)  ## fetch, verify and extract TUM sequences into data/tum (SEQUENCES="fr1/room fr2/desk", MIRROR=URL)
 	$(CLI) download $(SEQUENCES) --root $(TUM_ROOT) $(if $(MIRROR),--mirror $(MIRROR))
+imu: $(STAMP)  ## synthesise imu.txt (100 Hz accel + gyro from ground truth) for every sequence of experiments/EXP.toml
+	$(CLI) imu --experiment $(CONFIG)

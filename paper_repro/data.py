@@ -32,11 +32,10 @@ import numpy as np
 from paper_repro import geometry
 from paper_repro.atomic import atomic_output_path, atomic_write_text
 from paper_repro.errors import PaperReproError
-from paper_repro.imu import imu_window
+from paper_repro.imu import imu_windows
 from paper_repro.tum.associate import associate
 from paper_repro.tum.files import (
     DEPTH_UNITS_PER_M,
-    IMUData,
     load_depth,
     load_rgb,
     read_frame_list,
@@ -211,9 +210,11 @@ def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = 
     first = np.flatnonzero(segments[1:] == segments[:-1])
     rel = geometry.relative_poses(poses)[first]
     targets = geometry.pose_to_vector(rel, cfg.train.rotation)
-    imu_windows = np.stack(
-        [imu_window(imu, frame_stamps[i], frame_stamps[i + 1], samples_per_pair) for i in first]
-    ).astype(np.float32) if len(first) else np.zeros((0, samples_per_pair, 6), np.float32)
+    pair_imu = (
+        imu_windows(imu, frame_stamps[first], frame_stamps[first + 1], samples_per_pair, source=str(imu_path))
+        if len(first)
+        else np.zeros((0, samples_per_pair, 6))
+    ).astype(np.float32)
     return SequenceSamples(
         name=name,
         folder=folder,
@@ -223,7 +224,7 @@ def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = 
         frame_poses=poses,
         pair_first=first.astype(np.int64),
         pair_targets=targets,
-        pair_imu=imu_windows,
+        pair_imu=pair_imu,
         pair_segment=segments[first],
     )
 
@@ -349,9 +350,13 @@ class WindowSource:
 
 def training_windows(samples: Sequence[SequenceSamples], window: int, stride: int) -> np.ndarray:
     """(N, 2) [sequence index, start pair] of every training window."""
-    rows = [np.stack([np.full(len(w), k), w], axis=1) for k, s in enumerate(samples) if len(w := s.window_starts(window, stride))]
+    rows = [
+        np.stack([np.full(len(w), k), w], axis=1)
+        for k, s in enumerate(samples)
+        if len(w := s.window_starts(window, stride))
+    ]
     if not rows:
-        longest = max((s.n_pairs for s in samples), default=0)
+        longest = max((int(np.bincount(s.pair_segment).max()) for s in samples if s.n_pairs), default=0)
         raise PaperReproError(
             f"no training window of {window} consecutive frame pairs: the longest gap-free run has {longest} "
             f"pairs; shorten train.window or use longer sequences"
@@ -430,7 +435,3 @@ def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameC
         "imu_std": np.maximum(imu.std(axis=0), 1e-6).astype(np.float32),
     }
 
-
-def imu_of(data: IMUData) -> np.ndarray:
-    """(N, 6) ``[accel, gyro]`` rows of an :class:`IMUData`."""
-    return np.hstack([data.accel_mps2, data.gyro_radps])

@@ -29,8 +29,9 @@ def method_name(modality: str, seed: int) -> str:
     return f"{modality}-seed{seed}"
 
 
-def trajectory_from_relative(frame_stamps_s: np.ndarray, pair_first: np.ndarray, rel_vectors: np.ndarray,
-                             rotation: str) -> Trajectory:
+def trajectory_from_relative(
+    frame_stamps_s: np.ndarray, pair_first: np.ndarray, rel_vectors: np.ndarray, rotation: str
+) -> Trajectory:
     """Integrate per-pair 6-vectors into a trajectory over all frames (identity across chain breaks)."""
     rel = np.tile(np.eye(4), (len(frame_stamps_s) - 1, 1, 1))
     rel[pair_first] = geometry.vector_to_pose(rel_vectors, rotation)
@@ -63,7 +64,9 @@ class PredictResult:
     n_frames: int
 
 
-def predict(cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, seed: int | None = None) -> PredictResult:
+def predict(
+    cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, seed: int | None = None
+) -> PredictResult:
     """Predict one test sequence with the trained model of (split, modality, seed)."""
     from paper_repro import data
     from paper_repro.train import check_modality, load_trained, model_path, sha256_file
@@ -88,10 +91,14 @@ def predict(cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, 
     traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
     path = trajectory_dir(cfg, split, sequence) / f"{method_name(modality, seed)}.txt"
     mp = model_path(cfg, split, modality, seed)
-    write_trajectory(path, traj, header=[
-        f"estimated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
-        f"model {mp} sha256 {sha256_file(mp)}",
-        f"data source {cfg.data.source}",
-    ])
+    write_trajectory(
+        path,
+        traj,
+        header=[
+            f"estimated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
+            f"model {mp} sha256 {sha256_file(mp)}",
+            f"data source {cfg.data.source}",
+        ],
+    )
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
     return PredictResult(path, len(traj))

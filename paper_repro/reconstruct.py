@@ -18,7 +18,12 @@ from paper_repro.tum.sequences import Camera
 
 
 def backproject(
-    depth_m: np.ndarray, rgb: np.ndarray, camera: Camera, pose: np.ndarray, *, pixel_step: int = 1,
+    depth_m: np.ndarray,
+    rgb: np.ndarray,
+    camera: Camera,
+    pose: np.ndarray,
+    *,
+    pixel_step: int = 1,
     max_depth_m: float = np.inf,
 ) -> tuple[np.ndarray, np.ndarray]:
     """World points (N, 3) metres and colours (N, 3) uint8 of the valid depth pixels of one frame.

@@ -157,7 +157,12 @@ def load_trained(cfg: ExperimentConfig, split: str, modality: str, seed: int):
 
 
 def train(
-    cfg: ExperimentConfig, split: str, modality: str, *, seed: int | None = None, force: bool = False,
+    cfg: ExperimentConfig,
+    split: str,
+    modality: str,
+    *,
+    seed: int | None = None,
+    force: bool = False,
     verbose: int | None = None,
 ) -> TrainResult:
     """Train one modality on the split's training sequences. Returns where the model was written."""
@@ -197,7 +202,9 @@ def train(
     samples = data.load_split_samples(cfg, split_cfg.train)
     pre = data.Preprocessing.from_config(cfg)
     needs_images = "rgb" in inputs or "depth" in inputs
-    caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else [None] * len(samples)
+    caches = (
+        [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else [None] * len(samples)
+    )
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window_stride)
     stats = data.input_statistics(samples, caches if needs_images else [])
     source = data.WindowSource(samples, caches, cfg.train.window, inputs)
@@ -205,22 +212,31 @@ def train(
     PoseLoss, EpochSeeds = _keras_pieces()
     with strategy.scope():
         model = build_model(
-            cfg.model, image_height=cfg.data.image_height, image_width=cfg.data.image_width,
-            imu_samples=imu_samples_per_pair(cfg), modality=modality,
+            cfg.model,
+            image_height=cfg.data.image_height,
+            image_width=cfg.data.image_width,
+            imu_samples=imu_samples_per_pair(cfg),
+            modality=modality,
         )
         set_input_statistics(model, **stats)
         if modality in PRETRAINED_SOURCES:
             sources = {m: load_trained(cfg, split, m, seed) for m in PRETRAINED_SOURCES[modality]}
             initialize_from_pretrained(model, sources)
             _log(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
-        model.compile(optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=PoseLoss(cfg.train.rotation_weight))
+        model.compile(
+            optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=PoseLoss(cfg.train.rotation_weight)
+        )
 
     backup = write_dir / "backup"
     initial = _initial_epoch(backup)
     steps = len(windows) // cfg.train.batch_size
-    order = data.epoch_orders(len(windows), cfg.train.batch_size, seed, range(initial, cfg.train.epochs), cfg.train.shuffle)
+    order = data.epoch_orders(
+        len(windows), cfg.train.batch_size, seed, range(initial, cfg.train.epochs), cfg.train.shuffle
+    )
     if initial >= cfg.train.epochs:
-        order = data.epoch_orders(len(windows), cfg.train.batch_size, seed, range(cfg.train.epochs - 1, cfg.train.epochs), False)
+        order = data.epoch_orders(
+            len(windows), cfg.train.batch_size, seed, range(cfg.train.epochs - 1, cfg.train.epochs), False
+        )
     dataset = data.make_dataset(source, windows, order, cfg.train.batch_size, cfg.train.prefetch)
     sample_batch = next(iter(dataset.take(1)))
     distribute.prepare_model_for_strategy(model, strategy, sample_batch)
@@ -239,9 +255,7 @@ def train(
     if verbose is None:
         verbose = 1 if sys.stderr.isatty() and sys.stdout.isatty() else 2
     start = time.monotonic()
-    history = model.fit(
-        dataset, epochs=cfg.train.epochs, steps_per_epoch=steps, callbacks=callbacks, verbose=verbose
-    )
+    history = model.fit(dataset, epochs=cfg.train.epochs, steps_per_epoch=steps, callbacks=callbacks, verbose=verbose)
     seconds = time.monotonic() - start
     losses = history.history.get("loss", [])
     final_loss = float(losses[-1]) if losses else float("nan")
@@ -252,12 +266,22 @@ def train(
         model.save(tmp)
     write_resolved(cfg, write_dir / "config.toml")
     summary = {
-        "experiment": cfg.name, "split": split, "modality": modality, "seed": seed,
-        "train_sequences": list(split_cfg.train), "data_source": cfg.data.source,
-        "windows": int(len(windows)), "steps_per_epoch": int(steps), "epochs": cfg.train.epochs,
-        "resumed_from_epoch": initial, "final_loss": final_loss, "seconds_this_process": round(seconds, 3),
-        "parameters": int(model.count_params()), "model_sha256": sha256_file(write_dir / "model.keras"),
-        "strategy": cfg.train.strategy, "replicas": int(strategy.num_replicas_in_sync),
+        "experiment": cfg.name,
+        "split": split,
+        "modality": modality,
+        "seed": seed,
+        "train_sequences": list(split_cfg.train),
+        "data_source": cfg.data.source,
+        "windows": int(len(windows)),
+        "steps_per_epoch": int(steps),
+        "epochs": cfg.train.epochs,
+        "resumed_from_epoch": initial,
+        "final_loss": final_loss,
+        "seconds_this_process": round(seconds, 3),
+        "parameters": int(model.count_params()),
+        "model_sha256": sha256_file(write_dir / "model.keras"),
+        "strategy": cfg.train.strategy,
+        "replicas": int(strategy.num_replicas_in_sync),
     }
     atomic_write_text(write_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     _log(f"{modality}: final loss {final_loss:.6g} after {cfg.train.epochs} epochs; wrote {write_dir / 'model.keras'}")

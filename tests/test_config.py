@@ -49,7 +49,7 @@ def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
         ("[data]\nimage_widht = 160\n", [], "unknown key data.'image_widht'; expected one of:"),
         ("[data]\nimage_width = '160'\n", [], "data.image_width must be an integer. Received: '160'"),
         ("[imu]\nsigma_acc = true\n", [], "imu.sigma_acc must be a number"),
-        ("", ["train.nope=1"], "unknown key 'train'"),
+        ("", ["train.nope=1"], "unknown key train.'nope'"),
         ("[data\n", [], "not valid TOML"),
     ],
 )

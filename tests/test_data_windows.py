@@ -41,8 +41,16 @@ def _samples(segments_lengths):
         f += n + 1  # the frame that ends a segment starts no pair
     p = len(first)
     return SequenceSamples(
-        "fake", None, np.arange(f, dtype=float) * 0.1, ("x",) * f, ("x",) * f, np.tile(np.eye(4), (f, 1, 1)),
-        np.array(first), np.zeros((p, 6)), np.zeros((p, 10, 6), np.float32), np.array(seg),
+        "fake",
+        None,
+        np.arange(f, dtype=float) * 0.1,
+        ("x",) * f,
+        ("x",) * f,
+        np.tile(np.eye(4), (f, 1, 1)),
+        np.array(first),
+        np.zeros((p, 6)),
+        np.zeros((p, 10, 6), np.float32),
+        np.array(seg),
     )
 
 
@@ -67,7 +75,9 @@ def test_cover_windows_cover_every_pair_once(lengths):
 
 
 def test_training_windows_error_names_the_fix():
-    with pytest.raises(PaperReproError, match="no training window of 10 consecutive frame pairs.*longest gap-free run has 8"):
+    with pytest.raises(
+        PaperReproError, match="no training window of 10 consecutive frame pairs.*longest gap-free run has 8"
+    ):
         training_windows([_samples([5, 8])], 10, 1)
 
 

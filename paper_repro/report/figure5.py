@@ -40,8 +40,12 @@ def reconstruct_sequence(folder: Path, est_stamps_s: np.ndarray, poses: np.ndarr
     for i, j in match[:: fig_cfg.every_k_frames]:
         ri, di = frames[j]
         p, c = backproject(
-            load_depth(folder / depth.files[di]), load_rgb(folder / rgb.files[ri]), camera, poses[i],
-            pixel_step=fig_cfg.pixel_step, max_depth_m=fig_cfg.max_depth_m,
+            load_depth(folder / depth.files[di]),
+            load_rgb(folder / rgb.files[ri]),
+            camera,
+            poses[i],
+            pixel_step=fig_cfg.pixel_step,
+            max_depth_m=fig_cfg.max_depth_m,
         )
         points.append(p)
         colours.append(c)
@@ -85,7 +89,9 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
         est = read_trajectory(path)
         ate, poses = _aligned_poses(gt, est, cfg.evaluate.max_diff_s)
         print(f"figure 5: {sequence}: reconstructing from {len(est)} estimated poses", file=sys.stderr)
-        points, colours = reconstruct_sequence(folder, est.timestamps_s, poses, fig_cfg, sequence_camera(folder, sequence))
+        points, colours = reconstruct_sequence(
+            folder, est.timestamps_s, poses, fig_cfg, sequence_camera(folder, sequence)
+        )
         ply = out / "pointclouds" / f"{sequence}.ply"
         written.append(write_ply(ply, points, colours))
 
@@ -93,8 +99,12 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
         ax = fig.add_subplot(len(rows), 2, 2 * k + 1, projection="3d")
         g, e = ate.gt_positions_xyz_m, ate.est_positions_aligned_xyz_m
         ax.add_collection3d(Line3DCollection(np.stack([g, e], axis=1), colors="red", linewidths=0.6, alpha=0.8))
-        ax.plot(*gt.positions_xyz_m[(gt.timestamps_s >= est.timestamps_s[0]) & (gt.timestamps_s <= est.timestamps_s[-1])].T,
-                color="black", linewidth=1.2, label="ground truth")
+        ax.plot(
+            *gt.positions_xyz_m[(gt.timestamps_s >= est.timestamps_s[0]) & (gt.timestamps_s <= est.timestamps_s[-1])].T,
+            color="black",
+            linewidth=1.2,
+            label="ground truth",
+        )
         ax.plot(*e.T, color="tab:blue", linewidth=1.2, label=f"estimate ({fig_cfg.method})")
         _set_equal_3d(ax, np.vstack([g, e]))
         ax.set_title(f"{label}\nATE RMSE {ate.ate_rmse_m:.3f} m over {ate.n_pairs} poses", fontsize=10)
@@ -108,11 +118,15 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
         ax2.scatter(*points[show].T, c=colours[show] / 255.0, s=fig_cfg.point_size, linewidths=0, depthshade=False)
         _set_equal_3d(ax2, points[show])
         ax2.view_init(elev=fig_cfg.view_elevation_deg, azim=fig_cfg.view_azimuth_deg)
-        ax2.set_title(f"reconstruction from the estimated poses\n{len(points):,} points ({fig_cfg.voxel_m * 100:g} cm voxels)",
-                      fontsize=10)
+        ax2.set_title(
+            f"reconstruction from the estimated poses\n{len(points):,} points ({fig_cfg.voxel_m * 100:g} cm voxels)",
+            fontsize=10,
+        )
         ax2.set_axis_off()
-    fig.suptitle(f"Figure 5 (experiment {cfg.name}, {cfg.data.source} data): estimate vs ground truth, reconstruction",
-                 fontsize=12)
+    fig.suptitle(
+        f"Figure 5 (experiment {cfg.name}, {cfg.data.source} data): estimate vs ground truth, reconstruction",
+        fontsize=12,
+    )
     fig.tight_layout()
     for suffix in ("png", "pdf"):
         target = out / f"figure5.{suffix}"

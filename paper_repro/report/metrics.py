@@ -63,8 +63,13 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
             gt = sequence_dir(cfg.data.root, sequence) / "groundtruth.txt"
             for path in files:
                 method, seed = parse_method(path.stem)
-                entry = {"split": split_name, "sequence": sequence, "method": method, "seed": seed,
-                         "data_source": cfg.data.source}
+                entry = {
+                    "split": split_name,
+                    "sequence": sequence,
+                    "method": method,
+                    "seed": seed,
+                    "data_source": cfg.data.source,
+                }
                 entry.update(evaluate_entry(gt, path, cfg.evaluate.max_diff_s))
                 entries.append(entry)
                 print(f"{split_name}/{sequence}/{path.stem}: ate_rmse_m {entry['ate_rmse_m']:.4f}", file=sys.stderr)

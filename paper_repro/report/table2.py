@@ -52,16 +52,29 @@ def build_rows(record: dict) -> list[dict]:
     keys = list(dict.fromkeys((e["split"], e["sequence"]) for e in record["entries"]))
     rows = []
     for split, sequence in keys:
-        row: dict = {"split": split, "sequence": sequence, "data_source": source,
-                     "label": _row_label(split, sequence, source)}
+        row: dict = {
+            "split": split,
+            "sequence": sequence,
+            "data_source": source,
+            "label": _row_label(split, sequence, source),
+        }
         for col in QUOTED_COLUMNS:
             row[f"quoted:{col}"] = QUOTED_ATE_RMSE_M[col].get(sequence) if source == "tum" else None
         for method, _ in MEASURED_COLUMNS:
-            values = [e["ate_rmse_m"] for e in record["entries"]
-                      if e["split"] == split and e["sequence"] == sequence and e["method"] == method]
+            values = [
+                e["ate_rmse_m"]
+                for e in record["entries"]
+                if e["split"] == split and e["sequence"] == sequence and e["method"] == method
+            ]
             row[method] = (
-                {"median": float(np.median(values)), "min": float(min(values)), "max": float(max(values)),
-                 "n": len(values)} if values else None
+                {
+                    "median": float(np.median(values)),
+                    "min": float(min(values)),
+                    "max": float(max(values)),
+                    "n": len(values),
+                }
+                if values
+                else None
             )
         rows.append(row)
     return rows
@@ -95,12 +108,18 @@ def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
         f"# Table II: ATE RMSE (m), experiment `{record['experiment']}`",
         "",
         f"Data: **{'synthetic sequences (the embedded default), not TUM' if source == 'synthetic' else 'TUM RGB-D'}**."
-        + (" The quoted columns are the paper's TUM numbers and do not apply to these rows." if source == "synthetic"
-           else ""),
+        + (
+            " The quoted columns are the paper's TUM numbers and do not apply to these rows."
+            if source == "synthetic"
+            else ""
+        ),
         f"Measured columns: computed by this kit from the trajectory files listed in `{metrics_path}` "
         f"(TUM protocol: association within {record['max_diff_s']} s, rigid alignment without scale). "
-        + (f"Learned methods: median over {seeds} seed(s) [min–max]." if seeds > 1
-           else "Learned methods: one seed each."),
+        + (
+            f"Learned methods: median over {seeds} seed(s) [min–max]."
+            if seeds > 1
+            else "Learned methods: one seed each."
+        ),
         "",
         "| " + " | ".join(head) + " |",
         "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|",
@@ -117,8 +136,10 @@ def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
 def render_csv(rows: list[dict]) -> str:
     buf = io.StringIO()
     fields = ["split", "sequence", "data_source"]
-    fields += [f"quoted_{c.lower().replace(' ', '_').replace('-', '').replace('(', '').replace(')', '')}_m"
-               for c in QUOTED_COLUMNS]
+    fields += [
+        f"quoted_{c.lower().replace(' ', '_').replace('-', '').replace('(', '').replace(')', '')}_m"
+        for c in QUOTED_COLUMNS
+    ]
     for m, _ in MEASURED_COLUMNS:
         fields += [f"{m}_median_m", f"{m}_min_m", f"{m}_max_m", f"{m}_n"]
     writer = csv.writer(buf, lineterminator="\n")
@@ -128,14 +149,15 @@ def render_csv(rows: list[dict]) -> str:
         values += ["" if r[f"quoted:{c}"] is None else r[f"quoted:{c}"] for c in QUOTED_COLUMNS]
         for m, _ in MEASURED_COLUMNS:
             s = r[m]
-            values += ["", "", "", 0] if s is None else [f"{s['median']:.6f}", f"{s['min']:.6f}", f"{s['max']:.6f}", s["n"]]
+            values += (
+                ["", "", "", 0] if s is None else [f"{s['median']:.6f}", f"{s['min']:.6f}", f"{s['max']:.6f}", s["n"]]
+            )
         writer.writerow(values)
     return buf.getvalue()
 
 
 def _tex_escape(text: str) -> str:
-    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"), ("#", r"\#"),
-                 ("–", "--")):
+    for a, b in (("\\", r"\textbackslash{}"), ("&", r"\&"), ("%", r"\%"), ("_", r"\_"), ("#", r"\#"), ("–", "--")):
         text = text.replace(a, b)
     return text
 
@@ -148,8 +170,11 @@ def render_tex(record: dict, rows: list[dict]) -> str:
         r"\toprule",
         rf" & \multicolumn{{{n_q}}}{{c}}{{Quoted from the paper}} & \multicolumn{{{n_m}}}{{c}}{{Measured by the kit "
         rf"({_tex_escape(rows[0]['data_source'])} data)}} \\",
-        "Sequence & " + " & ".join(_tex_escape(c) + f"$^{{q{k + 1}}}$" for k, c in enumerate(QUOTED_COLUMNS))
-        + " & " + " & ".join(_tex_escape(t) for _, t in MEASURED_COLUMNS) + r" \\",
+        "Sequence & "
+        + " & ".join(_tex_escape(c) + f"$^{{q{k + 1}}}$" for k, c in enumerate(QUOTED_COLUMNS))
+        + " & "
+        + " & ".join(_tex_escape(t) for _, t in MEASURED_COLUMNS)
+        + r" \\",
         r"\midrule",
     ]
     for r in rows:
