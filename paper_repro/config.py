@@ -81,6 +81,28 @@ class EvaluateConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ConvLayerConfig:
+    name: str  # the paper's layer name, e.g. "conv3_1"
+    kernel: int  # square kernel size, pixels
+    stride: int
+    channels: int  # output channels (filters)
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    rgb_layers: tuple[ConvLayerConfig, ...]  # Table I, in order; no ReLU after the last
+    depth_layers: tuple[ConvLayerConfig, ...]
+    batch_norm: bool  # batch normalisation after every convolution
+    feature_reduction: str  # "flatten" (the paper, DeepVO) | "avgpool" (global average pooling)
+    imu_lstm_units: int
+    imu_lstm_layers: int
+    pose_lstm_units: int
+    pose_lstm_layers: int
+    dropout: float  # rate on the features entering the pose LSTM and on its output
+    dtype_policy: str  # "float32" | "mixed_bfloat16" | "mixed_float16"; the pose output stays float32
+
+
+@dataclasses.dataclass(frozen=True)
 class ExperimentConfig:
     name: str  # derived from the file name unless given
     description: str
@@ -90,6 +112,7 @@ class ExperimentConfig:
     synth: SynthConfig
     splits: dict[str, SplitConfig]
     evaluate: EvaluateConfig
+    model: ModelConfig
 
     def split(self, name: str) -> SplitConfig:
         if name not in self.splits:

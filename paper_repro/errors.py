@@ -29,3 +29,8 @@ class TUMFormatError(InputFileError):
 
 class ConfigError(InputFileError):
     """An experiment config is malformed: unknown key, missing key, wrong type."""
+
+
+class ModelError(PaperReproError, ValueError):
+    """A network cannot be built or initialised as asked: a bad layer list, an image size the strides do not
+    divide, an unknown modality, pretrained weights whose shapes differ."""

@@ -1,0 +1,19 @@
+"""The model variants and the inputs each reads. Kept free of TensorFlow so the CLI and data code can import it.
+
+``rgb``, ``depth`` and ``imu`` are the single-modality models the paper trains first; ``fused`` is the
+paper's model (all three encoders' features concatenated into one pose LSTM); ``rgbd`` is the ablation
+without the IMU.
+"""
+
+from __future__ import annotations
+
+MODALITIES: tuple[str, ...] = ("rgb", "depth", "imu", "rgbd", "fused")
+
+# Input names, which are also the keys of the input dictionary a model takes.
+MODALITY_INPUTS: dict[str, tuple[str, ...]] = {
+    "rgb": ("rgb",),
+    "depth": ("depth",),
+    "imu": ("imu",),
+    "rgbd": ("rgb", "depth"),
+    "fused": ("rgb", "depth", "imu"),
+}

@@ -1,0 +1,235 @@
+"""The paper's per-step encoders: the RGB CNN (Table I), the depth CNN, and the IMU LSTM.
+
+Each encoder sees one frame pair (one step) and returns its feature:
+
+- :class:`RGBEncoder`: two consecutive RGB frames stacked on channels, ``(H, W, 6)`` (frame t then t+1),
+  already mean-subtracted, -> the last convolution's map ``(H / s, W / s, C)`` where ``s`` is the product
+  of the strides. The paper profile is Table I: 640x448x6 -> 10x7x1024 after conv6.
+- :class:`DepthEncoder`: the two depth maps, ``(H, W, 2)``, metres in [0, depth_clip_m] -> the same size of
+  map. The paper says only "6 layers"; DESIGN.md section 3 takes Table I without the stride-1 layers.
+- :class:`IMUEncoder`: the ``S`` IMU samples between the two frames, ``(S, 6)`` ``[ax ay az gx gy gz]``
+  (standardised) -> the last LSTM layer's final hidden state ``(units,)``.
+
+Convolutions use "same" zero padding (paper), optional batch normalisation after each convolution, and a
+ReLU after every layer except the last (paper: "all of them are followed by a ReLU except Conv6"). Layer
+names are the paper's (``conv3_1``) and weights are created under the encoder's name scope, so weight paths
+read ``rgb_encoder/conv3_1/kernel``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import keras
+
+from paper_repro.errors import ModelError
+from paper_repro.models.base import PaperModel, check_dtype_policy, check_positive_int
+
+_LAYER_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_SPEC_KEYS = ("name", "kernel", "stride", "channels")
+
+
+def conv_layer_specs(layers: Sequence[Any], key: str) -> list[dict]:
+    """Validate a convolution layer list and return it as plain dicts ``{name, kernel, stride, channels}``.
+
+    ``layers`` holds mappings or objects with those attributes (``paper_repro.config.ConvLayerConfig``);
+    ``key`` names the list in messages (``model.rgb_layers``).
+    """
+    if isinstance(layers, str | bytes | Mapping) or not isinstance(layers, Sequence) or len(layers) == 0:
+        raise ModelError(f"{key} must be a non-empty list of convolution layers. Received: {key}={layers!r}")
+    specs = []
+    for i, layer in enumerate(layers):
+        where = f"{key}[{i}]"
+        if isinstance(layer, Mapping):
+            spec = dict(layer)
+        else:
+            spec = {k: getattr(layer, k) for k in _SPEC_KEYS if hasattr(layer, k)}
+        missing = [k for k in _SPEC_KEYS if k not in spec]
+        extra = sorted(set(spec) - set(_SPEC_KEYS))
+        if missing or extra:
+            raise ModelError(
+                f"{where} must have exactly the keys {', '.join(_SPEC_KEYS)}"
+                f"{'; missing ' + ', '.join(missing) if missing else ''}"
+                f"{'; unknown ' + ', '.join(extra) if extra else ''}. Received: {layer!r}"
+            )
+        name = spec["name"]
+        if not isinstance(name, str) or not _LAYER_NAME.match(name):
+            raise ModelError(
+                f"{where}.name must be a letter followed by letters, digits or underscores. Received: name={name!r}"
+            )
+        for field in ("kernel", "stride", "channels"):
+            check_positive_int(spec[field], f"{where}.{field}")
+        specs.append({k: spec[k] for k in _SPEC_KEYS})
+    names = [s["name"] for s in specs]
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise ModelError(f"{key} layer names must be unique. Received: {duplicated[0]!r} more than once in {names}")
+    return specs
+
+
+def total_stride(specs: Sequence[Mapping]) -> int:
+    return math.prod(s["stride"] for s in specs)
+
+
+class ConvEncoder(PaperModel):
+    """A plain CNN over one stacked frame pair; the base of :class:`RGBEncoder` and :class:`DepthEncoder`.
+
+    Args:
+        conv_layers: the layers in order, each ``{name, kernel, stride, channels}`` (or a ConvLayerConfig).
+        image_height, image_width: input size in pixels; both must be divisible by the product of the strides
+            so that every feature size is exact (the paper: 640x448, "dividable by 64").
+        batch_norm: batch normalisation after each convolution (the convolutions then have no bias).
+        dtype_policy: "float32", "mixed_bfloat16" or "mixed_float16", given to every layer.
+
+    Input ``(batch, image_height, image_width, input_channels)``, output
+    ``(batch, image_height / s, image_width / s, last channels)`` in the policy's compute dtype.
+    """
+
+    input_channels: int = 0  # set by subclasses
+    config_key: str = ""  # the config key of the layer list, for messages
+    default_name: str = ""
+
+    def __init__(
+        self,
+        conv_layers: Sequence[Any],
+        *,
+        image_height: int,
+        image_width: int,
+        batch_norm: bool,
+        dtype_policy: str = "float32",
+        name: str | None = None,
+        **kwargs,
+    ):
+        specs = conv_layer_specs(conv_layers, self.config_key)
+        check_positive_int(image_height, "image_height")
+        check_positive_int(image_width, "image_width")
+        check_dtype_policy(dtype_policy)
+        if not isinstance(batch_norm, bool):
+            raise ModelError(f"batch_norm must be true or false. Received: batch_norm={batch_norm!r}")
+        stride = total_stride(specs)
+        if image_height % stride or image_width % stride:
+            raise ModelError(
+                f"image_height and image_width must be divisible by {stride}, the product of the strides of "
+                f"{self.config_key}, so that every feature size is exact (the paper uses 640x448, divisible by 64). "
+                f"Received: image_height={image_height}, image_width={image_width}"
+            )
+        name = name or self.default_name
+
+        inputs = keras.Input(shape=(image_height, image_width, self.input_channels), name="frames")
+        x = inputs
+        with keras.name_scope(name):
+            for i, spec in enumerate(specs):
+                x = keras.layers.Conv2D(
+                    spec["channels"],
+                    spec["kernel"],
+                    strides=spec["stride"],
+                    padding="same",
+                    use_bias=not batch_norm,
+                    name=spec["name"],
+                    dtype=dtype_policy,
+                )(x)
+                if batch_norm:
+                    x = keras.layers.BatchNormalization(name=f"{spec['name']}_bn", dtype=dtype_policy)(x)
+                if i < len(specs) - 1:  # the paper: ReLU after every layer except the last (Conv6)
+                    x = keras.layers.ReLU(name=f"{spec['name']}_relu", dtype=dtype_policy)(x)
+        super().__init__(inputs=inputs, outputs=x, name=name, **kwargs)
+
+        self.conv_layers = specs
+        self.image_height = image_height
+        self.image_width = image_width
+        self.batch_norm = batch_norm
+        self.dtype_policy_name = dtype_policy
+
+    @property
+    def total_stride(self) -> int:
+        return total_stride(self.conv_layers)
+
+    def get_config(self) -> dict:
+        config = super().get_config()
+        config.update(
+            {
+                "conv_layers": [dict(s) for s in self.conv_layers],
+                "image_height": self.image_height,
+                "image_width": self.image_width,
+                "batch_norm": self.batch_norm,
+                "dtype_policy": self.dtype_policy_name,
+            }
+        )
+        return config
+
+
+@keras.saving.register_keras_serializable(package="paper_repro")
+class RGBEncoder(ConvEncoder):
+    """Table I: the CNN on two consecutive mean-subtracted RGB frames stacked on channels, ``(H, W, 6)``."""
+
+    input_channels = 6
+    config_key = "model.rgb_layers"
+    default_name = "rgb_encoder"
+
+
+@keras.saving.register_keras_serializable(package="paper_repro")
+class DepthEncoder(ConvEncoder):
+    """The depth CNN on two consecutive depth maps stacked on channels, ``(H, W, 2)``, metres."""
+
+    input_channels = 2
+    config_key = "model.depth_layers"
+    default_name = "depth_encoder"
+
+
+@keras.saving.register_keras_serializable(package="paper_repro")
+class IMUEncoder(PaperModel):
+    """A stacked LSTM over the IMU samples of one frame interval.
+
+    Args:
+        units: hidden units of every LSTM layer.
+        num_layers: stacked LSTM layers (``lstm_1`` ... ``lstm_n``).
+        imu_samples: samples per frame interval (the paper: 100 Hz IMU / 10 Hz frames = 10).
+        dtype_policy: as for the CNNs.
+
+    Input ``(batch, imu_samples, 6)`` standardised ``[ax ay az gx gy gz]``; output ``(batch, units)``, the last
+    layer's hidden state after the last sample.
+    """
+
+    def __init__(
+        self,
+        *,
+        units: int,
+        num_layers: int,
+        imu_samples: int,
+        dtype_policy: str = "float32",
+        name: str = "imu_encoder",
+        **kwargs,
+    ):
+        check_positive_int(units, "imu_lstm_units")
+        check_positive_int(num_layers, "imu_lstm_layers")
+        check_positive_int(imu_samples, "imu_samples")
+        check_dtype_policy(dtype_policy)
+
+        inputs = keras.Input(shape=(imu_samples, 6), name="samples")
+        x = inputs
+        with keras.name_scope(name):
+            for i in range(num_layers):
+                x = keras.layers.LSTM(
+                    units, return_sequences=i < num_layers - 1, name=f"lstm_{i + 1}", dtype=dtype_policy
+                )(x)
+        super().__init__(inputs=inputs, outputs=x, name=name, **kwargs)
+
+        self.units = units
+        self.num_layers = num_layers
+        self.imu_samples = imu_samples
+        self.dtype_policy_name = dtype_policy
+
+    def get_config(self) -> dict:
+        config = super().get_config()
+        config.update(
+            {
+                "units": self.units,
+                "num_layers": self.num_layers,
+                "imu_samples": self.imu_samples,
+                "dtype_policy": self.dtype_policy_name,
+            }
+        )
+        return config

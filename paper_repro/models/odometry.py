@@ -1,0 +1,375 @@
+"""The odometry networks: per-step encoders, a stacked pose LSTM and a dense head giving the relative pose.
+
+One class, :class:`OdometryModel`, covers every variant in :data:`MODALITIES`:
+
+- ``rgb``, ``depth``, ``imu``: one encoder, its own pose LSTM (the paper trains these first);
+- ``fused``: the paper's model, the RGB, depth and IMU features "concatenated ... as a long vector to a pose
+  LSTM", its encoders initialised from the trained single-modality models
+  (:func:`initialize_from_pretrained`);
+- ``rgbd``: the same without the IMU, for the ablation.
+
+Inputs are a dict keyed by input name (the input layers have those names), over a window of ``T`` steps
+(frame pairs); ``T`` is ``None`` in the graph, so any window length runs:
+
+- ``"rgb"``: ``(batch, T, H, W, 6)`` float32, frames t and t+1 stacked on channels, values 0..255. The model
+  subtracts the training set's per-channel mean, held as a non-trainable weight (saved with the model).
+- ``"depth"``: ``(batch, T, H, W, 2)`` float32, metres clipped to [0, depth_clip_m], 0 = no measurement.
+- ``"imu"``: ``(batch, T, S, 6)`` float32, ``[ax ay az gx gy gz]`` in m/s^2 and rad/s, the S samples between
+  the two frames; standardised inside the model with non-trainable per-channel mean and std.
+
+Output: ``(batch, T, 6)`` float32 (whatever the dtype policy), the relative pose of each step, named
+``"pose"``: the same 6-vector as :func:`paper_repro.geometry.pose_to_vector`.
+
+Per step: encoder -> feature reduction (``flatten``: conv6's 10x7x1024 map as 71,680 values, as DeepVO does;
+``avgpool``: global average pooling to the channel count) -> concatenation of the modalities -> dropout ->
+stacked LSTM (``pose_lstm_1`` ...) -> dropout -> ``Dense(6)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import keras
+import numpy as np
+
+from paper_repro.errors import ModelError
+from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
+from paper_repro.models.base import PaperModel, check_dtype_policy, check_positive_int
+from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
+from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
+
+FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
+POSE_SIZE = 6  # [tx ty tz r1 r2 r3]
+IMU_CHANNELS = 6  # [ax ay az gx gy gz]
+
+# Layer names in the odometry model, used by set_input_statistics and initialize_from_pretrained.
+ENCODER_NAMES: dict[str, str] = {"rgb": "rgb_encoder", "depth": "depth_encoder", "imu": "imu_encoder"}
+STATISTICS_NAMES: dict[str, str] = {"rgb": "rgb_normalization", "imu": "imu_normalization"}
+
+__all__ = [
+    "FEATURE_REDUCTIONS",
+    "MODALITIES",
+    "MODALITY_INPUTS",
+    "OdometryModel",
+    "build_model",
+    "imu_samples_per_step",
+    "initialize_from_pretrained",
+    "set_input_statistics",
+]
+
+
+def _check_modality(modality: str) -> str:
+    if modality not in MODALITIES:
+        raise ModelError(f"modality must be one of {', '.join(MODALITIES)}. Received: modality={modality!r}")
+    return modality
+
+
+@keras.saving.register_keras_serializable(package="paper_repro")
+class OdometryModel(PaperModel):
+    """Encoders per step, a stacked pose LSTM, and a dense head: relative pose per step (see the module doc).
+
+    Args:
+        modality: one of :data:`MODALITIES`; picks the inputs and encoders.
+        rgb_layers, depth_layers: the CNN layer lists (``{name, kernel, stride, channels}``); each is used
+            only when the modality has that input, but always validated and kept in the config.
+        batch_norm: batch normalisation after every convolution.
+        feature_reduction: "flatten" or "avgpool", applied to each CNN's last map.
+        imu_lstm_units, imu_lstm_layers: the IMU encoder.
+        pose_lstm_units, pose_lstm_layers: the stacked pose LSTM (return sequences).
+        dropout: rate on the features entering the pose LSTM and on its output, in [0, 1).
+        image_height, image_width: frame size in pixels.
+        imu_samples: IMU samples per step (the paper: 10).
+        dtype_policy: "float32", "mixed_bfloat16" or "mixed_float16" for every layer; the input statistics
+            and the pose head stay float32.
+    """
+
+    def __init__(
+        self,
+        *,
+        modality: str,
+        rgb_layers: Sequence[Any],
+        depth_layers: Sequence[Any],
+        batch_norm: bool,
+        feature_reduction: str,
+        imu_lstm_units: int,
+        imu_lstm_layers: int,
+        pose_lstm_units: int,
+        pose_lstm_layers: int,
+        dropout: float,
+        image_height: int,
+        image_width: int,
+        imu_samples: int,
+        dtype_policy: str = "float32",
+        name: str | None = None,
+        **kwargs,
+    ):
+        _check_modality(modality)
+        rgb_layers = conv_layer_specs(rgb_layers, "model.rgb_layers")
+        depth_layers = conv_layer_specs(depth_layers, "model.depth_layers")
+        if feature_reduction not in FEATURE_REDUCTIONS:
+            raise ModelError(
+                f"feature_reduction must be one of {', '.join(FEATURE_REDUCTIONS)}. "
+                f"Received: feature_reduction={feature_reduction!r}"
+            )
+        check_positive_int(pose_lstm_units, "pose_lstm_units")
+        check_positive_int(pose_lstm_layers, "pose_lstm_layers")
+        check_positive_int(imu_samples, "imu_samples")
+        if isinstance(dropout, bool) or not isinstance(dropout, int | float) or not 0.0 <= dropout < 1.0:
+            raise ModelError(f"dropout must be a number in [0, 1). Received: dropout={dropout!r}")
+        check_dtype_policy(dtype_policy)
+        used = MODALITY_INPUTS[modality]
+        name = name or f"{modality}_odometry"
+
+        inputs: dict[str, keras.KerasTensor] = {}
+        features = []
+        for key, encoder_cls, layers, channels in (
+            ("rgb", RGBEncoder, rgb_layers, 6),
+            ("depth", DepthEncoder, depth_layers, 2),
+        ):
+            if key not in used:
+                continue
+            x = inputs[key] = keras.Input(shape=(None, image_height, image_width, channels), name=key)
+            if key == "rgb":  # the paper: "subtracting the mean RGB values of the training set"
+                x = ChannelNormalization(3, groups=2, standardize=False, name=STATISTICS_NAMES["rgb"])(x)
+            encoder = encoder_cls(
+                layers,
+                image_height=image_height,
+                image_width=image_width,
+                batch_norm=batch_norm,
+                dtype_policy=dtype_policy,
+                name=ENCODER_NAMES[key],
+            )
+            y = encoder(FoldTime(name=f"{key}_fold_time")(x))
+            if feature_reduction == "flatten":
+                y = keras.layers.Flatten(name=f"{key}_flatten", dtype=dtype_policy)(y)
+            else:
+                y = keras.layers.GlobalAveragePooling2D(name=f"{key}_avgpool", dtype=dtype_policy)(y)
+            features.append(UnfoldTime(name=f"{key}_unfold_time")([y, inputs[key]]))
+        if "imu" in used:
+            x = inputs["imu"] = keras.Input(shape=(None, imu_samples, IMU_CHANNELS), name="imu")
+            x = ChannelNormalization(IMU_CHANNELS, name=STATISTICS_NAMES["imu"])(x)
+            encoder = IMUEncoder(
+                units=imu_lstm_units,
+                num_layers=imu_lstm_layers,
+                imu_samples=imu_samples,
+                dtype_policy=dtype_policy,
+                name=ENCODER_NAMES["imu"],
+            )
+            y = encoder(FoldTime(name="imu_fold_time")(x))
+            features.append(UnfoldTime(name="imu_unfold_time")([y, inputs["imu"]]))
+
+        x = features[0]
+        if len(features) > 1:  # the paper: "concatenated all of features as a long vector to a pose LSTM"
+            x = keras.layers.Concatenate(name="feature_concat", dtype=dtype_policy)(features)
+        x = keras.layers.Dropout(dropout, name="feature_dropout", dtype=dtype_policy)(x)
+        for i in range(pose_lstm_layers):
+            x = keras.layers.LSTM(
+                pose_lstm_units, return_sequences=True, name=f"pose_lstm_{i + 1}", dtype=dtype_policy
+            )(x)
+        x = keras.layers.Dropout(dropout, name="pose_dropout", dtype=dtype_policy)(x)
+        # float32 head: the pose and the loss stay in full precision under mixed policies
+        pose = keras.layers.Dense(POSE_SIZE, name="pose", dtype="float32")(x)
+        super().__init__(inputs=inputs, outputs=pose, name=name, **kwargs)
+
+        self.modality = modality
+        self.rgb_layers = rgb_layers
+        self.depth_layers = depth_layers
+        self.batch_norm = batch_norm
+        self.feature_reduction = feature_reduction
+        self.imu_lstm_units = imu_lstm_units
+        self.imu_lstm_layers = imu_lstm_layers
+        self.pose_lstm_units = pose_lstm_units
+        self.pose_lstm_layers = pose_lstm_layers
+        self.dropout = float(dropout)
+        self.image_height = image_height
+        self.image_width = image_width
+        self.imu_samples = imu_samples
+        self.dtype_policy_name = dtype_policy
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The keys of the input dict this model reads, e.g. ``("rgb", "depth", "imu")`` for ``fused``."""
+        return MODALITY_INPUTS[self.modality]
+
+    def get_config(self) -> dict:
+        config = super().get_config()
+        config.update(
+            {
+                "modality": self.modality,
+                "rgb_layers": [dict(s) for s in self.rgb_layers],
+                "depth_layers": [dict(s) for s in self.depth_layers],
+                "batch_norm": self.batch_norm,
+                "feature_reduction": self.feature_reduction,
+                "imu_lstm_units": self.imu_lstm_units,
+                "imu_lstm_layers": self.imu_lstm_layers,
+                "pose_lstm_units": self.pose_lstm_units,
+                "pose_lstm_layers": self.pose_lstm_layers,
+                "dropout": self.dropout,
+                "image_height": self.image_height,
+                "image_width": self.image_width,
+                "imu_samples": self.imu_samples,
+                "dtype_policy": self.dtype_policy_name,
+            }
+        )
+        return config
+
+
+def imu_samples_per_step(imu_rate_hz: float, frame_rate_hz: float) -> int:
+    """IMU samples per frame interval, ``round(imu_rate_hz / frame_rate_hz)`` (the paper: 100 / 10 = 10).
+
+    Raises :class:`ModelError` unless the ratio is a positive whole number (within 1e-6).
+    """
+    ratio = imu_rate_hz / frame_rate_hz
+    samples = round(ratio)
+    if samples < 1 or abs(ratio - samples) > 1e-6:
+        raise ModelError(
+            "imu.rate_hz / data.frame_rate_hz must be a positive whole number of IMU samples per frame. "
+            f"Received: imu.rate_hz={imu_rate_hz}, data.frame_rate_hz={frame_rate_hz}"
+        )
+    return samples
+
+
+def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samples: int, modality: str) -> keras.Model:
+    """The :class:`OdometryModel` of ``modality`` from the ``[model]`` config section.
+
+    ``model_cfg`` is a :class:`paper_repro.config.ModelConfig`; the image size comes from ``[data]`` and
+    ``imu_samples`` from :func:`imu_samples_per_step`. Raises :class:`ModelError` with a "Received: ..."
+    message on an unknown modality or an inconsistent config.
+    """
+    _check_modality(modality)
+    return OdometryModel(
+        modality=modality,
+        rgb_layers=model_cfg.rgb_layers,
+        depth_layers=model_cfg.depth_layers,
+        batch_norm=model_cfg.batch_norm,
+        feature_reduction=model_cfg.feature_reduction,
+        imu_lstm_units=model_cfg.imu_lstm_units,
+        imu_lstm_layers=model_cfg.imu_lstm_layers,
+        pose_lstm_units=model_cfg.pose_lstm_units,
+        pose_lstm_layers=model_cfg.pose_lstm_layers,
+        dropout=model_cfg.dropout,
+        image_height=image_height,
+        image_width=image_width,
+        imu_samples=imu_samples,
+        dtype_policy=model_cfg.dtype_policy,
+    )
+
+
+def _statistic(value: Any, name: str, shape: tuple[int, ...], positive: bool = False) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise ModelError(f"{name} must be {shape} finite numbers. Received: {name} of shape {array.shape}: {value!r}")
+    if positive and not np.all(array > 0):
+        raise ModelError(f"{name} must be positive. Received: {name}={array.tolist()}")
+    return array.astype(np.float32)
+
+
+def _layer_or_none(model: keras.Model, name: str) -> keras.layers.Layer | None:
+    try:
+        return model.get_layer(name)
+    except ValueError:
+        return None
+
+
+def set_input_statistics(
+    model: keras.Model,
+    *,
+    rgb_mean: Any = None,
+    imu_mean: Any = None,
+    imu_std: Any = None,
+) -> tuple[str, ...]:
+    """Set the non-trainable input statistics of ``model`` from the training set.
+
+    Args:
+        rgb_mean: ``(3,)`` per-channel mean of the training RGB frames, 0..255 units, R G B order.
+        imu_mean, imu_std: ``(6,)`` per-channel mean and standard deviation (> 0) of the training IMU samples,
+            ``[ax ay az gx gy gz]`` in m/s^2 and rad/s.
+
+    A statistic the model has no input for (``rgb_mean`` on the depth model) is ignored, so one call can
+    serve every modality. Returns the weight paths set.
+    """
+    updates = []
+    if rgb_mean is not None:
+        updates.append(("rgb", "mean", _statistic(rgb_mean, "rgb_mean", (3,))))
+    if imu_mean is not None:
+        updates.append(("imu", "mean", _statistic(imu_mean, "imu_mean", (IMU_CHANNELS,))))
+    if imu_std is not None:
+        updates.append(("imu", "std", _statistic(imu_std, "imu_std", (IMU_CHANNELS,), positive=True)))
+    done = []
+    for key, attr, value in updates:
+        layer = _layer_or_none(model, STATISTICS_NAMES[key])
+        if layer is None:
+            continue
+        variable = getattr(layer, attr)
+        variable.assign(value)
+        done.append(variable.path)
+    return tuple(done)
+
+
+def _relative_path(path: str, layer_name: str) -> str:
+    # Paths start at the layer (``rgb_encoder/conv1/kernel``) unless a caller built it inside a name scope.
+    start = path.find(f"{layer_name}/")
+    return path[start:] if start >= 0 else path
+
+
+def _copy_weights(target: keras.layers.Layer, source: keras.layers.Layer, what: str) -> list[str]:
+    target_vars = {_relative_path(v.path, target.name): v for v in target.weights}
+    source_vars = {_relative_path(v.path, source.name): v for v in source.weights}
+    if set(target_vars) != set(source_vars):
+        only_target = sorted(set(target_vars) - set(source_vars))
+        only_source = sorted(set(source_vars) - set(target_vars))
+        raise ModelError(
+            f"cannot initialise {target.name} from the pretrained {what} model: the weights differ "
+            f"(only in the target: {only_target[:3]}; only in the source: {only_source[:3]}). "
+            "Build both from the same [model] layer lists."
+        )
+    for path, variable in target_vars.items():
+        if tuple(variable.shape) != tuple(source_vars[path].shape):
+            raise ModelError(
+                f"cannot initialise {path} from the pretrained {what} model: shape {tuple(variable.shape)} in the "
+                f"target, {tuple(source_vars[path].shape)} in the source. Build both from the same [model] config "
+                "and image size."
+            )
+    for path, variable in target_vars.items():
+        variable.assign(source_vars[path].value)
+    return sorted(target_vars)
+
+
+def initialize_from_pretrained(model: keras.Model, sources: Mapping[str, keras.Model]) -> tuple[str, ...]:
+    """Copy every encoder weight and the input statistics of ``model`` from trained single-modality models.
+
+    The paper: RGB, depth and IMU "are trained as separated model and also using the pretrained model parameter
+    as the initial weights for the fusion system". ``model`` is a ``fused`` or ``rgbd`` :class:`OdometryModel`;
+    ``sources`` maps each of its inputs (``"rgb"``, ``"depth"``, ``"imu"``) to a model holding that encoder
+    (normally the trained single-modality model). Every encoder weight, batch-normalisation statistics included,
+    and the RGB mean / IMU mean and std are copied; the pose LSTM and head keep their fresh initialisation
+    (their input size differs). Raises :class:`ModelError` if a source is missing or extra, lacks the encoder,
+    or any shape differs. Returns the weight paths copied.
+    """
+    wanted = tuple(k for k in ENCODER_NAMES if _layer_or_none(model, ENCODER_NAMES[k]) is not None)
+    missing = [k for k in wanted if k not in sources]
+    extra = sorted(set(sources) - set(wanted))
+    if missing or extra:
+        raise ModelError(
+            f"{model.name} needs exactly one pretrained model for each of its encoders ({', '.join(wanted)}). "
+            f"Received: sources for {', '.join(sorted(sources)) or 'none'}"
+        )
+    copied: list[str] = []
+    for key in wanted:
+        source = sources[key]
+        source_encoder = _layer_or_none(source, ENCODER_NAMES[key])
+        if source_encoder is None:
+            raise ModelError(
+                f"the pretrained model given for {key!r} ({source.name}) has no layer {ENCODER_NAMES[key]!r}"
+            )
+        copied += _copy_weights(model.get_layer(ENCODER_NAMES[key]), source_encoder, key)
+        if key in STATISTICS_NAMES:
+            target_stats = model.get_layer(STATISTICS_NAMES[key])
+            source_stats = _layer_or_none(source, STATISTICS_NAMES[key])
+            if source_stats is None:
+                raise ModelError(
+                    f"the pretrained model given for {key!r} ({source.name}) has no layer {STATISTICS_NAMES[key]!r}"
+                )
+            copied += _copy_weights(target_stats, source_stats, key)
+    return tuple(copied)

@@ -1,0 +1,376 @@
+"""The paper's networks: Table I as built, every modality and dtype policy, save/load, config round trips,
+initialisation of the fused model from the single-modality ones, and clear errors on bad arguments."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import keras
+import numpy as np
+import pytest
+
+from paper_repro.cli import main
+from paper_repro.config import load_experiment
+from paper_repro.errors import ModelError
+from paper_repro.models import (
+    DTYPE_POLICIES,
+    MODALITIES,
+    MODALITY_INPUTS,
+    DepthEncoder,
+    IMUEncoder,
+    OdometryModel,
+    RGBEncoder,
+    build_model,
+    imu_samples_per_step,
+    initialize_from_pretrained,
+    set_input_statistics,
+)
+from paper_repro.models.summary import encoder_table, parameter_counts
+
+from .conftest import REPO
+
+PAPER = REPO / "experiments" / "paper.toml"
+
+# The paper's Table I, transcribed: layer, kernel, stride, feature size (width x height), output channels.
+TABLE_I = [
+    ("conv1", 7, 2, (320, 224), 64),
+    ("conv2", 5, 2, (160, 112), 128),
+    ("conv3_1", 5, 2, (80, 56), 256),
+    ("conv3_2", 3, 1, (80, 56), 256),
+    ("conv4_1", 3, 2, (40, 28), 512),
+    ("conv4_2", 3, 1, (40, 28), 512),
+    ("conv5_1", 3, 2, (20, 14), 512),
+    ("conv5_2", 3, 1, (20, 14), 512),
+    ("conv6", 3, 2, (10, 7), 1024),
+]
+# DESIGN.md section 3: the 6-layer depth CNN is Table I without the stride-1 layers.
+DEPTH_ROWS = [row for row in TABLE_I if row[2] == 2]
+
+TINY_HW = (32, 48)
+TINY_LAYERS = (
+    '[{name="conv1", kernel=5, stride=2, channels=4}, {name="conv2", kernel=3, stride=2, channels=8},'
+    ' {name="conv3", kernel=3, stride=1, channels=8}, {name="conv6", kernel=3, stride=2, channels=8}]'
+)
+TINY = [
+    f"model.rgb_layers={TINY_LAYERS}",
+    f"model.depth_layers={TINY_LAYERS}",
+    "model.pose_lstm_units=8",
+    "model.imu_lstm_units=4",
+    f"data.image_height={TINY_HW[0]}",
+    f"data.image_width={TINY_HW[1]}",
+]
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return load_experiment(PAPER, TINY)
+
+
+def _build(cfg, modality, **changes):
+    model_cfg = dataclasses.replace(cfg.model, **changes)
+    return build_model(
+        model_cfg,
+        image_height=cfg.data.image_height,
+        image_width=cfg.data.image_width,
+        imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
+        modality=modality,
+    )
+
+
+def _inputs(rng, modality, steps, batch=2, hw=TINY_HW, imu_samples=10):
+    h, w = hw
+    every = {
+        "rgb": rng.uniform(0, 255, (batch, steps, h, w, 6)),
+        "depth": rng.uniform(0, 10, (batch, steps, h, w, 2)),
+        "imu": rng.normal(0, 1, (batch, steps, imu_samples, 6)),
+    }
+    return {k: every[k].astype(np.float32) for k in MODALITY_INPUTS[modality]}
+
+
+def _randomise(model, rng):
+    for v in model.weights:
+        value = rng.normal(0, 0.1, v.shape)
+        if "variance" in v.path or v.path.endswith("/std"):
+            value = np.abs(value) + 0.5
+        v.assign(value.astype(np.float32))
+
+
+# --------------------------------------------------------------------------------------------------------
+# Table I
+
+
+def _assert_rows(encoder, expected):
+    rows = encoder_table(encoder)
+    assert [r["layer"] for r in rows] == [e[0] for e in expected]
+    for row, (name, kernel, stride, (width, height), channels) in zip(rows, expected, strict=True):
+        assert (row["kernel"], row["stride"]) == (kernel, stride), name
+        assert (row["feature_width"], row["feature_height"]) == (width, height), name
+        assert row["channels"] == channels, name
+        assert row["padding"] == "same" and row["batch_norm"], name
+        assert row["relu"] == (name != "conv6"), name  # the paper: ReLU after every layer except Conv6
+        conv = encoder.get_layer(name)
+        assert conv.kernel.shape[-1] == channels and conv.kernel.shape[:2] == (kernel, kernel)
+        assert conv.kernel.path == f"{encoder.name}/{name}/kernel"
+        # The graph itself: conv -> its BN -> its ReLU, and nothing after conv6's BN.
+        bn = encoder.get_layer(f"{name}_bn")
+        assert bn.input._keras_history[0] is conv
+        if name != "conv6":
+            assert encoder.get_layer(f"{name}_relu").input._keras_history[0] is bn
+    assert encoder.output._keras_history[0] is encoder.get_layer("conv6_bn")
+    assert tuple(encoder.output.shape) == (None, 7, 10, 1024)
+    assert not any(isinstance(layer, keras.layers.ReLU) and layer.name.startswith("conv6") for layer in encoder.layers)
+
+
+def test_rgb_encoder_is_table_one():
+    cfg = load_experiment(PAPER)
+    encoder = RGBEncoder(cfg.model.rgb_layers, image_height=448, image_width=640, batch_norm=True)
+    assert encoder.name == "rgb_encoder" and tuple(encoder.input.shape) == (None, 448, 640, 6)
+    _assert_rows(encoder, TABLE_I)
+
+
+def test_depth_encoder_is_the_six_stride_two_layers_of_table_one():
+    cfg = load_experiment(PAPER)
+    encoder = DepthEncoder(cfg.model.depth_layers, image_height=448, image_width=640, batch_norm=True)
+    assert encoder.name == "depth_encoder" and tuple(encoder.input.shape) == (None, 448, 640, 2)
+    _assert_rows(encoder, DEPTH_ROWS)
+
+
+def test_paper_profile_model_section():
+    cfg = load_experiment(PAPER)
+    assert cfg.model.feature_reduction == "flatten" and cfg.model.batch_norm
+    assert (cfg.model.pose_lstm_layers, cfg.model.pose_lstm_units, cfg.model.dropout) == (2, 1000, 0.5)
+    assert cfg.model.dtype_policy == "float32"
+    assert imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz) == 10
+
+
+# --------------------------------------------------------------------------------------------------------
+# Shapes and dtypes
+
+
+@pytest.mark.parametrize("policy", DTYPE_POLICIES)
+@pytest.mark.parametrize("modality", MODALITIES)
+def test_every_modality_and_policy_gives_float32_poses_for_any_window(tiny, rng, modality, policy):
+    model = _build(tiny, modality, dtype_policy=policy)
+    assert sorted(model.input_names) == sorted(MODALITY_INPUTS[modality])
+    assert sorted(t.name for t in model.inputs) == sorted(MODALITY_INPUTS[modality])
+    assert model.output_names == ["pose"]
+    assert model.get_layer("pose_lstm_1").compute_dtype == keras.DTypePolicy(policy).compute_dtype
+    for steps in (2, 3):  # the time axis is None in the graph
+        poses = model(_inputs(rng, modality, steps), training=False)
+        assert tuple(poses.shape) == (2, steps, 6)
+        assert keras.backend.standardize_dtype(poses.dtype) == "float32"
+        assert np.all(np.isfinite(keras.ops.convert_to_numpy(poses)))
+
+
+def test_avgpool_reduction_and_single_lstm(tiny, rng):
+    model = _build(tiny, "rgbd", feature_reduction="avgpool", pose_lstm_layers=1)
+    assert model.get_layer("pose_lstm_1").input.shape[-1] == 16  # 8 channels per encoder
+    assert tuple(model(_inputs(rng, "rgbd", 4), training=False).shape) == (2, 4, 6)
+
+
+def test_parameter_counts_add_up(tiny):
+    model = _build(tiny, "fused")
+    counts = parameter_counts(model)
+    units, features = 8, 2 * (4 * 6 * 8) + 4  # two flattened 6x4x8 maps (32x48 / 8) and the IMU's 4 units
+    assert counts["pose_lstm_input_features"] == features
+    assert counts["pose_lstm"] == 4 * units * (features + units + 1) + 4 * units * (2 * units + 1)
+    assert counts["head"] == 6 * (units + 1)
+    assert counts["input_statistics"] == 3 + 6 + 6
+    assert counts["total"] == model.count_params() == counts["trainable"] + counts["non_trainable"]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Saving, configs
+
+
+def test_save_and_load_give_identical_outputs(tiny, rng, tmp_path):
+    model = _build(tiny, "fused")
+    _randomise(model, rng)
+    set_input_statistics(model, rgb_mean=[120.0, 115.0, 100.0], imu_mean=[0, 0, 9.8, 0, 0, 0], imu_std=[2] * 6)
+    x = _inputs(rng, "fused", 3)
+    expected = keras.ops.convert_to_numpy(model(x, training=False))
+    model.save(tmp_path / "model.keras")
+    loaded = keras.models.load_model(tmp_path / "model.keras")  # no custom_objects: the classes are registered
+    assert type(loaded) is OdometryModel and loaded.modality == "fused"
+    np.testing.assert_array_equal(keras.ops.convert_to_numpy(loaded(x, training=False)), expected)
+    np.testing.assert_array_equal(loaded.get_layer("rgb_normalization").mean.numpy(), [120.0, 115.0, 100.0])
+    for a, b in zip(model.weights, loaded.weights, strict=True):
+        assert a.path == b.path
+        np.testing.assert_array_equal(a.numpy(), b.numpy())
+
+
+@pytest.mark.parametrize("modality", ["imu", "fused"])
+def test_get_config_from_config_round_trips(tiny, rng, modality):
+    model = _build(tiny, modality, dtype_policy="mixed_bfloat16")
+    config = model.get_config()
+    json.dumps(config)  # plain JSON values only
+    clone = OdometryModel.from_config(config)
+    assert clone.get_config() == config
+    assert [(w.path, tuple(w.shape)) for w in clone.weights] == [(w.path, tuple(w.shape)) for w in model.weights]
+    clone.set_weights(model.get_weights())
+    x = _inputs(rng, modality, 2)
+    np.testing.assert_allclose(
+        keras.ops.convert_to_numpy(clone(x, training=False)), keras.ops.convert_to_numpy(model(x, training=False))
+    )
+
+
+def test_encoder_configs_round_trip(tiny):
+    for encoder in (
+        RGBEncoder(tiny.model.rgb_layers, image_height=32, image_width=48, batch_norm=False, name="rgb_encoder"),
+        DepthEncoder(tiny.model.depth_layers, image_height=32, image_width=48, batch_norm=True),
+        IMUEncoder(units=4, num_layers=2, imu_samples=10, dtype_policy="mixed_float16"),
+    ):
+        config = encoder.get_config()
+        clone = type(encoder).from_config(config)
+        assert clone.get_config() == config
+        assert clone.count_params() == encoder.count_params()
+    no_bn = RGBEncoder(tiny.model.rgb_layers, image_height=32, image_width=48, batch_norm=False)
+    assert not any(r["batch_norm"] for r in encoder_table(no_bn)) and no_bn.get_layer("conv1").use_bias
+
+
+# --------------------------------------------------------------------------------------------------------
+# Input statistics, pretrained initialisation
+
+
+def test_set_input_statistics_subtracts_the_mean(tiny, rng):
+    model = _build(tiny, "rgb")
+    x = _inputs(rng, "rgb", 2)
+    mean = np.array([100.0, 50.0, 25.0], dtype=np.float32)
+    set_input_statistics(model, rgb_mean=mean, imu_mean=np.zeros(6), imu_std=np.ones(6))  # IMU ignored: no input
+    shifted = model(x, training=False)
+    set_input_statistics(model, rgb_mean=[0, 0, 0])
+    unshifted = model({"rgb": x["rgb"] - np.tile(mean, 2)}, training=False)
+    np.testing.assert_allclose(keras.ops.convert_to_numpy(shifted), keras.ops.convert_to_numpy(unshifted), atol=1e-5)
+    with pytest.raises(ModelError, match=r"imu_std must be positive. Received: imu_std="):
+        set_input_statistics(_build(tiny, "imu"), imu_std=[1, 1, 0, 1, 1, 1])
+    with pytest.raises(ModelError, match=r"rgb_mean must be \(3,\) finite numbers. Received: rgb_mean of shape \(4,\)"):
+        set_input_statistics(model, rgb_mean=[1, 2, 3, 4])
+
+
+@pytest.mark.parametrize("target", ["fused", "rgbd"])
+def test_initialize_from_pretrained_copies_every_encoder_weight(tiny, rng, target):
+    sources = {key: _build(tiny, key) for key in MODALITY_INPUTS[target]}
+    for source in sources.values():
+        _randomise(source, rng)
+        set_input_statistics(source, rgb_mean=rng.uniform(0, 255, 3), imu_mean=rng.normal(size=6), imu_std=[3] * 6)
+    model = _build(tiny, target)
+    lstm_before = model.get_layer("pose_lstm_1").weights[0].numpy()
+    copied = initialize_from_pretrained(model, sources)
+    n_compared = 0
+    for key, source in sources.items():
+        for layer_name in (f"{key}_encoder", f"{key}_normalization"):
+            if key == "depth" and layer_name == "depth_normalization":
+                continue
+            ours, theirs = model.get_layer(layer_name).weights, source.get_layer(layer_name).weights
+            assert len(ours) == len(theirs) > 0
+            for a, b in zip(ours, theirs, strict=True):
+                assert a.path == b.path and a.path in copied
+                np.testing.assert_array_equal(a.numpy(), b.numpy())
+                n_compared += 1
+    assert n_compared == len(copied)
+    # the pose LSTM keeps its own initialisation (its input is the concatenation)
+    np.testing.assert_array_equal(model.get_layer("pose_lstm_1").weights[0].numpy(), lstm_before)
+
+
+def test_initialize_from_pretrained_rejects_mismatches(tiny):
+    model = _build(tiny, "rgbd")
+    depth = _build(tiny, "depth")
+    wider = dataclasses.replace(
+        tiny.model, rgb_layers=(tiny.model.rgb_layers[0], dataclasses.replace(tiny.model.rgb_layers[1], channels=16))
+    )
+    wider_rgb = build_model(wider, image_height=32, image_width=48, imu_samples=10, modality="rgb")
+    with pytest.raises(ModelError, match=r"only in the target: \['rgb_encoder/conv3/kernel'"):
+        initialize_from_pretrained(model, {"rgb": wider_rgb, "depth": depth})
+    other = dataclasses.replace(tiny.model, rgb_layers=wider.rgb_layers + tiny.model.rgb_layers[2:])
+    other_rgb = build_model(other, image_height=32, image_width=48, imu_samples=10, modality="rgb")
+    with pytest.raises(
+        ModelError, match=r"rgb_encoder/conv2/kernel .* shape \(3, 3, 4, 8\) in the target, \(3, 3, 4, 16\)"
+    ):
+        initialize_from_pretrained(model, {"rgb": other_rgb, "depth": depth})
+    with pytest.raises(
+        ModelError, match=r"needs exactly one pretrained model .* \(rgb, depth\). Received: sources for rgb"
+    ):
+        initialize_from_pretrained(model, {"rgb": depth})
+    with pytest.raises(ModelError, match=r"for 'rgb' \(depth_odometry\) has no layer 'rgb_encoder'"):
+        initialize_from_pretrained(model, {"rgb": depth, "depth": depth})
+
+
+# --------------------------------------------------------------------------------------------------------
+# Bad arguments
+
+
+def _layers(*specs):
+    return [dict(zip(("name", "kernel", "stride", "channels"), s, strict=True)) for s in specs]
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        ({"modality": "stereo"}, "modality must be one of rgb, depth, imu, rgbd, fused. Received: modality='stereo'"),
+        ({"rgb_layers": _layers(("conv1", 3, 0, 4))}, r"model.rgb_layers\[0\].stride must be a positive integer"),
+        ({"rgb_layers": _layers(("conv1", 3, 2, 4), ("conv1", 3, 2, 4))}, "names must be unique. Received: 'conv1'"),
+        ({"rgb_layers": _layers(("rgb/conv1", 3, 2, 4))}, r"name must be a letter .* Received: name='rgb/conv1'"),
+        ({"depth_layers": [{"name": "conv1", "kernel": 3, "stride": 2}]}, "missing channels. Received:"),
+        ({"depth_layers": []}, "model.depth_layers must be a non-empty list"),
+        (
+            {"image_width": 44},
+            "divisible by 8, the product of the strides .* Received: image_height=32, image_width=44",
+        ),
+        ({"feature_reduction": "maxpool"}, "feature_reduction must be one of flatten, avgpool. Received:"),
+        ({"dtype_policy": "float16"}, "dtype_policy must be one of float32, mixed_bfloat16, mixed_float16. Received:"),
+        ({"dropout": 1.0}, r"dropout must be a number in \[0, 1\). Received: dropout=1.0"),
+        ({"pose_lstm_units": 0}, "pose_lstm_units must be a positive integer. Received: pose_lstm_units=0"),
+    ],
+)
+def test_bad_arguments_are_clear_errors(tiny, changes, expected):
+    kwargs = {
+        "modality": "rgbd",
+        **{f.name: getattr(tiny.model, f.name) for f in dataclasses.fields(tiny.model)},
+        "image_height": 32,
+        "image_width": 48,
+        "imu_samples": 10,
+        **changes,
+    }
+    with pytest.raises(ModelError, match=expected):
+        OdometryModel(**kwargs)
+
+
+def test_build_model_rejects_unknown_modality_and_imu_rate(tiny):
+    with pytest.raises(ModelError, match="Received: modality='RGB'"):
+        build_model(tiny.model, image_height=32, image_width=48, imu_samples=10, modality="RGB")
+    with pytest.raises(ModelError, match="whole number of IMU samples per frame. Received: imu.rate_hz=100.0"):
+        imu_samples_per_step(100.0, 30.0)
+
+
+# --------------------------------------------------------------------------------------------------------
+# model-summary
+
+
+def test_model_summary_command(tmp_path, capsys):
+    out = tmp_path / "summary.json"
+    sets = [arg for item in TINY for arg in ("--set", item)]
+    assert main(["model-summary", "--experiment", str(PAPER), *sets, "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "conv6" in text and "6 x 4" in text and "fused" in text
+    summary = json.loads(out.read_text())
+    assert list(summary["models"]) == list(MODALITIES)
+    assert [r["layer"] for r in summary["encoders"]["rgb_encoder"]["rows"]] == ["conv1", "conv2", "conv3", "conv6"]
+    fused = summary["models"]["fused"]
+    assert fused["total"] == sum(
+        fused[k] for k in ("rgb_encoder", "depth_encoder", "imu_encoder", "input_statistics", "pose_lstm", "head")
+    )
+
+    assert main(["model-summary", "--experiment", str(PAPER), *sets, "--modality", "imu"]) == 0
+    text = capsys.readouterr().out
+    assert "imu_encoder: input 10 samples x 6 channels" in text and "rgb_encoder" not in text
+
+
+def test_model_summary_bad_config_is_one_line(capsys):
+    code = main(["model-summary", "--experiment", str(PAPER), "--set", "data.image_width=650", "--modality", "rgb"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith(f"paper-repro model-summary: error: {PAPER}: image_height and image_width")
+    assert "Received: image_height=448, image_width=650" in lines[0]
