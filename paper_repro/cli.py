@@ -87,10 +87,48 @@ def _run_config(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# model-summary
+
+
+def _add_model_summary(sub: argparse._SubParsersAction) -> None:
+    from paper_repro.modalities import MODALITIES
+
+    p = sub.add_parser(
+        "model-summary",
+        help="Table-I-style listing of the encoders and parameter counts of each model, from the built networks",
+        description="Builds the experiment's networks at its configured input size and lists each encoder's "
+        "layers (kernel, stride, feature size width x height, channels, parameters) and each model's parameter "
+        "counts (encoders, pose LSTM, head, total). The paper profile's fused model allocates about 2.3 GB.",
+    )
+    _add_experiment_args(p)
+    p.add_argument("--modality", choices=MODALITIES, help="only this model (default: all of them)")
+    p.add_argument("--json", type=Path, help="also write the summary to this JSON file")
+    p.set_defaults(run=_run_model_summary)
+
+
+def _run_model_summary(args: argparse.Namespace) -> int:
+    from paper_repro.atomic import atomic_write_text
+    from paper_repro.errors import ConfigError, ModelError
+    from paper_repro.modalities import MODALITIES
+    from paper_repro.models.summary import format_summary, model_summary
+
+    config = _load_config(args)
+    try:
+        summary = model_summary(config, (args.modality,) if args.modality else MODALITIES)
+    except ModelError as e:  # the [model] section is inconsistent: name the experiment file
+        raise ConfigError(args.experiment, str(e)) from None
+    sys.stdout.write(format_summary(summary))
+    if args.json:
+        atomic_write_text(args.json, json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_evaluate,
     _add_config,
+    _add_model_summary,
 ]
 
 
