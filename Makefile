@@ -10,7 +10,7 @@ CLI := $(PY) -m paper_repro
 STAMP := $(VENV)/.installed-$(TF_VARIANT)
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint
+.PHONY: help venv test lint model-summary
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -36,3 +36,7 @@ test: $(STAMP)  ## run the test suite
 lint: $(STAMP)  ## ruff: lint and formatting
 	$(PY) -m ruff check paper_repro tests
 	$(PY) -m ruff format --check paper_repro tests
+
+# Builds every model at the profile's input size; the paper profile peaks at about 7.6 GB of RAM (fused model).
+model-summary: $(STAMP)  ## Table I as built and each model's parameter counts -> results/$(EXP)/model_summary.json
+	$(CLI) model-summary --experiment $(CONFIG) --json results/$(EXP)/model_summary.json

@@ -127,6 +127,7 @@ def test_rgb_encoder_is_table_one():
     encoder = RGBEncoder(cfg.model.rgb_layers, image_height=448, image_width=640, batch_norm=True)
     assert encoder.name == "rgb_encoder" and tuple(encoder.input.shape) == (None, 448, 640, 6)
     _assert_rows(encoder, TABLE_I)
+    assert encoder.count_params() == 14_623_872  # as REPRODUCE.md reports
 
 
 def test_depth_encoder_is_the_six_stride_two_layers_of_table_one():
@@ -134,6 +135,7 @@ def test_depth_encoder_is_the_six_stride_two_layers_of_table_one():
     encoder = DepthEncoder(cfg.model.depth_layers, image_height=448, image_width=640, batch_norm=True)
     assert encoder.name == "depth_encoder" and tuple(encoder.input.shape) == (None, 448, 640, 2)
     _assert_rows(encoder, DEPTH_ROWS)
+    assert encoder.count_params() == 9_297_792
 
 
 def test_paper_profile_model_section():
@@ -156,11 +158,32 @@ def test_every_modality_and_policy_gives_float32_poses_for_any_window(tiny, rng,
     assert sorted(t.name for t in model.inputs) == sorted(MODALITY_INPUTS[modality])
     assert model.output_names == ["pose"]
     assert model.get_layer("pose_lstm_1").compute_dtype == keras.DTypePolicy(policy).compute_dtype
+    assert model.dtype_policy.name == policy  # compile() wraps Adam in a LossScaleOptimizer under mixed_float16
     for steps in (2, 3):  # the time axis is None in the graph
         poses = model(_inputs(rng, modality, steps), training=False)
         assert tuple(poses.shape) == (2, steps, 6)
         assert keras.backend.standardize_dtype(poses.dtype) == "float32"
         assert np.all(np.isfinite(keras.ops.convert_to_numpy(poses)))
+
+
+def test_training_mode_reaches_the_encoders(tiny, rng):
+    fp16 = _build(tiny, "imu", dtype_policy="mixed_float16")
+    fp16.compile(optimizer="adam", loss="mse")
+    assert isinstance(fp16.optimizer, keras.optimizers.LossScaleOptimizer)
+    model = _build(tiny, "fused")
+    before = {v.path: v.numpy().copy() for v in model.weights}
+    x = _inputs(rng, "fused", 3)
+    first = model(x, training=True).numpy()
+    # batch normalisation inside the per-step encoders saw training=True: its moving statistics moved
+    for path in ("rgb_encoder/conv1_bn/moving_mean", "depth_encoder/conv6_bn/moving_variance"):
+        assert not np.array_equal(_var(model, path), before[path]), path
+    assert not np.array_equal(model(x, training=True).numpy(), first)  # dropout is active
+    inference = model(x, training=False).numpy()
+    np.testing.assert_array_equal(model(x, training=False).numpy(), inference)
+
+
+def _var(model, path):
+    return next(v for v in model.weights if v.path == path).numpy()
 
 
 def test_avgpool_reduction_and_single_lstm(tiny, rng):

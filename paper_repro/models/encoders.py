@@ -136,6 +136,7 @@ class ConvEncoder(PaperModel):
                 if i < len(specs) - 1:  # the paper: ReLU after every layer except the last (Conv6)
                     x = keras.layers.ReLU(name=f"{spec['name']}_relu", dtype=dtype_policy)(x)
         super().__init__(inputs=inputs, outputs=x, name=name, **kwargs)
+        self.dtype_policy = dtype_policy  # Functional.__init__ ignores dtype=
 
         self.conv_layers = specs
         self.image_height = image_height
@@ -216,6 +217,7 @@ class IMUEncoder(PaperModel):
                     units, return_sequences=i < num_layers - 1, name=f"lstm_{i + 1}", dtype=dtype_policy
                 )(x)
         super().__init__(inputs=inputs, outputs=x, name=name, **kwargs)
+        self.dtype_policy = dtype_policy
 
         self.units = units
         self.num_layers = num_layers

@@ -171,6 +171,9 @@ class OdometryModel(PaperModel):
         # float32 head: the pose and the loss stay in full precision under mixed policies
         pose = keras.layers.Dense(POSE_SIZE, name="pose", dtype="float32")(x)
         super().__init__(inputs=inputs, outputs=pose, name=name, **kwargs)
+        # Functional.__init__ ignores dtype=; the model's own policy is what makes compile() wrap the optimizer
+        # in a LossScaleOptimizer under mixed_float16.
+        self.dtype_policy = dtype_policy
 
         self.modality = modality
         self.rgb_layers = rgb_layers

@@ -165,7 +165,6 @@ def model_summary(config: Any, modalities: Sequence[str] = MODALITIES) -> dict:
         )
         summary["models"][modality] = parameter_counts(model)
         del model
-        keras.backend.clear_session()
         gc.collect()
     return summary
 
