@@ -45,13 +45,6 @@ from paper_repro.tum.files import (
 from paper_repro.tum.layout import sequence_dir
 
 CACHE_VERSION = 1
-INPUTS_OF = {
-    "rgb": ("rgb",),
-    "depth": ("depth",),
-    "imu": ("imu",),
-    "rgbd": ("rgb", "depth"),
-    "fused": ("rgb", "depth", "imu"),
-}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -434,4 +427,3 @@ def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameC
         "imu_mean": imu.mean(axis=0).astype(np.float32),
         "imu_std": np.maximum(imu.std(axis=0), 1e-6).astype(np.float32),
     }
-

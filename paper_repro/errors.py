@@ -33,3 +33,8 @@ class ConfigError(InputFileError):
 
 class DownloadError(PaperReproError):
     """Fetching, verifying or extracting a dataset archive failed; the message names the URL or the file."""
+
+
+class ModelError(PaperReproError, ValueError):
+    """A network cannot be built or initialised as asked: a bad layer list, an image size the strides do not
+    divide, an unknown modality, pretrained weights whose shapes differ."""

@@ -69,7 +69,8 @@ def predict(
 ) -> PredictResult:
     """Predict one test sequence with the trained model of (split, modality, seed)."""
     from paper_repro import data
-    from paper_repro.train import check_modality, load_trained, model_path, sha256_file
+    from paper_repro.modalities import MODALITY_INPUTS, check_modality
+    from paper_repro.train import load_trained, model_path, sha256_file
 
     check_modality(modality)
     split_cfg = cfg.split(split)
@@ -83,7 +84,7 @@ def predict(
     from paper_repro.tum.layout import sequence_dir
 
     samples = data.load_sequence_samples(sequence_dir(cfg.data.root, sequence), cfg, name=sequence)
-    inputs = data.INPUTS_OF[modality]
+    inputs = MODALITY_INPUTS[modality]
     pre = data.Preprocessing.from_config(cfg)
     cache = data.build_frame_cache(samples, pre, cfg.data.cache_dir) if {"rgb", "depth"} & set(inputs) else None
     source = data.WindowSource([samples], [cache], cfg.train.window, inputs)

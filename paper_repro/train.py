@@ -27,8 +27,8 @@ import numpy as np
 
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
+from paper_repro.modalities import MODALITY_INPUTS, check_modality
 
-MODALITIES = ("rgb", "depth", "imu", "rgbd", "fused")
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
 
 
@@ -38,21 +38,6 @@ def run_dir(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path
 
 def model_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
     return run_dir(cfg, split, modality, seed) / "model.keras"
-
-
-def check_modality(modality: str) -> None:
-    if modality not in MODALITIES:
-        raise PaperReproError(f"unknown modality {modality!r}; expected one of: {', '.join(MODALITIES)}")
-
-
-def imu_samples_per_pair(cfg: ExperimentConfig) -> int:
-    ratio = cfg.imu.rate_hz / cfg.data.frame_rate_hz
-    if abs(ratio - round(ratio)) > 1e-9:
-        raise PaperReproError(
-            f"imu.rate_hz ({cfg.imu.rate_hz:g}) must be a whole multiple of data.frame_rate_hz "
-            f"({cfg.data.frame_rate_hz:g})"
-        )
-    return round(ratio)
 
 
 def sha256_file(path: Path) -> str:
@@ -146,6 +131,8 @@ def load_trained(cfg: ExperimentConfig, split: str, modality: str, seed: int):
     """The trained ``model.keras`` of a run, or a clear error naming the run and how to make it."""
     import keras
 
+    import paper_repro.models  # noqa: F401  (registers the kit's layers for load_model)
+
     path = model_path(cfg, split, modality, seed)
     if not path.is_file():
         target = {"rgb": "train-rgb", "depth": "train-depth", "imu": "train-imu"}.get(modality, f"train-{modality}")
@@ -187,7 +174,7 @@ def train(
     import tensorflow as tf
 
     from paper_repro import data
-    from paper_repro.models import build_model, initialize_from_pretrained, set_input_statistics
+    from paper_repro.models import build_model, imu_samples_per_step, initialize_from_pretrained, set_input_statistics
 
     keras.utils.set_random_seed(seed)
     if cfg.train.deterministic:
@@ -198,7 +185,7 @@ def train(
     write_dir = out if chief else out / f".worker{distribute.worker_index()}"
     write_dir.mkdir(parents=True, exist_ok=True)
 
-    inputs = data.INPUTS_OF[modality]
+    inputs = MODALITY_INPUTS[modality]
     samples = data.load_split_samples(cfg, split_cfg.train)
     pre = data.Preprocessing.from_config(cfg)
     needs_images = "rgb" in inputs or "depth" in inputs
@@ -215,7 +202,7 @@ def train(
             cfg.model,
             image_height=cfg.data.image_height,
             image_width=cfg.data.image_width,
-            imu_samples=imu_samples_per_pair(cfg),
+            imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
             modality=modality,
         )
         set_input_statistics(model, **stats)
