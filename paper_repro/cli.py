@@ -223,6 +223,29 @@ def _run_predict(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# baseline
+
+
+def _add_baseline(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("baseline", help="baseline trajectories: OpenCV RGB-D odometry or zero motion")
+    p.add_argument("name", choices=("opencv", "zero"), help="which baseline")
+    _add_experiment_args(p)
+    p.add_argument("--split", action="append", help="split name (repeatable; default: every split)")
+    p.add_argument("--sequence", action="append", help="test sequence (repeatable; default: the split's test set)")
+    p.set_defaults(run=_run_baseline)
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
+    from paper_repro.baselines import run_baseline
+
+    cfg = _load_config(args)
+    for split in args.split or list(cfg.splits):
+        for sequence in args.sequence or cfg.split(split).test:
+            run_baseline(cfg, args.name, split, sequence)
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
 # evaluate-all / table2 / figure5
 
 
@@ -443,6 +466,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_config,
     _add_train,
     _add_predict,
+    _add_baseline,
     _add_evaluate_all,
     _add_table2,
     _add_figure5,

@@ -2,7 +2,8 @@
 
 Every hyperparameter lives in a TOML file, never in code: the dataclasses below declare only names and
 types, and ``experiments/base.toml`` gives every value. A profile names its parent with
-``base = "base.toml"`` (relative to itself); tables merge key by key, arrays and scalars replace.
+``base = "base.toml"`` (relative to itself); tables merge key by key, arrays and scalars replace, and
+``[splits]`` (a named collection) replaces the parent's as a whole.
 Unknown keys, missing keys and wrong types raise :class:`~paper_repro.errors.ConfigError` naming the
 file and the dotted key. ``--set section.key=value`` on the command line overrides a value (TOML syntax).
 
@@ -105,6 +106,11 @@ class PredictConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class BaselineConfig:
+    opencv_rate_hz: float  # frame rate of the OpenCV odometry baseline (10 = the networks' frames; 30 = all)
+
+
+@dataclasses.dataclass(frozen=True)
 class Figure5Config:
     method: str  # whose trajectory Figure 5 shows (a modality: "fused" as in the paper)
     every_k_frames: int  # back-project every k-th estimated frame into the point cloud
@@ -158,6 +164,7 @@ class ExperimentConfig:
     train: TrainConfig
     predict: PredictConfig
     evaluate: EvaluateConfig
+    baseline: BaselineConfig
     figure5: Figure5Config
     model: ModelConfig
 
@@ -181,11 +188,18 @@ class ExperimentConfig:
 # Loading
 
 
-def _merge(base: dict, override: dict) -> dict:
+# Named collections replace their parent's as a whole: a profile that defines [splits.x] means "these
+# splits", not "the parent's splits plus x".
+REPLACED_TABLES = ("splits",)
+
+
+def _merge(base: dict, override: dict, top: bool = True) -> dict:
     out = dict(base)
     for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
+        if top and key in REPLACED_TABLES:
+            out[key] = value
+        elif isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value, top=False)
         else:
             out[key] = value
     return out

@@ -36,6 +36,7 @@ from paper_repro.imu import imu_windows
 from paper_repro.tum.associate import associate
 from paper_repro.tum.files import (
     DEPTH_UNITS_PER_M,
+    IMUData,
     load_depth,
     load_rgb,
     read_frame_list,
@@ -71,6 +72,7 @@ class SequenceSamples:
     pair_targets: (P, 6) float64 relative-pose targets ``[t (m), rotation (rad)]``.
     pair_imu: (P, S, 6) float32 IMU samples between the two frames ``[accel m/s^2, gyro rad/s]``.
     pair_segment: (P,) id of the gap-free chain each pair belongs to.
+    frame_segment: (F,) id of the gap-free chain each frame belongs to.
     """
 
     name: str
@@ -83,6 +85,7 @@ class SequenceSamples:
     pair_targets: np.ndarray
     pair_imu: np.ndarray
     pair_segment: np.ndarray
+    frame_segment: np.ndarray
 
     @property
     def n_pairs(self) -> int:
@@ -165,60 +168,89 @@ def _covered(query_s: np.ndarray, stamps_s: np.ndarray, max_gap_s: float) -> np.
     return exact | (inside & (stamps_s[jj] - stamps_s[jj - 1] <= max_gap_s))
 
 
+@dataclasses.dataclass(frozen=True)
+class SequenceFrames:
+    """The frames of a sequence kept at a given rate, in gap-free segments.
+
+    frame_stamps_s: (F,) RGB stamps; rgb_files, depth_files: F paths relative to ``folder``;
+    frame_poses: (F, 4, 4) ground truth interpolated at the stamps; frame_segment: (F,) segment ids.
+    """
+
+    name: str
+    folder: Path
+    frame_stamps_s: np.ndarray
+    rgb_files: tuple[str, ...]
+    depth_files: tuple[str, ...]
+    frame_poses: np.ndarray
+    frame_segment: np.ndarray
+
+
+def load_sequence_frames(
+    folder: str | os.PathLike, cfg, *, rate_hz: float, imu: IMUData | None = None, name: str | None = None
+) -> SequenceFrames:
+    """Associate RGB with depth, keep the frames the ground truth (and ``imu``, if given) cover, at ``rate_hz``."""
+    folder = Path(folder)
+    rgb = read_frame_list(folder / "rgb.txt")
+    depth = read_frame_list(folder / "depth.txt")
+    gt = read_groundtruth(folder / "groundtruth.txt")
+    pairs = associate(rgb.timestamps_s, depth.timestamps_s, max_difference_s=cfg.data.max_diff_s)
+    if len(pairs) == 0:
+        raise PaperReproError(f"{folder}: no RGB frame has a depth frame within {cfg.data.max_diff_s} s")
+    stamps = rgb.timestamps_s[pairs[:, 0]]
+    usable = _covered(stamps, gt.timestamps_s, cfg.imu.max_gap_s)
+    if imu is not None:
+        usable &= _covered(stamps, imu.timestamps_s, 1.5 / cfg.imu.rate_hz)
+    pairs, stamps = pairs[usable], stamps[usable]
+    picks, segments = select_frames(stamps, rate_hz)
+    if len(picks) < 2:
+        raise PaperReproError(
+            f"{folder}: only {len(picks)} usable frame(s) at {rate_hz:g} Hz (frames need ground truth"
+            f"{' and IMU' if imu is not None else ''} around their stamps); expected at least 2"
+        )
+    frame_stamps = stamps[picks]
+    return SequenceFrames(
+        name=name or folder.name,
+        folder=folder,
+        frame_stamps_s=frame_stamps,
+        rgb_files=tuple(rgb.files[i] for i in pairs[picks, 0]),
+        depth_files=tuple(depth.files[j] for j in pairs[picks, 1]),
+        frame_poses=geometry.interpolate_poses(frame_stamps, gt.timestamps_s, gt.poses),
+        frame_segment=segments,
+    )
+
+
 def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = None) -> SequenceSamples:
     """Build the 10 Hz frames and pair samples of one sequence folder. See the module docstring."""
     folder = Path(folder)
-    name = name or folder.name
     imu_path = folder / "imu.txt"
     if not imu_path.is_file():
         raise PaperReproError(
             f"{imu_path}: no IMU file; synthesise it from the ground truth first "
             f"(`paper-repro imu {folder}` or `make imu`)"
         )
-    rgb = read_frame_list(folder / "rgb.txt")
-    depth = read_frame_list(folder / "depth.txt")
-    gt = read_groundtruth(folder / "groundtruth.txt")
     imu = read_imu(imu_path)
-
-    pairs = associate(rgb.timestamps_s, depth.timestamps_s, max_difference_s=cfg.data.max_diff_s)
-    if len(pairs) == 0:
-        raise PaperReproError(f"{folder}: no RGB frame has a depth frame within {cfg.data.max_diff_s} s")
-    stamps = rgb.timestamps_s[pairs[:, 0]]
-    # A frame is usable where both the ground truth and the IMU cover its stamp.
-    usable = _covered(stamps, gt.timestamps_s, cfg.imu.max_gap_s) & _covered(
-        stamps, imu.timestamps_s, 1.5 / cfg.imu.rate_hz
-    )
-    pairs, stamps = pairs[usable], stamps[usable]
-    picks, segments = select_frames(stamps, cfg.data.frame_rate_hz)
-    frame_stamps = stamps[picks]
-    frame_pairs = pairs[picks]
-    if len(frame_stamps) < 2:
-        raise PaperReproError(
-            f"{folder}: only {len(frame_stamps)} usable frame(s) at {cfg.data.frame_rate_hz:g} Hz "
-            "(frames need ground truth and IMU around their stamps); expected at least 2"
-        )
-    poses = geometry.interpolate_poses(frame_stamps, gt.timestamps_s, gt.poses)
-
+    frames = load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, imu=imu, name=name)
+    segments, stamps = frames.frame_segment, frames.frame_stamps_s
     samples_per_pair = round(cfg.imu.rate_hz / cfg.data.frame_rate_hz)
     first = np.flatnonzero(segments[1:] == segments[:-1])
-    rel = geometry.relative_poses(poses)[first]
-    targets = geometry.pose_to_vector(rel, cfg.train.rotation)
+    rel = geometry.relative_poses(frames.frame_poses)[first]
     pair_imu = (
-        imu_windows(imu, frame_stamps[first], frame_stamps[first + 1], samples_per_pair, source=str(imu_path))
+        imu_windows(imu, stamps[first], stamps[first + 1], samples_per_pair, source=str(imu_path))
         if len(first)
         else np.zeros((0, samples_per_pair, 6))
     ).astype(np.float32)
     return SequenceSamples(
-        name=name,
+        name=frames.name,
         folder=folder,
-        frame_stamps_s=frame_stamps,
-        rgb_files=tuple(rgb.files[i] for i in frame_pairs[:, 0]),
-        depth_files=tuple(depth.files[j] for j in frame_pairs[:, 1]),
-        frame_poses=poses,
+        frame_stamps_s=stamps,
+        rgb_files=frames.rgb_files,
+        depth_files=frames.depth_files,
+        frame_poses=frames.frame_poses,
         pair_first=first.astype(np.int64),
-        pair_targets=targets,
+        pair_targets=geometry.pose_to_vector(rel, cfg.train.rotation),
         pair_imu=pair_imu,
         pair_segment=segments[first],
+        frame_segment=segments,
     )
 
 

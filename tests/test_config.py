@@ -93,3 +93,9 @@ def test_sequence_names_lists_each_once():
         "freiburg2_desk",
         "freiburg3_long_office_household",
     )
+
+
+def test_a_profile_defining_splits_replaces_the_parents(tmp_path):
+    cfg = load_experiment(_profile(tmp_path, '[splits.only]\ntrain = ["a"]\ntest = ["b"]\n'))
+    assert list(cfg.splits) == ["only"]
+    assert load_experiment(EXPERIMENTS / "smoke.toml").sequence_names() == ("smoke_fr1_xyz", "smoke_fr2_desk")

@@ -34,10 +34,11 @@ def test_select_frames_breaks_segments_at_holes():
 
 def _samples(segments_lengths):
     """Fake samples: pairs in segments of the given lengths (pairs of one segment are consecutive)."""
-    first, seg, f = [], [], 0
+    first, seg, frame_seg, f = [], [], [], 0
     for k, n in enumerate(segments_lengths):
         first += list(range(f, f + n))
         seg += [k] * n
+        frame_seg += [k] * (n + 1)
         f += n + 1  # the frame that ends a segment starts no pair
     p = len(first)
     return SequenceSamples(
@@ -51,6 +52,7 @@ def _samples(segments_lengths):
         np.zeros((p, 6)),
         np.zeros((p, 10, 6), np.float32),
         np.array(seg),
+        np.array(frame_seg),
     )
 
 

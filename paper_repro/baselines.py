@@ -1,0 +1,90 @@
+"""Baselines written as TUM trajectories beside the learned ones: OpenCV's dense RGB-D odometry and zero motion.
+
+``opencv``: ``cv2.Odometry`` (RGB_DEPTH) frame to frame on the same 10 Hz frames the networks see
+(``baseline.opencv_rate_hz`` selects another rate, e.g. 30 Hz = every frame), chained from the identity. A
+pair OpenCV cannot register is taken as no motion and counted in the file's header.
+``zero``: the identity at every frame stamp, the trajectory of a method that learned nothing.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro import geometry
+from paper_repro.config import ExperimentConfig
+from paper_repro.errors import PaperReproError
+from paper_repro.tum.files import Trajectory, load_depth, load_rgb, write_trajectory
+from paper_repro.tum.layout import sequence_camera, sequence_dir
+
+BASELINES = ("opencv", "zero")
+
+
+def _frames(cfg: ExperimentConfig, sequence: str, rate_hz: float):
+    from paper_repro import data
+
+    folder = sequence_dir(cfg.data.root, sequence)
+    if abs(rate_hz - cfg.data.frame_rate_hz) < 1e-9:
+        # Exactly the frames (and gap-free segments) of the learned methods.
+        s = data.load_sequence_samples(folder, cfg, name=sequence)
+        return folder, s.frame_stamps_s, s.rgb_files, s.depth_files, s.frame_segment
+    f = data.load_sequence_frames(folder, cfg, rate_hz=rate_hz, name=sequence)
+    return folder, f.frame_stamps_s, f.rgb_files, f.depth_files, f.frame_segment
+
+
+def opencv_trajectory(cfg: ExperimentConfig, sequence: str, rate_hz: float) -> tuple[Trajectory, int, int]:
+    """(trajectory, pairs registered, pairs that failed) of OpenCV RGB-D odometry over the sequence."""
+    from paper_repro.rgbd_odometry import RGBDOdometry
+
+    folder, stamps, rgb_files, depth_files, segments = _frames(cfg, sequence, rate_hz)
+    odometry = RGBDOdometry(sequence_camera(folder, sequence))
+    rel = np.tile(np.eye(4), (len(stamps) - 1, 1, 1))
+    failed = 0
+    start = time.monotonic()
+    previous = odometry.prepare(load_rgb(folder / rgb_files[0]), load_depth(folder / depth_files[0]))
+    for k in range(1, len(stamps)):
+        current = odometry.prepare(load_rgb(folder / rgb_files[k]), load_depth(folder / depth_files[k]))
+        if segments[k] == segments[k - 1]:
+            step = odometry.relative_pose(previous, current)
+            if step is None:
+                failed += 1
+            else:
+                rel[k - 1] = step
+        previous = current
+        if k % 100 == 0:
+            rate = k / (time.monotonic() - start)
+            print(f"  opencv {sequence}: {k}/{len(stamps) - 1} pairs ({rate:.0f}/s)", file=sys.stderr)
+    return Trajectory.from_poses(stamps, geometry.integrate_relative(rel)), len(stamps) - 1 - failed, failed
+
+
+def zero_trajectory(cfg: ExperimentConfig, sequence: str) -> Trajectory:
+    _, stamps, _, _, _ = _frames(cfg, sequence, cfg.data.frame_rate_hz)
+    return Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
+
+
+def run_baseline(cfg: ExperimentConfig, name: str, split: str, sequence: str) -> Path:
+    """Write ``results/<experiment>/trajectories/<split>/<sequence>/<name>.txt``."""
+    from paper_repro.predict import trajectory_dir
+
+    if name not in BASELINES:
+        raise PaperReproError(f"unknown baseline {name!r}; expected one of: {', '.join(BASELINES)}")
+    if sequence not in cfg.split(split).test:
+        raise PaperReproError(f"sequence {sequence!r} is not a test sequence of split {split!r}")
+    path = trajectory_dir(cfg, split, sequence) / f"{name}.txt"
+    if name == "zero":
+        traj = zero_trajectory(cfg, sequence)
+        header = [f"zero-motion baseline on {sequence}: the identity at every 10 Hz frame stamp"]
+    else:
+        rate = cfg.baseline.opencv_rate_hz
+        traj, ok, failed = opencv_trajectory(cfg, sequence, rate)
+        header = [
+            f"OpenCV {__import__('cv2').__version__} dense RGB-D odometry (cv2.Odometry, RGB_DEPTH) on {sequence}, "
+            f"frame to frame at {rate:g} Hz",
+            f"{ok} pairs registered, {failed} failed (taken as no motion)",
+        ]
+    write_trajectory(path, traj, header=[*header, f"experiment {cfg.name}, data source {cfg.data.source}"])
+    print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
+    return path
