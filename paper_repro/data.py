@@ -445,7 +445,8 @@ def make_dataset(source: WindowSource, windows: np.ndarray, order: np.ndarray, b
 
 
 def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameCache]) -> dict[str, np.ndarray]:
-    """Per-channel RGB mean (0..255) over every training frame and IMU mean / std per channel."""
+    """Training-set statistics the model holds: per-channel RGB mean (0..255), IMU mean / std per channel,
+    and the mean / std of each pose-target component (the head predicts standardised motion)."""
     total = np.zeros(3)
     count = 0
     for cache in caches:
@@ -454,8 +455,11 @@ def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameC
             total += block.sum(axis=(0, 1, 2))
             count += block.shape[0] * block.shape[1] * block.shape[2]
     imu = np.concatenate([s.pair_imu.reshape(-1, 6) for s in samples])
+    targets = np.concatenate([s.pair_targets for s in samples])
     return {
         "rgb_mean": (total / max(count, 1)).astype(np.float32),
         "imu_mean": imu.mean(axis=0).astype(np.float32),
         "imu_std": np.maximum(imu.std(axis=0), 1e-6).astype(np.float32),
+        "pose_mean": targets.mean(axis=0).astype(np.float32),
+        "pose_std": np.maximum(targets.std(axis=0), 1e-6).astype(np.float32),
     }

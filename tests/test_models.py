@@ -199,7 +199,7 @@ def test_parameter_counts_add_up(tiny):
     assert counts["pose_lstm_input_features"] == features
     assert counts["pose_lstm"] == 4 * units * (features + units + 1) + 4 * units * (2 * units + 1)
     assert counts["head"] == 6 * (units + 1)
-    assert counts["input_statistics"] == 3 + 6 + 6
+    assert counts["input_statistics"] == 3 + 6 + 6 + 6 + 6  # RGB mean, IMU mean and std, pose mean and std
     assert counts["total"] == model.count_params() == counts["trainable"] + counts["non_trainable"]
 
 
@@ -397,3 +397,17 @@ def test_model_summary_bad_config_is_one_line(capsys):
     assert len(lines) == 1
     assert lines[0].startswith(f"paper-repro model-summary: error: {PAPER}: image_height and image_width")
     assert "Received: image_height=448, image_width=650" in lines[0]
+
+
+def test_pose_head_is_destandardised_by_the_training_statistics(tiny, rng):
+    model = _build(tiny, "imu")
+    mean = np.array([0.01, -0.02, 0.03, 0.001, 0.002, -0.003], np.float32)
+    std = np.array([0.02, 0.02, 0.01, 0.01, 0.02, 0.01], np.float32)
+    set_input_statistics(model, pose_mean=mean, pose_std=std)
+    head = model.get_layer("pose_head")
+    head.set_weights([np.zeros_like(w) for w in head.get_weights()])
+    out = np.asarray(model(_inputs(rng, "imu", 3), training=False))
+    np.testing.assert_allclose(out, np.broadcast_to(mean, out.shape), atol=1e-7)
+    head.set_weights([np.zeros_like(head.get_weights()[0]), np.ones(6, np.float32)])
+    out = np.asarray(model(_inputs(rng, "imu", 3), training=False))
+    np.testing.assert_allclose(out, np.broadcast_to(mean + std, out.shape), atol=1e-7)

@@ -56,12 +56,14 @@ class ChannelNormalization(keras.layers.Layer):
 
     The last axis holds ``groups`` consecutive blocks of ``channels`` values (two stacked RGB frames:
     ``channels=3, groups=2``); each block uses the same ``(channels,)`` statistics. With ``standardize=False``
-    only the mean is held and subtracted (the paper's RGB preprocessing). The statistics start as mean 0,
-    std 1 (the identity) until :func:`paper_repro.models.set_input_statistics` sets them from training data.
+    only the mean is held and subtracted (the paper's RGB preprocessing). With ``inverse=True`` the layer
+    undoes a standardisation, ``x * std + mean`` (the pose head: the network predicts standardised motion).
+    The statistics start as mean 0, std 1 (the identity) until
+    :func:`paper_repro.models.set_input_statistics` sets them from training data.
     Computes in float32 whatever the model's policy, so 0..255 pixel values keep their precision.
     """
 
-    def __init__(self, channels: int, groups: int = 1, standardize: bool = True, **kwargs):
+    def __init__(self, channels: int, groups: int = 1, standardize: bool = True, inverse: bool = False, **kwargs):
         kwargs["dtype"] = "float32"
         super().__init__(**kwargs)
         if not isinstance(channels, int) or channels < 1 or not isinstance(groups, int) or groups < 1:
@@ -71,6 +73,7 @@ class ChannelNormalization(keras.layers.Layer):
         self.channels = channels
         self.groups = groups
         self.standardize = bool(standardize)
+        self.inverse = bool(inverse)
 
     def build(self, input_shape):
         if input_shape[-1] != self.channels * self.groups:
@@ -83,6 +86,9 @@ class ChannelNormalization(keras.layers.Layer):
             self.std = self.add_weight(name="std", shape=(self.channels,), initializer="ones", trainable=False)
 
     def call(self, inputs):
+        if self.inverse:  # standardised -> physical units: x * std + mean
+            out = inputs * ops.tile(self.std, (self.groups,)) if self.standardize else inputs
+            return out + ops.tile(self.mean, (self.groups,))
         out = inputs - ops.tile(self.mean, (self.groups,))
         if self.standardize:
             out = out / ops.tile(self.std, (self.groups,))
@@ -94,5 +100,7 @@ class ChannelNormalization(keras.layers.Layer):
     def get_config(self):
         config = super().get_config()
         config.pop("dtype", None)  # always float32, set by the constructor
-        config.update({"channels": self.channels, "groups": self.groups, "standardize": self.standardize})
+        config.update(
+            {"channels": self.channels, "groups": self.groups, "standardize": self.standardize, "inverse": self.inverse}
+        )
         return config

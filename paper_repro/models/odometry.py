@@ -45,7 +45,7 @@ IMU_CHANNELS = 6  # [ax ay az gx gy gz]
 
 # Layer names in the odometry model, used by set_input_statistics and initialize_from_pretrained.
 ENCODER_NAMES: dict[str, str] = {"rgb": "rgb_encoder", "depth": "depth_encoder", "imu": "imu_encoder"}
-STATISTICS_NAMES: dict[str, str] = {"rgb": "rgb_normalization", "imu": "imu_normalization"}
+STATISTICS_NAMES: dict[str, str] = {"rgb": "rgb_normalization", "imu": "imu_normalization", "pose": "pose"}
 
 __all__ = [
     "FEATURE_REDUCTIONS",
@@ -168,8 +168,12 @@ class OdometryModel(PaperModel):
                 pose_lstm_units, return_sequences=True, name=f"pose_lstm_{i + 1}", dtype=dtype_policy
             )(x)
         x = keras.layers.Dropout(dropout, name="pose_dropout", dtype=dtype_policy)(x)
-        # float32 head: the pose and the loss stay in full precision under mixed policies
-        pose = keras.layers.Dense(POSE_SIZE, name="pose", dtype="float32")(x)
+        # float32 head: the pose and the loss stay in full precision under mixed policies. The head predicts
+        # the motion standardised by the training set's per-component mean and std, and the last layer
+        # ("pose") maps it back to metres and radians: translations of 1-3 cm per 10 Hz step and rotations of
+        # a few hundredths of a radian then start at the right scale instead of a random one.
+        x = keras.layers.Dense(POSE_SIZE, name="pose_head", dtype="float32")(x)
+        pose = ChannelNormalization(POSE_SIZE, inverse=True, name=STATISTICS_NAMES["pose"])(x)
         super().__init__(inputs=inputs, outputs=pose, name=name, **kwargs)
         # Functional.__init__ ignores dtype=; the model's own policy is what makes compile() wrap the optimizer
         # in a LossScaleOptimizer under mixed_float16.
@@ -281,13 +285,17 @@ def set_input_statistics(
     rgb_mean: Any = None,
     imu_mean: Any = None,
     imu_std: Any = None,
+    pose_mean: Any = None,
+    pose_std: Any = None,
 ) -> tuple[str, ...]:
-    """Set the non-trainable input statistics of ``model`` from the training set.
+    """Set the non-trainable input (and output) statistics of ``model`` from the training set.
 
     Args:
         rgb_mean: ``(3,)`` per-channel mean of the training RGB frames, 0..255 units, R G B order.
         imu_mean, imu_std: ``(6,)`` per-channel mean and standard deviation (> 0) of the training IMU samples,
             ``[ax ay az gx gy gz]`` in m/s^2 and rad/s.
+        pose_mean, pose_std: ``(6,)`` per-component mean and standard deviation (> 0) of the training targets,
+            ``[t (m), rotation (rad)]``; the head's output is de-standardised with them.
 
     A statistic the model has no input for (``rgb_mean`` on the depth model) is ignored, so one call can
     serve every modality. Returns the weight paths set.
@@ -299,6 +307,10 @@ def set_input_statistics(
         updates.append(("imu", "mean", _statistic(imu_mean, "imu_mean", (IMU_CHANNELS,))))
     if imu_std is not None:
         updates.append(("imu", "std", _statistic(imu_std, "imu_std", (IMU_CHANNELS,), positive=True)))
+    if pose_mean is not None:
+        updates.append(("pose", "mean", _statistic(pose_mean, "pose_mean", (POSE_SIZE,))))
+    if pose_std is not None:
+        updates.append(("pose", "std", _statistic(pose_std, "pose_std", (POSE_SIZE,), positive=True)))
     done = []
     for key, attr, value in updates:
         layer = _layer_or_none(model, STATISTICS_NAMES[key])

@@ -73,7 +73,7 @@ def imu_table(encoder: IMUEncoder) -> list[dict]:
 def parameter_counts(model: keras.Model) -> dict:
     """Parameters of an :class:`~paper_repro.models.OdometryModel` by part.
 
-    Keys: one per encoder (``rgb_encoder`` ...), ``input_statistics`` (RGB mean, IMU mean and std),
+    Keys: one per encoder (``rgb_encoder`` ...), ``input_statistics`` (RGB mean, IMU and pose mean and std),
     ``pose_lstm`` (all its layers), ``head`` (the pose ``Dense``), ``total`` (= their sum), ``trainable``,
     ``non_trainable``, ``pose_lstm_input_features`` (the length of the per-step feature vector),
     ``weights_mib`` (float32 weights) and ``adam_training_state_mib`` (weights, gradients and Adam's two
@@ -90,7 +90,7 @@ def parameter_counts(model: keras.Model) -> dict:
             statistics += n
         elif isinstance(layer, keras.layers.LSTM) and layer.name.startswith("pose_lstm"):
             pose_lstm += n
-        elif layer.name == "pose":
+        elif layer.name == "pose_head":
             head += n
         elif n:
             raise ValueError(f"parameter_counts: unexpected layer {layer.name!r} with {n} parameters")
