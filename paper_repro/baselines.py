@@ -37,7 +37,7 @@ def _frames(cfg: ExperimentConfig, sequence: str, rate_hz: float):
 
 def opencv_trajectory(cfg: ExperimentConfig, sequence: str, rate_hz: float) -> tuple[Trajectory, int, int]:
     """(trajectory, pairs registered, pairs that failed) of OpenCV RGB-D odometry over the sequence."""
-    from paper_repro.rgbd_odometry import RGBDOdometry
+    from paper_repro.rgbd_odometry import OdometryError, RGBDOdometry
 
     folder, stamps, rgb_files, depth_files, segments = _frames(cfg, sequence, rate_hz)
     odometry = RGBDOdometry(sequence_camera(folder, sequence))
@@ -48,11 +48,10 @@ def opencv_trajectory(cfg: ExperimentConfig, sequence: str, rate_hz: float) -> t
     for k in range(1, len(stamps)):
         current = odometry.prepare(load_rgb(folder / rgb_files[k]), load_depth(folder / depth_files[k]))
         if segments[k] == segments[k - 1]:
-            step = odometry.relative_pose(previous, current)
-            if step is None:
+            try:
+                rel[k - 1] = odometry.relative_pose(previous, current)
+            except OdometryError:
                 failed += 1
-            else:
-                rel[k - 1] = step
         previous = current
         if k % 100 == 0:
             rate = k / (time.monotonic() - start)

@@ -1,0 +1,253 @@
+"""The learning pipeline end to end on the smoke profile: render -> IMU -> train every modality -> predict.
+
+Also: resuming a killed run gives the same weights as an uninterrupted one, the same seed gives the same
+trajectory, the mirrored and multi-worker strategies match the default one, and bad input gives one line.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from paper_repro.config import load_experiment
+from paper_repro.errors import PaperReproError
+
+from .conftest import REPO
+
+SMOKE = REPO / "experiments" / "smoke.toml"
+pytestmark = pytest.mark.slow
+
+
+def _overrides(root: Path, **extra) -> list[str]:
+    base = {
+        "data.root": f'"{root / "data"}"',
+        "synth.root": f'"{root / "data"}"',
+        "data.cache_dir": f'"{root / "cache"}"',
+        "train.runs_root": f'"{root / "runs"}"',
+        "predict.results_root": f'"{root / "results"}"',
+    }
+    base.update(extra)
+    return [f"{k}={v}" for k, v in base.items()]
+
+
+@pytest.fixture(scope="session")
+def smoke_root(tmp_path_factory) -> Path:
+    """The smoke profile's two synthetic sequences with their IMU, rendered once per test session."""
+    from paper_repro.imu import write_sequence_imu
+    from paper_repro.synth import load_texture_photos, synthesize_experiment
+
+    root = tmp_path_factory.mktemp("smoke")
+    cfg = load_experiment(SMOKE, _overrides(root))
+    synthesize_experiment(cfg.synth, load_texture_photos(cfg.synth.textures))
+    for name in cfg.sequence_names():
+        write_sequence_imu(root / "data" / name, cfg.imu)
+    return root
+
+
+def _cfg(root: Path, **extra):
+    return load_experiment(SMOKE, _overrides(root, **extra))
+
+
+def _run_cli(root: Path, *args: str, env: dict | None = None, **extra) -> subprocess.CompletedProcess:
+    sets = [x for o in _overrides(root, **extra) for x in ("--set", o)]
+    return subprocess.run(
+        [sys.executable, "-m", "paper_repro", *args, "--experiment", str(SMOKE), *sets],
+        capture_output=True, text=True, cwd=REPO, env={**os.environ, **(env or {})}, check=False,
+    )
+
+
+def _history(run: Path) -> list[float]:
+    lines = (run / "history.csv").read_text().splitlines()
+    col = lines[0].split(",").index("loss")
+    return [float(line.split(",")[col]) for line in lines[1:]]
+
+
+def _weights(path: Path) -> list[np.ndarray]:
+    import keras
+
+    import paper_repro.models  # noqa: F401
+
+    return [np.asarray(w) for w in keras.models.load_model(path, compile=False).get_weights()]
+
+
+def test_train_and_predict_every_modality(smoke_root):
+    from paper_repro.modalities import MODALITIES
+    from paper_repro.predict import predict
+    from paper_repro.train import train
+    from paper_repro.tum import read_trajectory
+
+    cfg = _cfg(smoke_root)
+    for modality in MODALITIES:  # fused and rgbd start from the rgb, depth (and imu) runs before them
+        result = train(cfg, "smoke", modality, verbose=0)
+        losses = _history(result.run_dir)
+        assert len(losses) == cfg.train.epochs
+        assert losses[-1] < losses[0], f"{modality}: the training loss did not fall: {losses}"
+        summary = json.loads((result.run_dir / "summary.json").read_text())
+        assert summary["modality"] == modality and summary["epochs"] == cfg.train.epochs
+        assert (result.run_dir / "config.toml").is_file() and (result.run_dir / "tensorboard").is_dir()
+        out = predict(cfg, "smoke", "smoke_fr2_desk", modality)
+        traj = read_trajectory(out.trajectory_path)
+        assert len(traj) == out.n_frames > 30
+        assert np.all(np.isfinite(traj.positions_xyz_m))
+        np.testing.assert_allclose(traj.poses[0], np.eye(4), atol=1e-9)
+    # A finished run is not trained again.
+    assert train(cfg, "smoke", "imu", verbose=0).skipped
+
+
+def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):
+    from paper_repro.predict import predict
+    from paper_repro.train import train
+
+    texts = []
+    for k in range(2):
+        cfg = _cfg(smoke_root, **{"train.runs_root": f'"{tmp_path / f"runs{k}"}"',
+                                  "predict.results_root": f'"{tmp_path / f"results{k}"}"'})
+        train(cfg, "smoke", "rgb", verbose=0)
+        texts.append(predict(cfg, "smoke", "smoke_fr2_desk", "rgb").trajectory_path.read_text())
+    strip = [t.split("\n", 3)[3] for t in texts]  # the headers name their own model paths
+    assert strip[0] == strip[1]
+
+
+def test_killed_run_resumes_to_the_same_weights(smoke_root, tmp_path):
+    epochs = {"train.epochs": "6"}
+    full = tmp_path / "full"
+    done = _run_cli(smoke_root, "train", "--modality", "rgb", **epochs, **{"train.runs_root": f'"{full}"'})
+    assert done.returncode == 0, done.stderr[-2000:]
+
+    resumed = tmp_path / "resumed"
+    sets = [x for o in _overrides(smoke_root, **epochs, **{"train.runs_root": f'"{resumed}"'}) for x in ("--set", o)]
+    cmd = [sys.executable, "-m", "paper_repro", "train", "--modality", "rgb", "--experiment", str(SMOKE), *sets]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    meta = resumed / "smoke" / "smoke" / "rgb" / "seed0" / "backup" / "training_metadata.json"
+    deadline = time.monotonic() + 240
+    killed_after = None
+    while time.monotonic() < deadline and proc.poll() is None:
+        if meta.is_file():
+            try:
+                killed_after = json.loads(meta.read_text())["epoch"]
+            except (json.JSONDecodeError, KeyError):
+                killed_after = None
+            if killed_after and killed_after >= 2:
+                proc.send_signal(signal.SIGKILL)
+                break
+        time.sleep(0.02)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    run = resumed / "smoke" / "smoke" / "rgb" / "seed0"
+    assert not (run / "model.keras").exists() and not (run / "summary.json").exists()
+
+    again = _run_cli(smoke_root, "train", "--modality", "rgb", **epochs, **{"train.runs_root": f'"{resumed}"'})
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert f"resuming after epoch {killed_after}" in again.stderr or "resuming after epoch" in again.stderr
+    a = _weights(full / "smoke" / "smoke" / "rgb" / "seed0" / "model.keras")
+    b = _weights(run / "model.keras")
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_mirrored_strategy_matches_default(smoke_root, tmp_path):
+    losses = {}
+    for strategy in ("default", "mirrored"):
+        runs = tmp_path / strategy
+        proc = _run_cli(smoke_root, "train", "--modality", "depth",
+                        **{"train.strategy": f'"{strategy}"', "train.runs_root": f'"{runs}"'})
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        run = runs / "smoke" / "smoke" / "depth" / "seed0"
+        assert json.loads((run / "summary.json").read_text())["replicas"] == (2 if strategy == "mirrored" else 1)
+        losses[strategy] = _history(run)
+    np.testing.assert_allclose(losses["mirrored"], losses["default"], rtol=1e-3)
+
+
+def _free_ports(n: int) -> list[int]:
+    socks = [socket.socket() for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def test_multi_worker_strategy_on_two_local_workers(smoke_root, tmp_path):
+    ports = _free_ports(2)
+    cluster = {"worker": [f"127.0.0.1:{p}" for p in ports]}
+    runs = tmp_path / "mw"
+    sets = [x for o in _overrides(smoke_root, **{"train.strategy": '"multi_worker"', "train.runs_root": f'"{runs}"'})
+            for x in ("--set", o)]
+    procs = []
+    for index in range(2):
+        env = {**os.environ, "TF_CONFIG": json.dumps({"cluster": cluster, "task": {"type": "worker", "index": index}})}
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "paper_repro", "train", "--modality", "imu", "--experiment", str(SMOKE), *sets],
+            cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        ))
+    outputs = [p.communicate(timeout=300) for p in procs]
+    for p, (_, err) in zip(procs, outputs, strict=True):
+        assert p.returncode == 0, err[-2000:]
+    run = runs / "smoke" / "smoke" / "imu" / "seed0"
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["replicas"] == 2 and summary["strategy"] == "multi_worker"
+    assert (run / "model.keras").is_file()
+    assert (run / ".worker1" / "model.keras").is_file()  # the non-chief writes privately
+    default = tmp_path / "default"
+    proc = _run_cli(smoke_root, "train", "--modality", "imu", **{"train.runs_root": f'"{default}"'})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    np.testing.assert_allclose(_history(run), _history(default / "smoke" / "smoke" / "imu" / "seed0"), rtol=1e-3)
+
+
+# ------------------------------------------------------------------------------------------ bad input
+
+
+def test_sequence_without_imu_is_a_clear_error(smoke_root, tmp_path):
+    import shutil
+
+    from paper_repro.data import load_sequence_samples
+
+    copy = tmp_path / "noimu"
+    shutil.copytree(smoke_root / "data" / "smoke_fr2_desk", copy)
+    (copy / "imu.txt").unlink()
+    with pytest.raises(PaperReproError, match=r"noimu/imu.txt: no IMU file; synthesise it"):
+        load_sequence_samples(copy, _cfg(smoke_root))
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        ({"splits.smoke.train": '["no_such_sequence"]'}, "sequence 'no_such_sequence' not found"),
+        ({"train.window": "500"}, "no training window of 500 consecutive frame pairs"),
+        ({"train.windwo": "5"}, "unknown key train.'windwo'"),
+    ],
+)
+def test_bad_input_gives_one_line_and_exit_2(smoke_root, tmp_path, extra, expected):
+    proc = _run_cli(smoke_root, "train", "--modality", "imu", **{"train.runs_root": f'"{tmp_path}"'}, **extra)
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("paper-repro")]
+    assert len(lines) == 1 and expected in lines[0], proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+
+
+def test_fused_without_its_sources_names_the_missing_run(smoke_root, tmp_path):
+    proc = _run_cli(smoke_root, "train", "--modality", "fused", **{"train.runs_root": f'"{tmp_path}"'})
+    assert proc.returncode == 2
+    assert f"no trained rgb model at {tmp_path}/smoke/smoke/rgb/seed0/model.keras" in proc.stderr
+    assert "make train-rgb" in proc.stderr
+
+
+def test_unknown_split_and_unknown_test_sequence(smoke_root):
+    from paper_repro.predict import predict
+
+    cfg = _cfg(smoke_root)
+    with pytest.raises(PaperReproError, match="unknown split 'fr9'"):
+        cfg.split("fr9")
+    with pytest.raises(PaperReproError, match="'smoke_fr1_xyz' is not a test sequence of split 'smoke'"):
+        predict(cfg, "smoke", "smoke_fr1_xyz", "imu")
