@@ -10,7 +10,7 @@ CLI := $(PY) -m paper_repro
 STAMP := $(VENV)/.installed-$(TF_VARIANT)
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint
+.PHONY: help venv test lint synth
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -36,3 +36,6 @@ test: $(STAMP)  ## run the test suite
 lint: $(STAMP)  ## ruff: lint and formatting
 	$(PY) -m ruff check paper_repro tests
 	$(PY) -m ruff format --check paper_repro tests
+
+synth: $(STAMP)  ## render the synthetic default (synth.sequences of $(CONFIG)) into data/synthetic/
+	$(CLI) synth --experiment $(CONFIG)

@@ -61,11 +61,55 @@ class SynthSequenceConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class SynthSceneConfig:
+    """The room and furniture drawn around a trajectory ([min, max] pairs are uniform ranges)."""
+
+    room_margin_m: tuple[float, ...]  # [min, max] gap from the trajectory's bounding box to each wall
+    floor_below_m: tuple[float, ...]  # [min, max] floor height below the lowest camera position
+    ceiling_above_m: tuple[float, ...]  # [min, max] ceiling height above the highest camera position
+    min_room_height_m: float
+    n_desks: int
+    n_shelves: int
+    n_boxes: int  # on the floor or on desks
+    clearance_m: float  # furniture keeps at least this distance from every camera position
+    furniture_distance_m: tuple[float, ...]  # [min, max] distance along a view ray where furniture is put
+    texel_m: float  # finest texture resolution on a surface
+    photo_tile_m: tuple[float, ...]  # [min, max] width one TUM photo covers on a surface
+    photo_fraction: float  # share of surfaces textured with TUM photos (the rest procedural)
+    ambient: float  # light baked into textures: ambient share, the rest from ceiling lights
+    mip_bias: float  # texture level offset (+1 = one octave blurrier than the pixel footprint)
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthSensorConfig:
+    """The Kinect-like sensor model applied to the ideal renders."""
+
+    depth_min_m: float  # no measurement closer than this
+    depth_max_m: float  # ... or farther than this
+    focal_baseline_px_m: float  # IR focal length (px) x projector baseline (m): depth = this / disparity
+    disparity_sigma_px: float  # disparity noise; depth noise grows with depth squared
+    disparity_step_px: float  # disparity quantisation (Kinect: 1/8 px sub-pixel steps)
+    edge_jump_rel: float  # neighbouring depths differing by more than this fraction form a discontinuity
+    edge_hole_px: int  # every pixel within this distance of a discontinuity has no measurement
+    edge_dropout_px: int  # ... and within this distance, pixels drop out at random
+    edge_dropout_prob: float
+    depth_offset_s: tuple[float, ...]  # [min, max] depth stamp minus colour stamp
+    stamp_jitter_s: float  # colour stamps deviate from the regular grid by up to this
+    rgb_noise_sigma: float  # Gaussian colour noise, in 8-bit levels
+    rgb_blur_sigma_px: float  # optical blur of the colour image
+
+
+@dataclasses.dataclass(frozen=True)
 class SynthConfig:
     root: str
     rate_hz: float
     seed: int
     textures: str  # folder searched for real TUM colour frames (*/rgb/*.png)
+    max_gap_s: float  # a ground-truth gap longer than this inside a requested span is an error
+    workers: int  # processes rendering and encoding frames
+    png_compression: int  # zlib level of the written PNGs (1 = fast)
+    scene: SynthSceneConfig
+    sensor: SynthSensorConfig
     sequences: tuple[SynthSequenceConfig, ...]
 
 
