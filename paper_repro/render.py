@@ -110,10 +110,10 @@ def project_faces(scene: Scene, camera: Camera, pose_wc: np.ndarray) -> FaceProj
     return FaceProjection(front=front, bbox=bbox, plane=plane, inside=inside)
 
 
-def _affine(row: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """``row . (x, y, 1)`` on the grid ``ys`` x ``xs`` as float32 (one broadcast add)."""
+def _affine(row: np.ndarray, xs: np.ndarray, ys: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``row . (x, y, 1)`` on the grid ``ys`` x ``xs`` into ``out`` (float32; one broadcast add)."""
     r = row.astype(np.float32)
-    return (r[0] * xs + r[2])[None, :] + (r[1] * ys)[:, None]
+    return np.add((r[0] * xs + r[2])[None, :], (r[1] * ys)[:, None], out=out)
 
 
 def render_inverse_depth(
@@ -126,20 +126,28 @@ def render_inverse_depth(
     """Ideal inverse depth (H, W) float32 in 1/m (> 0 everywhere) and face index (H, W) int16 of each pixel
     (``None`` without ``with_ids``). The camera must be inside the room box."""
     proj = projection if projection is not None else project_faces(scene, camera, pose_wc)
-    xs = np.arange(camera.width, dtype=np.float32)
-    ys = np.arange(camera.height, dtype=np.float32)
-    corners = np.array([[0, 0, 1], [camera.width, 0, 1], [0, camera.height, 1], [camera.width, camera.height, 1]])
-    inv_depth = np.zeros((camera.height, camera.width), np.float32)
-    ids = np.zeros((camera.height, camera.width), np.int16) if with_ids else None
+    height, width = camera.height, camera.width
+    xs = np.arange(width, dtype=np.float32)
+    ys = np.arange(height, dtype=np.float32)
+    corners = np.array([[0, 0, 1], [width, 0, 1], [0, height, 1], [width, height, 1]])
+    inv_depth = np.zeros((height, width), np.float32)
+    ids = np.zeros((height, width), np.int16) if with_ids else None
+    # Scratch buffers, reused by every face (views of the first h * w elements).
+    scratch_w, scratch_a, scratch_b = (np.empty(height * width, np.float32) for _ in range(3))
+    scratch_hit, scratch_near = (np.empty(height * width, bool) for _ in range(2))
+
+    def view(buffer: np.ndarray, h: int, w: int) -> np.ndarray:
+        return buffer[: h * w].reshape(h, w)
+
     for f in np.flatnonzero(scene.face_is_room):
         row = proj.plane[f, 2]
         if not proj.front[f] or (corners @ row).max() <= 0:
             continue  # the camera looks away from this wall everywhere
-        w = _affine(row, xs, ys)
+        w = _affine(row, xs, ys, view(scratch_w, height, width))
         if ids is None:
             np.maximum(inv_depth, w, out=inv_depth)
             continue
-        nearer = w > inv_depth
+        nearer = np.greater(w, inv_depth, out=view(scratch_hit, height, width))
         np.copyto(inv_depth, w, where=nearer)
         np.copyto(ids, f, where=nearer)
 
@@ -147,7 +155,7 @@ def render_inverse_depth(
         ~scene.face_is_room & (proj.bbox[:, 0] < proj.bbox[:, 1]) & (proj.bbox[:, 2] < proj.bbox[:, 3])
     )
     # Nearest first, so that faces hidden behind nearer ones are skipped by the test below.
-    nearest_w = np.abs(proj.plane[furniture, 2]) @ np.array([camera.width, camera.height, 1.0])
+    nearest_w = np.abs(proj.plane[furniture, 2]) @ np.array([width, height, 1.0])
     for f in furniture[np.argsort(-nearest_w)]:
         x0, x1, y0, y1 = proj.bbox[f]
         region = inv_depth[y0:y1, x0:x1]
@@ -156,12 +164,13 @@ def render_inverse_depth(
         if (box_corners @ row).max() < region.min():
             continue  # everything in its box is nearer already (inverse depth is affine: extremes at corners)
         bx, by = xs[x0:x1], ys[y0:y1]
-        w = _affine(row, bx, by)
-        a = np.abs(_affine(proj.inside[f, 0], bx, by))
-        b = np.abs(_affine(proj.inside[f, 1], bx, by))
+        h, w_ = y1 - y0, x1 - x0
+        w = _affine(row, bx, by, view(scratch_w, h, w_))
+        a = np.abs(_affine(proj.inside[f, 0], bx, by, view(scratch_a, h, w_)), out=view(scratch_a, h, w_))
+        b = np.abs(_affine(proj.inside[f, 1], bx, by, view(scratch_b, h, w_)), out=view(scratch_b, h, w_))
         np.maximum(a, b, out=a)
-        hit = a <= w
-        hit &= w > region
+        hit = np.less_equal(a, w, out=view(scratch_hit, h, w_))
+        hit &= np.greater(w, region, out=view(scratch_near, h, w_))
         np.copyto(region, w, where=hit)
         if ids is not None:
             np.copyto(ids[y0:y1, x0:x1], f, where=hit)

@@ -222,11 +222,11 @@ def render_frame_pngs(job: _Job, index: int) -> tuple[bytes, bytes]:
 
     rgb, _ = render_rgb(job.scene, job.camera, job.plan.rgb_poses[index], job.mip_bias)
     rgb = sensor_rgb(rgb, np.random.default_rng([job.seed, STREAM_RGB, index]), job.sensor)
-    inv_depth, _ = render_inverse_depth(job.scene, job.camera, job.plan.depth_poses[index])
+    inv_depth, _ = render_inverse_depth(job.scene, job.camera, job.plan.depth_poses[index], with_ids=False)
     depth_m = sensor_depth(inv_depth, np.random.default_rng([job.seed, STREAM_DEPTH, index]), job.sensor)
     # OpenCV writes BGR.
     ok_rgb, rgb_png = cv2.imencode(
-        ".png", np.ascontiguousarray(rgb[:, :, ::-1]), _png_params(job.png_compression, "rgb")
+        ".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), _png_params(job.png_compression, "rgb")
     )
     ok_depth, depth_png = cv2.imencode(".png", depth_to_png_units(depth_m), _png_params(job.png_compression, "depth"))
     if not (ok_rgb and ok_depth):
