@@ -405,3 +405,17 @@ def test_cli_renders_one_sequence_and_an_experiment(tmp_path, tum, capsys):
 
     assert main(["synth", "--trajectory", str(gt), "--out", str(tmp_path / "two")]) == 2
     assert "needs --trajectory, --out and --camera" in capsys.readouterr().err
+
+
+def test_bad_inputs_give_one_line_errors(tmp_path, tum, config, photos, capsys):
+    bad = tmp_path / "groundtruth.txt"
+    bad.write_text("# ground truth\n1.0 0 0 0 0 0 0 1\n1.1 0 0 zero 0 0 0 1\n")
+    assert main(["synth", "--trajectory", str(bad), "--out", str(tmp_path / "out"), "--camera", "fr1"]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:3: column 4 is 'zero', expected a number" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(SynthError, match="unknown camera 'kinect2'; expected one of: fr1, fr2, fr3"):
+        synthesize_sequence(tum / FR1_DESK_GT, tmp_path / "x", "kinect2", config, photos)
+    no_photos = type(photos)((), ())
+    with pytest.raises(SynthError, match=r"no texture photos: expected TUM colour frames at .*\*/rgb/\*\.png"):
+        synthesize_sequence(tum / FR1_DESK_GT, tmp_path / "x", "fr1", config, no_photos)
