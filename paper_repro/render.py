@@ -9,7 +9,8 @@ matrix ``M`` with ``M q = (s / z, t / z, 1 / z)``:
   near-plane-clipped rectangle, and exactly inside it (``0 <= s <= size_u``, ``0 <= t <= size_v``); the
   room, seen from inside, is simply the largest inverse depth of its six planes;
 - colour: per visible face one ``cv2.warpPerspective`` of its texture through ``M`` (a homography), at the
-  mip level matching the face's pixel footprint (two levels blended), copied where that face is nearest.
+  mip level matching the face's pixel footprint (neighbouring levels blended across the middle of each
+  octave, so that levels change smoothly as the camera moves), copied where that face is nearest.
 
 The sensor model then turns ideal images into Kinect-like ones: no depth under ``depth_min_m`` or beyond
 ``depth_max_m``, holes along depth discontinuities, noise and quantisation in disparity (so depth errors
