@@ -14,7 +14,7 @@ TUM_ROOT ?= data/tum
 MIRROR ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint download imu model-summary
+.PHONY: help venv test lint download imu model-summary synth
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -49,3 +49,5 @@ imu: $(STAMP)  ## synthesise imu.txt (100 Hz accel + gyro from ground truth) for
 # Builds every model at the profile's input size; the paper profile peaks at about 7.6 GB of RAM (fused model).
 model-summary: $(STAMP)  ## Table I as built and each model's parameter counts -> results/$(EXP)/model_summary.json
 	$(CLI) model-summary --experiment $(CONFIG) --json results/$(EXP)/model_summary.json
+synth: $(STAMP)  ## render the synthetic default (synth.sequences of $(CONFIG)) into data/synthetic/
+	$(CLI) synth --experiment $(CONFIG)

@@ -61,7 +61,11 @@ def _run_cli(root: Path, *args: str, env: dict | None = None, **extra) -> subpro
     sets = [x for o in _overrides(root, **extra) for x in ("--set", o)]
     return subprocess.run(
         [sys.executable, "-m", "paper_repro", *args, "--experiment", str(SMOKE), *sets],
-        capture_output=True, text=True, cwd=REPO, env={**os.environ, **(env or {})}, check=False,
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env={**os.environ, **(env or {})},
+        check=False,
     )
 
 
@@ -109,8 +113,13 @@ def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):
 
     texts = []
     for k in range(2):
-        cfg = _cfg(smoke_root, **{"train.runs_root": f'"{tmp_path / f"runs{k}"}"',
-                                  "predict.results_root": f'"{tmp_path / f"results{k}"}"'})
+        cfg = _cfg(
+            smoke_root,
+            **{
+                "train.runs_root": f'"{tmp_path / f"runs{k}"}"',
+                "predict.results_root": f'"{tmp_path / f"results{k}"}"',
+            },
+        )
         train(cfg, "smoke", "rgb", verbose=0)
         texts.append(predict(cfg, "smoke", "smoke_fr2_desk", "rgb").trajectory_path.read_text())
     strip = [t.split("\n", 3)[3] for t in texts]  # the headers name their own model paths
@@ -159,8 +168,13 @@ def test_mirrored_strategy_matches_default(smoke_root, tmp_path):
     losses = {}
     for strategy in ("default", "mirrored"):
         runs = tmp_path / strategy
-        proc = _run_cli(smoke_root, "train", "--modality", "depth",
-                        **{"train.strategy": f'"{strategy}"', "train.runs_root": f'"{runs}"'})
+        proc = _run_cli(
+            smoke_root,
+            "train",
+            "--modality",
+            "depth",
+            **{"train.strategy": f'"{strategy}"', "train.runs_root": f'"{runs}"'},
+        )
         assert proc.returncode == 0, proc.stderr[-2000:]
         run = runs / "smoke" / "smoke" / "depth" / "seed0"
         assert json.loads((run / "summary.json").read_text())["replicas"] == (2 if strategy == "mirrored" else 1)
@@ -182,15 +196,24 @@ def test_multi_worker_strategy_on_two_local_workers(smoke_root, tmp_path):
     ports = _free_ports(2)
     cluster = {"worker": [f"127.0.0.1:{p}" for p in ports]}
     runs = tmp_path / "mw"
-    sets = [x for o in _overrides(smoke_root, **{"train.strategy": '"multi_worker"', "train.runs_root": f'"{runs}"'})
-            for x in ("--set", o)]
+    sets = [
+        x
+        for o in _overrides(smoke_root, **{"train.strategy": '"multi_worker"', "train.runs_root": f'"{runs}"'})
+        for x in ("--set", o)
+    ]
     procs = []
     for index in range(2):
         env = {**os.environ, "TF_CONFIG": json.dumps({"cluster": cluster, "task": {"type": "worker", "index": index}})}
-        procs.append(subprocess.Popen(
-            [sys.executable, "-m", "paper_repro", "train", "--modality", "imu", "--experiment", str(SMOKE), *sets],
-            cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        ))
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "paper_repro", "train", "--modality", "imu", "--experiment", str(SMOKE), *sets],
+                cwd=REPO,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        )
     outputs = [p.communicate(timeout=300) for p in procs]
     for p, (_, err) in zip(procs, outputs, strict=True):
         assert p.returncode == 0, err[-2000:]
