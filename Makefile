@@ -14,7 +14,8 @@ TUM_ROOT ?= data/tum
 MIRROR ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint download imu model-summary synth
+.PHONY: help venv test lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
+        fuse train predict baselines evaluate-all table2 figure5 pipeline demo reproduce-check
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -41,13 +42,67 @@ lint: $(STAMP)  ## ruff: lint and formatting
 	$(PY) -m ruff check paper_repro tests
 	$(PY) -m ruff format --check paper_repro tests
 
+# --- data ---------------------------------------------------------------------------------------------
 download: $(STAMP)  ## fetch, verify and extract TUM sequences into data/tum (SEQUENCES="fr1/room fr2/desk", MIRROR=URL)
 	$(CLI) download $(SEQUENCES) --root $(TUM_ROOT) $(if $(MIRROR),--mirror $(MIRROR))
-imu: $(STAMP)  ## synthesise imu.txt (100 Hz accel + gyro from ground truth) for every sequence of experiments/EXP.toml
+
+synth: $(STAMP)  ## render the synthetic sequences (synth.sequences of $(CONFIG)) into synth.root
+	$(CLI) synth --experiment $(CONFIG)
+
+imu: $(STAMP)  ## synthesise imu.txt (100 Hz accel + gyro from ground truth) for every sequence of $(CONFIG)
 	$(CLI) imu --experiment $(CONFIG)
 
+data: $(STAMP)  ## the experiment's sequences (rendered if synthetic, downloaded if TUM) and their IMU
+	$(CLI) prepare --experiment $(CONFIG)
+
+# --- learning -----------------------------------------------------------------------------------------
 # Builds every model at the profile's input size; the paper profile peaks at about 7.6 GB of RAM (fused model).
 model-summary: $(STAMP)  ## Table I as built and each model's parameter counts -> results/$(EXP)/model_summary.json
 	$(CLI) model-summary --experiment $(CONFIG) --json results/$(EXP)/model_summary.json
-synth: $(STAMP)  ## render the synthetic default (synth.sequences of $(CONFIG)) into data/synthetic/
-	$(CLI) synth --experiment $(CONFIG)
+
+train-rgb: $(STAMP)  ## train the RGB network of every split (runs/$(EXP)/<split>/rgb/seed<k>/)
+	$(CLI) train --experiment $(CONFIG) --modality rgb
+
+train-depth: $(STAMP)  ## train the depth network of every split
+	$(CLI) train --experiment $(CONFIG) --modality depth
+
+train-imu: $(STAMP)  ## train the IMU network of every split
+	$(CLI) train --experiment $(CONFIG) --modality imu
+
+train-rgbd: train-rgb train-depth  ## the RGB-D ablation, initialised from the RGB and depth networks
+	$(CLI) train --experiment $(CONFIG) --modality rgbd
+
+fuse: train-rgb train-depth train-imu  ## the paper's fused network, initialised from the three single-modality ones
+	$(CLI) train --experiment $(CONFIG) --modality fused
+
+train: train-rgb train-depth train-imu train-rgbd fuse  ## every network of the experiment
+
+predict: $(STAMP)  ## trajectories of every trained network on the test sequences -> results/$(EXP)/trajectories/
+	$(CLI) predict --experiment $(CONFIG)
+
+baselines: $(STAMP)  ## OpenCV RGB-D odometry and zero-motion trajectories on the test sequences
+	$(CLI) baseline opencv --experiment $(CONFIG)
+	$(CLI) baseline zero --experiment $(CONFIG)
+
+# --- reports ------------------------------------------------------------------------------------------
+evaluate-all: $(STAMP)  ## ATE and RPE of every trajectory -> results/$(EXP)/metrics.json
+	$(CLI) evaluate-all --experiment $(CONFIG)
+
+table2: evaluate-all  ## Table II from metrics.json -> results/$(EXP)/table2.{md,csv,tex}
+	$(CLI) table2 --experiment $(CONFIG)
+
+figure5: $(STAMP)  ## Figure 5 -> results/$(EXP)/figure5.{png,pdf} and pointclouds/<sequence>.ply
+	$(CLI) figure5 --experiment $(CONFIG)
+
+pipeline: data train predict baselines table2 figure5  ## everything, in order, for experiments/$(EXP).toml
+
+demo:  ## set-up included: the whole pipeline on the embedded default (synthetic data, CPU-sized networks)
+	@start=$$(date +%s); $(MAKE) --no-print-directory pipeline EXP=demo && \
+	echo "make demo: finished in $$(( $$(date +%s) - start )) s" && cat results/demo/table2.md && \
+	echo "outputs: results/demo/{metrics.json,table2.md,table2.csv,table2.tex,figure5.png,figure5.pdf,config.toml}," \
+	     "results/demo/trajectories/, results/demo/pointclouds/; checkpoints in runs/demo/"
+
+reproduce-check:  ## CI: the smoke profile end to end, then check every artifact and the committed demo results
+	$(MAKE) --no-print-directory pipeline EXP=smoke
+	$(CLI) check --experiment experiments/smoke.toml
+	$(CLI) check --experiment experiments/demo.toml --committed

@@ -544,6 +544,72 @@ def _run_synth(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# prepare / check
+
+
+def _add_prepare(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "prepare", help="the experiment's sequences (rendered if synthetic, downloaded if TUM) and their imu.txt"
+    )
+    _add_experiment_args(p)
+    p.set_defaults(run=_run_prepare)
+
+
+def _run_prepare(args: argparse.Namespace) -> int:
+    from paper_repro.imu import write_sequence_imu
+    from paper_repro.tum.layout import sequence_dir
+
+    cfg = _load_config(args)
+    names = cfg.sequence_names()
+    if cfg.data.source == "synthetic":
+        from paper_repro.synth import load_texture_photos, synthesize_experiment
+
+        rendered = {s.name for s in cfg.synth.sequences}
+        missing = [n for n in names if n not in rendered]
+        if missing or Path(cfg.synth.root).resolve() != Path(cfg.data.root).resolve():
+            raise PaperReproError(
+                f"{args.experiment}: synthetic data must be rendered where it is read (synth.root = data.root) and "
+                f"every split's sequence must be in synth.sequences; missing: {', '.join(missing) or 'none'}"
+            )
+        synthesize_experiment(cfg.synth, load_texture_photos(cfg.synth.textures), report=_print_synth)
+    elif cfg.data.source == "tum":
+        from paper_repro.tum.download import download_sequence
+        from paper_repro.tum.sequences import get_sequence
+
+        for name in names:
+            download_sequence(get_sequence(name), cfg.data.root, progress=sys.stderr)
+    else:
+        raise PaperReproError(
+            f"{args.experiment}: data.source must be 'synthetic' or 'tum'. Received: {cfg.data.source!r}"
+        )
+    for name in names:
+        s = write_sequence_imu(sequence_dir(cfg.data.root, name), cfg.imu)
+        print(f"{s.path}: {s.n_samples} IMU samples")
+    return 0
+
+
+def _add_check(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("check", help="reproduction check: artifacts parse, numbers recompute, fused beats zero motion")
+    _add_experiment_args(p)
+    p.add_argument(
+        "--committed",
+        action="store_true",
+        help="check the committed results/<experiment>/ only (no data needed): metrics.json recomputes from the "
+        "committed trajectories and the ground truth in ../shared, table2.md matches it",
+    )
+    p.set_defaults(run=_run_check)
+
+
+def _run_check(args: argparse.Namespace) -> int:
+    from paper_repro.report.check import check_committed, check_experiment
+
+    cfg = _load_config(args)
+    (check_committed if args.committed else check_experiment)(cfg)
+    print(f"reproduction check of {cfg.name!r} passed")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_evaluate,
@@ -555,6 +621,8 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_evaluate_all,
     _add_table2,
     _add_figure5,
+    _add_prepare,
+    _add_check,
     _add_download,
     _add_imu,
     _add_imu_check,

@@ -170,6 +170,11 @@ class Figure5Config:
 
 
 @dataclasses.dataclass(frozen=True)
+class CheckConfig:
+    opencv_max_ate_m: float  # reproduce-check: the OpenCV baseline's ATE must stay below this
+
+
+@dataclasses.dataclass(frozen=True)
 class EvaluateConfig:
     max_diff_s: float  # TUM's ATE association window
 
@@ -210,6 +215,7 @@ class ExperimentConfig:
     evaluate: EvaluateConfig
     baseline: BaselineConfig
     figure5: Figure5Config
+    check: CheckConfig
     model: ModelConfig
 
     def split(self, name: str) -> SplitConfig:

@@ -242,7 +242,9 @@ def train(
     if verbose is None:
         verbose = 1 if sys.stderr.isatty() and sys.stdout.isatty() else 2
     start = time.monotonic()
-    history = model.fit(dataset, epochs=cfg.train.epochs, steps_per_epoch=steps, callbacks=callbacks, verbose=verbose)
+    history = model.fit(
+        dataset, epochs=cfg.train.epochs, steps_per_epoch=steps, callbacks=callbacks, verbose=verbose, shuffle=False
+    )
     seconds = time.monotonic() - start
     losses = history.history.get("loss", [])
     final_loss = float(losses[-1]) if losses else float("nan")

@@ -165,6 +165,9 @@ def test_killed_run_resumes_to_the_same_weights(smoke_root, tmp_path):
 
 
 def test_mirrored_strategy_matches_default(smoke_root, tmp_path):
+    # Batch normalisation and dropout see each replica's half batch and its own random stream, so they are
+    # switched off here: what remains must agree up to the order of floating-point sums.
+    same_math = {"model.batch_norm": "false", "model.dropout": "0.0"}
     losses = {}
     for strategy in ("default", "mirrored"):
         runs = tmp_path / strategy
@@ -173,6 +176,7 @@ def test_mirrored_strategy_matches_default(smoke_root, tmp_path):
             "train",
             "--modality",
             "depth",
+            **same_math,
             **{"train.strategy": f'"{strategy}"', "train.runs_root": f'"{runs}"'},
         )
         assert proc.returncode == 0, proc.stderr[-2000:]
@@ -196,9 +200,12 @@ def test_multi_worker_strategy_on_two_local_workers(smoke_root, tmp_path):
     ports = _free_ports(2)
     cluster = {"worker": [f"127.0.0.1:{p}" for p in ports]}
     runs = tmp_path / "mw"
+    same_math = {"model.dropout": "0.0"}  # each worker draws its own dropout masks
     sets = [
         x
-        for o in _overrides(smoke_root, **{"train.strategy": '"multi_worker"', "train.runs_root": f'"{runs}"'})
+        for o in _overrides(
+            smoke_root, **same_math, **{"train.strategy": '"multi_worker"', "train.runs_root": f'"{runs}"'}
+        )
         for x in ("--set", o)
     ]
     procs = []
@@ -223,9 +230,14 @@ def test_multi_worker_strategy_on_two_local_workers(smoke_root, tmp_path):
     assert (run / "model.keras").is_file()
     assert (run / ".worker1" / "model.keras").is_file()  # the non-chief writes privately
     default = tmp_path / "default"
-    proc = _run_cli(smoke_root, "train", "--modality", "imu", **{"train.runs_root": f'"{default}"'})
+    proc = _run_cli(smoke_root, "train", "--modality", "imu", **same_math, **{"train.runs_root": f'"{default}"'})
     assert proc.returncode == 0, proc.stderr[-2000:]
-    np.testing.assert_allclose(_history(run), _history(default / "smoke" / "smoke" / "imu" / "seed0"), rtol=1e-3)
+    reference = default / "smoke" / "smoke" / "imu" / "seed0"
+    # Gradients are all-reduced over both workers, so the weights follow the single-process run; the logged
+    # loss is the chief's own half of each batch (keras-team/keras#20585 workaround), hence the looser bound.
+    for x, y in zip(_weights(run / "model.keras"), _weights(reference / "model.keras"), strict=True):
+        np.testing.assert_allclose(x, y, atol=1e-4)
+    np.testing.assert_allclose(_history(run), _history(reference), rtol=0.1)
 
 
 # ------------------------------------------------------------------------------------------ bad input

@@ -39,6 +39,38 @@ def parse_method(stem: str) -> tuple[str, int | None]:
     return m["method"], int(m["seed"]) if m["seed"] is not None else None
 
 
+def _data_rows(path: Path) -> list[str]:
+    return [t for line in Path(path).read_text().splitlines() if (t := line.strip()) and not t.startswith("#")]
+
+
+def rows_sha256(rows: list[str]) -> str:
+    return hashlib.sha256("\n".join(rows).encode()).hexdigest()
+
+
+def groundtruth_provenance(gt_path: Path) -> dict:
+    """Where a sequence's ground truth comes from, so a result can be recomputed without the sequence.
+
+    A synthetic sequence's ``groundtruth.txt`` holds rows copied verbatim from a real TUM trajectory
+    (named in its ``synth.json``): recording that file, the first and last stamps and the rows' sha256 lets
+    anyone cut the same rows from ``../shared/tum`` again. A TUM sequence's ground truth is its own file.
+    """
+    rows = _data_rows(gt_path)
+    meta = gt_path.parent / "synth.json"
+    record = {"rows": len(rows), "rows_sha256": rows_sha256(rows)}
+    if meta.is_file():
+        source = json.loads(meta.read_text())["parameters"]["trajectory"]
+        record.update({"source": source, "first_s": rows[0].split()[0], "last_s": rows[-1].split()[0]})
+    else:
+        record["source"] = str(gt_path)
+    return record
+
+
+def rows_between(source: Path, first_s: str, last_s: str) -> list[str]:
+    """The data rows of ``source`` stamped from ``first_s`` to ``last_s`` inclusive (as synth copies them)."""
+    lo, hi = float(first_s), float(last_s)
+    return [r for r in _data_rows(source) if lo <= float(r.replace(",", " ").split()[0]) <= hi]
+
+
 def evaluate_entry(gt_path: Path, trajectory: Path, max_diff_s: float) -> dict:
     metrics = evaluate_trajectory(read_groundtruth(gt_path), read_trajectory(trajectory), max_diff_s)
     return {
@@ -46,6 +78,7 @@ def evaluate_entry(gt_path: Path, trajectory: Path, max_diff_s: float) -> dict:
         "trajectory_sha256": sha256_file(trajectory),
         "groundtruth": str(gt_path),
         "groundtruth_sha256": sha256_file(gt_path),
+        "groundtruth_provenance": groundtruth_provenance(gt_path),
         **metrics,
     }
 

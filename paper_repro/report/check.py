@@ -1,0 +1,151 @@
+"""The reproduction check: every artifact of an experiment exists and parses, every reported number is
+recomputable from the files it names, and the learned result beats the trivial one.
+
+``check_experiment`` (after a full run, e.g. the smoke profile in CI):
+
+1. metrics.json, table2.{md,csv,tex}, figure5.{png,pdf}, the point clouds, the resolved config and every
+   trajectory exist and parse;
+2. every metrics.json entry agrees with the ATE recomputed from its trajectory and ground truth files,
+   whose sha256 must match;
+3. on every synthetic test sequence the fused network's ATE (median over seeds) is below zero motion's;
+4. the OpenCV baseline's ATE is under ``check.opencv_max_ate_m`` (a bound justified in the config).
+
+``check_committed`` (on a fresh clone, no data needed): the committed ``results/<experiment>/metrics.json``
+is recomputable from the committed trajectory files and the ground-truth rows it names in ``../shared``.
+Each check prints one line; any failure raises :class:`CheckFailed`.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro.config import ExperimentConfig, load_experiment
+from paper_repro.errors import PaperReproError
+from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.report.metrics import read_metrics, results_dir, rows_between, rows_sha256, sha256_file
+from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
+
+RECOMPUTE_TOLERANCE_M = 1e-9  # the same files through the same code must give the same number
+
+
+class CheckFailed(PaperReproError):
+    """A reproduction check failed; the message says which artifact and what was expected."""
+
+
+def _say(message: str) -> None:
+    print(f"ok: {message}")
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise CheckFailed(message)
+
+
+def _check_artifacts(out: Path, record: dict) -> None:
+    import cv2
+    import trimesh
+
+    for name in ("table2.md", "table2.csv", "table2.tex", "figure5.png", "figure5.pdf", "config.toml"):
+        _require((out / name).is_file(), f"{out / name}: missing")
+    _require("Table II" in (out / "table2.md").read_text(), f"{out / 'table2.md'}: no Table II heading")
+    with open(out / "table2.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    _require(len(rows) >= 1 and "fused_median_m" in rows[0], f"{out / 'table2.csv'}: expected rows with fused_median_m")
+    _require(r"\begin{tabular}" in (out / "table2.tex").read_text(), f"{out / 'table2.tex'}: no tabular")
+    image = cv2.imread(str(out / "figure5.png"))
+    _require(image is not None and min(image.shape[:2]) > 200, f"{out / 'figure5.png'}: not a readable figure")
+    _require((out / "figure5.pdf").read_bytes()[:5] == b"%PDF-", f"{out / 'figure5.pdf'}: not a PDF")
+    load_experiment(out / "config.toml")
+    clouds = sorted((out / "pointclouds").glob("*.ply"))
+    _require(len(clouds) >= 1, f"{out / 'pointclouds'}: no .ply point cloud")
+    for ply in clouds:
+        cloud = trimesh.load(ply)
+        _require(len(cloud.vertices) > 100, f"{ply}: only {len(cloud.vertices)} points")
+    for entry in record["entries"]:
+        read_trajectory(entry["trajectory"])
+    _say(f"artifacts in {out} exist and parse ({len(record['entries'])} trajectories, {len(clouds)} point clouds)")
+
+
+def _recompute(entry: dict, gt: Trajectory) -> None:
+    path = Path(entry["trajectory"])
+    _require(path.is_file(), f"{path}: the trajectory behind a metrics.json entry is missing")
+    _require(sha256_file(path) == entry["trajectory_sha256"], f"{path}: sha256 differs from metrics.json")
+    again = evaluate_trajectory(gt, read_trajectory(path), entry["max_diff_s"])
+    for key in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg"):
+        _require(
+            abs(again[key] - entry[key]) <= RECOMPUTE_TOLERANCE_M,
+            f"{path}: {key} recomputes to {again[key]!r}, metrics.json says {entry[key]!r}",
+        )
+    _require(again["n_pairs"] == entry["n_pairs"], f"{path}: n_pairs recomputes to {again['n_pairs']}")
+
+
+def _median_ate(entries: list[dict], split: str, sequence: str, method: str) -> float | None:
+    values = [e["ate_rmse_m"] for e in entries if (e["split"], e["sequence"], e["method"]) == (split, sequence, method)]
+    return float(np.median(values)) if values else None
+
+
+def _check_claims(cfg: ExperimentConfig, record: dict) -> None:
+    entries = record["entries"]
+    keys = list(dict.fromkeys((e["split"], e["sequence"]) for e in entries))
+    for split, sequence in keys:
+        fused = _median_ate(entries, split, sequence, "fused")
+        zero = _median_ate(entries, split, sequence, "zero")
+        opencv = _median_ate(entries, split, sequence, "opencv")
+        _require(None not in (fused, zero, opencv), f"{split}/{sequence}: metrics.json lacks fused, zero or opencv")
+        if record["data_source"] == "synthetic":
+            _require(
+                fused < zero, f"{split}/{sequence}: fused ATE {fused:.4f} m is not below zero motion's {zero:.4f} m"
+            )
+            _say(f"{split}/{sequence}: fused ATE {fused:.4f} m < zero motion {zero:.4f} m")
+        bound = cfg.check.opencv_max_ate_m
+        _require(opencv < bound, f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m exceeds the bound {bound} m")
+        _say(f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m < bound {bound} m")
+
+
+def check_experiment(cfg: ExperimentConfig) -> None:
+    """Checks 1-4 of the module docstring on the experiment's outputs under results/."""
+    out = results_dir(cfg)
+    record = read_metrics(out / "metrics.json")
+    _check_artifacts(out, record)
+    for entry in record["entries"]:
+        _recompute(entry, read_groundtruth(entry["groundtruth"]))
+    _say(f"all {len(record['entries'])} metrics.json entries recompute from their trajectory files")
+    _check_claims(cfg, record)
+
+
+def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:
+    prov = entry["groundtruth_provenance"]
+    source = Path(prov["source"])  # relative to the repository root, e.g. ../shared/tum/fr2_desk/groundtruth.txt
+    _require(source.is_file(), f"{source}: the ground truth behind a committed result is not available")
+    if "first_s" in prov:
+        rows = rows_between(source, prov["first_s"], prov["last_s"])
+    else:
+        rows = [r for r in source.read_text().splitlines() if r.strip() and not r.startswith("#")]
+    _require(rows_sha256(rows) == prov["rows_sha256"], f"{source}: its rows differ from those the result was made with")
+    scratch.write_text("\n".join(rows) + "\n")
+    return read_groundtruth(scratch)
+
+
+def check_committed(cfg: ExperimentConfig) -> None:
+    """The committed results of ``cfg`` recompute from committed trajectories and the ground truth they name."""
+    import tempfile
+
+    from paper_repro.report.table2 import build_rows, render_markdown
+
+    out = results_dir(cfg)
+    record = read_metrics(out / "metrics.json")
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, entry in enumerate(record["entries"]):
+            gt = _groundtruth_from_provenance(entry, Path(tmp) / f"gt{k}.txt")
+            _recompute(entry, gt)
+    table = (out / "table2.md").read_text()
+    rebuilt = render_markdown(record, build_rows(record), str(out / "metrics.json"))
+    _require(table == rebuilt, f"{out / 'table2.md'}: differs from the table metrics.json gives (run make table2)")
+    _say(
+        f"committed {out / 'metrics.json'}: all {len(record['entries'])} entries recompute from the committed "
+        "trajectories and the ground truth rows in ../shared; table2.md is exactly the table it gives"
+    )
+    _check_claims(cfg, record)
