@@ -34,3 +34,21 @@ def test_registry_names():
     assert get_sequence("freiburg3_long_office_household").intrinsics.fx == 535.4
     with pytest.raises(PaperReproError, match="unknown TUM sequence 'fr9/x'"):
         get_sequence("fr9/x")
+
+
+def test_atomic_outputs_get_normal_permissions(tmp_path):
+    import os
+
+    from paper_repro.atomic import atomic_directory, atomic_output_path, atomic_write_text
+
+    mask = os.umask(0o022)
+    try:
+        assert (atomic_write_text(tmp_path / "a.txt", "x").stat().st_mode & 0o777) == 0o644
+        with atomic_output_path(tmp_path / "b.png") as tmp:
+            tmp.write_bytes(b"y")
+        assert ((tmp_path / "b.png").stat().st_mode & 0o777) == 0o644
+        with atomic_directory(tmp_path / "c") as folder:
+            (folder / "f").write_text("z")
+        assert ((tmp_path / "c").stat().st_mode & 0o777) == 0o755
+    finally:
+        os.umask(mask)

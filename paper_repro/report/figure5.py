@@ -54,9 +54,12 @@ def reconstruct_sequence(folder: Path, est_stamps_s: np.ndarray, poses: np.ndarr
     return voxel_downsample(np.concatenate(points), np.concatenate(colours), fig_cfg.voxel_m)
 
 
-def _set_equal_3d(ax, xyz: np.ndarray) -> None:
-    centre = (xyz.max(axis=0) + xyz.min(axis=0)) / 2
-    radius = max(float((xyz.max(axis=0) - xyz.min(axis=0)).max()) / 2, 1e-3)
+def _set_equal_3d(ax, xyz: np.ndarray, percentile: float = 0.0) -> None:
+    """Equal scales on all three axes around the points (ignoring ``percentile`` % outliers on each side)."""
+    lo = np.percentile(xyz, percentile, axis=0)
+    hi = np.percentile(xyz, 100 - percentile, axis=0)
+    centre = (hi + lo) / 2
+    radius = max(float((hi - lo).max()) / 2 * 1.05, 1e-3)
     for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
         setter(c - radius, c + radius)
     ax.set_box_aspect((1, 1, 1))
@@ -98,14 +101,14 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
         label = f"{sequence} ({cfg.data.source})"
         ax = fig.add_subplot(len(rows), 2, 2 * k + 1, projection="3d")
         g, e = ate.gt_positions_xyz_m, ate.est_positions_aligned_xyz_m
-        ax.add_collection3d(Line3DCollection(np.stack([g, e], axis=1), colors="red", linewidths=0.6, alpha=0.8))
+        ax.add_collection3d(Line3DCollection(np.stack([g, e], axis=1), colors="red", linewidths=0.5, alpha=0.6))
         ax.plot(
             *gt.positions_xyz_m[(gt.timestamps_s >= est.timestamps_s[0]) & (gt.timestamps_s <= est.timestamps_s[-1])].T,
             color="black",
             linewidth=1.2,
             label="ground truth",
         )
-        ax.plot(*e.T, color="tab:blue", linewidth=1.2, label=f"estimate ({fig_cfg.method})")
+        ax.plot(*e.T, color="tab:blue", linewidth=1.6, label=f"estimate ({fig_cfg.method})", zorder=5)
         _set_equal_3d(ax, np.vstack([g, e]))
         ax.set_title(f"{label}\nATE RMSE {ate.ate_rmse_m:.3f} m over {ate.n_pairs} poses", fontsize=10)
         ax.set_xlabel("x (m)")
@@ -115,8 +118,15 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
 
         ax2 = fig.add_subplot(len(rows), 2, 2 * k + 2, projection="3d")
         show = rng.permutation(len(points))[: fig_cfg.max_plot_points]
-        ax2.scatter(*points[show].T, c=colours[show] / 255.0, s=fig_cfg.point_size, linewidths=0, depthshade=False)
-        _set_equal_3d(ax2, points[show])
+        ax2.scatter(
+            *points[show].T,
+            c=colours[show] / 255.0,
+            s=fig_cfg.point_size,
+            linewidths=0,
+            depthshade=False,
+            rasterized=True,
+        )
+        _set_equal_3d(ax2, points[show], percentile=2.0)
         ax2.view_init(elev=fig_cfg.view_elevation_deg, azim=fig_cfg.view_azimuth_deg)
         ax2.set_title(
             f"reconstruction from the estimated poses\n{len(points):,} points ({fig_cfg.voxel_m * 100:g} cm voxels)",
