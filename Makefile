@@ -15,7 +15,7 @@ MIRROR ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help venv test lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
-        fuse train predict baselines evaluate-all table2 figure5 pipeline demo reproduce-check
+        fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -94,6 +94,9 @@ table2: evaluate-all  ## Table II from metrics.json -> results/$(EXP)/table2.{md
 figure5: $(STAMP)  ## Figure 5 -> results/$(EXP)/figure5.{png,pdf} and pointclouds/<sequence>.ply
 	$(CLI) figure5 --experiment $(CONFIG)
 
+check: $(STAMP)  ## the reproduction check of $(EXP): artifacts parse, metrics recompute, fused beats zero motion
+	$(CLI) check --experiment $(CONFIG)
+
 pipeline: data train predict baselines table2 figure5  ## everything, in order, for experiments/$(EXP).toml
 
 demo:  ## set-up included: the whole pipeline on the embedded default (synthetic data, CPU-sized networks)
@@ -101,6 +104,9 @@ demo:  ## set-up included: the whole pipeline on the embedded default (synthetic
 	echo "make demo: finished in $$(( $$(date +%s) - start )) s" && cat results/demo/table2.md && \
 	echo "outputs: results/demo/{metrics.json,table2.md,table2.csv,table2.tex,figure5.png,figure5.pdf,config.toml}," \
 	     "results/demo/trajectories/, results/demo/pointclouds/; checkpoints in runs/demo/"
+
+bench: $(STAMP)  ## speed and memory figures (needs make demo first for the data and the bf16 ATE) -> results/bench.json
+	$(CLI) bench
 
 reproduce-check:  ## CI: the smoke profile end to end, then check every artifact and the committed demo results
 	$(MAKE) --no-print-directory pipeline EXP=smoke

@@ -610,6 +610,28 @@ def _run_check(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# bench
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="speed and memory figures (inference, training, input pipeline, renderer)")
+    p.add_argument("--paper", type=Path, default=Path("experiments/paper.toml"), help="the paper profile")
+    p.add_argument("--demo", type=Path, default=Path("experiments/demo.toml"), help="the demo profile (data, bf16 ATE)")
+    p.add_argument("--out", type=Path, default=Path("results/bench.json"))
+    p.add_argument("--quick", action="store_true", help="fewer repeats (for a first look)")
+    p.set_defaults(run=_run_bench)
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from paper_repro.bench import format_table, run_bench
+
+    record = run_bench(args.paper, args.demo, args.out, quick=args.quick)
+    print(format_table(record))
+    print(f"wrote {args.out}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_evaluate,
@@ -623,6 +645,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_figure5,
     _add_prepare,
     _add_check,
+    _add_bench,
     _add_download,
     _add_imu,
     _add_imu_check,

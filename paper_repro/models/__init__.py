@@ -16,6 +16,7 @@ from paper_repro.models.odometry import (
     imu_samples_per_step,
     initialize_from_pretrained,
     set_input_statistics,
+    with_dtype_policy,
 )
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     "build_model",
     "conv_layer_specs",
     "imu_samples_per_step",
+    "with_dtype_policy",
     "initialize_from_pretrained",
     "set_input_statistics",
 ]

@@ -222,6 +222,18 @@ class OdometryModel(PaperModel):
         return config
 
 
+def with_dtype_policy(model: OdometryModel, dtype_policy: str) -> OdometryModel:
+    """The same network with the same weights under another dtype policy (a bf16 inference path, say).
+
+    Variables stay float32 under every policy, so the weights copy over exactly; only the computation changes.
+    """
+    config = model.get_config()
+    config["dtype_policy"] = dtype_policy
+    clone = OdometryModel.from_config(config)
+    clone.set_weights(model.get_weights())
+    return clone
+
+
 def imu_samples_per_step(imu_rate_hz: float, frame_rate_hz: float) -> int:
     """IMU samples per frame interval, ``round(imu_rate_hz / frame_rate_hz)`` (the paper: 100 / 10 = 10).
 

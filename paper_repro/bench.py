@@ -1,0 +1,472 @@
+"""``make bench``: measured speed and memory figures -> ``results/bench.json`` and a printed table.
+
+Every figure is the median of several timed runs after a warm-up, recorded with the machine it came from:
+
+1. inference: frame pairs per second of each model at the paper's 640x448, batch 1, one step, under the
+   ``float32`` and ``mixed_bfloat16`` policies, as a traced graph and with XLA;
+2. training: samples (windows) per second of one optimizer step per modality at the paper profile;
+3. the input pipeline: samples per second from the tf.data pipeline with the frame cache cold (decoding and
+   resizing PNGs) and warm, against what a training step consumes;
+4. peak resident memory of training each modality at the paper profile and batch size (one child process
+   per modality, so each peak is its own);
+5. the machine's measured matmul peak in float32 and bfloat16, and each model figure as a fraction of it
+   (achieved FLOP/s from the layers' multiply-accumulate counts);
+6. the synthetic renderer's frames per second;
+
+plus, where a trained demo model exists, the ATE of its trajectory under ``mixed_bfloat16`` against
+``float32`` with the same weights.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro.config import ExperimentConfig, load_experiment
+from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
+
+POLICIES = ("float32", "mixed_bfloat16")
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def timed(fn: Callable[[], object], *, warmup: int, repeats: int) -> dict:
+    """Median, min and max seconds of ``repeats`` calls after ``warmup`` untimed ones."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": repeats}
+
+
+def machine_info() -> dict:
+    import keras
+    import tensorflow as tf
+
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    flags = ""
+    try:
+        flags = next(line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags"))
+    except (OSError, StopIteration):
+        pass
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "cpu_features": [f for f in ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16") if f in flags.split()],
+        "memory_gib": round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30, 1),
+        "gpus": [d.name for d in tf.config.list_physical_devices("GPU")],
+        "python": platform.python_version(),
+        "tensorflow": tf.__version__,
+        "keras": keras.__version__,
+        "numpy": np.__version__,
+        "onednn": os.environ.get("TF_ENABLE_ONEDNN_OPTS", "default (on for x86 Linux builds)"),
+    }
+
+
+# --------------------------------------------------------------------------------------------------------
+# FLOP counts
+
+
+def model_macs_per_pair(model) -> int:
+    """Multiply-accumulates of one frame pair through ``model``: convolutions, LSTMs and the head."""
+    import keras
+
+    from paper_repro.models import ConvEncoder, IMUEncoder
+
+    macs = 0
+    for layer in model.layers:
+        if isinstance(layer, ConvEncoder):
+            for sub in layer.layers:
+                if isinstance(sub, keras.layers.Conv2D):
+                    _, h, w, c_out = sub.output.shape
+                    kh, kw, c_in, _ = sub.kernel.shape
+                    macs += h * w * c_out * kh * kw * c_in
+        elif isinstance(layer, IMUEncoder):
+            for sub in layer.layers:
+                if isinstance(sub, keras.layers.LSTM):
+                    steps = layer.imu_samples
+                    n_in, units = sub.cell.kernel.shape[0], sub.units
+                    macs += steps * 4 * units * (n_in + units)
+        elif isinstance(layer, keras.layers.LSTM):
+            n_in, units = layer.cell.kernel.shape[0], layer.units
+            macs += 4 * units * (n_in + units)
+        elif isinstance(layer, keras.layers.Dense):
+            macs += int(np.prod(layer.kernel.shape))
+    return int(macs)
+
+
+def matmul_peak_gflops(dtype: str, *, n: int, repeats: int) -> dict:
+    """Measured GFLOP/s of an n x n x n matmul in ``dtype`` (the machine's practical peak)."""
+    import tensorflow as tf
+
+    a = tf.random.stateless_normal((n, n), seed=(1, 2), dtype=tf.float32)
+    b = tf.random.stateless_normal((n, n), seed=(3, 4), dtype=tf.float32)
+    a, b = tf.cast(a, dtype), tf.cast(b, dtype)
+    step = tf.function(lambda: tf.reduce_sum(tf.cast(tf.matmul(a, b), tf.float32)))
+    t = timed(lambda: step().numpy(), warmup=2, repeats=repeats)
+    return {"gflops": 2 * n**3 / t["median_s"] / 1e9, "n": n, **t}
+
+
+# --------------------------------------------------------------------------------------------------------
+# Inference
+
+
+def _random_inputs(rng: np.random.Generator, modality: str, cfg: ExperimentConfig, batch: int, steps: int) -> dict:
+    h, w = cfg.data.image_height, cfg.data.image_width
+    samples = round(cfg.imu.rate_hz / cfg.data.frame_rate_hz)
+    out = {}
+    if "rgb" in MODALITY_INPUTS[modality]:
+        out["rgb"] = rng.uniform(0, 255, (batch, steps, h, w, 6)).astype(np.float32)
+    if "depth" in MODALITY_INPUTS[modality]:
+        out["depth"] = rng.uniform(0.5, 5.0, (batch, steps, h, w, 2)).astype(np.float32)
+    if "imu" in MODALITY_INPUTS[modality]:
+        out["imu"] = rng.normal(0, 1, (batch, steps, samples, 6)).astype(np.float32)
+    return out
+
+
+def _build(cfg: ExperimentConfig, modality: str, policy: str):
+    from dataclasses import replace
+
+    from paper_repro.models import build_model, imu_samples_per_step
+
+    return build_model(
+        replace(cfg.model, dtype_policy=policy),
+        image_height=cfg.data.image_height,
+        image_width=cfg.data.image_width,
+        imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
+        modality=modality,
+    )
+
+
+def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: dict) -> list[dict]:
+    import keras
+    import tensorflow as tf
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for modality in modalities:
+        for policy in POLICIES:
+            model = _build(cfg, modality, policy)
+            inputs = {k: tf.constant(v) for k, v in _random_inputs(rng, modality, cfg, 1, 1).items()}
+            macs = model_macs_per_pair(model)
+            for mode in ("graph", "xla"):
+                fn = tf.function(lambda x, m=model: m(x, training=False), jit_compile=(mode == "xla"))
+                try:
+                    t = timed(lambda f=fn, x=inputs: f(x).numpy(), warmup=2, repeats=repeats)
+                except Exception as e:  # XLA may not support an op on this backend: record, don't fail
+                    rows.append({"modality": modality, "policy": policy, "mode": mode, "error": str(e)[:200]})
+                    continue
+                fps = 1.0 / t["median_s"]
+                peak = peaks["bfloat16" if policy == "mixed_bfloat16" else "float32"]["gflops"]
+                achieved = 2 * macs * fps / 1e9
+                rows.append(
+                    {
+                        "modality": modality,
+                        "policy": policy,
+                        "mode": mode,
+                        "frame_pairs_per_s": fps,
+                        "gflop_per_pair": 2 * macs / 1e9,
+                        "achieved_gflops": achieved,
+                        "fraction_of_peak": achieved / peak,
+                        **t,
+                    }
+                )
+                _log(
+                    f"  inference {modality:5s} {policy:14s} {mode:5s}: {fps:8.2f} frame pairs/s "
+                    f"({achieved:.1f} GFLOP/s, {achieved / peak:.0%} of the matmul peak)"
+                )
+            del model
+            keras.backend.clear_session()
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------------
+# Training step and memory (one child process per modality)
+
+
+def _train_child(experiment: Path, modality: str, repeats: int) -> dict:
+    """One optimizer step at the experiment's profile: samples/s and this process's peak RSS."""
+    import keras
+    import tensorflow as tf
+
+    from paper_repro.train import pose_loss
+
+    cfg = load_experiment(experiment)
+    model = _build(cfg, modality, cfg.model.dtype_policy)
+    model.compile(optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=pose_loss(cfg.train.rotation_weight))
+    rng = np.random.default_rng(0)
+    batch, steps = cfg.train.batch_size, cfg.train.window
+    x = {k: tf.constant(v) for k, v in _random_inputs(rng, modality, cfg, batch, steps).items()}
+    y = tf.constant(rng.normal(0, 0.01, (batch, steps, 6)).astype(np.float32))
+    t = timed(lambda: model.train_on_batch(x, y), warmup=1, repeats=repeats)
+    macs = model_macs_per_pair(model)
+    return {
+        "modality": modality,
+        "batch_size": batch,
+        "window": steps,
+        "samples_per_s": batch / t["median_s"],
+        "frame_pairs_per_s": batch * steps / t["median_s"],
+        "gflop_per_step": 3 * 2 * macs * batch * steps / 1e9,
+        "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+        "parameters": model.count_params(),
+        **t,
+    }
+
+
+def bench_training(experiment: Path, modalities, *, repeats: int, timeout_s: float) -> list[dict]:
+    rows = []
+    for modality in modalities:
+        cmd = [sys.executable, "-m", "paper_repro.bench", "--child-train", str(experiment), modality, str(repeats)]
+        start = time.perf_counter()
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, check=False)
+        except subprocess.TimeoutExpired:
+            rows.append({"modality": modality, "error": f"did not finish within {timeout_s:.0f} s"})
+            _log(f"  training {modality}: timed out after {timeout_s:.0f} s")
+            continue
+        if proc.returncode != 0:
+            reason = "killed (out of memory?)" if proc.returncode < 0 else proc.stderr.strip().splitlines()[-1:]
+            rows.append({"modality": modality, "error": f"exit {proc.returncode}: {reason}"})
+            _log(f"  training {modality}: failed, exit {proc.returncode}")
+            continue
+        row = json.loads(proc.stdout.strip().splitlines()[-1])
+        row["wall_s_with_build"] = time.perf_counter() - start
+        rows.append(row)
+        _log(
+            f"  training {modality:5s}: {row['samples_per_s']:.3f} samples/s "
+            f"({row['frame_pairs_per_s']:.2f} frame pairs/s), peak RSS {row['peak_rss_gib']:.1f} GiB"
+        )
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------------
+# Input pipeline
+
+
+def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, batches: int) -> dict:
+    """Samples/s from the tf.data pipeline at ``cfg``'s preprocessing, cold (cache built) and warm."""
+    import shutil
+
+    from paper_repro import data
+
+    shutil.rmtree(cache_dir, ignore_errors=True)
+    samples = data.load_split_samples(cfg, cfg.split(next(iter(cfg.splits))).train[:1])
+    pre = data.Preprocessing.from_config(cfg)
+    start = time.perf_counter()
+    caches = [data.build_frame_cache(s, pre, cache_dir) for s in samples]
+    cold_frames = sum(len(s.frame_stamps_s) for s in samples)
+    cold_s = time.perf_counter() - start
+    windows = data.training_windows(samples, cfg.train.window, 1)
+    source = data.WindowSource(samples, caches, cfg.train.window, MODALITY_INPUTS[modality])
+    batch = cfg.train.batch_size
+    order = np.resize(np.arange(len(windows)), batches * batch)
+    ds = data.make_dataset(source, windows, order, batch, cfg.train.prefetch)
+
+    def drain():
+        for _ in ds:
+            pass
+
+    t = timed(drain, warmup=1, repeats=3)
+    warm = batches * batch / t["median_s"]
+    # A window needs window + 1 frames; building the cache decodes each frame once.
+    cold = cold_frames / cold_s / (cfg.train.window + 1) * cfg.train.window
+    shutil.rmtree(cache_dir, ignore_errors=True)
+    _log(
+        f"  pipeline ({modality}, {cfg.data.image_width}x{cfg.data.image_height}): warm {warm:.1f} samples/s, "
+        f"cold (decode + resize {cold_frames / cold_s:.1f} frames/s) ~{cold:.1f} samples/s"
+    )
+    return {
+        "modality": modality,
+        "image": [cfg.data.image_width, cfg.data.image_height],
+        "batch_size": batch,
+        "window": cfg.train.window,
+        "warm_samples_per_s": warm,
+        "cold_frames_per_s": cold_frames / cold_s,
+        "cold_samples_per_s_equivalent": cold,
+        **{f"warm_{k}": v for k, v in t.items()},
+    }
+
+
+# --------------------------------------------------------------------------------------------------------
+# bf16 trajectory against float32
+
+
+def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
+    """ATE of the trained demo fused model's trajectory under mixed_bfloat16 vs float32, same weights."""
+    from paper_repro import data
+    from paper_repro.evaluate import absolute_trajectory_error
+    from paper_repro.models import with_dtype_policy
+    from paper_repro.predict import predict_relative, trajectory_from_relative
+    from paper_repro.train import load_trained, model_path
+    from paper_repro.tum.files import read_groundtruth
+    from paper_repro.tum.layout import sequence_dir
+
+    split = next(iter(cfg.splits))
+    seed = cfg.train.seeds[0]
+    if not model_path(cfg, split, "fused", seed).is_file():
+        _log(f"  bf16 ATE: no trained fused model of {cfg.name!r} (run make demo first); skipped")
+        return None
+    sequence = cfg.split(split).test[0]
+    folder = sequence_dir(cfg.data.root, sequence)
+    samples = data.load_sequence_samples(folder, cfg, name=sequence)
+    cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
+    source = data.WindowSource([samples], [cache], cfg.train.window, MODALITY_INPUTS["fused"])
+    gt = read_groundtruth(folder / "groundtruth.txt")
+    model32 = load_trained(cfg, split, "fused", seed)
+    out = {"experiment": cfg.name, "sequence": sequence}
+    for policy, model in (("float32", model32), ("mixed_bfloat16", with_dtype_policy(model32, "mixed_bfloat16"))):
+        rel = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size)
+        traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
+        out[f"ate_rmse_m_{policy}"] = absolute_trajectory_error(gt, traj, cfg.evaluate.max_diff_s).ate_rmse_m
+    out["relative_difference"] = abs(out["ate_rmse_m_mixed_bfloat16"] / out["ate_rmse_m_float32"] - 1)
+    _log(
+        f"  bf16 ATE on {sequence}: float32 {out['ate_rmse_m_float32']:.4f} m, mixed_bfloat16 "
+        f"{out['ate_rmse_m_mixed_bfloat16']:.4f} m ({out['relative_difference']:.2%} apart)"
+    )
+    return out
+
+
+# --------------------------------------------------------------------------------------------------------
+
+
+def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False) -> dict:
+    """All figures of the module docstring; writes ``out`` (JSON) and returns the record."""
+    import tensorflow as tf
+
+    from paper_repro.atomic import atomic_write_text
+
+    repeats = 2 if quick else 5
+    paper_cfg, demo_cfg = load_experiment(paper), load_experiment(demo)
+    record: dict = {"machine": machine_info(), "quick": quick, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    _log(f"bench on {record['machine']['cpu']} ({record['machine']['cores']} cores), TF {tf.__version__}")
+    record["matmul_peak"] = {
+        dtype: matmul_peak_gflops(dtype, n=2048, repeats=repeats) for dtype in ("float32", "bfloat16")
+    }
+    for dtype, r in record["matmul_peak"].items():
+        _log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s")
+    record["inference"] = bench_inference(
+        paper_cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
+    )
+    record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
+    for row in record["training"]:
+        if "gflop_per_step" in row:
+            row["fraction_of_peak"] = (
+                row["gflop_per_step"] / row["median_s"] / record["matmul_peak"]["float32"]["gflops"]
+            )
+    record["input_pipeline"] = {
+        "paper_profile": bench_pipeline(
+            _with_data(paper_cfg, demo_cfg),
+            "fused",
+            Path(demo_cfg.data.cache_dir) / "bench",
+            batches=4 if quick else 10,
+        ),
+    }
+    fused = next((r for r in record["training"] if r.get("modality") == "fused" and "samples_per_s" in r), None)
+    if fused:
+        record["input_pipeline"]["training_consumes_samples_per_s"] = fused["samples_per_s"]
+        record["input_pipeline"]["warm_over_consumption"] = (
+            record["input_pipeline"]["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
+        )
+    record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90)
+    record["bf16_ate"] = bench_bf16_ate(demo_cfg)
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    atomic_write_text(out, json.dumps(record, indent=2) + "\n")
+    return record
+
+
+def _with_data(paper_cfg: ExperimentConfig, demo_cfg: ExperimentConfig) -> ExperimentConfig:
+    """The paper profile's preprocessing (640x448) on the demo's synthetic sequences (no TUM data here)."""
+    from dataclasses import replace
+
+    data_cfg = replace(demo_cfg.data, image_height=paper_cfg.data.image_height, image_width=paper_cfg.data.image_width)
+    return replace(demo_cfg, data=data_cfg, train=paper_cfg.train)
+
+
+def bench_renderer(cfg: ExperimentConfig, *, frames: int) -> dict:
+    from paper_repro.synth import load_texture_photos, render_benchmark
+
+    entry = cfg.synth.sequences[0]
+    result = render_benchmark(
+        entry.trajectory,
+        entry.camera,
+        cfg.synth,
+        load_texture_photos(cfg.synth.textures),
+        frames,
+        start_s=entry.start_s,
+    )
+    _log(f"  renderer: {result['frames_per_s']:.1f} frames/s at 640x480 with {result['workers']} workers")
+    return result
+
+
+def format_table(record: dict) -> str:
+    m = record["machine"]
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, TF {m['tensorflow']}, "
+        f"GPUs: {', '.join(m['gpus']) or 'none'}"
+    ]
+    for dtype, r in record["matmul_peak"].items():
+        lines.append(f"matmul peak {dtype:9s} {r['gflops']:8.1f} GFLOP/s")
+    lines.append("inference at 640x448, batch 1 (frame pairs/s, fraction of the matmul peak):")
+    for r in record["inference"]:
+        if "error" in r:
+            lines.append(f"  {r['modality']:5s} {r['policy']:14s} {r['mode']:5s}  error: {r['error'][:60]}")
+        else:
+            lines.append(
+                f"  {r['modality']:5s} {r['policy']:14s} {r['mode']:5s} {r['frame_pairs_per_s']:9.2f}  "
+                f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.1f} GFLOP/pair)"
+            )
+    lines.append("training, one optimizer step at the paper profile:")
+    for r in record["training"]:
+        if "error" in r:
+            lines.append(f"  {r['modality']:5s} error: {r['error']}")
+        else:
+            lines.append(
+                f"  {r['modality']:5s} {r['samples_per_s']:8.3f} samples/s  {r['median_s']:8.2f} s/step  "
+                f"peak RSS {r['peak_rss_gib']:5.1f} GiB  {r.get('fraction_of_peak', float('nan')):6.1%} of peak"
+            )
+    p = record["input_pipeline"]
+    lines.append(
+        f"input pipeline (640x448, fused inputs): warm {p['paper_profile']['warm_samples_per_s']:.1f} samples/s, "
+        f"cold decode {p['paper_profile']['cold_frames_per_s']:.1f} frames/s"
+        + (
+            f"; training consumes {p['training_consumes_samples_per_s']:.3f} samples/s "
+            f"(warm pipeline = {p['warm_over_consumption']:.0f}x)"
+            if "warm_over_consumption" in p
+            else ""
+        )
+    )
+    r = record["renderer"]
+    lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")
+    if record.get("bf16_ate"):
+        b = record["bf16_ate"]
+        lines.append(
+            f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}): {b['ate_rmse_m_float32']:.4f} m vs "
+            f"{b['ate_rmse_m_mixed_bfloat16']:.4f} m ({b['relative_difference']:.2%})"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__" and len(sys.argv) == 5 and sys.argv[1] == "--child-train":
+    print(json.dumps(_train_child(Path(sys.argv[2]), sys.argv[3], int(sys.argv[4]))))

@@ -1,0 +1,138 @@
+"""Table II, metrics naming, point clouds and FLOP counts, on constructed inputs."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import numpy as np
+import pytest
+
+from paper_repro.errors import PaperReproError
+from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
+from paper_repro.report.metrics import parse_method, rows_between, rows_sha256
+from paper_repro.report.table2 import build_rows, render_csv, render_markdown, render_tex
+from paper_repro.tum.sequences import CAMERAS
+
+
+def _entry(split, sequence, method, seed, ate, source="tum"):
+    return {
+        "split": split,
+        "sequence": sequence,
+        "method": method,
+        "seed": seed,
+        "data_source": source,
+        "ate_rmse_m": ate,
+        "trajectory": f"{sequence}/{method}.txt",
+    }
+
+
+def _record(entries):
+    return {
+        "version": 1,
+        "experiment": "x",
+        "data_source": entries[0]["data_source"],
+        "max_diff_s": 0.02,
+        "entries": entries,
+    }
+
+
+def test_table2_medians_over_seeds_and_quoted_columns():
+    entries = [
+        _entry("fr1", "freiburg1_room", "fused", 0, 0.30),
+        _entry("fr1", "freiburg1_room", "fused", 1, 0.10),
+        _entry("fr1", "freiburg1_room", "fused", 2, 0.20),
+        _entry("fr1", "freiburg1_room", "zero", None, 0.90),
+    ]
+    record = _record(entries)
+    rows = build_rows(record)
+    assert len(rows) == 1
+    fused = rows[0]["fused"]
+    assert (fused["median"], fused["min"], fused["max"], fused["n"]) == (0.20, 0.10, 0.30, 3)
+    assert rows[0]["quoted:DVO SLAM"] == 0.043 and rows[0]["quoted:Ours (paper)"] == 0.056
+    assert rows[0]["rgb"] is None
+    md = render_markdown(record, rows, "results/x/metrics.json")
+    assert "| fr1/room (TUM, split fr1) | 0.043 | 0.087 | 0.047 | 0.056 | 0.200 [0.100–0.300] |" in md
+    assert "(quoted [q1])" in md and "(measured)" in md and "0.053 m on fr1/room" in md
+    table = list(csv.DictReader(io.StringIO(render_csv(rows))))
+    assert table[0]["fused_median_m"] == "0.200000" and table[0]["fused_n"] == "3"
+    assert table[0]["quoted_dvo_slam_m"] == "0.043"
+    assert r"\begin{tabular}" in render_tex(record, rows) and "0.200 [0.100--0.300]" in render_tex(record, rows)
+
+
+def test_synthetic_rows_say_so_and_never_get_quoted_numbers():
+    record = _record(
+        [
+            _entry("s", "synth_fr2_desk", "fused", 0, 0.2, "synthetic"),
+            _entry("s", "synth_fr2_desk", "zero", None, 0.4, "synthetic"),
+        ]
+    )
+    rows = build_rows(record)
+    assert rows[0]["label"] == "synth_fr2_desk (synthetic, split s)"
+    assert all(rows[0][f"quoted:{c}"] is None for c in ("DVO SLAM", "RGB-D SLAM", "ORB-SLAM2", "Ours (paper)"))
+    assert "synthetic sequences (the embedded default), not TUM" in render_markdown(record, rows, "m.json")
+
+
+def test_table2_refuses_mixed_sources():
+    record = _record([_entry("s", "a", "fused", 0, 0.2, "synthetic"), _entry("t", "b", "fused", 0, 0.2, "tum")])
+    with pytest.raises(PaperReproError, match="mixes data sources"):
+        build_rows(record)
+
+
+def test_method_names():
+    assert parse_method("fused-seed3") == ("fused", 3)
+    assert parse_method("opencv") == ("opencv", None)
+    with pytest.raises(PaperReproError, match="expected <method> or <method>-seed<k>"):
+        parse_method("Fused seed")
+
+
+def test_groundtruth_rows_are_cut_again_exactly(tum, tmp_path):
+    source = tum / "fr2_desk" / "groundtruth.txt"
+    rows = rows_between(source, "1311868220.0", "1311868221.0")
+    assert 250 < len(rows) < 350
+    assert all(1311868220.0 <= float(r.split()[0]) <= 1311868221.0 for r in rows)
+    assert rows_sha256(rows) == rows_sha256(rows_between(source, "1311868220.0", "1311868221.0"))
+
+
+def test_backprojection_of_a_flat_wall_and_voxels(tmp_path):
+    camera = CAMERAS["fr1"]
+    depth = np.full((48, 64), 2.0, np.float32)
+    depth[0, 0] = 0.0  # no measurement: no point
+    rgb = np.full((48, 64, 3), 200, np.uint8)
+    pose = np.eye(4)
+    pose[:3, 3] = [1.0, 2.0, 3.0]
+    points, colours = backproject(depth, rgb, camera, pose)
+    assert len(points) == 48 * 64 - 1
+    np.testing.assert_allclose(points[:, 2], 5.0)  # z = 2 m in front of a camera at z = 3
+    u, v = 10, 20
+    k = v * 64 + u - 1
+    np.testing.assert_allclose(
+        points[k, :2], [1.0 + (u - camera.cx) * 2 / camera.fx, 2.0 + (v - camera.cy) * 2 / camera.fy]
+    )
+    down, down_c = voxel_downsample(points, colours, 0.5)
+    assert len(down) < len(points) and np.all(down_c == 200)
+    import trimesh
+
+    cloud = trimesh.load(write_ply(tmp_path / "c.ply", down, down_c))
+    assert len(cloud.vertices) == len(down)
+
+
+def test_multiply_accumulate_count_of_a_tiny_model():
+    from paper_repro.bench import model_macs_per_pair
+    from paper_repro.config import ConvLayerConfig, load_experiment
+    from paper_repro.models import build_model
+
+    from .conftest import REPO
+
+    cfg = load_experiment(REPO / "experiments" / "smoke.toml")
+    layers = (ConvLayerConfig("conv1", 3, 2, 4), ConvLayerConfig("conv6", 3, 2, 8))
+    from dataclasses import replace
+
+    model_cfg = replace(
+        cfg.model, rgb_layers=layers, pose_lstm_units=5, pose_lstm_layers=1, feature_reduction="avgpool"
+    )
+    model = build_model(model_cfg, image_height=16, image_width=16, imu_samples=10, modality="rgb")
+    conv = 8 * 8 * 4 * 3 * 3 * 6 + 4 * 4 * 8 * 3 * 3 * 4
+    lstm = 4 * 5 * (8 + 5)
+    head = 5 * 6
+    assert model_macs_per_pair(model) == conv + lstm + head
