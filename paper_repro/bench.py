@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -117,16 +116,34 @@ def model_macs_per_pair(model) -> int:
     return int(macs)
 
 
-def matmul_peak_gflops(dtype: str, *, n: int, repeats: int) -> dict:
-    """Measured GFLOP/s of an n x n x n matmul in ``dtype`` (the machine's practical peak)."""
+def matmul_peak_gflops(dtype: str, *, sizes: tuple[int, ...], repeats: int) -> dict:
+    """Measured GFLOP/s of n x n x n matmuls in ``dtype``; the best size is the machine's practical peak."""
     import tensorflow as tf
 
-    a = tf.random.stateless_normal((n, n), seed=(1, 2), dtype=tf.float32)
-    b = tf.random.stateless_normal((n, n), seed=(3, 4), dtype=tf.float32)
-    a, b = tf.cast(a, dtype), tf.cast(b, dtype)
-    step = tf.function(lambda: tf.reduce_sum(tf.cast(tf.matmul(a, b), tf.float32)))
-    t = timed(lambda: step().numpy(), warmup=2, repeats=repeats)
-    return {"gflops": 2 * n**3 / t["median_s"] / 1e9, "n": n, **t}
+    by_size = {}
+    for n in sizes:
+        a = tf.cast(tf.random.stateless_normal((n, n), seed=(1, 2)), dtype)
+        b = tf.cast(tf.random.stateless_normal((n, n), seed=(3, 4)), dtype)
+        step = tf.function(lambda a=a, b=b: tf.matmul(a, b)[0, 0])
+        t = timed(lambda f=step: f().numpy(), warmup=2, repeats=repeats)
+        by_size[str(n)] = 2 * n**3 / t["median_s"] / 1e9
+    best = max(by_size, key=by_size.get)
+    return {"gflops": by_size[best], "n": int(best), "gflops_by_size": by_size}
+
+
+def nominal_peak_gflops() -> float | None:
+    """Cores x clock x 32 float32 FLOP per cycle (two 256-bit FMA units, AVX2), from /proc/cpuinfo.
+
+    The clock is BogoMIPS / 2 (the nominal base clock on x86); turbo clocks make the real peak higher.
+    """
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+    bogomips = [float(line.split(":")[1]) for line in text.splitlines() if line.lower().startswith("bogomips")]
+    if not bogomips or "avx2" not in text or " fma" not in text:
+        return None
+    return len(bogomips) * bogomips[0] / 2 / 1e3 * 32
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -222,6 +239,9 @@ def _train_child(experiment: Path, modality: str, repeats: int) -> dict:
     y = tf.constant(rng.normal(0, 0.01, (batch, steps, 6)).astype(np.float32))
     t = timed(lambda: model.train_on_batch(x, y), warmup=1, repeats=repeats)
     macs = model_macs_per_pair(model)
+    # VmHWM: this process's own peak (ru_maxrss would carry the parent's peak across fork and exec on Linux).
+    status = Path("/proc/self/status").read_text()
+    peak_kib = next(int(line.split()[1]) for line in status.splitlines() if line.startswith("VmHWM"))
     return {
         "modality": modality,
         "batch_size": batch,
@@ -229,7 +249,7 @@ def _train_child(experiment: Path, modality: str, repeats: int) -> dict:
         "samples_per_s": batch / t["median_s"],
         "frame_pairs_per_s": batch * steps / t["median_s"],
         "gflop_per_step": 3 * 2 * macs * batch * steps / 1e9,
-        "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+        "peak_rss_gib": peak_kib / 2**20,
         "parameters": model.count_params(),
         **t,
     }
@@ -361,15 +381,17 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False) -> dic
     paper_cfg, demo_cfg = load_experiment(paper), load_experiment(demo)
     record: dict = {"machine": machine_info(), "quick": quick, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     _log(f"bench on {record['machine']['cpu']} ({record['machine']['cores']} cores), TF {tf.__version__}")
+    # Training first, in child processes, while this process is still small.
+    record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
     record["matmul_peak"] = {
-        dtype: matmul_peak_gflops(dtype, n=2048, repeats=repeats) for dtype in ("float32", "bfloat16")
+        dtype: matmul_peak_gflops(dtype, sizes=(1024, 2048, 4096), repeats=repeats) for dtype in ("float32", "bfloat16")
     }
+    record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
     for dtype, r in record["matmul_peak"].items():
-        _log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s")
+        _log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s (n = {r['n']})")
     record["inference"] = bench_inference(
         paper_cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
     )
-    record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
     for row in record["training"]:
         if "gflop_per_step" in row:
             row["fraction_of_peak"] = (

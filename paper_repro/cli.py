@@ -21,8 +21,10 @@ EXIT_USAGE = 2
 DEFAULT_EXPERIMENT = Path(__file__).resolve().parents[1] / "experiments" / "base.toml"
 
 
-def _add_experiment_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--experiment", required=True, type=Path, help="experiment config, e.g. experiments/demo.toml")
+def _add_experiment_args(
+    p: argparse.ArgumentParser, *, required: bool = True, help: str = "experiment config, e.g. experiments/demo.toml"
+) -> None:
+    p.add_argument("--experiment", required=required, type=Path, help=help)
     p.add_argument(
         "--set",
         dest="overrides",
@@ -34,9 +36,10 @@ def _add_experiment_args(p: argparse.ArgumentParser) -> None:
 
 
 def _load_config(args: argparse.Namespace):
+    """The experiment of --experiment (experiments/base.toml where it is optional and not given)."""
     from paper_repro.config import load_experiment
 
-    return load_experiment(args.experiment, args.overrides)
+    return load_experiment(args.experiment or DEFAULT_EXPERIMENT, args.overrides)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -299,19 +302,11 @@ def _run_figure5(args: argparse.Namespace) -> int:
 
 
 def _imu_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--experiment",
-        type=Path,
+    _add_experiment_args(
+        p,
+        required=False,
         help="experiment config for the [imu] values (and, without SEQUENCE_DIR, the sequences); "
         "default: experiments/base.toml",
-    )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config value, e.g. --set imu.position_cutoff_hz=6 (repeatable)",
     )
 
 
@@ -346,12 +341,11 @@ def _run_imu(args: argparse.Namespace) -> int:
     import dataclasses
     import time
 
-    from paper_repro.config import load_experiment
     from paper_repro.imu import write_sequence_imu
 
     if not args.sequence_dirs and args.experiment is None:
         raise PaperReproError("give SEQUENCE_DIR... or --experiment FILE (to do every sequence of the experiment)")
-    config = load_experiment(args.experiment or DEFAULT_EXPERIMENT, args.overrides)
+    config = _load_config(args)
     flags = {"rate_hz": args.rate, "sigma_acc": args.sigma_acc, "sigma_gyro": args.sigma_gyro, "seed": args.seed}
     imu_config = dataclasses.replace(config.imu, **{k: v for k, v in flags.items() if v is not None})
     for folder in _imu_sequence_dirs(args, config):
@@ -389,11 +383,10 @@ def _run_imu_check(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from paper_repro.config import load_experiment
     from paper_repro.imu_check import compare_accelerometer, gravity_candidates
     from paper_repro.tum.files import read_accelerometer, read_groundtruth
 
-    config = load_experiment(args.experiment or DEFAULT_EXPERIMENT, args.overrides).imu
+    config = _load_config(args).imu
     if args.bandwidth is not None:
         config = dataclasses.replace(config, check_bandwidth_hz=args.bandwidth)
     magnitude = float(np.linalg.norm(config.gravity_world))
@@ -470,15 +463,7 @@ def _add_synth(sub: argparse._SubParsersAction) -> None:
         "--experiment, default experiments/base.toml). An existing output made with the same parameters is "
         "reused; any other existing folder is refused unless --force replaces it.",
     )
-    p.add_argument("--experiment", type=Path, help="experiment config (synth section)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config value, e.g. --set synth.workers=1 (repeatable)",
-    )
+    _add_experiment_args(p, required=False, help="experiment config (synth section); default: experiments/base.toml")
     p.add_argument("--trajectory", type=Path, help="a TUM groundtruth.txt to render along")
     p.add_argument("--out", type=Path, help="output sequence folder")
     p.add_argument("--camera", choices=["fr1", "fr2", "fr3"], help="TUM camera whose intrinsics to use")
@@ -504,7 +489,6 @@ def _print_synth(name: str, result) -> None:
 def _run_synth(args: argparse.Namespace) -> int:
     import time
 
-    from paper_repro.config import load_experiment
     from paper_repro.errors import PaperReproError
     from paper_repro.synth import load_texture_photos, synthesize_experiment, synthesize_sequence
 
@@ -513,7 +497,7 @@ def _run_synth(args: argparse.Namespace) -> int:
         raise PaperReproError("one sequence needs --trajectory, --out and --camera")
     if not single and args.experiment is None:
         raise PaperReproError("expected --experiment FILE, or --trajectory, --out and --camera for one sequence")
-    config = load_experiment(args.experiment or DEFAULT_EXPERIMENT, args.overrides).synth
+    config = _load_config(args).synth
     started = time.perf_counter()
     photos = load_texture_photos(config.textures)
     if single:

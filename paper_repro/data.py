@@ -62,17 +62,11 @@ class Preprocessing:
 
 
 @dataclasses.dataclass(frozen=True)
-class SequenceSamples:
-    """The 10 Hz frames of one sequence and its frame-pair samples.
+class SequenceFrames:
+    """The frames of a sequence kept at a given rate, in gap-free segments.
 
-    frame_stamps_s: (F,) RGB stamps of the kept frames, seconds.
-    rgb_files, depth_files: F paths relative to ``folder``.
-    frame_poses: (F, 4, 4) ground-truth camera-to-world poses interpolated at ``frame_stamps_s``.
-    pair_first: (P,) index of the earlier frame of each pair; the later one is ``pair_first + 1``.
-    pair_targets: (P, 6) float64 relative-pose targets ``[t (m), rotation (rad)]``.
-    pair_imu: (P, S, 6) float32 IMU samples between the two frames ``[accel m/s^2, gyro rad/s]``.
-    pair_segment: (P,) id of the gap-free chain each pair belongs to.
-    frame_segment: (F,) id of the gap-free chain each frame belongs to.
+    frame_stamps_s: (F,) RGB stamps; rgb_files, depth_files: F paths relative to ``folder``;
+    frame_poses: (F, 4, 4) ground truth interpolated at the stamps; frame_segment: (F,) segment ids.
     """
 
     name: str
@@ -81,11 +75,23 @@ class SequenceSamples:
     rgb_files: tuple[str, ...]
     depth_files: tuple[str, ...]
     frame_poses: np.ndarray
+    frame_segment: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceSamples(SequenceFrames):
+    """The 10 Hz frames of one sequence (a :class:`SequenceFrames`) and its frame-pair samples.
+
+    pair_first: (P,) index of the earlier frame of each pair; the later one is ``pair_first + 1``.
+    pair_targets: (P, 6) float64 relative-pose targets ``[t (m), rotation (rad)]``.
+    pair_imu: (P, S, 6) float32 IMU samples between the two frames ``[accel m/s^2, gyro rad/s]``.
+    pair_segment: (P,) id of the gap-free chain each pair belongs to.
+    """
+
     pair_first: np.ndarray
     pair_targets: np.ndarray
     pair_imu: np.ndarray
     pair_segment: np.ndarray
-    frame_segment: np.ndarray
 
     @property
     def n_pairs(self) -> int:
@@ -168,23 +174,6 @@ def _covered(query_s: np.ndarray, stamps_s: np.ndarray, max_gap_s: float) -> np.
     return exact | (inside & (stamps_s[jj] - stamps_s[jj - 1] <= max_gap_s))
 
 
-@dataclasses.dataclass(frozen=True)
-class SequenceFrames:
-    """The frames of a sequence kept at a given rate, in gap-free segments.
-
-    frame_stamps_s: (F,) RGB stamps; rgb_files, depth_files: F paths relative to ``folder``;
-    frame_poses: (F, 4, 4) ground truth interpolated at the stamps; frame_segment: (F,) segment ids.
-    """
-
-    name: str
-    folder: Path
-    frame_stamps_s: np.ndarray
-    rgb_files: tuple[str, ...]
-    depth_files: tuple[str, ...]
-    frame_poses: np.ndarray
-    frame_segment: np.ndarray
-
-
 def load_sequence_frames(
     folder: str | os.PathLike, cfg, *, rate_hz: float, imu: IMUData | None = None, name: str | None = None
 ) -> SequenceFrames:
@@ -240,17 +229,11 @@ def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = 
         else np.zeros((0, samples_per_pair, 6))
     ).astype(np.float32)
     return SequenceSamples(
-        name=frames.name,
-        folder=folder,
-        frame_stamps_s=stamps,
-        rgb_files=frames.rgb_files,
-        depth_files=frames.depth_files,
-        frame_poses=frames.frame_poses,
+        **{f.name: getattr(frames, f.name) for f in dataclasses.fields(SequenceFrames)},
         pair_first=first.astype(np.int64),
         pair_targets=geometry.pose_to_vector(rel, cfg.train.rotation),
         pair_imu=pair_imu,
         pair_segment=segments[first],
-        frame_segment=segments,
     )
 
 

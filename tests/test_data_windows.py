@@ -42,17 +42,17 @@ def _samples(segments_lengths):
         f += n + 1  # the frame that ends a segment starts no pair
     p = len(first)
     return SequenceSamples(
-        "fake",
-        None,
-        np.arange(f, dtype=float) * 0.1,
-        ("x",) * f,
-        ("x",) * f,
-        np.tile(np.eye(4), (f, 1, 1)),
-        np.array(first),
-        np.zeros((p, 6)),
-        np.zeros((p, 10, 6), np.float32),
-        np.array(seg),
-        np.array(frame_seg),
+        name="fake",
+        folder=None,
+        frame_stamps_s=np.arange(f, dtype=float) * 0.1,
+        rgb_files=("x",) * f,
+        depth_files=("x",) * f,
+        frame_poses=np.tile(np.eye(4), (f, 1, 1)),
+        frame_segment=np.array(frame_seg),
+        pair_first=np.array(first),
+        pair_targets=np.zeros((p, 6)),
+        pair_imu=np.zeros((p, 10, 6), np.float32),
+        pair_segment=np.array(seg),
     )
 
 
