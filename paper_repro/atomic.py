@@ -1,12 +1,13 @@
-"""Atomic output: a file or folder either appears complete or not at all.
+"""File integrity: atomic output (a file or folder appears complete or not at all) and sha256 digests.
 
 Every writer in the kit goes through these helpers so that an interrupted run never leaves a
-half-written file that looks finished.
+half-written file that looks finished; every recorded checksum comes from :func:`sha256_file`.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import shutil
 import tempfile
@@ -91,3 +92,12 @@ def atomic_directory(path: str | os.PathLike, *, overwrite: bool = False) -> Ite
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file, read in 1 MiB blocks (archives are gigabytes)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -371,48 +371,63 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
 # --------------------------------------------------------------------------------------------------------
 
 
-def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False) -> dict:
-    """All figures of the module docstring; writes ``out`` (JSON) and returns the record."""
+SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16")
+
+
+def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sections: tuple[str, ...] = SECTIONS) -> dict:
+    """The figures of the module docstring; writes ``out`` (JSON) and returns the record.
+
+    With a subset of ``sections`` the other sections of an existing ``out`` are kept, so one part can be
+    measured again without the rest (training alone takes most of an hour here).
+    """
     import tensorflow as tf
 
     from paper_repro.atomic import atomic_write_text
 
     repeats = 2 if quick else 5
     paper_cfg, demo_cfg = load_experiment(paper), load_experiment(demo)
-    record: dict = {"machine": machine_info(), "quick": quick, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    record: dict = json.loads(out.read_text()) if out.is_file() and set(sections) != set(SECTIONS) else {}
+    record.update({"machine": machine_info(), "quick": quick, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
     _log(f"bench on {record['machine']['cpu']} ({record['machine']['cores']} cores), TF {tf.__version__}")
-    # Training first, in child processes, while this process is still small.
-    record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
+    if "training" in sections:  # first, in child processes, while this process is still small
+        record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
     record["matmul_peak"] = {
         dtype: matmul_peak_gflops(dtype, sizes=(1024, 2048, 4096), repeats=repeats) for dtype in ("float32", "bfloat16")
     }
     record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
     for dtype, r in record["matmul_peak"].items():
         _log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s (n = {r['n']})")
-    record["inference"] = bench_inference(
-        paper_cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
-    )
-    for row in record["training"]:
+    if "inference" in sections:
+        record["inference"] = [
+            {"profile": name, **row}
+            for name, cfg in (("paper", paper_cfg), ("demo", demo_cfg))
+            for row in bench_inference(
+                cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
+            )
+        ]
+    for row in record.get("training", []):
         if "gflop_per_step" in row:
             row["fraction_of_peak"] = (
                 row["gflop_per_step"] / row["median_s"] / record["matmul_peak"]["float32"]["gflops"]
             )
-    record["input_pipeline"] = {
-        "paper_profile": bench_pipeline(
-            _with_data(paper_cfg, demo_cfg),
-            "fused",
-            Path(demo_cfg.data.cache_dir) / "bench",
-            batches=4 if quick else 10,
-        ),
-    }
-    fused = next((r for r in record["training"] if r.get("modality") == "fused" and "samples_per_s" in r), None)
-    if fused:
-        record["input_pipeline"]["training_consumes_samples_per_s"] = fused["samples_per_s"]
-        record["input_pipeline"]["warm_over_consumption"] = (
-            record["input_pipeline"]["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
-        )
-    record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90)
-    record["bf16_ate"] = bench_bf16_ate(demo_cfg)
+    if "pipeline" in sections:
+        record["input_pipeline"] = {
+            "paper_profile": bench_pipeline(
+                _with_data(paper_cfg, demo_cfg),
+                "fused",
+                Path(demo_cfg.data.cache_dir) / "bench",
+                batches=4 if quick else 10,
+            ),
+        }
+    fused = next((r for r in record.get("training", []) if r.get("modality") == "fused" and "samples_per_s" in r), None)
+    if fused and "input_pipeline" in record:
+        pipe = record["input_pipeline"]
+        pipe["training_consumes_samples_per_s"] = fused["samples_per_s"]
+        pipe["warm_over_consumption"] = pipe["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
+    if "renderer" in sections:
+        record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90)
+    if "bf16" in sections:
+        record["bf16_ate"] = bench_bf16_ate(demo_cfg)
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     atomic_write_text(out, json.dumps(record, indent=2) + "\n")
     return record
@@ -450,17 +465,18 @@ def format_table(record: dict) -> str:
     ]
     for dtype, r in record["matmul_peak"].items():
         lines.append(f"matmul peak {dtype:9s} {r['gflops']:8.1f} GFLOP/s")
-    lines.append("inference at 640x448, batch 1 (frame pairs/s, fraction of the matmul peak):")
-    for r in record["inference"]:
+    lines.append("inference, batch 1, one step (frame pairs/s, fraction of the matmul peak):")
+    for r in record.get("inference", []):
+        tag = f"{r.get('profile', 'paper'):5s} {r['modality']:5s} {r['policy']:14s} {r['mode']:5s}"
         if "error" in r:
-            lines.append(f"  {r['modality']:5s} {r['policy']:14s} {r['mode']:5s}  error: {r['error'][:60]}")
+            lines.append(f"  {tag}  error: {r['error'][:60]}")
         else:
             lines.append(
-                f"  {r['modality']:5s} {r['policy']:14s} {r['mode']:5s} {r['frame_pairs_per_s']:9.2f}  "
+                f"  {tag} {r['frame_pairs_per_s']:9.2f}  "
                 f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.1f} GFLOP/pair)"
             )
     lines.append("training, one optimizer step at the paper profile:")
-    for r in record["training"]:
+    for r in record.get("training", []):
         if "error" in r:
             lines.append(f"  {r['modality']:5s} error: {r['error']}")
         else:
@@ -468,19 +484,21 @@ def format_table(record: dict) -> str:
                 f"  {r['modality']:5s} {r['samples_per_s']:8.3f} samples/s  {r['median_s']:8.2f} s/step  "
                 f"peak RSS {r['peak_rss_gib']:5.1f} GiB  {r.get('fraction_of_peak', float('nan')):6.1%} of peak"
             )
-    p = record["input_pipeline"]
-    lines.append(
-        f"input pipeline (640x448, fused inputs): warm {p['paper_profile']['warm_samples_per_s']:.1f} samples/s, "
-        f"cold decode {p['paper_profile']['cold_frames_per_s']:.1f} frames/s"
-        + (
-            f"; training consumes {p['training_consumes_samples_per_s']:.3f} samples/s "
-            f"(warm pipeline = {p['warm_over_consumption']:.0f}x)"
-            if "warm_over_consumption" in p
-            else ""
+    p = record.get("input_pipeline")
+    if p:
+        lines.append(
+            f"input pipeline (640x448, fused inputs): warm {p['paper_profile']['warm_samples_per_s']:.1f} samples/s, "
+            f"cold decode {p['paper_profile']['cold_frames_per_s']:.1f} frames/s"
+            + (
+                f"; training consumes {p['training_consumes_samples_per_s']:.3f} samples/s "
+                f"(warm pipeline = {p['warm_over_consumption']:.0f}x)"
+                if "warm_over_consumption" in p
+                else ""
+            )
         )
-    )
-    r = record["renderer"]
-    lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")
+    if record.get("renderer"):
+        r = record["renderer"]
+        lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")
     if record.get("bf16_ate"):
         b = record["bf16_ate"]
         lines.append(

@@ -603,13 +603,19 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--demo", type=Path, default=Path("experiments/demo.toml"), help="the demo profile (data, bf16 ATE)")
     p.add_argument("--out", type=Path, default=Path("results/bench.json"))
     p.add_argument("--quick", action="store_true", help="fewer repeats (for a first look)")
+    p.add_argument(
+        "--sections",
+        nargs="+",
+        choices=("training", "inference", "pipeline", "renderer", "bf16"),
+        help="measure only these (the other sections of an existing --out file are kept); default: all",
+    )
     p.set_defaults(run=_run_bench)
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from paper_repro.bench import format_table, run_bench
+    from paper_repro.bench import SECTIONS, format_table, run_bench
 
-    record = run_bench(args.paper, args.demo, args.out, quick=args.quick)
+    record = run_bench(args.paper, args.demo, args.out, quick=args.quick, sections=tuple(args.sections or SECTIONS))
     print(format_table(record))
     print(f"wrote {args.out}")
     return 0

@@ -69,15 +69,16 @@ def is_chief() -> bool:
     return worker_index() == 0
 
 
-def prepare_model_for_strategy(model, strategy, sample_batch) -> None:
+def prepare_model_for_strategy(model, strategy, dataset) -> None:
     """Work around keras-team/keras#20585 for MultiWorkerMirroredStrategy (no-op for other strategies).
 
-    ``sample_batch`` is one local (inputs, targets) batch used to build the model's metrics symbolically.
+    One local (inputs, targets) batch of ``dataset`` builds the model's metrics symbolically.
     """
     import tensorflow as tf
 
     if not isinstance(strategy, tf.distribute.MultiWorkerMirroredStrategy):
         return
+    sample_batch = next(iter(dataset.take(1)))
     from keras.src.backend.tensorflow import trainer as keras_tf_trainer
 
     def symbolic_build(iterator=None, data_batch=None):

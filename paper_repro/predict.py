@@ -69,8 +69,9 @@ def predict(
 ) -> PredictResult:
     """Predict one test sequence with the trained model of (split, modality, seed)."""
     from paper_repro import data
+    from paper_repro.atomic import sha256_file
     from paper_repro.modalities import MODALITY_INPUTS, check_modality
-    from paper_repro.train import load_trained, model_path, sha256_file
+    from paper_repro.train import load_trained, model_path
 
     check_modality(modality)
     split_cfg = cfg.split(split)

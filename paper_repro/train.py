@@ -17,7 +17,6 @@ dropout seeds are reset from (seed, epoch) at the start of every epoch (:class:`
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import sys
 import time
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
@@ -38,14 +38,6 @@ def run_dir(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path
 
 def model_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
     return run_dir(cfg, split, modality, seed) / "model.keras"
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -217,16 +209,11 @@ def train(
     backup = write_dir / "backup"
     initial = _initial_epoch(backup)
     steps = len(windows) // cfg.train.batch_size
-    order = data.epoch_orders(
-        len(windows), cfg.train.batch_size, seed, range(initial, cfg.train.epochs), cfg.train.shuffle
-    )
-    if initial >= cfg.train.epochs:
-        order = data.epoch_orders(
-            len(windows), cfg.train.batch_size, seed, range(cfg.train.epochs - 1, cfg.train.epochs), False
-        )
+    # Epochs still to run; a backup taken after the last epoch still needs a (never consumed) dataset.
+    epochs_left = range(min(initial, cfg.train.epochs - 1), cfg.train.epochs)
+    order = data.epoch_orders(len(windows), cfg.train.batch_size, seed, epochs_left, cfg.train.shuffle)
     dataset = data.make_dataset(source, windows, order, cfg.train.batch_size, cfg.train.prefetch)
-    sample_batch = next(iter(dataset.take(1)))
-    distribute.prepare_model_for_strategy(model, strategy, sample_batch)
+    distribute.prepare_model_for_strategy(model, strategy, dataset)
     _log(
         f"training {modality} on {', '.join(split_cfg.train)}: {len(windows)} windows of {cfg.train.window} pairs, "
         f"{steps} steps x {cfg.train.epochs} epochs, batch {cfg.train.batch_size}, "

@@ -136,3 +136,56 @@ def test_multiply_accumulate_count_of_a_tiny_model():
     lstm = 4 * 5 * (8 + 5)
     head = 5 * 6
     assert model_macs_per_pair(model) == conv + lstm + head
+
+
+def test_bench_table_shows_every_section():
+    from paper_repro.bench import format_table
+
+    record = {
+        "machine": {"cpu": "Test CPU", "cores": 2, "memory_gib": 23.0, "tensorflow": "2.x", "gpus": []},
+        "matmul_peak": {"float32": {"gflops": 150.0}, "bfloat16": {"gflops": 50.0}},
+        "inference": [
+            {
+                "profile": "paper",
+                "modality": "fused",
+                "policy": "float32",
+                "mode": "graph",
+                "frame_pairs_per_s": 2.3,
+                "fraction_of_peak": 0.84,
+                "gflop_per_pair": 55.0,
+            },
+            {"profile": "paper", "modality": "fused", "policy": "mixed_bfloat16", "mode": "xla", "error": "no kernel"},
+        ],
+        "training": [
+            {"modality": "rgb", "samples_per_s": 0.05, "median_s": 80.0, "peak_rss_gib": 10.4, "fraction_of_peak": 0.6},
+            {"modality": "fused", "error": "killed (out of memory?)"},
+        ],
+        "input_pipeline": {
+            "paper_profile": {"warm_samples_per_s": 30.0, "cold_frames_per_s": 40.0},
+            "training_consumes_samples_per_s": 0.02,
+            "warm_over_consumption": 1500.0,
+        },
+        "renderer": {"frames_per_s": 30.0, "workers": 2},
+        "bf16_ate": {
+            "experiment": "demo",
+            "sequence": "s",
+            "ate_rmse_m_float32": 0.2,
+            "ate_rmse_m_mixed_bfloat16": 0.201,
+            "relative_difference": 0.005,
+        },
+    }
+    text = format_table(record)
+    for expected in (
+        "Test CPU",
+        "150.0 GFLOP/s",
+        "2.30",
+        "84.0%",
+        "error: no kernel",
+        "80.00 s/step",
+        "10.4 GiB",
+        "killed (out of memory?)",
+        "1500x",
+        "30.0 frames/s",
+        "(0.50%)",
+    ):
+        assert expected in text, expected

@@ -22,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
-from paper_repro.report.metrics import read_metrics, results_dir, rows_between, rows_sha256, sha256_file
+from paper_repro.report.metrics import read_metrics, results_dir, rows_between, rows_sha256
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 
 RECOMPUTE_TOLERANCE_M = 1e-9  # the same files through the same code must give the same number

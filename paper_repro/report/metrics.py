@@ -14,6 +14,7 @@ import re
 import sys
 from pathlib import Path
 
+from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
@@ -26,10 +27,6 @@ METRICS_VERSION = 1
 
 def results_dir(cfg: ExperimentConfig) -> Path:
     return Path(cfg.predict.results_root) / cfg.name
-
-
-def sha256_file(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def parse_method(stem: str) -> tuple[str, int | None]:

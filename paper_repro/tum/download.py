@@ -28,7 +28,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import gzip
-import hashlib
 import http.client
 import os
 import re
@@ -43,7 +42,7 @@ from pathlib import Path, PurePosixPath
 from typing import TextIO
 
 from paper_repro import __version__
-from paper_repro.atomic import atomic_directory, atomic_write_text
+from paper_repro.atomic import atomic_directory, atomic_write_text, sha256_file
 from paper_repro.errors import DownloadError, InputFileError, PaperReproError
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.tum.sequences import TUM_HOST, SequenceInfo
@@ -373,15 +372,6 @@ def _clock(seconds: float) -> str:
 
 # --------------------------------------------------------------------------------------------------------
 # Checksums
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    """Hex sha256 of a file, read in chunks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(CHUNK_BYTES):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def read_checksums(path: str | os.PathLike) -> dict[str, str]:
