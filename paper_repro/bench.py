@@ -336,6 +336,7 @@ def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, bat
 def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     """ATE of the trained demo fused model's trajectory under mixed_bfloat16 vs float32, same weights."""
     from paper_repro import data
+    from paper_repro.atomic import sha256_file
     from paper_repro.evaluate import absolute_trajectory_error
     from paper_repro.models import with_dtype_policy
     from paper_repro.predict import predict_relative, trajectory_from_relative
@@ -355,17 +356,31 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     source = data.WindowSource([samples], [cache], cfg.train.window, MODALITY_INPUTS["fused"])
     gt = read_groundtruth(folder / "groundtruth.txt")
     model32 = load_trained(cfg, split, "fused", seed)
-    out = {"experiment": cfg.name, "sequence": sequence}
+    mp = model_path(cfg, split, "fused", seed)
+    out = {"experiment": cfg.name, "sequence": sequence, "model": str(mp), "model_sha256": sha256_file(mp)}
     for policy, model in (("float32", model32), ("mixed_bfloat16", with_dtype_policy(model32, "mixed_bfloat16"))):
         rel = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size)
         traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
         out[f"ate_rmse_m_{policy}"] = absolute_trajectory_error(gt, traj, cfg.evaluate.max_diff_s).ate_rmse_m
     out["relative_difference"] = abs(out["ate_rmse_m_mixed_bfloat16"] / out["ate_rmse_m_float32"] - 1)
+    # Which trained model this was: the float32 ATE should be the one results/<experiment>/metrics.json reports.
+    out["metrics_json_ate_rmse_m"] = _reported_ate(cfg, split, sequence, f"fused-seed{seed}")
     _log(
         f"  bf16 ATE on {sequence}: float32 {out['ate_rmse_m_float32']:.4f} m, mixed_bfloat16 "
         f"{out['ate_rmse_m_mixed_bfloat16']:.4f} m ({out['relative_difference']:.2%} apart)"
     )
     return out
+
+
+def _reported_ate(cfg: ExperimentConfig, split: str, sequence: str, method: str) -> float | None:
+    path = Path(cfg.predict.results_root) / cfg.name / "metrics.json"
+    if not path.is_file():
+        return None
+    for entry in json.loads(path.read_text()).get("entries", []):
+        name = f"{entry['method']}-seed{entry['seed']}" if entry.get("seed") is not None else entry["method"]
+        if (entry["split"], entry["sequence"], name) == (split, sequence, method):
+            return entry["ate_rmse_m"]
+    return None
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -391,9 +406,13 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sectio
     _log(f"bench on {record['machine']['cpu']} ({record['machine']['cores']} cores), TF {tf.__version__}")
     if "training" in sections:  # first, in child processes, while this process is still small
         record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
-    record["matmul_peak"] = {
-        dtype: matmul_peak_gflops(dtype, sizes=(1024, 2048, 4096), repeats=repeats) for dtype in ("float32", "bfloat16")
-    }
+    if "renderer" in sections:  # before this process holds TensorFlow's models and threads
+        record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90, repeats=1 if quick else 3)
+    if {"training", "inference"} & set(sections) or "matmul_peak" not in record:  # the fractions' denominator
+        record["matmul_peak"] = {
+            dtype: matmul_peak_gflops(dtype, sizes=(1024, 2048, 4096), repeats=repeats)
+            for dtype in ("float32", "bfloat16")
+        }
     record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
     for dtype, r in record["matmul_peak"].items():
         _log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s (n = {r['n']})")
@@ -424,11 +443,14 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sectio
         pipe = record["input_pipeline"]
         pipe["training_consumes_samples_per_s"] = fused["samples_per_s"]
         pipe["warm_over_consumption"] = pipe["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
-    if "renderer" in sections:
-        record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90)
     if "bf16" in sections:
         record["bf16_ate"] = bench_bf16_ate(demo_cfg)
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    # When each section was measured (a run of some --sections keeps the others' figures and times).
+    measured = record.setdefault("measured", {})
+    measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in sections})
+    if {"training", "inference"} & set(sections):
+        measured["matmul_peak"] = measured[next(s for s in ("training", "inference") if s in sections)]
     atomic_write_text(out, json.dumps(record, indent=2) + "\n")
     return record
 
@@ -441,18 +463,21 @@ def _with_data(paper_cfg: ExperimentConfig, demo_cfg: ExperimentConfig) -> Exper
     return replace(demo_cfg, data=data_cfg, train=paper_cfg.train)
 
 
-def bench_renderer(cfg: ExperimentConfig, *, frames: int) -> dict:
+def bench_renderer(cfg: ExperimentConfig, *, frames: int, repeats: int) -> dict:
+    """Median frames/s of ``repeats`` renders of ``frames`` frames (after one short warm-up render)."""
     from paper_repro.synth import load_texture_photos, render_benchmark
 
     entry = cfg.synth.sequences[0]
-    result = render_benchmark(
-        entry.trajectory,
-        entry.camera,
-        cfg.synth,
-        load_texture_photos(cfg.synth.textures),
-        frames,
-        start_s=entry.start_s,
-    )
+    photos = load_texture_photos(cfg.synth.textures)
+
+    def once(n: int) -> dict:
+        return render_benchmark(entry.trajectory, entry.camera, cfg.synth, photos, n, start_s=entry.start_s)
+
+    once(max(2, frames // 10))
+    runs = [once(frames) for _ in range(repeats)]
+    result = dict(runs[0])
+    result["frames_per_s"] = statistics.median(r["frames_per_s"] for r in runs)
+    result["frames_per_s_runs"] = [r["frames_per_s"] for r in runs]
     _log(f"  renderer: {result['frames_per_s']:.1f} frames/s at 640x480 with {result['workers']} workers")
     return result
 
@@ -473,7 +498,7 @@ def format_table(record: dict) -> str:
         else:
             lines.append(
                 f"  {tag} {r['frame_pairs_per_s']:9.2f}  "
-                f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.1f} GFLOP/pair)"
+                f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.3g} GFLOP/pair)"
             )
     lines.append("training, one optimizer step at the paper profile:")
     for r in record.get("training", []):
@@ -504,6 +529,11 @@ def format_table(record: dict) -> str:
         lines.append(
             f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}): {b['ate_rmse_m_float32']:.4f} m vs "
             f"{b['ate_rmse_m_mixed_bfloat16']:.4f} m ({b['relative_difference']:.2%})"
+            + (
+                f"; metrics.json reports {b['metrics_json_ate_rmse_m']:.4f} m for this model"
+                if b.get("metrics_json_ate_rmse_m") is not None
+                else ""
+            )
         )
     return "\n".join(lines)
 

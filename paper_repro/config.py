@@ -147,6 +147,7 @@ class TrainConfig:
 class PredictConfig:
     results_root: str  # results/<experiment>/...
     batch_size: int
+    dtype_policy: str  # "trained" (the policy the model was trained under) or one of models.DTYPE_POLICIES
 
 
 @dataclasses.dataclass(frozen=True)

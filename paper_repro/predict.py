@@ -58,6 +58,19 @@ def predict_relative(model, source, samples_index: int, window: int, batch_size:
     return out
 
 
+def inference_policy(model, requested: str) -> str:
+    """The dtype policy to predict under: ``requested``, or the model's own for ``"trained"``."""
+    from paper_repro.models import DTYPE_POLICIES
+
+    if requested == "trained":
+        return model.dtype_policy.name
+    if requested not in DTYPE_POLICIES:
+        raise PaperReproError(
+            f'predict.dtype_policy must be "trained" or one of {", ".join(DTYPE_POLICIES)}; got {requested!r}'
+        )
+    return requested
+
+
 @dataclasses.dataclass(frozen=True)
 class PredictResult:
     trajectory_path: Path
@@ -71,6 +84,7 @@ def predict(
     from paper_repro import data
     from paper_repro.atomic import sha256_file
     from paper_repro.modalities import MODALITY_INPUTS, check_modality
+    from paper_repro.models import with_dtype_policy
     from paper_repro.train import load_trained, model_path
 
     check_modality(modality)
@@ -82,6 +96,9 @@ def predict(
         )
     seed = cfg.train.seeds[0] if seed is None else seed
     model = load_trained(cfg, split, modality, seed)
+    policy = inference_policy(model, cfg.predict.dtype_policy)
+    if policy != model.dtype_policy.name:
+        model = with_dtype_policy(model, policy)
     from paper_repro.tum.layout import sequence_dir
 
     samples = data.load_sequence_samples(sequence_dir(cfg.data.root, sequence), cfg, name=sequence)
@@ -100,6 +117,7 @@ def predict(
             f"estimated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
             f"model {mp} sha256 {sha256_file(mp)}",
             f"data source {cfg.data.source}",
+            f"inference dtype policy {policy}",
         ],
     )
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)

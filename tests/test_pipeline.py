@@ -105,6 +105,20 @@ def test_train_and_predict_every_modality(smoke_root):
         np.testing.assert_allclose(traj.poses[0], np.eye(4), atol=1e-9)
     # A finished run is not trained again.
     assert train(cfg, "smoke", "imu", verbose=0).skipped
+    # The bf16 inference path: the same weights under mixed_bfloat16, said in the header, close to float32.
+    assert modality == "fused"  # the last of MODALITIES: out is the fused model's float32 trajectory
+    f32 = read_trajectory(out.trajectory_path)
+    bf16_cfg = _cfg(
+        smoke_root,
+        **{"predict.dtype_policy": '"mixed_bfloat16"', "predict.results_root": f'"{smoke_root / "results-bf16"}"'},
+    )
+    bf16_out = predict(bf16_cfg, "smoke", "smoke_fr2_desk", "fused")
+    assert "# inference dtype policy mixed_bfloat16" in bf16_out.trajectory_path.read_text()
+    bf16 = read_trajectory(bf16_out.trajectory_path)
+    extent = np.ptp(f32.positions_xyz_m, axis=0).max()
+    assert 0 < np.abs(bf16.positions_xyz_m - f32.positions_xyz_m).max() < 0.1 * extent
+    with pytest.raises(PaperReproError, match="predict.dtype_policy"):
+        predict(_cfg(smoke_root, **{"predict.dtype_policy": '"bfloat16"'}), "smoke", "smoke_fr2_desk", "imu")
 
 
 def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):
