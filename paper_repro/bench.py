@@ -53,23 +53,20 @@ def timed(fn: Callable[[], object], *, warmup: int, repeats: int) -> dict:
     return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": repeats}
 
 
+def _cpuinfo() -> str:
+    try:
+        return Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return ""
+
+
 def machine_info() -> dict:
     import keras
     import tensorflow as tf
 
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    flags = ""
-    try:
-        flags = next(line for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("flags"))
-    except (OSError, StopIteration):
-        pass
+    lines = _cpuinfo().splitlines()
+    cpu = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown")
+    flags = next((line for line in lines if line.startswith("flags")), "")
     return {
         "cpu": cpu,
         "cores": os.cpu_count(),
@@ -136,10 +133,7 @@ def nominal_peak_gflops() -> float | None:
 
     The clock is BogoMIPS / 2 (the nominal base clock on x86); turbo clocks make the real peak higher.
     """
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return None
+    text = _cpuinfo()
     bogomips = [float(line.split(":")[1]) for line in text.splitlines() if line.lower().startswith("bogomips")]
     if not bogomips or "avx2" not in text or " fma" not in text:
         return None
@@ -151,8 +145,10 @@ def nominal_peak_gflops() -> float | None:
 
 
 def _random_inputs(rng: np.random.Generator, modality: str, cfg: ExperimentConfig, batch: int, steps: int) -> dict:
+    from paper_repro.models import imu_samples_per_step
+
     h, w = cfg.data.image_height, cfg.data.image_width
-    samples = round(cfg.imu.rate_hz / cfg.data.frame_rate_hz)
+    samples = imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz)
     out = {}
     if "rgb" in MODALITY_INPUTS[modality]:
         out["rgb"] = rng.uniform(0, 255, (batch, steps, h, w, 6)).astype(np.float32)
@@ -163,29 +159,17 @@ def _random_inputs(rng: np.random.Generator, modality: str, cfg: ExperimentConfi
     return out
 
 
-def _build(cfg: ExperimentConfig, modality: str, policy: str):
-    from dataclasses import replace
-
-    from paper_repro.models import build_model, imu_samples_per_step
-
-    return build_model(
-        replace(cfg.model, dtype_policy=policy),
-        image_height=cfg.data.image_height,
-        image_width=cfg.data.image_width,
-        imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
-        modality=modality,
-    )
-
-
 def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: dict) -> list[dict]:
     import keras
     import tensorflow as tf
+
+    from paper_repro.train import build_experiment_model
 
     rng = np.random.default_rng(0)
     rows = []
     for modality in modalities:
         for policy in POLICIES:
-            model = _build(cfg, modality, policy)
+            model = build_experiment_model(cfg, modality, dtype_policy=policy)
             inputs = {k: tf.constant(v) for k, v in _random_inputs(rng, modality, cfg, 1, 1).items()}
             macs = model_macs_per_pair(model)
             for mode in ("graph", "xla"):
@@ -196,7 +180,7 @@ def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: d
                     rows.append({"modality": modality, "policy": policy, "mode": mode, "error": str(e)[:200]})
                     continue
                 fps = 1.0 / t["median_s"]
-                peak = peaks["bfloat16" if policy == "mixed_bfloat16" else "float32"]["gflops"]
+                peak = peaks[_peak_dtype(policy)]["gflops"]
                 achieved = 2 * macs * fps / 1e9
                 rows.append(
                     {
@@ -206,7 +190,6 @@ def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: d
                         "frame_pairs_per_s": fps,
                         "gflop_per_pair": 2 * macs / 1e9,
                         "achieved_gflops": achieved,
-                        "fraction_of_peak": achieved / peak,
                         **t,
                     }
                 )
@@ -228,10 +211,10 @@ def _train_child(experiment: Path, modality: str, repeats: int) -> dict:
     import keras
     import tensorflow as tf
 
-    from paper_repro.train import pose_loss
+    from paper_repro.train import build_experiment_model, pose_loss
 
     cfg = load_experiment(experiment)
-    model = _build(cfg, modality, cfg.model.dtype_policy)
+    model = build_experiment_model(cfg, modality)
     model.compile(optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=pose_loss(cfg.train.rotation_weight))
     rng = np.random.default_rng(0)
     batch, steps = cfg.train.batch_size, cfg.train.window
@@ -335,36 +318,31 @@ def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, bat
 
 def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     """ATE of the trained demo fused model's trajectory under mixed_bfloat16 vs float32, same weights."""
-    from paper_repro import data
     from paper_repro.atomic import sha256_file
     from paper_repro.evaluate import absolute_trajectory_error
     from paper_repro.models import with_dtype_policy
-    from paper_repro.predict import predict_relative, trajectory_from_relative
+    from paper_repro.predict import predicted_trajectory, sequence_source
     from paper_repro.train import load_trained, model_path
     from paper_repro.tum.files import read_groundtruth
     from paper_repro.tum.layout import sequence_dir
 
     split = next(iter(cfg.splits))
     seed = cfg.train.seeds[0]
-    if not model_path(cfg, split, "fused", seed).is_file():
+    mp = model_path(cfg, split, "fused", seed)
+    if not mp.is_file():
         _log(f"  bf16 ATE: no trained fused model of {cfg.name!r} (run make demo first); skipped")
         return None
     sequence = cfg.split(split).test[0]
-    folder = sequence_dir(cfg.data.root, sequence)
-    samples = data.load_sequence_samples(folder, cfg, name=sequence)
-    cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
-    source = data.WindowSource([samples], [cache], cfg.train.window, MODALITY_INPUTS["fused"])
-    gt = read_groundtruth(folder / "groundtruth.txt")
+    source = sequence_source(cfg, sequence, "fused")
+    gt = read_groundtruth(sequence_dir(cfg.data.root, sequence) / "groundtruth.txt")
     model32 = load_trained(cfg, split, "fused", seed)
-    mp = model_path(cfg, split, "fused", seed)
     out = {"experiment": cfg.name, "sequence": sequence, "model": str(mp), "model_sha256": sha256_file(mp)}
     for policy, model in (("float32", model32), ("mixed_bfloat16", with_dtype_policy(model32, "mixed_bfloat16"))):
-        rel = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size)
-        traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
+        traj = predicted_trajectory(cfg, model, source)
         out[f"ate_rmse_m_{policy}"] = absolute_trajectory_error(gt, traj, cfg.evaluate.max_diff_s).ate_rmse_m
     out["relative_difference"] = abs(out["ate_rmse_m_mixed_bfloat16"] / out["ate_rmse_m_float32"] - 1)
     # Which trained model this was: the float32 ATE should be the one results/<experiment>/metrics.json reports.
-    out["metrics_json_ate_rmse_m"] = _reported_ate(cfg, split, sequence, f"fused-seed{seed}")
+    out["metrics_json_ate_rmse_m"] = _reported_ate(cfg, split, sequence, "fused", seed)
     _log(
         f"  bf16 ATE on {sequence}: float32 {out['ate_rmse_m_float32']:.4f} m, mixed_bfloat16 "
         f"{out['ate_rmse_m_mixed_bfloat16']:.4f} m ({out['relative_difference']:.2%} apart)"
@@ -372,13 +350,14 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     return out
 
 
-def _reported_ate(cfg: ExperimentConfig, split: str, sequence: str, method: str) -> float | None:
-    path = Path(cfg.predict.results_root) / cfg.name / "metrics.json"
+def _reported_ate(cfg: ExperimentConfig, split: str, sequence: str, method: str, seed: int) -> float | None:
+    from paper_repro.report.metrics import read_metrics, results_dir
+
+    path = results_dir(cfg) / "metrics.json"
     if not path.is_file():
         return None
-    for entry in json.loads(path.read_text()).get("entries", []):
-        name = f"{entry['method']}-seed{entry['seed']}" if entry.get("seed") is not None else entry["method"]
-        if (entry["split"], entry["sequence"], name) == (split, sequence, method):
+    for entry in read_metrics(path)["entries"]:
+        if (entry["split"], entry["sequence"], entry["method"], entry["seed"]) == (split, sequence, method, seed):
             return entry["ate_rmse_m"]
     return None
 
@@ -408,7 +387,8 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sectio
         record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
     if "renderer" in sections:  # before this process holds TensorFlow's models and threads
         record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90, repeats=1 if quick else 3)
-    if {"training", "inference"} & set(sections) or "matmul_peak" not in record:  # the fractions' denominator
+    measure_peak = bool({"training", "inference"} & set(sections)) or "matmul_peak" not in record
+    if measure_peak:  # the denominator of every fraction_of_peak
         record["matmul_peak"] = {
             dtype: matmul_peak_gflops(dtype, sizes=(1024, 2048, 4096), repeats=repeats)
             for dtype in ("float32", "bfloat16")
@@ -424,11 +404,7 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sectio
                 cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
             )
         ]
-    for row in record.get("training", []):
-        if "gflop_per_step" in row:
-            row["fraction_of_peak"] = (
-                row["gflop_per_step"] / row["median_s"] / record["matmul_peak"]["float32"]["gflops"]
-            )
+    _set_fractions_of_peak(record)
     if "pipeline" in sections:
         record["input_pipeline"] = {
             "paper_profile": bench_pipeline(
@@ -448,11 +424,25 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sectio
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     # When each section was measured (a run of some --sections keeps the others' figures and times).
     measured = record.setdefault("measured", {})
-    measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in sections})
-    if {"training", "inference"} & set(sections):
-        measured["matmul_peak"] = measured[next(s for s in ("training", "inference") if s in sections)]
+    names = (*sections, "matmul_peak") if measure_peak else sections
+    measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in names})
     atomic_write_text(out, json.dumps(record, indent=2) + "\n")
     return record
+
+
+def _set_fractions_of_peak(record: dict) -> None:
+    """Every model figure as a fraction of the record's matmul peak (bf16 rows against the bf16 peak)."""
+    peaks = {dtype: r["gflops"] for dtype, r in record["matmul_peak"].items()}
+    for row in record.get("inference", []):
+        if "achieved_gflops" in row:
+            row["fraction_of_peak"] = row["achieved_gflops"] / peaks[_peak_dtype(row["policy"])]
+    for row in record.get("training", []):
+        if "gflop_per_step" in row:
+            row["fraction_of_peak"] = row["gflop_per_step"] / row["median_s"] / peaks["float32"]
+
+
+def _peak_dtype(policy: str) -> str:
+    return "bfloat16" if policy == "mixed_bfloat16" else "float32"
 
 
 def _with_data(paper_cfg: ExperimentConfig, demo_cfg: ExperimentConfig) -> ExperimentConfig:

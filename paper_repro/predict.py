@@ -58,6 +58,26 @@ def predict_relative(model, source, samples_index: int, window: int, batch_size:
     return out
 
 
+def sequence_source(cfg: ExperimentConfig, sequence: str, modality: str):
+    """A one-sequence :class:`~paper_repro.data.WindowSource` with the inputs of ``modality`` (frames cached)."""
+    from paper_repro import data
+    from paper_repro.modalities import MODALITY_INPUTS
+    from paper_repro.tum.layout import sequence_dir
+
+    samples = data.load_sequence_samples(sequence_dir(cfg.data.root, sequence), cfg, name=sequence)
+    inputs = MODALITY_INPUTS[modality]
+    pre = data.Preprocessing.from_config(cfg)
+    cache = data.build_frame_cache(samples, pre, cfg.data.cache_dir) if {"rgb", "depth"} & set(inputs) else None
+    return data.WindowSource([samples], [cache], cfg.train.window, inputs)
+
+
+def predicted_trajectory(cfg: ExperimentConfig, model, source) -> Trajectory:
+    """``model``'s trajectory over the one sequence of ``source``, integrated from the identity."""
+    samples = source.samples[0]
+    rel = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size)
+    return trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
+
+
 def inference_policy(model, requested: str) -> str:
     """The dtype policy to predict under: ``requested``, or the model's own for ``"trained"``."""
     from paper_repro.models import DTYPE_POLICIES
@@ -81,9 +101,8 @@ def predict(
     cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, seed: int | None = None
 ) -> PredictResult:
     """Predict one test sequence with the trained model of (split, modality, seed)."""
-    from paper_repro import data
     from paper_repro.atomic import sha256_file
-    from paper_repro.modalities import MODALITY_INPUTS, check_modality
+    from paper_repro.modalities import check_modality
     from paper_repro.models import with_dtype_policy
     from paper_repro.train import load_trained, model_path
 
@@ -99,15 +118,7 @@ def predict(
     policy = inference_policy(model, cfg.predict.dtype_policy)
     if policy != model.dtype_policy.name:
         model = with_dtype_policy(model, policy)
-    from paper_repro.tum.layout import sequence_dir
-
-    samples = data.load_sequence_samples(sequence_dir(cfg.data.root, sequence), cfg, name=sequence)
-    inputs = MODALITY_INPUTS[modality]
-    pre = data.Preprocessing.from_config(cfg)
-    cache = data.build_frame_cache(samples, pre, cfg.data.cache_dir) if {"rgb", "depth"} & set(inputs) else None
-    source = data.WindowSource([samples], [cache], cfg.train.window, inputs)
-    rel = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size)
-    traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
+    traj = predicted_trajectory(cfg, model, sequence_source(cfg, sequence, modality))
     path = trajectory_dir(cfg, split, sequence) / f"{method_name(modality, seed)}.txt"
     mp = model_path(cfg, split, modality, seed)
     write_trajectory(

@@ -40,6 +40,20 @@ def model_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> P
     return run_dir(cfg, split, modality, seed) / "model.keras"
 
 
+def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: str | None = None):
+    """The untrained network of ``modality`` at ``cfg``'s input size (and dtype policy, unless given)."""
+    from paper_repro.models import build_model, imu_samples_per_step
+
+    model_cfg = cfg.model if dtype_policy is None else dataclasses.replace(cfg.model, dtype_policy=dtype_policy)
+    return build_model(
+        model_cfg,
+        image_height=cfg.data.image_height,
+        image_width=cfg.data.image_width,
+        imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
+        modality=modality,
+    )
+
+
 # --------------------------------------------------------------------------------------------------------
 # Keras pieces
 
@@ -166,7 +180,7 @@ def train(
     import tensorflow as tf
 
     from paper_repro import data
-    from paper_repro.models import build_model, imu_samples_per_step, initialize_from_pretrained, set_input_statistics
+    from paper_repro.models import initialize_from_pretrained, set_input_statistics
 
     keras.utils.set_random_seed(seed)
     if cfg.train.deterministic:
@@ -190,13 +204,7 @@ def train(
 
     PoseLoss, EpochSeeds = _keras_pieces()
     with strategy.scope():
-        model = build_model(
-            cfg.model,
-            image_height=cfg.data.image_height,
-            image_width=cfg.data.image_width,
-            imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
-            modality=modality,
-        )
+        model = build_experiment_model(cfg, modality)
         set_input_statistics(model, **stats)
         if modality in PRETRAINED_SOURCES:
             sources = {m: load_trained(cfg, split, m, seed) for m in PRETRAINED_SOURCES[modality]}

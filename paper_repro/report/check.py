@@ -18,6 +18,7 @@ Each check prints one line; any failure raises :class:`CheckFailed`.
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -111,8 +112,12 @@ def check_experiment(cfg: ExperimentConfig) -> None:
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
     _check_artifacts(out, record)
+    groundtruths: dict[str, Trajectory] = {}  # one read per sequence, not per method
     for entry in record["entries"]:
-        _recompute(entry, read_groundtruth(entry["groundtruth"]))
+        path = entry["groundtruth"]
+        if path not in groundtruths:
+            groundtruths[path] = read_groundtruth(path)
+        _recompute(entry, groundtruths[path])
     _say(f"all {len(record['entries'])} metrics.json entries recompute from their trajectory files")
     _check_claims(cfg, record)
 
@@ -138,10 +143,13 @@ def check_committed(cfg: ExperimentConfig) -> None:
 
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
+    groundtruths: dict[str, Trajectory] = {}  # one cut from ../shared per sequence, not per method
     with tempfile.TemporaryDirectory() as tmp:
-        for k, entry in enumerate(record["entries"]):
-            gt = _groundtruth_from_provenance(entry, Path(tmp) / f"gt{k}.txt")
-            _recompute(entry, gt)
+        for entry in record["entries"]:
+            key = json.dumps(entry["groundtruth_provenance"], sort_keys=True)
+            if key not in groundtruths:
+                groundtruths[key] = _groundtruth_from_provenance(entry, Path(tmp) / f"gt{len(groundtruths)}.txt")
+            _recompute(entry, groundtruths[key])
     table = (out / "table2.md").read_text()
     rebuilt = render_markdown(record, build_rows(record), str(out / "metrics.json"))
     _require(table == rebuilt, f"{out / 'table2.md'}: differs from the table metrics.json gives (run make table2)")

@@ -68,15 +68,12 @@ def rows_between(source: Path, first_s: str, last_s: str) -> list[str]:
     return [r for r in _data_rows(source) if lo <= float(r.replace(",", " ").split()[0]) <= hi]
 
 
-def evaluate_entry(gt_path: Path, trajectory: Path, max_diff_s: float) -> dict:
-    metrics = evaluate_trajectory(read_groundtruth(gt_path), read_trajectory(trajectory), max_diff_s)
+def groundtruth_record(gt_path: Path) -> dict:
+    """The metrics.json fields naming a sequence's ground truth: its path, sha256 and provenance."""
     return {
-        "trajectory": str(trajectory),
-        "trajectory_sha256": sha256_file(trajectory),
         "groundtruth": str(gt_path),
         "groundtruth_sha256": sha256_file(gt_path),
         "groundtruth_provenance": groundtruth_provenance(gt_path),
-        **metrics,
     }
 
 
@@ -90,7 +87,8 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
             files = sorted(folder.glob("*.txt")) if folder.is_dir() else []
             if not files:
                 continue
-            gt = sequence_dir(cfg.data.root, sequence) / "groundtruth.txt"
+            gt_path = sequence_dir(cfg.data.root, sequence) / "groundtruth.txt"
+            gt, gt_fields = read_groundtruth(gt_path), groundtruth_record(gt_path)  # once per sequence
             for path in files:
                 method, seed = parse_method(path.stem)
                 entry = {
@@ -100,7 +98,14 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
                     "seed": seed,
                     "data_source": cfg.data.source,
                 }
-                entry.update(evaluate_entry(gt, path, cfg.evaluate.max_diff_s))
+                entry.update(
+                    {
+                        "trajectory": str(path),
+                        "trajectory_sha256": sha256_file(path),
+                        **gt_fields,
+                        **evaluate_trajectory(gt, read_trajectory(path), cfg.evaluate.max_diff_s),
+                    }
+                )
                 entries.append(entry)
                 print(f"{split_name}/{sequence}/{path.stem}: ate_rmse_m {entry['ate_rmse_m']:.4f}", file=sys.stderr)
     if not entries:
