@@ -598,6 +598,8 @@ def _run_check(args: argparse.Namespace) -> int:
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
+    from paper_repro.bench import SECTIONS
+
     p = sub.add_parser("bench", help="speed and memory figures (inference, training, input pipeline, renderer)")
     p.add_argument("--paper", type=Path, default=Path("experiments/paper.toml"), help="the paper profile")
     p.add_argument("--demo", type=Path, default=Path("experiments/demo.toml"), help="the demo profile (data, bf16 ATE)")
@@ -606,7 +608,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sections",
         nargs="+",
-        choices=("training", "inference", "pipeline", "renderer", "bf16"),
+        choices=SECTIONS,
         help="measure only these (the other sections of an existing --out file are kept); default: all",
     )
     p.set_defaults(run=_run_bench)

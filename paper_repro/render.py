@@ -274,10 +274,8 @@ def _tiles(mask: np.ndarray, x0: int, y0: int) -> list[tuple[int, int, int, int]
     return tiles
 
 
-def render_rgb(
-    scene: Scene, camera: Camera, pose_wc: np.ndarray, mip_bias: float = 0.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Ideal colour image (H, W, 3) uint8 RGB and its inverse depth (H, W) float32 (1/m) for one pose."""
+def render_rgb(scene: Scene, camera: Camera, pose_wc: np.ndarray, mip_bias: float = 0.0) -> np.ndarray:
+    """Ideal colour image (H, W, 3) uint8 RGB for one pose."""
     import cv2
 
     proj = project_faces(scene, camera, pose_wc)
@@ -302,7 +300,7 @@ def render_rgb(
                 part = _warp(scene.textures[f][lvl], to_texel @ to_plane, (tx1 - tx0, ty1 - ty0))
                 warped = part if warped is None else cv2.addWeighted(warped, picks[0][1], part, weight, 0.0)
             cv2.copyTo(warped, mask[ty0 - y0 : ty1 - y0, tx0 - x0 : tx1 - x0], image[ty0:ty1, tx0:tx1])
-    return image, inv_depth
+    return image
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -24,16 +24,12 @@ class OdometryError(PaperReproError):
 class RGBDOdometry:
     """OpenCV RGB-D odometry for one camera; :meth:`prepare` each frame once, then pair them."""
 
-    def __init__(self, camera: Camera, odometry_type: str = "rgb_depth"):
+    def __init__(self, camera: Camera):
         import cv2
 
-        types = {"rgb_depth": cv2.OdometryType_RGB_DEPTH, "rgb": cv2.OdometryType_RGB, "depth": cv2.OdometryType_DEPTH}
-        if odometry_type not in types:
-            raise ValueError(f"odometry_type must be one of {sorted(types)}. Received: {odometry_type!r}")
         settings = cv2.OdometrySettings()
         settings.setCameraMatrix(camera.matrix.astype(np.float32))  # OpenCV insists on float32 here
-        self.camera = camera
-        self._odometry = cv2.Odometry(types[odometry_type], settings, cv2.OdometryAlgoType_COMMON)
+        self._odometry = cv2.Odometry(cv2.OdometryType_RGB_DEPTH, settings, cv2.OdometryAlgoType_COMMON)
 
     def prepare(self, rgb: np.ndarray, depth_m: np.ndarray):
         """An OpenCV odometry frame from (H, W, 3) uint8 RGB and (H, W) depth in metres (0 = none)."""

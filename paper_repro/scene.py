@@ -251,8 +251,7 @@ def _layout(
                         break
             lo = np.array([target[0] - w / 2, target[1] - d / 2, base_z])
             hi = np.array([target[0] + w / 2, target[1] + d / 2, base_z + h])
-            if support is not None:
-                _, top_lo, top_hi = next(t for t in desk_tops if t[0] == support)
+            if support is not None:  # top_lo, top_hi: the supporting desk's top, from the loop above
                 shift_lo = np.maximum(top_lo[:2] + PIECE_GAP_M - lo[:2], 0.0)
                 shift_hi = np.minimum(top_hi[:2] - PIECE_GAP_M - hi[:2], 0.0)
                 lo[:2] += shift_lo + shift_hi
@@ -268,10 +267,8 @@ def _layout(
             )
             if overlaps:
                 continue
-            if support is not None:
-                top_lo, top_hi = next((t[1], t[2]) for t in desk_tops if t[0] == support)
-                if np.any(lo[:2] < top_lo[:2]) or np.any(hi[:2] > top_hi[:2]):
-                    continue
+            if support is not None and (np.any(lo[:2] < top_lo[:2]) or np.any(hi[:2] > top_hi[:2])):
+                continue
             piece = len(pieces)
             if kind == "desk":
                 parts = _desk_parts(lo, hi)

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from paper_repro.atomic import atomic_directory, atomic_write_text
+from paper_repro.atomic import atomic_directory, atomic_write_text, sha256_file
 from paper_repro.config import SynthConfig, SynthSensorConfig, config_to_dict
 from paper_repro.errors import PaperReproError
 from paper_repro.scene import Scene, build_scene
@@ -49,15 +49,16 @@ from paper_repro.tum.files import (
     FrameList,
     Trajectory,
     depth_to_png_units,
+    read_data_lines,
     read_groundtruth,
     write_frame_list,
 )
+from paper_repro.tum.layout import SYNTH_METADATA
 from paper_repro.tum.sequences import CAMERAS, Camera
 
 # Bump when a change to the scene, renderer or sensor model changes the output for the same parameters:
 # existing folders of an older version are then no longer reused.
 RENDERER_VERSION = 1
-METADATA_FILE = "synth.json"
 ASSOCIATION_WINDOW_S = 0.02  # TUM's associate.py default: every depth frame must be this close to its colour frame
 STREAM_SCENE, STREAM_STAMPS, STREAM_RGB, STREAM_DEPTH = range(4)
 
@@ -220,7 +221,7 @@ def render_frame_pngs(job: _Job, index: int) -> tuple[bytes, bytes]:
 
     from paper_repro.render import render_inverse_depth, render_rgb, sensor_depth, sensor_rgb
 
-    rgb, _ = render_rgb(job.scene, job.camera, job.plan.rgb_poses[index], job.mip_bias)
+    rgb = render_rgb(job.scene, job.camera, job.plan.rgb_poses[index], job.mip_bias)
     rgb = sensor_rgb(rgb, np.random.default_rng([job.seed, STREAM_RGB, index]), job.sensor)
     inv_depth, _ = render_inverse_depth(job.scene, job.camera, job.plan.depth_poses[index], with_ids=False)
     depth_m = sensor_depth(inv_depth, np.random.default_rng([job.seed, STREAM_DEPTH, index]), job.sensor)
@@ -255,8 +256,8 @@ def _worker(index: int) -> int:
     return index
 
 
-def _run_frames(job: _Job, workers: int, mode: str = "process") -> None:
-    """Render every frame of ``job`` with ``workers`` forked processes (``mode="thread"``: threads).
+def _run_frames(job: _Job, workers: int) -> None:
+    """Render every frame of ``job`` with ``workers`` forked processes (threads where fork is unavailable).
 
     Each frame seeds its own generators, so the output does not depend on the workers. Forked workers
     inherit the scene (tens of MB of textures) for free. OpenCV's thread pool does not survive a fork (the
@@ -269,7 +270,7 @@ def _run_frames(job: _Job, workers: int, mode: str = "process") -> None:
         for i in indices:
             _process_frame(job, i)
         return
-    if mode == "thread" or "fork" not in multiprocessing.get_all_start_methods():
+    if "fork" not in multiprocessing.get_all_start_methods():
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(workers) as threads:
@@ -304,12 +305,6 @@ class SynthResult:
         return self.n_frames / self.render_seconds if self.render_seconds > 0 else float("nan")
 
 
-def _file_sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def _parameters(
     trajectory_path: Path,
     camera: str,
@@ -324,7 +319,7 @@ def _parameters(
     return {
         "renderer_version": RENDERER_VERSION,
         "trajectory": trajectory_path.as_posix(),
-        "trajectory_sha256": _file_sha256(trajectory_path),
+        "trajectory_sha256": sha256_file(trajectory_path),
         "camera": camera,
         "start_s": start_s,
         "duration_s": duration_s,
@@ -340,19 +335,14 @@ def _parameters(
 
 def _read_metadata(out_dir: Path) -> dict | None:
     try:
-        return json.loads((out_dir / METADATA_FILE).read_text(encoding="utf-8"))
+        return json.loads((out_dir / SYNTH_METADATA).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
 
 
 def _copy_groundtruth_rows(source: Path, target: Path, stamps_s: np.ndarray) -> None:
     """Copy the data rows of ``source`` stamped within ``stamps_s``'s range verbatim, under TUM's header."""
-    lo, hi = float(stamps_s[0]), float(stamps_s[-1])
-    rows = []
-    for line in source.read_text(encoding="utf-8").splitlines():
-        text = line.strip()
-        if text and not text.startswith("#") and lo <= float(text.replace(",", " ").split()[0]) <= hi:
-            rows.append(text)
+    rows = read_data_lines(source, between_s=(float(stamps_s[0]), float(stamps_s[-1])))
     header = [
         "# ground truth trajectory",
         f"# file: '{source.as_posix()}' (its rows over the span rendered by paper_repro synth)",
@@ -396,8 +386,7 @@ def synthesize_sequence(
     if out_dir.exists():
         existing = _read_metadata(out_dir)
         if existing is not None and existing.get("parameters") == params and not force:
-            n = len(existing.get("rgb_stamps_s", []))
-            return SynthResult(out_dir, n, 0.0, 0.0, 0, reused=True)
+            return SynthResult(out_dir, existing["n_frames"], 0.0, 0.0, 0, reused=True)
         if not force:
             what = "was made with other parameters" if existing is not None else "is not a synthetic sequence"
             raise SynthError(f"{out_dir} already exists and {what}; pass --force to replace it")
@@ -414,15 +403,7 @@ def synthesize_sequence(
         source=trajectory_path,
     )
     intrinsics = CAMERAS[camera]
-    path = plan.groundtruth.poses
-    scene = build_scene(
-        path[:, :3, 3],
-        path[:, :3, :3],
-        intrinsics,
-        photos.images,
-        config.scene,
-        np.random.default_rng([seed, STREAM_SCENE]),
-    )
+    scene = scene_for(plan.groundtruth, camera, config, photos.images, seed)
     with atomic_directory(out_dir, overwrite=force) as tmp:
         (tmp / "rgb").mkdir()
         (tmp / "depth").mkdir()
@@ -453,12 +434,11 @@ def synthesize_sequence(
             },
             "depth_units_per_m": DEPTH_UNITS_PER_M,
             "n_frames": len(plan),
-            "rgb_stamps_s": [round(float(t), 6) for t in plan.rgb_stamps_s],
             "span_s": [round(float(plan.rgb_stamps_s[0]), 6), round(float(plan.depth_stamps_s[-1]), 6)],
             "scene": scene.describe(),
         }
         # Written last: a folder with synth.json is complete.
-        atomic_write_text(tmp / METADATA_FILE, json.dumps(metadata, indent=1) + "\n")
+        atomic_write_text(tmp / SYNTH_METADATA, json.dumps(metadata, indent=1) + "\n")
     return SynthResult(
         out_dir, len(plan), time.perf_counter() - started, render_seconds, max(config.workers, 1), reused=False
     )
@@ -522,15 +502,7 @@ def render_benchmark(
         rng=np.random.default_rng([config.seed, STREAM_STAMPS]),
         source=trajectory_path,
     )
-    path = plan.groundtruth.poses
-    scene = build_scene(
-        path[:, :3, 3],
-        path[:, :3, :3],
-        CAMERAS[camera],
-        photos.images,
-        config.scene,
-        np.random.default_rng([config.seed, STREAM_SCENE]),
-    )
+    scene = scene_for(plan.groundtruth, camera, config, photos.images, config.seed)
     scene_s = time.perf_counter() - started
     job = _Job(
         scene, CAMERAS[camera], config.sensor, config.scene.mip_bias, config.seed, plan, config.png_compression, None

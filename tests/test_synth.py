@@ -180,8 +180,8 @@ def test_a_point_seen_in_two_frames_reprojects_within_half_a_pixel(desk_scene, d
 
     # The texture moves with the surface: the colour at p in A matches the colour at q in B, and does not
     # match one a few pixels off.
-    rgb_a, _ = render_rgb(desk_scene, camera, pose_a)
-    rgb_b, _ = render_rgb(desk_scene, camera, pose_b)
+    rgb_a = render_rgb(desk_scene, camera, pose_a)
+    rgb_b = render_rgb(desk_scene, camera, pose_b)
     gray_a = cv2.cvtColor(rgb_a, cv2.COLOR_RGB2GRAY).astype(np.float32)
     gray_b = cv2.cvtColor(rgb_b, cv2.COLOR_RGB2GRAY).astype(np.float32)
 
@@ -281,8 +281,8 @@ def test_a_different_seed_makes_a_different_room(desk_span, desk_scene, config, 
     other = scene_for(desk_span, "fr1", config, photos.images, seed=4)
     assert other.describe() != desk_scene.describe()
     camera = CAMERAS["fr1"]
-    a, _ = render_rgb(desk_scene, camera, desk_span.poses[0])
-    b, _ = render_rgb(other, camera, desk_span.poses[0])
+    a = render_rgb(desk_scene, camera, desk_span.poses[0])
+    b = render_rgb(other, camera, desk_span.poses[0])
     assert np.abs(a.astype(int) - b).mean() > 20
 
 

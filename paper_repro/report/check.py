@@ -28,7 +28,7 @@ from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.report.metrics import read_metrics, results_dir, rows_between, rows_sha256
-from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
+from paper_repro.tum.files import Trajectory, read_data_lines, read_groundtruth, read_trajectory
 
 RECOMPUTE_TOLERANCE_M = 1e-9  # the same files through the same code must give the same number
 
@@ -129,7 +129,7 @@ def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:
     if "first_s" in prov:
         rows = rows_between(source, prov["first_s"], prov["last_s"])
     else:
-        rows = [r for r in source.read_text().splitlines() if r.strip() and not r.startswith("#")]
+        rows = read_data_lines(source)
     _require(rows_sha256(rows) == prov["rows_sha256"], f"{source}: its rows differ from those the result was made with")
     scratch.write_text("\n".join(rows) + "\n")
     return read_groundtruth(scratch)

@@ -18,8 +18,8 @@ from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
-from paper_repro.tum.files import read_groundtruth, read_trajectory
-from paper_repro.tum.layout import sequence_dir
+from paper_repro.tum.files import read_data_lines, read_groundtruth, read_trajectory
+from paper_repro.tum.layout import SYNTH_METADATA, sequence_dir
 
 METHOD_PATTERN = re.compile(r"^(?P<method>[a-z0-9_]+?)(?:-seed(?P<seed>\d+))?$")
 METRICS_VERSION = 1
@@ -36,10 +36,6 @@ def parse_method(stem: str) -> tuple[str, int | None]:
     return m["method"], int(m["seed"]) if m["seed"] is not None else None
 
 
-def _data_rows(path: Path) -> list[str]:
-    return [t for line in Path(path).read_text().splitlines() if (t := line.strip()) and not t.startswith("#")]
-
-
 def rows_sha256(rows: list[str]) -> str:
     return hashlib.sha256("\n".join(rows).encode()).hexdigest()
 
@@ -51,8 +47,8 @@ def groundtruth_provenance(gt_path: Path) -> dict:
     (named in its ``synth.json``): recording that file, the first and last stamps and the rows' sha256 lets
     anyone cut the same rows from ``../shared/tum`` again. A TUM sequence's ground truth is its own file.
     """
-    rows = _data_rows(gt_path)
-    meta = gt_path.parent / "synth.json"
+    rows = read_data_lines(gt_path)
+    meta = gt_path.parent / SYNTH_METADATA
     record = {"rows": len(rows), "rows_sha256": rows_sha256(rows)}
     if meta.is_file():
         source = json.loads(meta.read_text())["parameters"]["trajectory"]
@@ -64,8 +60,7 @@ def groundtruth_provenance(gt_path: Path) -> dict:
 
 def rows_between(source: Path, first_s: str, last_s: str) -> list[str]:
     """The data rows of ``source`` stamped from ``first_s`` to ``last_s`` inclusive (as synth copies them)."""
-    lo, hi = float(first_s), float(last_s)
-    return [r for r in _data_rows(source) if lo <= float(r.replace(",", " ").split()[0]) <= hi]
+    return read_data_lines(source, between_s=(float(first_s), float(last_s)))
 
 
 def groundtruth_record(gt_path: Path) -> dict:

@@ -117,6 +117,19 @@ def _read_lines(path: Path) -> list[str]:
         raise TUMFormatError(path, f"expected a UTF-8 text file ({e.reason})") from None
 
 
+def read_data_lines(path: str | os.PathLike, *, between_s: tuple[float, float] | None = None) -> list[str]:
+    """The data lines of a TUM text file as written (stripped; comments and blank lines dropped).
+
+    For verbatim copies and checksums of rows. ``between_s = (lo, hi)`` keeps the rows stamped in
+    ``[lo, hi]``.
+    """
+    rows = [t for raw in _read_lines(Path(path)) if (t := raw.strip()) and not t.startswith("#")]
+    if between_s is not None:
+        lo, hi = between_s
+        rows = [r for r in rows if lo <= float(r.replace(",", " ").split()[0]) <= hi]
+    return rows
+
+
 def _data_rows(path: Path, lines: list[str]) -> list[tuple[int, list[str]]]:
     """(line number, fields) of every non-comment, non-blank line. TUM files separate fields by spaces."""
     rows = []

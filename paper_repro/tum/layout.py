@@ -14,6 +14,7 @@ from pathlib import Path
 from paper_repro.errors import PaperReproError
 
 REQUIRED_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt")
+SYNTH_METADATA = "synth.json"  # what a synthetic sequence folder holds beside the TUM files (paper_repro.synth)
 
 
 def sequence_dir(root: str | os.PathLike, name: str) -> Path:
@@ -42,7 +43,7 @@ def sequence_camera(folder: str | os.PathLike, name: str):
 
     from paper_repro.tum.sequences import CAMERAS, get_sequence
 
-    meta = Path(folder) / "synth.json"
+    meta = Path(folder) / SYNTH_METADATA
     if meta.is_file():
         camera = json.loads(meta.read_text()).get("camera")
         key = camera.get("name") if isinstance(camera, dict) else camera
