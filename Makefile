@@ -15,7 +15,8 @@ MIRROR ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help venv test lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
-        fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check
+        fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
+        study study-report study-from-weights generalisation curves export-weights
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -104,6 +105,27 @@ demo:  ## set-up included: the whole pipeline on the embedded default (synthetic
 	echo "make demo: finished in $$(( $$(date +%s) - start )) s" && cat results/demo/table2.md && \
 	echo "outputs: results/demo/{metrics.json,table2.md,table2.csv,table2.tex,figure5.png,figure5.pdf,config.toml}," \
 	     "results/demo/trajectories/, results/demo/pointclouds/; checkpoints in runs/demo/"
+
+# --- the study (experiments/study.toml): the paper's splits on synthetic data, 3 seeds, shipped weights ------
+generalisation: $(STAMP)  ## per-frame RPE vs zero motion on train / validation / test -> results/$(EXP)/generalisation.{json,md}
+	$(CLI) generalisation --experiment $(CONFIG)
+
+curves: $(STAMP)  ## learning curves (train and validation loss) -> results/$(EXP)/learning_curves.png
+	$(CLI) curves --experiment $(CONFIG)
+
+export-weights: $(STAMP)  ## copy the trained networks into results/$(EXP)/weights/ with MANIFEST.sha256
+	$(CLI) export-weights --experiment $(CONFIG)
+
+study-report: predict baselines table2 figure5 generalisation curves  ## every report of a trained $(EXP)
+	$(CLI) check --experiment $(CONFIG)
+
+study:  ## the study end to end (render, train 3 seeds x 5 networks x 3 splits, report, ship weights); resumable
+	@start=$$(date +%s); $(MAKE) --no-print-directory data train EXP=study && \
+	$(MAKE) --no-print-directory export-weights study-report EXP=study && \
+	echo "make study: finished in $$(( $$(date +%s) - start )) s" && cat results/study/table2.md
+
+study-from-weights:  ## Table II, Figure 5 and the rest from the shipped weights in results/study/weights (no training)
+	$(MAKE) --no-print-directory data study-report EXP=study
 
 bench: $(STAMP)  ## speed and memory figures (needs make demo first for the data and the bf16 ATE) -> results/bench.json
 	$(CLI) bench

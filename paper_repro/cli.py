@@ -208,7 +208,7 @@ def _add_predict(sub: argparse._SubParsersAction) -> None:
 def _run_predict(args: argparse.Namespace) -> int:
     from paper_repro.modalities import MODALITIES, check_modality
     from paper_repro.predict import predict
-    from paper_repro.train import model_path
+    from paper_repro.weights import trained_model_path
 
     cfg = _load_config(args)
     splits, seeds = _splits_and_seeds(cfg, args)
@@ -219,12 +219,90 @@ def _run_predict(args: argparse.Namespace) -> int:
         for sequence in args.sequence or cfg.split(split).test:
             for seed in seeds:
                 for modality in args.modality or MODALITIES:
-                    if not args.modality and not model_path(cfg, split, modality, seed).is_file():
+                    if not args.modality and not trained_model_path(cfg, split, modality, seed).is_file():
                         continue
                     predict(cfg, split, sequence, modality, seed=seed)
                     done += 1
     if done == 0:
         raise PaperReproError(f"no trained model found under {cfg.train.runs_root}/{cfg.name}/; train first")
+    return 0
+
+
+def _add_odometry(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "odometry",
+        help="run one trained network (a .keras file) over any TUM-layout folder and write its TUM trajectory",
+        description="Settings come from the config.toml saved beside the model (or --experiment). The folder "
+        "needs rgb.txt, depth.txt, groundtruth.txt and, for the imu and fused networks, imu.txt.",
+    )
+    p.add_argument(
+        "--model", required=True, type=Path, help="a trained model.keras (runs/... or results/<profile>/weights/...)"
+    )
+    p.add_argument("--sequence", required=True, type=Path, help="a TUM-layout sequence folder")
+    p.add_argument("--out", required=True, type=Path, help="the estimated trajectory to write (TUM format)")
+    p.add_argument("--experiment", type=Path, help="the config the model was trained with (default: beside the model)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value")
+    p.set_defaults(run=_run_odometry)
+
+
+def _run_odometry(args: argparse.Namespace) -> int:
+    from paper_repro.predict import run_odometry
+
+    run_odometry(args.model, args.sequence, args.out, config_file=args.experiment, overrides=tuple(args.overrides))
+    return 0
+
+
+def _add_generalisation(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "generalisation",
+        help="per-frame RPE of trained networks on their training, validation and test sequences, vs zero motion",
+    )
+    _add_experiment_args(p)
+    _add_split_seed_args(p)
+    p.add_argument("--modality", action="append", help="modality (repeatable; default: every trained one)")
+    p.add_argument(
+        "--json", type=Path, help="write the report here (default: results/<experiment>/generalisation.json)"
+    )
+    p.set_defaults(run=_run_generalisation)
+
+
+def _run_generalisation(args: argparse.Namespace) -> int:
+    from paper_repro.report.generalisation import format_generalisation, write_generalisation
+
+    cfg = _load_config(args)
+    splits, seeds = _splits_and_seeds(cfg, args)
+    path, record = write_generalisation(cfg, splits, seeds, args.modality, args.json)
+    print(format_generalisation(record))
+    print(f"wrote {path}")
+    return 0
+
+
+def _add_export_weights(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export-weights",
+        help="copy the experiment's trained networks into results/<experiment>/weights/ with a sha256 manifest",
+    )
+    _add_experiment_args(p)
+    p.set_defaults(run=_run_export_weights)
+
+
+def _run_export_weights(args: argparse.Namespace) -> int:
+    from paper_repro.weights import export_weights
+
+    print(f"wrote {export_weights(_load_config(args))}")
+    return 0
+
+
+def _add_curves(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("curves", help="learning curves (train and validation loss per epoch) -> learning_curves.png")
+    _add_experiment_args(p)
+    p.set_defaults(run=_run_curves)
+
+
+def _run_curves(args: argparse.Namespace) -> int:
+    from paper_repro.report.curves import make_learning_curves
+
+    print(f"wrote {make_learning_curves(_load_config(args))}")
     return 0
 
 
@@ -555,6 +633,10 @@ def _run_prepare(args: argparse.Namespace) -> int:
                 f"{args.experiment}: synthetic data must be rendered where it is read (synth.root = data.root) and "
                 f"every split's sequence must be in synth.sequences; missing: {', '.join(missing) or 'none'}"
             )
+        from paper_repro.motion import write_motions
+
+        for path in write_motions(cfg.synth):
+            print(f"{path}: generated motion", file=sys.stderr)
         synthesize_experiment(cfg.synth, load_texture_photos(cfg.synth.textures), report=_print_synth)
     elif cfg.data.source == "tum":
         from paper_repro.tum.download import download_sequence
@@ -631,6 +713,10 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_synth,
     _add_train,
     _add_predict,
+    _add_odometry,
+    _add_generalisation,
+    _add_export_weights,
+    _add_curves,
     _add_baseline,
     _add_evaluate_all,
     _add_table2,

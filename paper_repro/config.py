@@ -63,7 +63,10 @@ class SynthSequenceConfig:
     camera: str  # fr1 | fr2 | fr3
     start_s: float  # offset into the trajectory
     duration_s: float
-    role: str  # train | test
+    role: str  # train | validation | test
+    # The TUM sequence whose real trajectory this one follows (its Table II row quotes the paper's TUM numbers
+    # beside the synthetic measurement); empty for none
+    follows: str = ""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +109,18 @@ class SynthSensorConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class MotionConfig:
+    """A generated camera trajectory (paper_repro.motion), written to ``<root>/motions/<name>-groundtruth.txt``."""
+
+    name: str
+    kind: str  # "handheld" | "robot"
+    duration_s: float
+    speed_m_s: float  # median speed
+    turn_rate_deg_s: float  # median turn rate
+    seed: int  # the draw; also sets the first stamp (2e9 + 1000 seed s), so no two motions share a stamp
+
+
+@dataclasses.dataclass(frozen=True)
 class SynthConfig:
     root: str
     rate_hz: float
@@ -117,12 +132,35 @@ class SynthConfig:
     scene: SynthSceneConfig
     sensor: SynthSensorConfig
     sequences: tuple[SynthSequenceConfig, ...]
+    motions: tuple[MotionConfig, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
 class SplitConfig:
     train: tuple[str, ...]
     test: tuple[str, ...]
+    # Sequences for choosing hyperparameters and the checkpoint (validation loss per epoch); disjoint from
+    # train and test (``paper-repro check`` verifies it). Empty: no validation, the last epoch is kept.
+    validation: tuple[str, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class AugmentConfig:
+    """Training-time augmentation of each window, drawn from (train seed, epoch, slot); all zero = none.
+
+    The geometric ones transform the target with the images and the IMU, so the sample stays a true one.
+    """
+
+    flip_prob: float = 0.0  # mirror left-right: images flipped, t_x, r_y, r_z, a_x, w_y, w_z negated
+    reverse_prob: float = 0.0  # play the window backwards: pairs and frames swapped, motion inverted, gyro negated
+    brightness: float = 0.0  # gain drawn from [1 - b, 1 + b] per window (all frames of it)
+    contrast: float = 0.0  # contrast about the window's mean drawn from [1 - c, 1 + c]
+    color: float = 0.0  # per-channel gain drawn from [1 - c, 1 + c]
+    noise_sigma: float = 0.0  # Gaussian noise per pixel, 8-bit levels
+
+
+def _no_augmentation() -> AugmentConfig:
+    return AugmentConfig()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,6 +179,13 @@ class TrainConfig:
     cpu_replicas: int  # logical CPU devices for "mirrored" on a machine without GPUs
     prefetch: int  # batches prepared ahead by tf.data
     runs_root: str  # runs/<experiment>/<split>/<modality>/seed<k>/
+    augment: AugmentConfig = dataclasses.field(default_factory=_no_augmentation)
+    # "last": keep the last epoch's weights; "best_validation": the epoch of least validation loss (needs the
+    # split's validation sequences)
+    checkpoint: str = "last"
+    # Epochs of one modality where it differs from ``epochs`` (e.g. the fused network, which starts from trained
+    # encoders); empty: every modality trains ``epochs``
+    modality_epochs: dict[str, int] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -228,10 +273,10 @@ class ExperimentConfig:
         return self.splits[name]
 
     def sequence_names(self) -> tuple[str, ...]:
-        """Every sequence any split uses, training and test, in first-mention order."""
+        """Every sequence any split uses (training, validation, test), in first-mention order."""
         names: dict[str, None] = {}
         for split in self.splits.values():
-            names.update(dict.fromkeys((*split.train, *split.test)))
+            names.update(dict.fromkeys((*split.train, *split.validation, *split.test)))
         return tuple(names)
 
 

@@ -24,7 +24,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -268,6 +268,35 @@ def preprocess_depth_units(depth_m: np.ndarray, pre: Preprocessing) -> np.ndarra
     return np.rint(clipped * DEPTH_UNITS_PER_M).astype(np.uint16)
 
 
+TUM_FRAME_SIZE = (480, 640)  # (height, width) of every TUM RGB-D frame, and of the kit's synthetic ones
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """(height, width) from a PNG's IHDR chunk, without decoding the image."""
+    with open(path, "rb") as f:
+        head = f.read(24)
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        raise PaperReproError(f"{path}: not a PNG file")
+    return int.from_bytes(head[20:24], "big"), int.from_bytes(head[16:20], "big")
+
+
+def check_frame_size(frames: SequenceFrames) -> None:
+    """Raise a one-line error unless every kept colour and depth frame is 640x480 (TUM's size).
+
+    The networks' preprocessing (resize to the profile's size) assumes TUM's 4:3 frames; another size would be
+    silently stretched. Reads only the PNG headers.
+    """
+    for kind, files in (("colour", frames.rgb_files), ("depth", frames.depth_files)):
+        for rel in files:
+            path = frames.folder / rel
+            height, width = png_size(path)
+            if (height, width) != TUM_FRAME_SIZE:
+                raise PaperReproError(
+                    f"{path}: {kind} frame of {width}x{height} pixels; expected {TUM_FRAME_SIZE[1]}x"
+                    f"{TUM_FRAME_SIZE[0]} as in TUM RGB-D (the networks were built for frames resized from that size)"
+                )
+
+
 def _cache_key(samples: SequenceSamples, pre: Preprocessing) -> str:
     h = hashlib.sha256()
     h.update(json.dumps([CACHE_VERSION, dataclasses.asdict(pre), str(samples.folder.resolve())]).encode())
@@ -356,6 +385,65 @@ class WindowSource:
         return out
 
 
+# --------------------------------------------------------------------------------------------------------
+# Augmentation
+
+# Mirroring the image left-right is conjugation by M = diag(-1, 1, 1) in the camera frame (x right, y down,
+# z forward): translation and specific force change the sign of x; rotation vectors, angular rates and Euler
+# angles (each elementary rotation conjugates to itself) change the sign of y and z.
+_FLIP_POSE_SIGNS = np.array([-1, 1, 1, 1, -1, -1], np.float32)
+_FLIP_IMU_SIGNS = np.array([-1, 1, 1, 1, -1, -1], np.float32)
+
+
+def augment_window(
+    arrays: dict[str, np.ndarray], rng: np.random.Generator, aug, rotation: str
+) -> dict[str, np.ndarray]:
+    """One training window (:meth:`WindowSource.window_arrays`) augmented; ``aug`` is a ``train.augment`` config.
+
+    - reverse (``aug.reverse_prob``): the window played backwards: pairs in reverse order, the two frames of
+      each pair swapped, each motion inverted (``T^-1``), IMU samples in reverse order with the gyroscope negated
+      (the specific force of a time-reversed motion is the same, its angular rate the opposite);
+    - flip (``aug.flip_prob``): mirrored left-right, with the target and IMU mirrored to match (exact for a
+      principal point at the image centre; TUM's are within 7 px of it at 640x480);
+    - photometric (RGB only): per-window gain, per-channel gain and contrast, per-pixel noise; uint8 out.
+    Depth keeps its values (a metric measurement). Returns new arrays; the input is not modified.
+    """
+    out = dict(arrays)
+    if aug.reverse_prob > 0 and rng.random() < aug.reverse_prob:
+        motion = geometry.invert(geometry.vector_to_pose(out["pose"][::-1].astype(np.float64), rotation))
+        out["pose"] = geometry.pose_to_vector(motion, rotation).astype(np.float32)
+        if "rgb" in out:
+            rgb = out["rgb"][::-1]
+            out["rgb"] = np.concatenate([rgb[..., 3:], rgb[..., :3]], axis=-1)
+        if "depth" in out:
+            out["depth"] = out["depth"][::-1, ..., ::-1]
+        if "imu" in out:
+            imu = out["imu"][::-1, ::-1].copy()
+            imu[..., 3:] *= -1.0
+            out["imu"] = imu
+    if aug.flip_prob > 0 and rng.random() < aug.flip_prob:
+        out["pose"] = out["pose"] * _FLIP_POSE_SIGNS
+        for key in ("rgb", "depth"):
+            if key in out:
+                out[key] = out[key][:, :, ::-1]
+        if "imu" in out:
+            out["imu"] = out["imu"] * _FLIP_IMU_SIGNS
+    if "rgb" in out and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
+        rgb = out["rgb"].astype(np.float32)
+        mean = rgb.mean()
+        contrast = 1.0 + rng.uniform(-aug.contrast, aug.contrast)
+        gain = (1.0 + rng.uniform(-aug.brightness, aug.brightness)) * (1.0 + rng.uniform(-aug.color, aug.color, 3))
+        rgb = (rgb - mean) * np.float32(contrast) + np.float32(mean)
+        rgb *= np.tile(gain, 2).astype(np.float32)
+        if aug.noise_sigma:
+            rgb += rng.normal(0.0, aug.noise_sigma, rgb.shape).astype(np.float32)
+        out["rgb"] = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+    for key in ("rgb", "depth", "imu", "pose"):
+        if key in out:
+            out[key] = np.ascontiguousarray(out[key])
+    return out
+
+
 def training_windows(samples: Sequence[SequenceSamples], window: int, stride: int) -> np.ndarray:
     """(N, 2) [sequence index, start pair] of every training window."""
     rows = [
@@ -390,11 +478,22 @@ def epoch_orders(n_windows: int, batch_size: int, seed: int, epochs: range, shuf
     return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
 
-def make_dataset(source: WindowSource, windows: np.ndarray, order: np.ndarray, batch_size: int, prefetch: int):
+def make_dataset(
+    source: WindowSource,
+    windows: np.ndarray,
+    order: np.ndarray,
+    batch_size: int,
+    prefetch: int,
+    *,
+    augment: Callable[[dict[str, np.ndarray], int], dict[str, np.ndarray]] | None = None,
+    keys: np.ndarray | None = None,
+):
     """A tf.data pipeline of (inputs dict, pose target) batches in the given order.
 
     The order is fixed up front (see :func:`epoch_orders`), so the pipeline itself draws nothing random;
-    frames are gathered from the memory-mapped cache by a parallel, order-preserving map.
+    frames are gathered from the memory-mapped cache by a parallel, order-preserving map. ``augment(arrays,
+    key)`` transforms each window, with ``keys[k]`` (default ``k``) the key of the k-th window of ``order``:
+    the caller derives its random draws from that key, so they do not depend on threads or on resuming.
     """
     import tensorflow as tf
 
@@ -403,14 +502,19 @@ def make_dataset(source: WindowSource, windows: np.ndarray, order: np.ndarray, b
     names = [k for k in ("rgb", "depth", "imu") if k in source.inputs] + ["pose"]
     dtypes = [tf.as_dtype(probe[k].dtype) for k in names]
     shapes = [probe[k].shape for k in names]
+    keys = np.arange(len(order), dtype=np.int64) if keys is None else np.asarray(keys, np.int64)
+    if len(keys) != len(order):
+        raise ValueError(f"keys must have one entry per window of order. Received: {len(keys)} for {len(order)}")
 
-    def fetch(i):
+    def fetch(i, key):
         seq, start = windows[int(i)]
         arrays = source.window_arrays(int(seq), int(start), t)
+        if augment is not None:
+            arrays = augment(arrays, int(key))
         return [arrays[k] for k in names]
 
-    def load(i):
-        values = tf.numpy_function(fetch, [i], dtypes, stateful=False)
+    def load(i, key):
+        values = tf.numpy_function(fetch, [i, key], dtypes, stateful=False)
         for v, shape in zip(values, shapes, strict=True):
             v.set_shape(shape)
         features = {k: v for k, v in zip(names[:-1], values[:-1], strict=True)}
@@ -418,7 +522,7 @@ def make_dataset(source: WindowSource, windows: np.ndarray, order: np.ndarray, b
             features["rgb"] = tf.cast(features["rgb"], tf.float32)
         return features, values[-1]
 
-    ds = tf.data.Dataset.from_tensor_slices(order.astype(np.int64))
+    ds = tf.data.Dataset.from_tensor_slices((order.astype(np.int64), keys))
     ds = ds.map(load, num_parallel_calls=tf.data.AUTOTUNE, deterministic=True)
     ds = ds.batch(batch_size, drop_remainder=True).prefetch(prefetch)
     options = tf.data.Options()

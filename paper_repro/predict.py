@@ -10,6 +10,7 @@ frame chain breaks (a hole in the data) the estimate holds its pose across the h
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from pathlib import Path
 
@@ -104,7 +105,8 @@ def predict(
     from paper_repro.atomic import sha256_file
     from paper_repro.modalities import check_modality
     from paper_repro.models import with_dtype_policy
-    from paper_repro.train import load_trained, model_path
+    from paper_repro.train import load_trained
+    from paper_repro.weights import trained_model_path
 
     check_modality(modality)
     split_cfg = cfg.split(split)
@@ -120,7 +122,7 @@ def predict(
         model = with_dtype_policy(model, policy)
     traj = predicted_trajectory(cfg, model, sequence_source(cfg, sequence, modality))
     path = trajectory_dir(cfg, split, sequence) / f"{method_name(modality, seed)}.txt"
-    mp = model_path(cfg, split, modality, seed)
+    mp = trained_model_path(cfg, split, modality, seed)
     write_trajectory(
         path,
         traj,
@@ -133,3 +135,96 @@ def predict(
     )
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
     return PredictResult(path, len(traj))
+
+
+# --------------------------------------------------------------------------------------------------------
+# Any trained network on any TUM-layout folder
+
+
+def load_model_file(path: str | os.PathLike):
+    """A trained :class:`~paper_repro.models.OdometryModel` from a ``.keras`` file, or a one-line error."""
+    import keras
+
+    import paper_repro.models  # noqa: F401  (registers the kit's layers for load_model)
+    from paper_repro.models import OdometryModel
+
+    path = Path(path)
+    if not path.is_file():
+        raise PaperReproError(f"{path}: no such model file")
+    try:
+        model = keras.models.load_model(path, compile=False)
+    except Exception as e:  # Keras raises ValueError, OSError, zipfile errors ... for a file that is not a model
+        raise PaperReproError(f"{path}: not a Keras model saved by paper_repro ({type(e).__name__}: {e})") from None
+    if not isinstance(model, OdometryModel):
+        raise PaperReproError(f"{path}: a Keras model, but not a paper_repro odometry network ({type(model).__name__})")
+    return model
+
+
+def model_config_path(model_file: str | os.PathLike) -> Path:
+    """The resolved experiment config written beside a trained model (``config.toml`` of its run folder)."""
+    return Path(model_file).parent / "config.toml"
+
+
+def run_odometry(
+    model_file: str | os.PathLike,
+    sequence_folder: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    config_file: str | os.PathLike | None = None,
+    overrides: tuple[str, ...] = (),
+) -> PredictResult:
+    """Run a trained network over any TUM-layout folder and write its trajectory (TUM format) to ``out``.
+
+    Settings (image size, frame rate, IMU rate, window, rotation parameterisation, inference policy) come from
+    ``config_file``, by default the ``config.toml`` saved beside the model. The folder needs ``rgb.txt``,
+    ``depth.txt``, ``groundtruth.txt`` (for the frames' IMU and the targets' coverage) and, for the imu and fused
+    networks, ``imu.txt``. Frames must be 640x480, as TUM's (and the kit's synthetic ones) are.
+    """
+    from paper_repro import data
+    from paper_repro.atomic import sha256_file
+    from paper_repro.config import load_experiment
+    from paper_repro.models import with_dtype_policy
+
+    model_file, folder = Path(model_file), Path(sequence_folder)
+    config_file = Path(config_file) if config_file is not None else model_config_path(model_file)
+    if not config_file.is_file():
+        raise PaperReproError(
+            f"{config_file}: no experiment config beside the model; "
+            "pass --experiment with the config it was trained with"
+        )
+    cfg = load_experiment(config_file, overrides)
+    model = load_model_file(model_file)
+    if (model.image_height, model.image_width) != (cfg.data.image_height, cfg.data.image_width):
+        raise PaperReproError(
+            f"{model_file}: built for {model.image_width}x{model.image_height} frames, but {config_file} preprocesses "
+            f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
+        )
+    if not folder.is_dir():
+        raise PaperReproError(f"{folder}: no such sequence folder")
+    if "imu" in model.input_names and not (folder / "imu.txt").is_file():
+        raise PaperReproError(
+            f"{folder / 'imu.txt'}: missing; the {model.modality} network reads the IMU "
+            f"(synthesise it with `paper-repro imu {folder}`)"
+        )
+    samples = data.load_sequence_samples(folder, cfg, name=folder.name)
+    cache = None
+    if {"rgb", "depth"} & set(model.input_names):
+        data.check_frame_size(samples)
+        cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
+    source = data.WindowSource([samples], [cache], cfg.train.window, model.input_names)
+    policy = inference_policy(model, cfg.predict.dtype_policy)
+    if policy != model.dtype_policy.name:
+        model = with_dtype_policy(model, policy)
+    traj = predicted_trajectory(cfg, model, source)
+    out = Path(out)
+    write_trajectory(
+        out,
+        traj,
+        header=[
+            f"estimated trajectory of {folder} by the {model.modality} network {model_file}",
+            f"model sha256 {sha256_file(model_file)}, config {config_file}",
+            f"inference dtype policy {policy}",
+        ],
+    )
+    print(f"wrote {out} ({len(traj)} poses)", file=sys.stderr)
+    return PredictResult(out, len(traj))

@@ -327,6 +327,8 @@ def _fractal_noise(rng: np.random.Generator, rows: int, cols: int, cell_px: floa
         up = cv2.resize(grid, (int(grid.shape[1] * cell), int(grid.shape[0] * cell)), interpolation=cv2.INTER_CUBIC)
         out += amplitude * up[:rows, :cols]
         total += amplitude
+    if total == 0.0:  # a texture finer than 2 texels per cell has no octave: a flat grey, never 0/0 = NaN
+        return np.full((rows, cols), 0.5, np.float32)
     out /= total
     lo, hi = np.percentile(out[:: max(1, rows // 64), :: max(1, cols // 64)], [1, 99])
     return np.clip((out - lo) / max(hi - lo, 1e-6), 0.0, 1.0)

@@ -58,7 +58,7 @@ from paper_repro.tum.sequences import CAMERAS, Camera
 
 # Bump when a change to the scene, renderer or sensor model changes the output for the same parameters:
 # existing folders of an older version are then no longer reused.
-RENDERER_VERSION = 1
+RENDERER_VERSION = 2  # 2: flat grey instead of NaN texels for textures below one noise octave
 ASSOCIATION_WINDOW_S = 0.02  # TUM's associate.py default: every depth frame must be this close to its colour frame
 STREAM_SCENE, STREAM_STAMPS, STREAM_RGB, STREAM_DEPTH = range(4)
 

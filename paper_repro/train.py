@@ -133,13 +133,95 @@ def _initial_epoch(backup: Path) -> int:
     return int(json.loads(meta.read_text())["epoch"])
 
 
+def inference_model(model):
+    """An uncompiled copy of ``model`` with its weights (what is saved: no optimizer state)."""
+    clone = type(model).from_config(model.get_config())
+    clone.set_weights(model.get_weights())
+    return clone
+
+
+AUGMENT_KEY_STRIDE = 1 << 32  # keys of epoch e: e * stride + slot (an epoch has far fewer than 2^32 windows)
+
+
+def _augments(aug) -> bool:
+    return any(getattr(aug, f.name) for f in dataclasses.fields(aug))
+
+
+def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
+    """(dataset, steps, windows) over the split's validation sequences, in order, no augmentation; or None.
+
+    Windows do not overlap (stride = window): each validation pair counts once per epoch.
+    """
+    if not split_cfg.validation:
+        return None
+    from paper_repro import data
+
+    samples = data.load_split_samples(cfg, split_cfg.validation)
+    needs_images = "rgb" in inputs or "depth" in inputs
+    caches = (
+        [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else [None] * len(samples)
+    )
+    windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
+    batch = min(cfg.train.batch_size, len(windows))
+    steps = len(windows) // batch
+    source = data.WindowSource(samples, caches, cfg.train.window, inputs)
+    order = np.arange(steps * batch)
+    return data.make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
+
+
+def training_settings(cfg: ExperimentConfig, split: str) -> dict:
+    """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences."""
+    from paper_repro.config import config_to_dict
+
+    d = config_to_dict(cfg)
+    train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
+    return {"data": d["data"], "imu": d["imu"], "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
+
+
+def _check_same_training(cfg: ExperimentConfig, split: str, out: Path) -> None:
+    """Refuse to resume or skip a run that was started with other training settings (its config.toml says)."""
+    from paper_repro.config import load_experiment
+
+    saved_path = out / "config.toml"
+    if not saved_path.is_file():
+        return
+    saved, now = training_settings(load_experiment(saved_path), split), training_settings(cfg, split)
+    if saved != now:
+        diff = sorted(
+            f"{section}.{key}"
+            for section in now
+            for key in set(now[section]) | set(saved[section])
+            if now[section].get(key) != saved[section].get(key)
+        )
+        raise PaperReproError(
+            f"{out} was trained with other settings ({', '.join(diff[:5])} differ from {saved_path}); "
+            "pass --force to train it again from the start"
+        )
+
+
+def _history_rows(path: Path) -> list[dict[str, str]]:
+    import csv
+
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _best_so_far(history_path: Path, epochs_done: int) -> float | None:
+    """The least validation loss of the first ``epochs_done`` epochs of a resumed run (ModelCheckpoint's bar)."""
+    val = [float(r["val_loss"]) for r in _history_rows(history_path)[:epochs_done] if r.get("val_loss")]
+    return min(val) if val else None
+
+
 def load_trained(cfg: ExperimentConfig, split: str, modality: str, seed: int):
     """The trained ``model.keras`` of a run, or a clear error naming the run and how to make it."""
     import keras
 
     import paper_repro.models  # noqa: F401  (registers the kit's layers for load_model)
+    from paper_repro.weights import trained_model_path
 
-    path = model_path(cfg, split, modality, seed)
+    path = trained_model_path(cfg, split, modality, seed)  # runs/ first, then the shipped copy under results/
     if not path.is_file():
         target = {"rgb": "train-rgb", "depth": "train-depth", "imu": "train-imu"}.get(modality, f"train-{modality}")
         raise PaperReproError(
@@ -164,6 +246,8 @@ def train(
     split_cfg = cfg.split(split)
     out = run_dir(cfg, split, modality, seed)
     summary_path = out / "summary.json"
+    if (summary_path.is_file() or (out / "backup").is_dir()) and not force:
+        _check_same_training(cfg, split, out)
     if summary_path.is_file() and not force:
         summary = json.loads(summary_path.read_text())
         _log(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")
@@ -191,6 +275,7 @@ def train(
     write_dir = out if chief else out / f".worker{distribute.worker_index()}"
     write_dir.mkdir(parents=True, exist_ok=True)
 
+    epochs = cfg.train.modality_epochs.get(modality, cfg.train.epochs)
     inputs = MODALITY_INPUTS[modality]
     samples = data.load_split_samples(cfg, split_cfg.train)
     pre = data.Preprocessing.from_config(cfg)
@@ -201,6 +286,12 @@ def train(
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window_stride)
     stats = data.input_statistics(samples, caches if needs_images else [])
     source = data.WindowSource(samples, caches, cfg.train.window, inputs)
+    validation = _validation_data(cfg, split_cfg, inputs, pre)
+    if cfg.train.checkpoint == "best_validation" and validation is None:
+        raise PaperReproError(
+            f'train.checkpoint = "best_validation" needs validation sequences; split {split!r} lists none '
+            f"(splits.{split}.validation)"
+        )
 
     PoseLoss, EpochSeeds = _keras_pieces()
     with strategy.scope():
@@ -216,38 +307,88 @@ def train(
 
     backup = write_dir / "backup"
     initial = _initial_epoch(backup)
+    write_resolved(cfg, write_dir / "config.toml")  # first, so a resumed run can be checked against it
     steps = len(windows) // cfg.train.batch_size
     # Epochs still to run; a backup taken after the last epoch still needs a (never consumed) dataset.
-    epochs_left = range(min(initial, cfg.train.epochs - 1), cfg.train.epochs)
+    epochs_left = range(min(initial, epochs - 1), epochs)
     order = data.epoch_orders(len(windows), cfg.train.batch_size, seed, epochs_left, cfg.train.shuffle)
-    dataset = data.make_dataset(source, windows, order, cfg.train.batch_size, cfg.train.prefetch)
+    # A window's augmentation key is (epoch, slot in the epoch): a resumed run draws what an uninterrupted one does.
+    keys = np.concatenate([e * AUGMENT_KEY_STRIDE + np.arange(steps * cfg.train.batch_size) for e in epochs_left])
+    augment = None
+    if _augments(cfg.train.augment):
+
+        def augment(arrays, key):
+            rng = np.random.default_rng([seed, int(key)])
+            return data.augment_window(arrays, rng, cfg.train.augment, cfg.train.rotation)
+
+    dataset = data.make_dataset(
+        source, windows, order, cfg.train.batch_size, cfg.train.prefetch, augment=augment, keys=keys
+    )
     distribute.prepare_model_for_strategy(model, strategy, dataset)
     _log(
         f"training {modality} on {', '.join(split_cfg.train)}: {len(windows)} windows of {cfg.train.window} pairs, "
-        f"{steps} steps x {cfg.train.epochs} epochs, batch {cfg.train.batch_size}, "
+        f"{steps} steps x {epochs} epochs, batch {cfg.train.batch_size}, "
         f"strategy {cfg.train.strategy} ({strategy.num_replicas_in_sync} replica(s))"
         + (f", resuming after epoch {initial}" if initial else "")
     )
+    history_path = write_dir / "history.csv"
+    if not initial and history_path.exists():
+        history_path.unlink()  # a run that starts over keeps no rows of an earlier, unfinished one
     callbacks = [
         keras.callbacks.BackupAndRestore(str(backup), delete_checkpoint=True),
         EpochSeeds(seed),
-        keras.callbacks.CSVLogger(str(write_dir / "history.csv"), append=True),
+        keras.callbacks.CSVLogger(str(history_path), append=True),
         keras.callbacks.TensorBoard(str(write_dir / "tensorboard"), write_graph=False, profile_batch=0),
     ]
+    best_path = write_dir / "best.weights.h5"
+    fit_kwargs = {}
+    if validation is not None:
+        val_dataset, val_steps, val_windows = validation
+        fit_kwargs = {"validation_data": val_dataset, "validation_steps": val_steps}
+        if cfg.train.checkpoint == "best_validation":
+            callbacks.append(
+                keras.callbacks.ModelCheckpoint(
+                    str(best_path),
+                    monitor="val_loss",
+                    save_best_only=True,
+                    save_weights_only=True,
+                    initial_value_threshold=_best_so_far(history_path, initial) if best_path.is_file() else None,
+                )
+            )
     if verbose is None:
         verbose = 1 if sys.stderr.isatty() and sys.stdout.isatty() else 2
     start = time.monotonic()
     history = model.fit(
-        dataset, epochs=cfg.train.epochs, steps_per_epoch=steps, callbacks=callbacks, verbose=verbose, shuffle=False
+        dataset,
+        epochs=epochs,
+        steps_per_epoch=steps,
+        callbacks=callbacks,
+        verbose=verbose,
+        shuffle=False,
+        **fit_kwargs,
     )
     seconds = time.monotonic() - start
     losses = history.history.get("loss", [])
     final_loss = float(losses[-1]) if losses else float("nan")
+    if not np.isfinite(final_loss):
+        raise PaperReproError(
+            f"{write_dir}: the training loss is {final_loss} after epoch {epochs}; no model written "
+            "(lower train.learning_rate or check the data)"
+        )
+    rows = _history_rows(history_path)
+    best_epoch, best_val_loss = None, None
+    if validation is not None and rows:
+        val = np.array([float(r.get("val_loss", "nan")) for r in rows])
+        best_epoch = int(np.nanargmin(val)) + 1
+        best_val_loss = float(val[best_epoch - 1])
+    if cfg.train.checkpoint == "best_validation":
+        model.load_weights(str(best_path))
 
     from paper_repro.atomic import atomic_output_path, atomic_write_text
 
     with atomic_output_path(write_dir / "model.keras") as tmp:
-        model.save(tmp)
+        # The network alone, without the optimizer's moments (a third of the size); resuming uses backup/.
+        inference_model(model).save(tmp)
     write_resolved(cfg, write_dir / "config.toml")
     summary = {
         "experiment": cfg.name,
@@ -258,9 +399,15 @@ def train(
         "data_source": cfg.data.source,
         "windows": int(len(windows)),
         "steps_per_epoch": int(steps),
-        "epochs": cfg.train.epochs,
+        "epochs": epochs,
         "resumed_from_epoch": initial,
         "final_loss": final_loss,
+        "validation_sequences": list(split_cfg.validation),
+        "validation_windows": int(validation[2]) if validation is not None else 0,
+        "checkpoint": cfg.train.checkpoint,
+        "best_epoch": best_epoch,
+        "best_val_loss": best_val_loss,
+        "kept_epoch": best_epoch if cfg.train.checkpoint == "best_validation" else epochs,
         "seconds_this_process": round(seconds, 3),
         "parameters": int(model.count_params()),
         "model_sha256": sha256_file(write_dir / "model.keras"),
@@ -268,5 +415,5 @@ def train(
         "replicas": int(strategy.num_replicas_in_sync),
     }
     atomic_write_text(write_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-    _log(f"{modality}: final loss {final_loss:.6g} after {cfg.train.epochs} epochs; wrote {write_dir / 'model.keras'}")
-    return TrainResult(write_dir, write_dir / "model.keras", cfg.train.epochs, final_loss, seconds, initial)
+    _log(f"{modality}: final loss {final_loss:.6g} after {epochs} epochs; wrote {write_dir / 'model.keras'}")
+    return TrainResult(write_dir, write_dir / "model.keras", epochs, final_loss, seconds, initial)

@@ -98,4 +98,8 @@ def test_sequence_names_lists_each_once():
 def test_a_profile_defining_splits_replaces_the_parents(tmp_path):
     cfg = load_experiment(_profile(tmp_path, '[splits.only]\ntrain = ["a"]\ntest = ["b"]\n'))
     assert list(cfg.splits) == ["only"]
-    assert load_experiment(EXPERIMENTS / "smoke.toml").sequence_names() == ("smoke_fr1_xyz", "smoke_fr2_desk")
+    assert load_experiment(EXPERIMENTS / "smoke.toml").sequence_names() == (
+        "smoke_fr1_xyz",
+        "smoke_fr1_desk_val",
+        "smoke_fr2_desk",
+    )

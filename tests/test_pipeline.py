@@ -300,3 +300,142 @@ def test_unknown_split_and_unknown_test_sequence(smoke_root):
         cfg.split("fr9")
     with pytest.raises(PaperReproError, match="'smoke_fr1_xyz' is not a test sequence of split 'smoke'"):
         predict(cfg, "smoke", "smoke_fr1_xyz", "imu")
+
+
+# ------------------------------------------------------------------------------------------ the study's recipe
+
+
+def test_validation_loss_is_logged_and_the_best_epoch_kept(smoke_root, tmp_path):
+    from paper_repro.train import train
+
+    cfg = _cfg(smoke_root, **{"train.runs_root": f'"{tmp_path}"'})
+    result = train(cfg, "smoke", "imu", verbose=0)
+    lines = (result.run_dir / "history.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert "val_loss" in header and len(lines) == cfg.train.epochs + 1
+    val = [float(line.split(",")[header.index("val_loss")]) for line in lines[1:]]
+    summary = json.loads((result.run_dir / "summary.json").read_text())
+    assert summary["validation_sequences"] == ["smoke_fr1_desk_val"] and summary["validation_windows"] > 0
+    assert summary["best_epoch"] == int(np.argmin(val)) + 1 == summary["kept_epoch"]
+    assert summary["best_val_loss"] == pytest.approx(min(val))
+    # The kept weights are the best epoch's: the model's validation loss is that epoch's, not the last one's.
+    assert (result.run_dir / "best.weights.h5").is_file()
+
+
+def test_a_run_started_with_other_settings_is_refused(smoke_root, tmp_path):
+    from paper_repro.train import train
+
+    runs = {"train.runs_root": f'"{tmp_path}"'}
+    train(_cfg(smoke_root, **runs), "smoke", "imu", verbose=0)
+    with pytest.raises(PaperReproError, match=r"trained with other settings \(train.learning_rate differ"):
+        train(_cfg(smoke_root, **runs, **{"train.learning_rate": "0.01"}), "smoke", "imu", verbose=0)
+    # The seed list and where results go are not training settings.
+    assert train(_cfg(smoke_root, **runs, **{"train.seeds": "[0, 5]"}), "smoke", "imu", verbose=0).skipped
+
+
+def test_odometry_runs_a_model_file_on_any_folder(smoke_root, tmp_path):
+    import shutil
+
+    from paper_repro.predict import predict
+    from paper_repro.train import train
+    from paper_repro.tum import read_trajectory
+
+    cfg = _cfg(smoke_root, **{"train.runs_root": f'"{tmp_path / "runs"}"', "predict.results_root": f'"{tmp_path}"'})
+    run = train(cfg, "smoke", "rgb", verbose=0)
+    expected = read_trajectory(predict(cfg, "smoke", "smoke_fr2_desk", "rgb").trajectory_path)
+    folder = tmp_path / "anywhere" / "some_sequence"
+    shutil.copytree(smoke_root / "data" / "smoke_fr2_desk", folder)
+    out = tmp_path / "est.txt"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "paper_repro",
+            "odometry",
+            "--model",
+            str(run.model_path),
+            "--sequence",
+            str(folder),
+            "--out",
+            str(out),
+            "--set",
+            f'data.cache_dir="{tmp_path / "cache"}"',
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = read_trajectory(out)
+    np.testing.assert_array_equal(got.timestamps_s, expected.timestamps_s)
+    np.testing.assert_allclose(got.positions_xyz_m, expected.positions_xyz_m, atol=1e-6)
+
+
+def _odometry(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "paper_repro", "odometry", *args], capture_output=True, text=True, cwd=REPO, check=False
+    )
+
+
+def test_odometry_bad_input_is_one_line(smoke_root, tmp_path):
+    import shutil
+
+    import cv2
+
+    from paper_repro.train import train
+
+    cfg = _cfg(smoke_root, **{"train.runs_root": f'"{tmp_path / "runs"}"'})
+    rgb_model = train(cfg, "smoke", "rgb", verbose=0).model_path
+    imu_model = train(cfg, "smoke", "imu", verbose=0).model_path
+    folder = tmp_path / "seq"
+    shutil.copytree(smoke_root / "data" / "smoke_fr2_desk", folder)
+    cache = ["--set", f'data.cache_dir="{tmp_path / "cache"}"']
+
+    def one_line(proc, expected):
+        lines = [line for line in proc.stderr.splitlines() if line.startswith("paper-repro")]
+        assert proc.returncode == 2 and len(lines) == 1 and expected in lines[0], proc.stderr[-2000:]
+        assert "Traceback" not in proc.stderr
+
+    (folder / "imu.txt").rename(folder / "imu.moved")
+    one_line(
+        _odometry("--model", str(imu_model), "--sequence", str(folder), "--out", str(tmp_path / "a.txt"), *cache),
+        "imu.txt: missing; the imu network reads the IMU",
+    )
+    (folder / "imu.moved").rename(folder / "imu.txt")
+    not_a_model = tmp_path / "model.keras"
+    not_a_model.write_bytes(b"not a zip")
+    one_line(
+        _odometry(
+            "--model",
+            str(not_a_model),
+            "--sequence",
+            str(folder),
+            "--out",
+            str(tmp_path / "b.txt"),
+            "--experiment",
+            str(rgb_model.parent / "config.toml"),
+        ),
+        "not a Keras model saved by paper_repro",
+    )
+    one_line(
+        _odometry(
+            "--model",
+            str(rgb_model),
+            "--sequence",
+            str(folder),
+            "--out",
+            str(tmp_path / "c.txt"),
+            "--set",
+            "data.image_height=32",
+            *cache,
+        ),
+        "built for 80x64 frames",
+    )
+    first = sorted((folder / "rgb").glob("*.png"))[10]  # one inside the kept span (the edges lack IMU)
+    cv2.imwrite(str(first), cv2.resize(cv2.imread(str(first)), (320, 240)))
+    one_line(
+        _odometry("--model", str(rgb_model), "--sequence", str(folder), "--out", str(tmp_path / "d.txt"), *cache),
+        "colour frame of 320x240 pixels; expected 640x480",
+    )
+    assert not any((tmp_path / f"{k}.txt").exists() for k in "abcd")

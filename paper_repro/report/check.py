@@ -107,8 +107,64 @@ def _check_claims(cfg: ExperimentConfig, record: dict) -> None:
         _say(f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m < bound {bound} m")
 
 
+def _synthetic_rows(cfg: ExperimentConfig, name: str) -> set[str]:
+    """The real ground-truth rows a synthetic sequence is rendered along (its span of its trajectory file)."""
+    entry = next((s for s in cfg.synth.sequences if s.name == name), None)
+    _require(entry is not None, f"sequence {name!r} of the splits is not in synth.sequences")
+    from paper_repro.motion import motion_path, motion_trajectory
+    from paper_repro.tum.files import TIMESTAMP_FORMAT
+
+    generated = {motion_path(cfg.synth.root, m.name).resolve(): m for m in cfg.synth.motions}
+    motion = generated.get(Path(entry.trajectory).resolve())
+    if motion is not None:  # a generated motion: its rows are recomputed, the file need not be there (CI)
+        stamps = motion_trajectory(motion).timestamps_s
+        t0 = float(stamps[0])
+        end = float("inf") if entry.duration_s is None else t0 + entry.start_s + entry.duration_s
+        keep = (stamps >= t0 + entry.start_s) & (stamps <= end)
+        return {TIMESTAMP_FORMAT.format(t) for t in stamps[keep]}
+    rows = read_data_lines(entry.trajectory)
+    t0 = float(rows[0].split()[0])
+    end = float("inf") if entry.duration_s is None else t0 + entry.start_s + entry.duration_s
+    # Rows are compared by their stamps: a TUM stamp belongs to one recording, so a shared stamp is a shared span.
+    return {row.split()[0] for row in read_data_lines(entry.trajectory, between_s=(t0 + entry.start_s, end))}
+
+
+def check_splits(cfg: ExperimentConfig) -> None:
+    """No test sequence, nor any span of its trajectory, is used for training or validation in any split.
+
+    TUM data: the names must be disjoint. Synthetic data: no ground-truth stamp of a test sequence's span may
+    appear in the span of a training or validation sequence (rows carry TUM's absolute stamps, so a renamed
+    copy or an overlapping excerpt of the same trajectory is caught too). Validation is disjoint from training.
+    """
+    tests = {n for s in cfg.splits.values() for n in s.test}
+    for split_name, split in cfg.splits.items():
+        _require(
+            not set(split.validation) & set(split.train),
+            f"split {split_name}: {sorted(set(split.validation) & set(split.train))} both train and validate",
+        )
+    used = {n for s in cfg.splits.values() for n in (*s.train, *s.validation)}
+    _require(not tests & used, f"test sequence(s) {sorted(tests & used)} also train or validate a network")
+    if cfg.data.source == "synthetic":
+        test_rows = {n: _synthetic_rows(cfg, n) for n in sorted(tests)}
+        for other in sorted(used):
+            rows = _synthetic_rows(cfg, other)
+            for test, trows in test_rows.items():
+                shared = rows & trows
+                _require(
+                    not shared,
+                    f"{other} (training or validation) is rendered along {len(shared)} ground-truth rows of test "
+                    f"sequence {test}'s trajectory span: a test trajectory must never be trained or validated on",
+                )
+    _say(
+        f"splits: {len(tests)} test sequence(s) share no sequence"
+        + (" and no ground-truth row" if cfg.data.source == "synthetic" else "")
+        + f" with the {len(used)} training and validation sequence(s)"
+    )
+
+
 def check_experiment(cfg: ExperimentConfig) -> None:
     """Checks 1-4 of the module docstring on the experiment's outputs under results/."""
+    check_splits(cfg)
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
     _check_artifacts(out, record)
@@ -141,6 +197,7 @@ def check_committed(cfg: ExperimentConfig) -> None:
 
     from paper_repro.report.table2 import build_rows, render_markdown
 
+    check_splits(cfg)
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
     groundtruths: dict[str, Trajectory] = {}  # one cut from ../shared per sequence, not per method

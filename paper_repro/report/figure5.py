@@ -65,6 +65,27 @@ def _set_equal_3d(ax, xyz: np.ndarray, percentile: float = 0.0) -> None:
     ax.set_box_aspect((1, 1, 1))
 
 
+def median_seed(cfg: ExperimentConfig, split: str, sequence: str, method: str) -> int:
+    """The seed whose ATE is the median of ``method``'s seeds in metrics.json (the lower one of an even count), so
+    the figure shows a typical run, not the best; the first configured seed when there is no metrics.json."""
+    import json
+
+    from paper_repro.report.metrics import results_dir
+
+    path = results_dir(cfg) / "metrics.json"
+    if not path.is_file():
+        return cfg.train.seeds[0]
+    entries = [
+        e
+        for e in json.loads(path.read_text()).get("entries", [])
+        if (e["split"], e["sequence"], e["method"]) == (split, sequence, method) and e.get("seed") is not None
+    ]
+    if not entries:
+        return cfg.train.seeds[0]
+    ranked = sorted(entries, key=lambda e: e["ate_rmse_m"])
+    return int(ranked[(len(ranked) - 1) // 2]["seed"])
+
+
 def make_figure5(cfg: ExperimentConfig) -> list[Path]:
     """Draw Figure 5 for the experiment's test sequences; returns the PNG, PDF and PLY paths."""
     import matplotlib
@@ -77,13 +98,13 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
     from paper_repro.report.metrics import results_dir
 
     fig_cfg = cfg.figure5
-    seed = cfg.train.seeds[0]
     rows = [(split, seq) for split, s in cfg.splits.items() for seq in s.test]
     out = results_dir(cfg)
     fig = plt.figure(figsize=(11, 4.6 * len(rows)))
     written = []
     rng = np.random.default_rng(fig_cfg.seed)
     for k, (split, sequence) in enumerate(rows):
+        seed = median_seed(cfg, split, sequence, fig_cfg.method)
         path = trajectory_dir(cfg, split, sequence) / f"{method_name(fig_cfg.method, seed)}.txt"
         if not path.is_file():
             raise PaperReproError(f"{path}: not found; run `make predict` first (Figure 5 shows {fig_cfg.method})")
@@ -98,7 +119,9 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
         ply = out / "pointclouds" / f"{sequence}.ply"
         written.append(write_ply(ply, points, colours))
 
-        label = f"{sequence} ({cfg.data.source})"
+        label = f"{sequence} ({cfg.data.source}), {fig_cfg.method} seed {seed}" + (
+            f" (median of {len(cfg.train.seeds)} seeds)" if len(cfg.train.seeds) > 1 else ""
+        )
         ax = fig.add_subplot(len(rows), 2, 2 * k + 1, projection="3d")
         g, e = ate.gt_positions_xyz_m, ate.est_positions_aligned_xyz_m
         ax.add_collection3d(Line3DCollection(np.stack([g, e], axis=1), colors="red", linewidths=0.5, alpha=0.6))

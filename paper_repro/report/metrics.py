@@ -76,6 +76,7 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
     """Evaluate every trajectory of the experiment and write metrics.json (and the resolved config)."""
     out = results_dir(cfg)
     entries = []
+    follows = {s.name: s.follows for s in cfg.synth.sequences} if cfg.data.source == "synthetic" else {}
     for split_name, split in cfg.splits.items():
         for sequence in split.test:
             folder = out / "trajectories" / split_name / sequence
@@ -93,6 +94,8 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
                     "seed": seed,
                     "data_source": cfg.data.source,
                 }
+                if follows.get(sequence):
+                    entry["follows"] = follows[sequence]
                 entry.update(
                     {
                         "trajectory": str(path),

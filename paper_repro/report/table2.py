@@ -31,8 +31,10 @@ MEASURED_COLUMNS = [
 QUOTED_COLUMNS = list(QUOTED_ATE_RMSE_M)
 
 
-def _row_label(split: str, sequence: str, source: str) -> str:
+def _row_label(split: str, sequence: str, source: str, follows: str | None = None) -> str:
     if source == "synthetic":
+        if follows in PAPER_ROWS:
+            return f"{sequence} (synthetic, along TUM {PAPER_ROWS[follows]}'s trajectory; split {split})"
         return f"{sequence} (synthetic, split {split})"
     from paper_repro.tum.sequences import get_sequence
 
@@ -51,15 +53,19 @@ def build_rows(record: dict) -> list[dict]:
     source = sources.pop()
     keys = list(dict.fromkeys((e["split"], e["sequence"]) for e in record["entries"]))
     rows = []
+    follows = {(e["split"], e["sequence"]): e.get("follows") for e in record["entries"]}
     for split, sequence in keys:
+        # The paper's row: the TUM sequence itself, or the one whose trajectory a synthetic sequence follows.
+        paper_row = sequence if source == "tum" else follows[(split, sequence)]
         row: dict = {
             "split": split,
             "sequence": sequence,
             "data_source": source,
-            "label": _row_label(split, sequence, source),
+            "paper_row": paper_row,
+            "label": _row_label(split, sequence, source, follows[(split, sequence)]),
         }
         for col in QUOTED_COLUMNS:
-            row[f"quoted:{col}"] = QUOTED_ATE_RMSE_M[col].get(sequence) if source == "tum" else None
+            row[f"quoted:{col}"] = QUOTED_ATE_RMSE_M[col].get(paper_row) if paper_row else None
         for method, _ in MEASURED_COLUMNS:
             values = [
                 e["ate_rmse_m"]
@@ -109,7 +115,9 @@ def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
         "",
         f"Data: **{'synthetic sequences (the embedded default), not TUM' if source == 'synthetic' else 'TUM RGB-D'}**."
         + (
-            " The quoted columns are the paper's TUM numbers and do not apply to these rows."
+            " The quoted columns are the paper's numbers on the real TUM sequences; a synthetic row shows them"
+            " only where it follows that sequence's real trajectory (same motion, rendered rooms), for scale, not as"
+            " a like-for-like comparison."
             if source == "synthetic"
             else ""
         ),
@@ -128,9 +136,56 @@ def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
         cells = [r["label"]] + [_fmt(r[f"quoted:{c}"]) for c in QUOTED_COLUMNS]
         cells += [_cell(r[m]) for m, _ in MEASURED_COLUMNS]
         lines.append("| " + " | ".join(cells) + " |")
+    ranking = ranking_notes(rows)
+    if ranking:
+        lines += [
+            "",
+            "Which learned network is best (lowest median ATE), and whether its seeds' range overlaps the others':",
+            "",
+        ]
+        lines += [f"- {n}" for n in ranking]
     lines += ["", "Notes:", ""]
     lines += [f"- {n}" for n in _footnotes(rows)]
     return "\n".join(lines) + "\n"
+
+
+LEARNED = ("fused", "rgb", "depth", "imu", "rgbd")
+
+
+def ranking_notes(rows: list[dict]) -> list[str]:
+    """Per row: the learned method of lowest median ATE, and which others it is separated from.
+
+    "Separated" means the seeds' [min, max] ranges do not overlap; only then does the table support a claim
+    that one network beats another on that sequence. Rows with a single seed per method say so.
+    """
+    titles = dict(MEASURED_COLUMNS)
+    notes = []
+    for r in rows:
+        have = [(m, r[m]) for m in LEARNED if r.get(m)]
+        if len(have) < 2:
+            continue
+        best, b = min(have, key=lambda x: x[1]["median"])
+        separated = [titles[m] for m, v in have if m != best and v["min"] > b["max"]]
+        overlapping = [titles[m] for m, v in have if m != best and v["min"] <= b["max"]]
+        seeds = min(v["n"] for _, v in have)
+        text = f"{r['sequence']}: {titles[best]} ({b['median']:.3f} m)"
+        if seeds < 2:
+            text += "; one seed per network, so no ranking is claimed"
+        else:
+            if separated:
+                text += f"; its range lies below {', '.join(separated)}"
+            if overlapping:
+                text += f"; it overlaps {', '.join(overlapping)} (no claim either way)"
+        zero = r.get("zero")
+        if zero:
+            worse = [titles[m] for m, v in have if v["max"] >= zero["median"]]
+            text += (
+                f"; every seed of every learned network beats zero motion ({zero['median']:.3f} m)"
+                if not worse
+                else f"; some seed of {', '.join(worse)} does not beat zero motion ({zero['median']:.3f} m)"
+            )
+        notes.append(text + ".")
+    return notes
 
 
 def render_csv(rows: list[dict]) -> str:

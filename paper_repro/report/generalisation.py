@@ -1,0 +1,107 @@
+"""``paper-repro generalisation``: per-frame RPE of every trained network on its training, validation and test
+sequences beside zero motion's -> ``results/<experiment>/generalisation.{json,md}``.
+
+A network that beats zero motion on its training rooms and loses to it on new ones has memorised its rooms; one
+that beats it on validation and test rooms measures motion. See :mod:`paper_repro.generalisation`.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro.atomic import atomic_write_text
+from paper_repro.errors import PaperReproError
+from paper_repro.modalities import MODALITIES
+
+ROLES = ("train", "validation", "test")
+
+
+def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | None = None) -> tuple[Path, dict]:
+    """Measure every trained (split, modality, seed) of ``cfg``; write the JSON and a markdown summary beside it."""
+    from paper_repro.generalisation import generalisation_report
+    from paper_repro.report.metrics import results_dir
+    from paper_repro.weights import trained_model_path
+
+    reports = []
+    for split in splits:
+        for modality in modalities or MODALITIES:
+            for seed in seeds:
+                if not trained_model_path(cfg, split, modality, seed).is_file():
+                    if modalities:
+                        raise PaperReproError(f"no trained {modality} model of split {split}, seed {seed}")
+                    continue
+                print(f"generalisation: {split} {modality} seed {seed}", file=sys.stderr)
+                reports.append(generalisation_report(cfg, split, modality, seed))
+    if not reports:
+        raise PaperReproError(f"no trained model under {cfg.train.runs_root}/{cfg.name}/; train first")
+    record = {
+        "experiment": cfg.name,
+        "data_source": cfg.data.source,
+        "metric": "per-frame RPE (RMSE over all frame pairs at data.frame_rate_hz) of the network and of zero motion",
+        "reports": reports,
+        "summary": summarise(reports),
+    }
+    path = Path(json_path) if json_path else results_dir(cfg) / "generalisation.json"
+    atomic_write_text(path, json.dumps(record, indent=1) + "\n")
+    atomic_write_text(path.with_suffix(".md"), format_generalisation(record) + "\n")
+    return path, record
+
+
+def summarise(reports: list[dict]) -> list[dict]:
+    """Per (split, modality, role): median over seeds and sequences of the ratio RPE / zero motion's RPE."""
+    groups: dict[tuple, dict[str, list[float]]] = {}
+    for r in reports:
+        for role in ROLES:
+            for m in r["roles"].get(role, {}).values():
+                g = groups.setdefault((r["split"], r["modality"], role), {"t": [], "r": []})
+                g["t"].append(m["rpe_trans_m"] / m["zero_rpe_trans_m"])
+                g["r"].append(m["rpe_rot_deg"] / m["zero_rpe_rot_deg"])
+    return [
+        {
+            "split": split,
+            "modality": modality,
+            "role": role,
+            "trans_ratio_median": float(np.median(g["t"])),
+            "trans_ratio_max": float(np.max(g["t"])),
+            "rot_ratio_median": float(np.median(g["r"])),
+            "rot_ratio_max": float(np.max(g["r"])),
+            "n": len(g["t"]),
+        }
+        for (split, modality, role), g in groups.items()
+    ]
+
+
+def format_generalisation(record: dict) -> str:
+    lines = [
+        f"# Per-frame RPE against zero motion, experiment `{record['experiment']}` ({record['data_source']} data)",
+        "",
+        "Ratio = the network's per-frame RPE / zero motion's on the same frame pairs (below 1: it measures motion).",
+        "Median [max] over seeds and the role's sequences.",
+        "",
+        "| split | modality | train trans | train rot | validation trans | validation rot | test trans | test rot |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    table: dict[tuple, dict] = {}
+    for s in record["summary"]:
+        table.setdefault((s["split"], s["modality"]), {})[s["role"]] = s
+    for (split, modality), roles in table.items():
+        cells = []
+        for role in ROLES:
+            s = roles.get(role)
+            for key in ("trans", "rot"):
+                cells.append("–" if s is None else f"{s[key + '_ratio_median']:.2f} [{s[key + '_ratio_max']:.2f}]")
+        lines.append(f"| {split} | {modality} | " + " | ".join(cells) + " |")
+    lines += ["", "Per sequence (mm and degrees per frame; zero motion in brackets):", ""]
+    for r in record["reports"]:
+        for role in ROLES:
+            for name, m in r["roles"].get(role, {}).items():
+                lines.append(
+                    f"- {r['split']} {r['modality']} seed {r['seed']} {role} {name}: "
+                    f"{m['rpe_trans_m'] * 1000:.1f} mm [{m['zero_rpe_trans_m'] * 1000:.1f}], "
+                    f"{m['rpe_rot_deg']:.2f} deg [{m['zero_rpe_rot_deg']:.2f}]"
+                )
+    return "\n".join(lines)

@@ -1,0 +1,222 @@
+"""The study's pieces that need no training: augmentation, generated motion, the split-leak check, per-frame RPE,
+shipped-weight manifests, the Table II ranking notes and the study profile itself."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from paper_repro import geometry
+from paper_repro.config import AugmentConfig, MotionConfig, load_experiment
+from paper_repro.data import augment_window
+from paper_repro.errors import PaperReproError
+
+from .conftest import REPO
+
+STUDY = REPO / "experiments" / "study.toml"
+
+
+def _window(rng, t=5, h=6, w=8, s=10) -> dict[str, np.ndarray]:
+    """A window whose frames, depths and IMU are random and whose targets are real relative motions."""
+    poses = geometry.random_poses(rng, t + 1, translation_scale_m=0.05)
+    return {
+        "rgb": rng.integers(0, 256, (t, h, w, 6), dtype=np.uint8),
+        "depth": rng.uniform(0.5, 5.0, (t, h, w, 2)).astype(np.float32),
+        "imu": rng.normal(size=(t, s, 6)).astype(np.float32),
+        "pose": geometry.pose_to_vector(geometry.relative_poses(poses), "rotvec").astype(np.float32),
+    }
+
+
+def _only(**kw) -> AugmentConfig:
+    return dataclasses.replace(AugmentConfig(), **kw)
+
+
+def test_reverse_plays_the_window_backwards(rng):
+    a = _window(rng)
+    b = augment_window(a, np.random.default_rng(0), _only(reverse_prob=1.0), "rotvec")
+    # Frames: pair k of the result is pair T-1-k with its two frames swapped.
+    np.testing.assert_array_equal(b["rgb"][0, ..., :3], a["rgb"][-1, ..., 3:])
+    np.testing.assert_array_equal(b["rgb"][0, ..., 3:], a["rgb"][-1, ..., :3])
+    np.testing.assert_array_equal(b["depth"][-1, ..., 0], a["depth"][0, ..., 1])
+    # Targets: the composition of the reversed motions is the inverse of the original composition.
+    fwd = geometry.integrate_relative(geometry.vector_to_pose(a["pose"].astype(float), "rotvec"))[-1]
+    back = geometry.integrate_relative(geometry.vector_to_pose(b["pose"].astype(float), "rotvec"))[-1]
+    np.testing.assert_allclose(back @ fwd, np.eye(4), atol=1e-5)
+    # IMU: samples in reverse order, gyroscope negated, specific force kept.
+    np.testing.assert_allclose(b["imu"][0, 0, :3], a["imu"][-1, -1, :3])
+    np.testing.assert_allclose(b["imu"][0, 0, 3:], -a["imu"][-1, -1, 3:])
+    assert a["pose"].shape == b["pose"].shape and b["rgb"].flags.c_contiguous
+
+
+def test_flip_mirrors_the_motion_it_mirrors_the_image_with(rng):
+    a = _window(rng)
+    b = augment_window(a, np.random.default_rng(0), _only(flip_prob=1.0), "rotvec")
+    np.testing.assert_array_equal(b["rgb"], a["rgb"][:, :, ::-1])
+    # The mirrored motion is M T M with M = diag(-1, 1, 1): check it on the 4x4 poses, not on the sign table.
+    m = np.diag([-1.0, 1.0, 1.0, 1.0])
+    expected = m @ geometry.vector_to_pose(a["pose"].astype(float), "rotvec") @ m
+    np.testing.assert_allclose(geometry.vector_to_pose(b["pose"].astype(float), "rotvec"), expected, atol=1e-6)
+    np.testing.assert_allclose(b["imu"][..., 0], -a["imu"][..., 0])
+    np.testing.assert_allclose(b["imu"][..., 4:], -a["imu"][..., 4:])
+    np.testing.assert_allclose(b["imu"][..., 1:4], a["imu"][..., 1:4])
+    twice = augment_window(b, np.random.default_rng(0), _only(flip_prob=1.0), "rotvec")
+    np.testing.assert_allclose(twice["pose"], a["pose"], atol=1e-7)
+
+
+def test_flip_is_exact_for_euler_targets_too(rng):
+    poses = geometry.random_poses(rng, 6, translation_scale_m=0.1)
+    rel = geometry.relative_poses(poses)
+    window = {"pose": geometry.pose_to_vector(rel, "euler").astype(np.float32)}
+    out = augment_window(window, np.random.default_rng(0), _only(flip_prob=1.0), "euler")
+    m = np.diag([-1.0, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(geometry.vector_to_pose(out["pose"].astype(float), "euler"), m @ rel @ m, atol=1e-5)
+
+
+def test_photometric_changes_rgb_only_and_is_seeded(rng):
+    a = _window(rng)
+    aug = _only(brightness=0.3, contrast=0.3, color=0.1, noise_sigma=3.0)
+    b = augment_window(a, np.random.default_rng(7), aug, "rotvec")
+    c = augment_window(a, np.random.default_rng(7), aug, "rotvec")
+    assert b["rgb"].dtype == np.uint8 and not np.array_equal(b["rgb"], a["rgb"])
+    np.testing.assert_array_equal(b["rgb"], c["rgb"])
+    for key in ("depth", "imu", "pose"):
+        np.testing.assert_array_equal(b[key], a[key])
+    none = augment_window(a, np.random.default_rng(7), AugmentConfig(), "rotvec")
+    for key in a:
+        np.testing.assert_array_equal(none[key], a[key])
+
+
+@pytest.mark.parametrize("kind", ["handheld", "robot"])
+def test_generated_motion_has_the_asked_speed_and_is_deterministic(kind):
+    from scipy.spatial.transform import Rotation
+
+    from paper_repro.motion import motion_trajectory
+
+    motion = MotionConfig("m", kind, 30.0, 0.3, 20.0, seed=3)
+    traj = motion_trajectory(motion)
+    assert len(traj) == 3001 and np.all(np.diff(traj.timestamps_s) > 0)
+    assert traj.timestamps_s[0] == pytest.approx(2.0e9 + 3000.0)
+    speed = np.linalg.norm(np.diff(traj.positions_xyz_m, axis=0), axis=1) * 100.0
+    assert np.median(speed) == pytest.approx(0.3, rel=0.05)
+    r = Rotation.from_quat(traj.quats_xyzw)
+    turn = np.degrees(np.median((r[:-1].inv() * r[1:]).magnitude()) * 100.0)
+    assert turn == pytest.approx(20.0, rel=0.25)
+    # The camera's optical y axis (down) stays near world -z: gravity-consistent, upright motion.
+    down = traj.poses[:, :3, 1]
+    assert np.all(down[:, 2] < -0.5)
+    if kind == "robot":
+        assert np.ptp(traj.positions_xyz_m[:, 2]) == 0.0
+    np.testing.assert_array_equal(motion_trajectory(motion).positions_xyz_m, traj.positions_xyz_m)
+
+
+def test_generated_motion_rejects_bad_values():
+    from paper_repro.motion import generate_motion
+
+    with pytest.raises(PaperReproError, match="kind"):
+        generate_motion(np.random.default_rng(0), kind="drone", duration_s=1, speed_m_s=1, turn_rate_deg_s=1)
+    with pytest.raises(PaperReproError, match="speed_m_s"):
+        generate_motion(np.random.default_rng(0), kind="robot", duration_s=1, speed_m_s=float("nan"), turn_rate_deg_s=1)
+
+
+def test_study_profile_follows_the_papers_splits():
+    cfg = load_experiment(STUDY)
+    assert set(cfg.splits) == {"fr1", "fr2", "fr3"}
+    trajectories = {s.name: s.trajectory for s in cfg.synth.sequences}
+    follows = {s.name: s.follows for s in cfg.synth.sequences}
+    assert {follows[cfg.split(k).test[0]] for k in cfg.splits} == {
+        "freiburg1_room",
+        "freiburg2_desk",
+        "freiburg3_long_office_household",
+    }
+    assert set(cfg.split("fr3").train) == set(cfg.split("fr1").train) | set(cfg.split("fr2").train)
+    assert not any("fr3" in trajectories[n] for n in cfg.split("fr3").train)  # fr3 data never trains
+    assert len(cfg.train.seeds) >= 3 and cfg.train.checkpoint == "best_validation"
+    assert all(cfg.split(k).validation for k in cfg.splits)
+
+
+def test_split_check_passes_the_profiles_and_catches_a_leak(tmp_path):
+    from paper_repro.report.check import CheckFailed, check_splits
+
+    for name in ("study", "demo", "smoke"):
+        check_splits(load_experiment(REPO / "experiments" / f"{name}.toml"))
+    cfg = load_experiment(STUDY)
+    test = next(s for s in cfg.synth.sequences if s.name == "synth_fr1_room")
+    # A training sequence along an excerpt of the test trajectory, under another name: caught by its stamps.
+    leak = dataclasses.replace(test, name="innocent_looking", role="train", start_s=10.0, duration_s=5.0)
+    leaky = dataclasses.replace(
+        cfg,
+        synth=dataclasses.replace(cfg.synth, sequences=(*cfg.synth.sequences, leak)),
+        splits={**cfg.splits, "fr1": dataclasses.replace(cfg.split("fr1"), train=(*cfg.split("fr1").train, leak.name))},
+    )
+    with pytest.raises(CheckFailed, match="innocent_looking.*synth_fr1_room"):
+        check_splits(leaky)
+    # The test sequence itself as validation: caught by name.
+    named = dataclasses.replace(
+        cfg, splits={**cfg.splits, "fr2": dataclasses.replace(cfg.split("fr2"), validation=("synth_fr1_room",))}
+    )
+    with pytest.raises(CheckFailed, match="synth_fr1_room"):
+        check_splits(named)
+
+
+def test_pair_rpe_matches_the_trajectory_rpe(rng):
+    from paper_repro.evaluate import evaluate_trajectory
+    from paper_repro.generalisation import pair_rpe
+    from paper_repro.tum.files import Trajectory
+
+    gt = geometry.random_poses(rng, 40, translation_scale_m=0.3)
+    noise = geometry.random_poses(rng, 40, translation_scale_m=0.01)
+    est = gt @ geometry.vector_to_pose(0.05 * geometry.pose_to_vector(noise, "rotvec"), "rotvec")
+    rel_gt = geometry.pose_to_vector(geometry.relative_poses(gt), "rotvec")
+    rel_est = geometry.pose_to_vector(geometry.relative_poses(est), "rotvec")
+    got = pair_rpe(rel_est, rel_gt, "rotvec")
+    stamps = np.arange(40) * 0.1
+    ref = evaluate_trajectory(Trajectory.from_poses(stamps, gt), Trajectory.from_poses(stamps, est), 0.02)
+    assert got.rpe_trans_m == pytest.approx(ref["rpe_trans_m"], rel=1e-6)
+    assert got.rpe_rot_deg == pytest.approx(ref["rpe_rot_deg"], rel=1e-6)
+    zero = pair_rpe(np.zeros_like(rel_gt), rel_gt, "rotvec")
+    assert zero.rpe_trans_m == pytest.approx(zero.zero_rpe_trans_m) and not zero.beats_zero
+    exact = pair_rpe(rel_gt, rel_gt, "rotvec")
+    assert exact.rpe_trans_m < 1e-9 and exact.beats_zero
+
+
+def test_manifest_round_trip_and_tampering(tmp_path):
+    from paper_repro.weights import verify_manifest, write_manifest
+
+    (tmp_path / "fr1" / "rgb").mkdir(parents=True)
+    (tmp_path / "fr1" / "rgb" / "model.keras").write_bytes(b"weights")
+    (tmp_path / "fr1" / "rgb" / "config.toml").write_text("x = 1\n")
+    write_manifest(tmp_path)
+    assert verify_manifest(tmp_path) == 2
+    (tmp_path / "fr1" / "rgb" / "model.keras").write_bytes(b"weightz")
+    with pytest.raises(PaperReproError, match=r"MANIFEST.sha256:\d+: .*model.keras does not match"):
+        verify_manifest(tmp_path)
+    write_manifest(tmp_path)
+    (tmp_path / "extra.txt").write_text("?")
+    with pytest.raises(PaperReproError, match="extra.txt is not listed"):
+        verify_manifest(tmp_path)
+
+
+def _summary(values):
+    return {"median": float(np.median(values)), "min": min(values), "max": max(values), "n": len(values)}
+
+
+def test_ranking_notes_claim_only_separated_ranges():
+    from paper_repro.report.table2 import ranking_notes
+
+    row = {
+        "sequence": "s",
+        "fused": _summary([0.10, 0.11, 0.12]),
+        "rgb": _summary([0.115, 0.2, 0.3]),
+        "depth": _summary([0.3, 0.31, 0.32]),
+        "imu": None,
+        "rgbd": None,
+        "zero": _summary([0.5]),
+    }
+    (note,) = ranking_notes([row])
+    assert note.startswith("s: RGB-D + IMU (fused) (0.110 m)")
+    assert "lies below Depth only" in note and "overlaps RGB only" in note
+    assert "every seed of every learned network beats zero motion" in note
+    row["depth"] = _summary([0.3, 0.6, 0.7])
+    assert "some seed of Depth only does not beat zero motion" in ranking_notes([row])[0]
