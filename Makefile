@@ -16,7 +16,7 @@ MIRROR ?=
 .DEFAULT_GOAL := help
 .PHONY: help venv test lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
         fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
-        study study-report study-from-weights generalisation curves export-weights
+        study study-report study-from-weights study-unseen generalisation curves export-weights
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -121,8 +121,25 @@ study-report: predict baselines table2 figure5 generalisation curves  ## every r
 
 study:  ## the study end to end (render, train 3 seeds x 5 networks x 3 splits, report, ship weights); resumable
 	@start=$$(date +%s); $(MAKE) --no-print-directory data train EXP=study && \
-	$(MAKE) --no-print-directory export-weights study-report EXP=study && \
+	$(MAKE) --no-print-directory export-weights study-report study-unseen EXP=study && \
 	echo "make study: finished in $$(( $$(date +%s) - start )) s" && cat results/study/table2.md
+
+# Sequences no study network ever saw: rendered along other real TUM trajectories, in rooms of their own (seeds
+# 9001-9003), each run through the shipped networks of the split with that camera.
+UNSEEN := data/unseen
+STUDY_WEIGHTS := results/study/weights
+define unseen_run
+	$(CLI) synth --experiment experiments/study.toml --trajectory $(2) --out $(UNSEEN)/$(1) --camera $(3) \
+	  --start $(4) --duration $(5) --seed $(6)
+	$(CLI) imu --experiment experiments/study.toml $(UNSEEN)/$(1)
+	$(CLI) unseen --sequence $(UNSEEN)/$(1) --out results/study/unseen \
+	  $(foreach m,fused rgbd rgb depth imu,$(foreach k,0 1 2,--model $(STUDY_WEIGHTS)/$(7)/$(m)/seed$(k)/model.keras))
+endef
+
+study-unseen: $(STAMP)  ## the shipped study networks on three never-seen sequences -> results/study/unseen/
+	$(call unseen_run,unseen_fr3_cabinet,../shared/tum/trajectories/fr3_cabinet-groundtruth.txt,fr3,0,38,9001,fr3)
+	$(call unseen_run,unseen_fr1_desk,../shared/tum/fr1_desk_first9/groundtruth.txt,fr1,2.6,15,9002,fr1)
+	$(call unseen_run,unseen_fr2_pioneer_360,../shared/tum/trajectories/fr2_pioneer_360-groundtruth.txt,fr2,0,40,9003,fr2)
 
 study-from-weights:  ## Table II, Figure 5 and the rest from the shipped weights in results/study/weights (no training)
 	$(MAKE) --no-print-directory data study-report EXP=study

@@ -277,6 +277,26 @@ def _run_generalisation(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_unseen(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "unseen",
+        help="trained networks (model files) on a sequence nothing trained or tested on, against zero motion",
+    )
+    p.add_argument("--model", action="append", required=True, type=Path, help="a model.keras (repeatable)")
+    p.add_argument("--sequence", required=True, type=Path, help="a TUM-layout folder with imu.txt")
+    p.add_argument("--out", required=True, type=Path, help="folder for <sequence>.{json,md} and the trajectories")
+    p.set_defaults(run=_run_unseen)
+
+
+def _run_unseen(args: argparse.Namespace) -> int:
+    from paper_repro.report.generalisation import unseen_report
+
+    path, _ = unseen_report(args.model, args.sequence, args.out)
+    print(path.with_suffix(".md").read_text())
+    print(f"wrote {path}")
+    return 0
+
+
 def _add_export_weights(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export-weights",
@@ -717,6 +737,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_generalisation,
     _add_export_weights,
     _add_curves,
+    _add_unseen,
     _add_baseline,
     _add_evaluate_all,
     _add_table2,

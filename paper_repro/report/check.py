@@ -191,6 +191,29 @@ def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:
     return read_groundtruth(scratch)
 
 
+def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
+    """Shipped weights (if the experiment has them) match their manifest, and every learned trajectory names the
+    sha256 of a shipped model of its split, modality and seed in its header: the trajectories came from them."""
+    from paper_repro.weights import shipped_run_dir, verify_manifest, weights_dir
+
+    folder = weights_dir(cfg)
+    if not folder.is_dir():
+        return
+    n = verify_manifest(folder)
+    learned = [e for e in record["entries"] if e["seed"] is not None]
+    for entry in learned:
+        model = shipped_run_dir(cfg, entry["split"], entry["method"], entry["seed"]) / "model.keras"
+        _require(model.is_file(), f"{entry['trajectory']}: no shipped model {model}")
+        digest = sha256_file(model)
+        header = "".join(
+            line for line in Path(entry["trajectory"]).read_text().splitlines()[:6] if line.startswith("#")
+        )
+        _require(
+            digest in header, f"{entry['trajectory']}: its header does not name the shipped model's sha256 {digest}"
+        )
+    _say(f"{folder}: {n} files match MANIFEST.sha256; all {len(learned)} learned trajectories name a shipped model")
+
+
 def check_committed(cfg: ExperimentConfig) -> None:
     """The committed results of ``cfg`` recompute from committed trajectories and the ground truth they name."""
     import tempfile
@@ -207,6 +230,7 @@ def check_committed(cfg: ExperimentConfig) -> None:
             if key not in groundtruths:
                 groundtruths[key] = _groundtruth_from_provenance(entry, Path(tmp) / f"gt{len(groundtruths)}.txt")
             _recompute(entry, groundtruths[key])
+    _check_shipped_weights(cfg, record)
     table = (out / "table2.md").read_text()
     rebuilt = render_markdown(record, build_rows(record), str(out / "metrics.json"))
     _require(table == rebuilt, f"{out / 'table2.md'}: differs from the table metrics.json gives (run make table2)")

@@ -105,3 +105,43 @@ def format_generalisation(record: dict) -> str:
                     f"{m['rpe_rot_deg']:.2f} deg [{m['zero_rpe_rot_deg']:.2f}]"
                 )
     return "\n".join(lines)
+
+
+def unseen_report(model_files: list[Path], folder: Path, out_dir: Path) -> tuple[Path, dict]:
+    """Shipped networks on a sequence the kit never trained, validated or tested on: ATE and per-frame RPE of each,
+    beside zero motion on the same frames -> ``out_dir/<sequence>.{json,md}`` and the trajectories beside them."""
+    from paper_repro.evaluate import evaluate_trajectory
+    from paper_repro.predict import run_odometry
+    from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
+
+    folder, out_dir = Path(folder), Path(out_dir)
+    gt = read_groundtruth(folder / "groundtruth.txt")
+    rows, stamps = [], None
+    for model in model_files:
+        model = Path(model)
+        run = model.parent  # .../<split>/<modality>/seed<k>/model.keras
+        tag = f"{run.parent.parent.name}-{run.parent.name}-{run.name}"
+        est_path = out_dir / folder.name / f"{tag}.txt"
+        run_odometry(model, folder, est_path)
+        est = read_trajectory(est_path)
+        stamps = est.timestamps_s
+        rows.append(
+            {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, 0.02)}
+        )
+    if stamps is None:
+        raise PaperReproError("no model given")
+    zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
+    zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=["zero motion on the same frames"])
+    zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, 0.02)}
+    record = {"sequence": str(folder), "models": rows, "zero": zero_row}
+    path = atomic_write_text(out_dir / f"{folder.name}.json", json.dumps(record, indent=1) + "\n")
+    lines = [
+        f"# Shipped networks on an unseen sequence: {folder.name}",
+        "",
+        "| network | ATE RMSE (m) | RPE per frame (mm) | RPE per frame (deg) |",
+        "|---|---:|---:|---:|",
+    ]
+    for r in [*rows, zero_row]:
+        lines.append(f"| {r['tag']} | {r['ate_rmse_m']:.3f} | {r['rpe_trans_m'] * 1000:.1f} | {r['rpe_rot_deg']:.2f} |")
+    atomic_write_text(out_dir / f"{folder.name}.md", "\n".join(lines) + "\n")
+    return path, record
