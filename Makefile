@@ -147,7 +147,8 @@ study-from-weights:  ## Table II, Figure 5 and the rest from the shipped weights
 bench: $(STAMP)  ## speed and memory figures (needs make demo first for the data and the bf16 ATE) -> results/bench.json
 	$(CLI) bench
 
-reproduce-check:  ## CI: the smoke profile end to end, then check every artifact and the committed demo results
+reproduce-check:  ## CI: the smoke profile end to end, then check it and the committed demo and study results
 	$(MAKE) --no-print-directory pipeline EXP=smoke
 	$(CLI) check --experiment experiments/smoke.toml
 	$(CLI) check --experiment experiments/demo.toml --committed
+	$(CLI) check --experiment experiments/study.toml --committed
