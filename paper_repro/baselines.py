@@ -4,6 +4,9 @@
 (``baseline.opencv_rate_hz`` selects another rate, e.g. 30 Hz = every frame), chained from the identity. A
 pair OpenCV cannot register is taken as no motion and counted in the file's header.
 ``zero``: the identity at every frame stamp, the trajectory of a method that learned nothing.
+
+Both cover every frame with colour and depth (:func:`paper_repro.data.load_sequence_frames` without the
+ground-truth requirement): OpenCV runs on the images straight through ground-truth gaps (issue 14).
 """
 
 from __future__ import annotations
@@ -24,22 +27,19 @@ BASELINES = ("opencv", "zero")
 
 
 def _frames(cfg: ExperimentConfig, sequence: str, rate_hz: float):
+    """Every frame of the sequence at ``rate_hz`` (at 10 Hz exactly the frames the networks estimate)."""
     from paper_repro import data
 
     folder = sequence_dir(cfg.data.root, sequence)
-    if abs(rate_hz - cfg.data.frame_rate_hz) < 1e-9:
-        # Exactly the frames (and gap-free segments) of the learned methods.
-        s = data.load_sequence_samples(folder, cfg, name=sequence)
-        return folder, s.frame_stamps_s, s.rgb_files, s.depth_files, s.frame_segment
-    f = data.load_sequence_frames(folder, cfg, rate_hz=rate_hz, name=sequence)
-    return folder, f.frame_stamps_s, f.rgb_files, f.depth_files, f.frame_segment
+    f = data.load_sequence_frames(folder, cfg, rate_hz=rate_hz, name=sequence, groundtruth_required=False)
+    return folder, f.frame_stamps_s, f.rgb_files, f.depth_files, f.frame_segment, f.frame_has_groundtruth
 
 
 def opencv_trajectory(cfg: ExperimentConfig, sequence: str, rate_hz: float) -> tuple[Trajectory, int, int]:
     """(trajectory, pairs registered, pairs that failed) of OpenCV RGB-D odometry over the sequence."""
     from paper_repro.rgbd_odometry import OdometryError, RGBDOdometry
 
-    folder, stamps, rgb_files, depth_files, segments = _frames(cfg, sequence, rate_hz)
+    folder, stamps, rgb_files, depth_files, segments, _ = _frames(cfg, sequence, rate_hz)
     odometry = RGBDOdometry(sequence_camera(folder, sequence))
     rel = np.tile(np.eye(4), (len(stamps) - 1, 1, 1))
     failed = 0
@@ -60,7 +60,7 @@ def opencv_trajectory(cfg: ExperimentConfig, sequence: str, rate_hz: float) -> t
 
 
 def zero_trajectory(cfg: ExperimentConfig, sequence: str) -> Trajectory:
-    _, stamps, _, _, _ = _frames(cfg, sequence, cfg.data.frame_rate_hz)
+    _, stamps, _, _, _, _ = _frames(cfg, sequence, cfg.data.frame_rate_hz)
     return Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
 
 
@@ -73,17 +73,22 @@ def run_baseline(cfg: ExperimentConfig, name: str, split: str, sequence: str) ->
     if sequence not in cfg.split(split).test:
         raise PaperReproError(f"sequence {sequence!r} is not a test sequence of split {split!r}")
     path = trajectory_dir(cfg, split, sequence) / f"{name}.txt"
+    rate = cfg.data.frame_rate_hz if name == "zero" else cfg.baseline.opencv_rate_hz
+    _, stamps, _, _, segments, has_gt = _frames(cfg, sequence, rate)
+    coverage = (
+        f"{len(stamps)} frames, every one estimated; {int((~has_gt).sum())} without ground truth (estimated through "
+        f"the gaps, not scored); {int((segments[1:] != segments[:-1]).sum())} breaks in the image stream (pose held)"
+    )
     if name == "zero":
         traj = zero_trajectory(cfg, sequence)
         header = [f"zero-motion baseline on {sequence}: the identity at every 10 Hz frame stamp"]
     else:
-        rate = cfg.baseline.opencv_rate_hz
         traj, ok, failed = opencv_trajectory(cfg, sequence, rate)
         header = [
             f"OpenCV {__import__('cv2').__version__} dense RGB-D odometry (cv2.Odometry, RGB_DEPTH) on {sequence}, "
             f"frame to frame at {rate:g} Hz",
             f"{ok} pairs registered, {failed} failed (taken as no motion)",
         ]
-    write_trajectory(path, traj, header=[*header, f"experiment {cfg.name}, data source {cfg.data.source}"])
+    write_trajectory(path, traj, header=[*header, coverage, f"experiment {cfg.name}, data source {cfg.data.source}"])
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
     return path

@@ -233,13 +233,19 @@ def _add_odometry(sub: argparse._SubParsersAction) -> None:
         "odometry",
         help="run one trained network (a .keras file) over any TUM-layout folder and write its TUM trajectory",
         description="Settings come from the config.toml saved beside the model (or --experiment). The folder "
-        "needs rgb.txt, depth.txt, groundtruth.txt and, for the imu and fused networks, imu.txt.",
+        "needs rgb.txt and depth.txt (every 10 Hz frame is estimated) and, for the imu and fused networks, imu.txt "
+        "(plus groundtruth.txt to bridge its short gaps; longer ones need --fallback-model).",
     )
     p.add_argument(
         "--model", required=True, type=Path, help="a trained model.keras (runs/... or results/<profile>/weights/...)"
     )
     p.add_argument("--sequence", required=True, type=Path, help="a TUM-layout sequence folder")
     p.add_argument("--out", required=True, type=Path, help="the estimated trajectory to write (TUM format)")
+    p.add_argument(
+        "--fallback-model",
+        type=Path,
+        help="an rgbd network's .keras file: estimates the frame pairs an imu or fused network has no IMU for",
+    )
     p.add_argument("--experiment", type=Path, help="the config the model was trained with (default: beside the model)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value")
     p.set_defaults(run=_run_odometry)
@@ -248,7 +254,14 @@ def _add_odometry(sub: argparse._SubParsersAction) -> None:
 def _run_odometry(args: argparse.Namespace) -> int:
     from paper_repro.predict import run_odometry
 
-    run_odometry(args.model, args.sequence, args.out, config_file=args.experiment, overrides=tuple(args.overrides))
+    run_odometry(
+        args.model,
+        args.sequence,
+        args.out,
+        config_file=args.experiment,
+        overrides=tuple(args.overrides),
+        fallback_model_file=args.fallback_model,
+    )
     return 0
 
 

@@ -10,6 +10,12 @@ From a sequence folder (downloaded TUM data or the synthetic default, same layou
    and the IMU samples between the two frames (``imu.rate_hz / data.frame_rate_hz`` = 10 of them);
 4. windows of ``train.window`` consecutive pairs inside one segment are the training samples.
 
+Prediction (:func:`load_prediction_samples`) keeps every 10 Hz frame instead, ground truth or not (issue 14:
+TUM scores an estimate of the whole sequence at the frames that have ground truth): the chain breaks only
+where the image stream has a hole, a pair without ground truth has a NaN target (never trained on or scored),
+and for the IMU networks short ground-truth gaps are bridged (:func:`paper_repro.imu.bridge_gaps`) and the
+pairs still without IMU are marked (``pair_has_imu``) for another network to estimate.
+
 Preprocessing follows DESIGN.md section 3: frames resized from 640x480 to the configured size (640x448 for
 the paper), RGB kept as 0..255 (the model subtracts the training set's per-channel mean, which it stores),
 depth in metres clipped to ``[0, data.depth_clip_m]``. Each frame is decoded and resized once, into an
@@ -77,6 +83,11 @@ class SequenceFrames:
     frame_poses: np.ndarray
     frame_segment: np.ndarray
 
+    @property
+    def frame_has_groundtruth(self) -> np.ndarray:
+        """(F,) bool: frames the ground truth covers (the others have NaN poses; prediction frames only)."""
+        return np.isfinite(self.frame_poses).all(axis=(1, 2))
+
 
 @dataclasses.dataclass(frozen=True)
 class SequenceSamples(SequenceFrames):
@@ -97,8 +108,14 @@ class SequenceSamples(SequenceFrames):
     def n_pairs(self) -> int:
         return len(self.pair_first)
 
+    @property
+    def pair_has_target(self) -> np.ndarray:
+        """(P,) bool: pairs with a relative-pose target (both frames covered by the ground truth)."""
+        return np.isfinite(self.pair_targets).all(axis=1)
+
     def window_starts(self, window: int, stride: int = 1) -> np.ndarray:
-        """Indices of pairs that start a run of ``window`` consecutive pairs inside one segment."""
+        """Indices of pairs that start a run of ``window`` consecutive pairs inside one segment, all with targets
+        (and IMU samples), so a training window never straddles a gap nor holds a NaN."""
         if window < 1:
             raise ValueError(f"window must be >= 1. Received: {window}")
         p = self.n_pairs
@@ -107,19 +124,29 @@ class SequenceSamples(SequenceFrames):
         starts = np.arange(p - window + 1)
         same_segment = self.pair_segment[starts] == self.pair_segment[starts + window - 1]
         contiguous = self.pair_first[starts + window - 1] - self.pair_first[starts] == window - 1
-        return starts[same_segment & contiguous][::stride]
+        bad = ~(self.pair_has_target & np.isfinite(self.pair_imu).all(axis=(1, 2)))
+        bad_before = np.concatenate([[0], np.cumsum(bad)])
+        clean = bad_before[starts + window] - bad_before[starts] == 0
+        return starts[same_segment & contiguous & clean][::stride]
 
-    def cover_windows(self, window: int) -> list[tuple[int, int, int]]:
-        """(start pair, length, new pairs) windows covering every pair exactly once, for prediction.
+    def cover_windows(self, window: int, pairs: np.ndarray | None = None) -> list[tuple[int, int, int]]:
+        """(start pair, length, new pairs) windows covering every pair (or every pair of the mask ``pairs``)
+        exactly once, for prediction.
 
-        Each segment is cut into consecutive windows of ``window`` pairs; a segment's last window is moved
-        back to end on the segment's last pair (it then overlaps the previous window, and only its last
-        ``new`` pairs are used), so every window the model sees has the training length. A segment shorter
-        than ``window`` is one shorter window.
+        Each segment (each run of consecutive masked pairs inside a segment) is cut into consecutive windows of
+        ``window`` pairs; a segment's last window is moved back to end on the segment's last pair (it then
+        overlaps the previous window, and only its last ``new`` pairs are used), so every window the model sees
+        has the training length. A segment shorter than ``window`` is one shorter window.
         """
+        keep = np.ones(self.n_pairs, dtype=bool) if pairs is None else np.asarray(pairs, dtype=bool)
+        idx_all = np.flatnonzero(keep)
+        if len(idx_all) == 0:
+            return []
+        breaks = (np.diff(idx_all) != 1) | (self.pair_segment[idx_all[1:]] != self.pair_segment[idx_all[:-1]])
+        runs = np.concatenate([[0], np.cumsum(breaks)])
         out = []
-        for seg in np.unique(self.pair_segment):
-            idx = np.flatnonzero(self.pair_segment == seg)
+        for run in np.unique(runs):
+            idx = idx_all[runs == run]
             first, n = int(idx[0]), len(idx)
             if n <= window:
                 out.append((first, n, n))
@@ -175,37 +202,68 @@ def _covered(query_s: np.ndarray, stamps_s: np.ndarray, max_gap_s: float) -> np.
 
 
 def load_sequence_frames(
-    folder: str | os.PathLike, cfg, *, rate_hz: float, imu: IMUData | None = None, name: str | None = None
+    folder: str | os.PathLike,
+    cfg,
+    *,
+    rate_hz: float,
+    imu: IMUData | None = None,
+    name: str | None = None,
+    groundtruth_required: bool = True,
 ) -> SequenceFrames:
-    """Associate RGB with depth, keep the frames the ground truth (and ``imu``, if given) cover, at ``rate_hz``."""
+    """Associate RGB with depth and pick frames at ``rate_hz``.
+
+    With ``groundtruth_required`` (training) only the frames the ground truth (and ``imu``, if given) cover are
+    kept, and a hole in either breaks the chain. Without it (prediction) every frame with colour and depth is
+    kept, the chain breaks only at holes in the image stream, ``groundtruth.txt`` may be absent, and frames the
+    ground truth does not cover get NaN poses.
+    """
     folder = Path(folder)
     rgb = read_frame_list(folder / "rgb.txt")
     depth = read_frame_list(folder / "depth.txt")
-    gt = read_groundtruth(folder / "groundtruth.txt")
+    gt_path = folder / "groundtruth.txt"
+    gt = read_groundtruth(gt_path) if groundtruth_required or gt_path.is_file() else None
     pairs = associate(rgb.timestamps_s, depth.timestamps_s, max_difference_s=cfg.data.max_diff_s)
     if len(pairs) == 0:
         raise PaperReproError(f"{folder}: no RGB frame has a depth frame within {cfg.data.max_diff_s} s")
     stamps = rgb.timestamps_s[pairs[:, 0]]
-    usable = _covered(stamps, gt.timestamps_s, cfg.imu.max_gap_s)
-    if imu is not None:
-        usable &= _covered(stamps, imu.timestamps_s, 1.5 / cfg.imu.rate_hz)
-    pairs, stamps = pairs[usable], stamps[usable]
+    if groundtruth_required:
+        usable = _covered(stamps, gt.timestamps_s, cfg.imu.max_gap_s)
+        if imu is not None:
+            usable &= _covered(stamps, imu.timestamps_s, 1.5 / cfg.imu.rate_hz)
+        pairs, stamps = pairs[usable], stamps[usable]
     picks, segments = select_frames(stamps, rate_hz)
     if len(picks) < 2:
+        needs = f" (frames need ground truth{' and IMU' if imu is not None else ''} around their stamps)"
         raise PaperReproError(
-            f"{folder}: only {len(picks)} usable frame(s) at {rate_hz:g} Hz (frames need ground truth"
-            f"{' and IMU' if imu is not None else ''} around their stamps); expected at least 2"
+            f"{folder}: only {len(picks)} usable frame(s) at {rate_hz:g} Hz{needs if groundtruth_required else ''}; "
+            "expected at least 2"
         )
     frame_stamps = stamps[picks]
+    poses = np.full((len(frame_stamps), 4, 4), np.nan)
+    if gt is not None:
+        covered = _covered(frame_stamps, gt.timestamps_s, cfg.imu.max_gap_s)
+        if covered.any():
+            poses[covered] = geometry.interpolate_poses(frame_stamps[covered], gt.timestamps_s, gt.poses)
     return SequenceFrames(
         name=name or folder.name,
         folder=folder,
         frame_stamps_s=frame_stamps,
         rgb_files=tuple(rgb.files[i] for i in pairs[picks, 0]),
         depth_files=tuple(depth.files[j] for j in pairs[picks, 1]),
-        frame_poses=geometry.interpolate_poses(frame_stamps, gt.timestamps_s, gt.poses),
+        frame_poses=poses,
         frame_segment=segments,
     )
+
+
+def _pair_targets(frames: SequenceFrames, first: np.ndarray, rotation: str) -> np.ndarray:
+    """(P, 6) targets of the pairs ``(first, first + 1)``; NaN where either frame lacks ground truth."""
+    targets = np.full((len(first), 6), np.nan)
+    ok = frames.frame_has_groundtruth[first] & frames.frame_has_groundtruth[first + 1]
+    if ok.any():
+        poses = frames.frame_poses
+        rel = geometry.invert(poses[first[ok]]) @ poses[first[ok] + 1]
+        targets[ok] = geometry.pose_to_vector(rel, rotation)
+    return targets
 
 
 def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = None) -> SequenceSamples:
@@ -222,7 +280,6 @@ def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = 
     segments, stamps = frames.frame_segment, frames.frame_stamps_s
     samples_per_pair = round(cfg.imu.rate_hz / cfg.data.frame_rate_hz)
     first = np.flatnonzero(segments[1:] == segments[:-1])
-    rel = geometry.relative_poses(frames.frame_poses)[first]
     pair_imu = (
         imu_windows(imu, stamps[first], stamps[first + 1], samples_per_pair, source=str(imu_path))
         if len(first)
@@ -231,9 +288,81 @@ def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = 
     return SequenceSamples(
         **{f.name: getattr(frames, f.name) for f in dataclasses.fields(SequenceFrames)},
         pair_first=first.astype(np.int64),
-        pair_targets=geometry.pose_to_vector(rel, cfg.train.rotation),
+        pair_targets=_pair_targets(frames, first, cfg.train.rotation),
         pair_imu=pair_imu,
         pair_segment=segments[first],
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictionSamples(SequenceSamples):
+    """Every 10 Hz frame of a sequence (:func:`load_prediction_samples`), with what the ground truth and IMU cover.
+
+    pair_has_imu: (P,) bool, pairs with a complete IMU window (``pair_imu`` is NaN elsewhere, and everywhere when
+    the IMU was not asked for); pair_imu_bridged: (P,) bool, pairs whose window holds bridged samples;
+    imu_bridged_gaps_s / imu_long_gaps_s: the ground-truth gaps bridged / left without IMU
+    (:class:`paper_repro.imu.BridgedIMU`).
+    """
+
+    pair_has_imu: np.ndarray
+    pair_imu_bridged: np.ndarray
+    imu_bridged_gaps_s: tuple[tuple[float, float], ...]
+    imu_long_gaps_s: tuple[tuple[float, float], ...]
+
+
+def load_prediction_samples(
+    folder: str | os.PathLike, cfg, *, name: str | None = None, with_imu: bool = False
+) -> PredictionSamples:
+    """The samples a network predicts on: every 10 Hz frame with colour and depth, ground truth or not.
+
+    Targets are NaN for pairs without ground truth. With ``with_imu`` the IMU is read from ``imu.txt``, its short
+    ground-truth gaps bridged (``imu.bridge_max_gap_s``, :func:`paper_repro.imu.bridge_gaps`); pairs that still
+    have no complete IMU window are marked in ``pair_has_imu`` and hold NaN, never zeros.
+    """
+    from paper_repro.imu import BridgedIMU, bridge_gaps, bridge_rng, imu_covers, sequence_name
+
+    folder = Path(folder)
+    frames = load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name, groundtruth_required=False)
+    segments, stamps = frames.frame_segment, frames.frame_stamps_s
+    samples_per_pair = round(cfg.imu.rate_hz / cfg.data.frame_rate_hz)
+    first = np.flatnonzero(segments[1:] == segments[:-1])
+    pair_imu = np.full((len(first), samples_per_pair, 6), np.nan, np.float32)
+    has_imu = np.zeros(len(first), dtype=bool)
+    bridged_pairs = np.zeros(len(first), dtype=bool)
+    bridged = BridgedIMU(IMUData(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))), (), (), 0)
+    if with_imu:
+        imu_path = folder / "imu.txt"
+        if not imu_path.is_file():
+            raise PaperReproError(
+                f"{imu_path}: no IMU file; synthesise it from the ground truth first "
+                f"(`paper-repro imu {folder}` or `make imu`)"
+            )
+        imu = read_imu(imu_path)
+        gt_path = folder / "groundtruth.txt"
+        if gt_path.is_file():
+            rng = bridge_rng(cfg.imu.seed, sequence_name(folder))
+            bridged = bridge_gaps(read_groundtruth(gt_path), imu, cfg.imu, rng)
+        else:
+            bridged = dataclasses.replace(bridged, imu=imu)
+        starts, ends = stamps[first], stamps[first + 1]
+        has_imu = imu_covers(bridged.imu, starts, ends, samples_per_pair)
+        if has_imu.any():
+            pair_imu[has_imu] = imu_windows(
+                bridged.imu, starts[has_imu], ends[has_imu], samples_per_pair, source=str(imu_path)
+            )
+        for a, b in bridged.bridged_gaps_s:
+            bridged_pairs |= (ends > a - cfg.imu.edge_trim_s) & (starts < b + cfg.imu.edge_trim_s)
+        bridged_pairs &= has_imu
+    return PredictionSamples(
+        **{f.name: getattr(frames, f.name) for f in dataclasses.fields(SequenceFrames)},
+        pair_first=first.astype(np.int64),
+        pair_targets=_pair_targets(frames, first, cfg.train.rotation),
+        pair_imu=pair_imu,
+        pair_segment=segments[first],
+        pair_has_imu=has_imu,
+        pair_imu_bridged=bridged_pairs,
+        imu_bridged_gaps_s=bridged.bridged_gaps_s,
+        imu_long_gaps_s=bridged.long_gaps_s,
     )
 
 
@@ -541,8 +670,10 @@ def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameC
             block = np.asarray(cache.rgb[chunk : chunk + 64], dtype=np.float64)
             total += block.sum(axis=(0, 1, 2))
             count += block.shape[0] * block.shape[1] * block.shape[2]
-    imu = np.concatenate([s.pair_imu.reshape(-1, 6) for s in samples])
-    targets = np.concatenate([s.pair_targets for s in samples])
+    # Only pairs that can be trained on: a pair without a target (NaN) or without IMU never enters the statistics.
+    usable = [s.pair_has_target & np.isfinite(s.pair_imu).all(axis=(1, 2)) for s in samples]
+    imu = np.concatenate([s.pair_imu[u].reshape(-1, 6) for s, u in zip(samples, usable, strict=True)])
+    targets = np.concatenate([s.pair_targets[u] for s, u in zip(samples, usable, strict=True)])
     return {
         "rgb_mean": (total / max(count, 1)).astype(np.float32),
         "imu_mean": imu.mean(axis=0).astype(np.float32),

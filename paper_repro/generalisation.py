@@ -37,11 +37,19 @@ class PairRPE:
 
 
 def pair_rpe(predicted: np.ndarray, target: np.ndarray, rotation: str) -> PairRPE:
-    """RPE of (P, 6) predicted relative-pose vectors against (P, 6) targets (``rotation`` parameterisation)."""
+    """RPE of (P, 6) predicted relative-pose vectors against (P, 6) targets (``rotation`` parameterisation).
+
+    Pairs without a target (a NaN row: no ground truth at either frame) are left out; ``n_pairs`` counts the rest.
+    Every pair with a target needs a finite prediction.
+    """
     predicted = np.asarray(predicted, np.float64)
     target = np.asarray(target, np.float64)
     if predicted.shape != target.shape or predicted.ndim != 2 or predicted.shape[1] != 6:
         raise ValueError(f"predicted and target must both be (P, 6). Received: {predicted.shape}, {target.shape}")
+    scored = np.isfinite(target).all(axis=1)
+    predicted, target = predicted[scored], target[scored]
+    if not np.isfinite(predicted).all():
+        raise ValueError("predicted must be finite wherever target is")
     est = geometry.vector_to_pose(predicted, rotation)
     gt = geometry.vector_to_pose(target, rotation)
     err = np.einsum("nji,njk->nik", gt[:, :3, :3], est[:, :3, :3])  # R_gt^T R_est
@@ -57,12 +65,15 @@ def pair_rpe(predicted: np.ndarray, target: np.ndarray, rotation: str) -> PairRP
 
 
 def model_rpe(cfg, model, sequence: str, modality: str) -> PairRPE:
-    """Per-frame RPE of ``model`` on sequence ``sequence`` of ``cfg.data.root`` (frames cached as for training)."""
+    """Per-frame RPE of ``model`` on sequence ``sequence`` of ``cfg.data.root`` over the pairs with ground truth."""
     from paper_repro.predict import predict_relative, sequence_source
 
     source = sequence_source(cfg, sequence, modality)
-    predicted = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size)
-    return pair_rpe(predicted, source.samples[0].pair_targets, cfg.train.rotation)
+    samples = source.samples[0]
+    # An IMU network is scored on the pairs it estimates itself (the rest would be another network's work).
+    own = samples.pair_has_imu if "imu" in source.inputs else np.ones(samples.n_pairs, dtype=bool)
+    predicted = predict_relative(model, source, 0, cfg.train.window, cfg.predict.batch_size, own)
+    return pair_rpe(predicted, np.where(own[:, None], samples.pair_targets, np.nan), cfg.train.rotation)
 
 
 def split_roles(split_cfg) -> dict[str, tuple[str, ...]]:

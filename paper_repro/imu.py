@@ -268,6 +268,85 @@ def sequence_rng(seed: int, sequence_name: str) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(sequence_name.encode("utf-8"))])
 
 
+# The noise stream of bridged samples: apart from imu.txt's (which uses sequence_rng unmodified), so bridging
+# never changes a sample of the file.
+BRIDGE_STREAM = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class BridgedIMU:
+    """The IMU of a sequence with its short ground-truth gaps bridged (:func:`bridge_gaps`).
+
+    imu: the file's samples plus the bridged ones, in time order. bridged_gaps_s: the ground-truth gaps
+    ``(last pose before, first pose after)`` whose IMU was synthesised from the fit across them; long_gaps_s:
+    the gaps over ``bridge_max_gap_s``, left without IMU.
+    """
+
+    imu: IMUData
+    bridged_gaps_s: tuple[tuple[float, float], ...]
+    long_gaps_s: tuple[tuple[float, float], ...]
+    n_bridged_samples: int
+
+
+def bridge_gaps(trajectory: Trajectory, imu: IMUData, config: IMUConfig, rng: np.random.Generator) -> BridgedIMU:
+    """Fill the IMU over ground-truth gaps of ``max_gap_s`` to ``bridge_max_gap_s`` (prediction only).
+
+    ``imu`` is the sequence's synthesised file, which has no samples in a gap (nor within ``edge_trim_s`` of
+    one). The trajectory is fitted again with gaps up to ``bridge_max_gap_s`` joined (the smoothing spline then
+    interpolates the motion across each, with no data to follow there), and the grid samples that ``imu`` lacks
+    around each such gap are synthesised from that fit, with the configured bias and noise drawn from ``rng``.
+    Samples ``imu`` has are kept as they are.
+    """
+    stamps = trajectory.timestamps_s
+    steps = np.diff(stamps)
+    over = np.flatnonzero(steps > config.max_gap_s)
+    short = [(float(stamps[i]), float(stamps[i + 1])) for i in over if steps[i] <= config.bridge_max_gap_s]
+    long = tuple((float(stamps[i]), float(stamps[i + 1])) for i in over if steps[i] > config.bridge_max_gap_s)
+    if not short:
+        return BridgedIMU(imu, (), long, 0)
+    joined = fit_trajectory(trajectory, dataclasses.replace(config, max_gap_s=config.bridge_max_gap_s))
+    gravity = np.asarray(config.gravity_world, dtype=np.float64)
+    period = 1.0 / config.rate_hz
+    bridged: list[tuple[float, float]] = []
+    parts_t, parts_a, parts_g = [], [], []
+    for segment in joined:
+        inside = [(a, b) for a, b in short if segment.start_s <= a and b <= segment.end_s]
+        if not inside:
+            continue
+        grid = segment_sample_times(segment, config.rate_hz, config.edge_trim_s)
+        near = np.zeros(len(grid), dtype=bool)
+        for a, b in inside:
+            near |= (grid >= a - config.edge_trim_s - period) & (grid <= b + config.edge_trim_s + period)
+        t = grid[near]
+        if len(imu):
+            j = np.clip(np.searchsorted(imu.timestamps_s, t), 1, max(len(imu) - 1, 1))
+            have = np.minimum(np.abs(imu.timestamps_s[j - 1] - t), np.abs(imu.timestamps_s[j] - t)) < 0.5 * period
+            t = t[~have]
+        if t.size == 0:
+            continue
+        bridged += inside
+        rotations = segment.rotations(t)
+        parts_t.append(t)
+        parts_a.append(rotations.inv().apply(segment.accelerations_mps2(t) - gravity))
+        parts_g.append(segment.body_rates_radps(t))
+    if not parts_t:
+        return BridgedIMU(imu, (), long, 0)
+    extra = add_noise(IMUData(np.concatenate(parts_t), np.concatenate(parts_a), np.concatenate(parts_g)), config, rng)
+    t = np.concatenate([imu.timestamps_s, extra.timestamps_s])
+    order = np.argsort(t, kind="stable")
+    merged = IMUData(
+        t[order],
+        np.concatenate([imu.accel_mps2, extra.accel_mps2])[order],
+        np.concatenate([imu.gyro_radps, extra.gyro_radps])[order],
+    )
+    return BridgedIMU(merged, tuple(sorted(bridged)), long, len(extra))
+
+
+def bridge_rng(seed: int, sequence_name: str) -> np.random.Generator:
+    """The noise generator of a sequence's bridged samples (:func:`sequence_rng`'s seeds plus a stream id)."""
+    return np.random.default_rng([seed, zlib.crc32(sequence_name.encode("utf-8")), BRIDGE_STREAM])
+
+
 # --------------------------------------------------------------------------------------------------------
 # Consumers: frame windows and strapdown integration
 
@@ -301,13 +380,7 @@ def imu_windows(
     stamps = imu.timestamps_s
     if len(stamps) == 0:
         raise IMUWindowError(f"{source}: holds no IMU samples")
-    period = float(np.median(np.diff(stamps))) if len(stamps) > 1 else np.inf
-    query = starts[:, None] + (ends - starts)[:, None] * (np.arange(1, n + 1) / n)
-    right = np.clip(np.searchsorted(stamps, query), 1, len(stamps) - 1) if len(stamps) > 1 else np.zeros_like(query)
-    right = right.astype(np.int64)
-    left = np.maximum(right - 1, 0)
-    nearest = np.where(np.abs(stamps[left] - query) <= np.abs(stamps[right] - query), left, right)
-    error = np.abs(stamps[nearest] - query)
+    query, nearest, error, period = _nearest_samples(stamps, starts, ends, n)
     bad = error > 0.55 * period
     if np.any(bad):
         i, k = (int(v) for v in np.argwhere(bad)[0])
@@ -325,6 +398,29 @@ def imu_windows(
         )
     samples = np.hstack([imu.accel_mps2, imu.gyro_radps])
     return samples[nearest]
+
+
+def _nearest_samples(
+    stamps: np.ndarray, starts: np.ndarray, ends: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(query stamps, index of the nearest sample, its distance, sample period) of the n stamps of each interval."""
+    period = float(np.median(np.diff(stamps))) if len(stamps) > 1 else np.inf
+    query = starts[:, None] + (ends - starts)[:, None] * (np.arange(1, n + 1) / n)
+    right = np.clip(np.searchsorted(stamps, query), 1, len(stamps) - 1) if len(stamps) > 1 else np.zeros_like(query)
+    right = right.astype(np.int64)
+    left = np.maximum(right - 1, 0)
+    nearest = np.where(np.abs(stamps[left] - query) <= np.abs(stamps[right] - query), left, right)
+    return query, nearest, np.abs(stamps[nearest] - query), period
+
+
+def imu_covers(imu: IMUData, start_s: np.ndarray, end_s: np.ndarray, n: int) -> np.ndarray:
+    """(M,) bool: which frame intervals :func:`imu_windows` would accept (every stamp has a sample near it)."""
+    starts = np.atleast_1d(np.asarray(start_s, dtype=np.float64))
+    ends = np.atleast_1d(np.asarray(end_s, dtype=np.float64))
+    if len(imu) == 0 or len(starts) == 0:
+        return np.zeros(len(starts), dtype=bool)
+    _, _, error, period = _nearest_samples(imu.timestamps_s, starts, ends, n)
+    return np.all(error <= 0.55 * period, axis=1)
 
 
 def imu_window(imu: IMUData, t0_s: float, t1_s: float, n: int, source: str = "IMU") -> np.ndarray:
@@ -410,7 +506,7 @@ def write_sequence_imu(sequence_dir: str | os.PathLike, config: IMUConfig) -> Se
         + " ".join(
             f"{f.name}={_format_value(getattr(config, f.name))}"
             for f in dataclasses.fields(config)
-            if not f.name.startswith("check_")
+            if not f.name.startswith(("check_", "bridge_"))  # not used by synthesis
         ),
         f"{len(imu)} samples in {n_runs} gap-free runs; none where the ground truth has a gap over max_gap_s "
         "or within edge_trim_s of one",
