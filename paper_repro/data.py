@@ -299,15 +299,16 @@ class PredictionSamples(SequenceSamples):
     """Every 10 Hz frame of a sequence (:func:`load_prediction_samples`), with what the ground truth and IMU cover.
 
     pair_has_imu: (P,) bool, pairs with a complete IMU window (``pair_imu`` is NaN elsewhere, and everywhere when
-    the IMU was not asked for); pair_imu_bridged: (P,) bool, pairs whose window holds bridged samples;
-    imu_bridged_gaps_s / imu_long_gaps_s: the ground-truth gaps bridged / left without IMU
-    (:class:`paper_repro.imu.BridgedIMU`).
+    the IMU was not asked for); pair_imu_bridged: (P,) bool, pairs whose window holds filled samples;
+    imu_bridged_gaps_s / imu_long_gaps_s / imu_edges_s: the ground-truth gaps bridged / left without IMU, and the
+    ends of fitted stretches filled (:class:`paper_repro.imu.BridgedIMU`).
     """
 
     pair_has_imu: np.ndarray
     pair_imu_bridged: np.ndarray
     imu_bridged_gaps_s: tuple[tuple[float, float], ...]
     imu_long_gaps_s: tuple[tuple[float, float], ...]
+    imu_edges_s: tuple[tuple[float, float], ...]
 
 
 def load_prediction_samples(
@@ -315,11 +316,12 @@ def load_prediction_samples(
 ) -> PredictionSamples:
     """The samples a network predicts on: every 10 Hz frame with colour and depth, ground truth or not.
 
-    Targets are NaN for pairs without ground truth. With ``with_imu`` the IMU is read from ``imu.txt``, its short
-    ground-truth gaps bridged (``imu.bridge_max_gap_s``, :func:`paper_repro.imu.bridge_gaps`); pairs that still
-    have no complete IMU window are marked in ``pair_has_imu`` and hold NaN, never zeros.
+    Targets are NaN for pairs without ground truth. With ``with_imu`` the IMU is read from ``imu.txt`` and filled
+    where the motion is known (gaps up to ``imu.bridge_max_gap_s``, the trimmed ends; :func:`paper_repro.imu.
+    bridge_gaps`); pairs that still have no complete IMU window are marked in ``pair_has_imu`` and hold NaN, never
+    zeros.
     """
-    from paper_repro.imu import BridgedIMU, bridge_gaps, bridge_rng, imu_covers, sequence_name
+    from paper_repro.imu import BridgedIMU, bridge_gaps, bridge_rng, imu_window_indices, sequence_name
 
     folder = Path(folder)
     frames = load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name, groundtruth_required=False)
@@ -329,7 +331,7 @@ def load_prediction_samples(
     pair_imu = np.full((len(first), samples_per_pair, 6), np.nan, np.float32)
     has_imu = np.zeros(len(first), dtype=bool)
     bridged_pairs = np.zeros(len(first), dtype=bool)
-    bridged = BridgedIMU(IMUData(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))), (), (), 0)
+    bridged = BridgedIMU(IMUData(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))), np.zeros(0, bool), (), (), ())
     if with_imu:
         imu_path = folder / "imu.txt"
         if not imu_path.is_file():
@@ -340,19 +342,15 @@ def load_prediction_samples(
         imu = read_imu(imu_path)
         gt_path = folder / "groundtruth.txt"
         if gt_path.is_file():
-            rng = bridge_rng(cfg.imu.seed, sequence_name(folder))
-            bridged = bridge_gaps(read_groundtruth(gt_path), imu, cfg.imu, rng)
-        else:
-            bridged = dataclasses.replace(bridged, imu=imu)
-        starts, ends = stamps[first], stamps[first + 1]
-        has_imu = imu_covers(bridged.imu, starts, ends, samples_per_pair)
-        if has_imu.any():
-            pair_imu[has_imu] = imu_windows(
-                bridged.imu, starts[has_imu], ends[has_imu], samples_per_pair, source=str(imu_path)
+            bridged = bridge_gaps(
+                read_groundtruth(gt_path), imu, cfg.imu, bridge_rng(cfg.imu.seed, sequence_name(folder))
             )
-        for a, b in bridged.bridged_gaps_s:
-            bridged_pairs |= (ends > a - cfg.imu.edge_trim_s) & (starts < b + cfg.imu.edge_trim_s)
-        bridged_pairs &= has_imu
+        else:
+            bridged = BridgedIMU(imu, np.zeros(len(imu), bool), (), (), ())
+        index, has_imu = imu_window_indices(bridged.imu, stamps[first], stamps[first + 1], samples_per_pair)
+        samples = np.hstack([bridged.imu.accel_mps2, bridged.imu.gyro_radps]).astype(np.float32)
+        pair_imu[has_imu] = samples[index[has_imu]]
+        bridged_pairs = has_imu & bridged.filled[index].any(axis=1) if len(bridged.imu) else bridged_pairs
     return PredictionSamples(
         **{f.name: getattr(frames, f.name) for f in dataclasses.fields(SequenceFrames)},
         pair_first=first.astype(np.int64),
@@ -363,6 +361,7 @@ def load_prediction_samples(
         pair_imu_bridged=bridged_pairs,
         imu_bridged_gaps_s=bridged.bridged_gaps_s,
         imu_long_gaps_s=bridged.long_gaps_s,
+        imu_edges_s=bridged.edges_s,
     )
 
 

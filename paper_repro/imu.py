@@ -275,62 +275,69 @@ BRIDGE_STREAM = 1
 
 @dataclasses.dataclass(frozen=True)
 class BridgedIMU:
-    """The IMU of a sequence with its short ground-truth gaps bridged (:func:`bridge_gaps`).
+    """The IMU of a sequence with its short ground-truth gaps and its trimmed ends filled (:func:`bridge_gaps`).
 
-    imu: the file's samples plus the bridged ones, in time order. bridged_gaps_s: the ground-truth gaps
-    ``(last pose before, first pose after)`` whose IMU was synthesised from the fit across them; long_gaps_s:
-    the gaps over ``bridge_max_gap_s``, left without IMU.
+    imu: the file's samples plus the filled ones, in time order; filled: (N,) bool, which samples were filled.
+    bridged_gaps_s: the ground-truth gaps ``(last pose before, first pose after)`` whose IMU was synthesised from
+    the fit across them; long_gaps_s: the gaps over ``bridge_max_gap_s``, left without IMU; edges_s: the spans at
+    the ends of the fitted stretches (within ``edge_trim_s`` of the first or last pose) filled from their own fit.
     """
 
     imu: IMUData
+    filled: np.ndarray
     bridged_gaps_s: tuple[tuple[float, float], ...]
     long_gaps_s: tuple[tuple[float, float], ...]
-    n_bridged_samples: int
+    edges_s: tuple[tuple[float, float], ...]
+
+    @property
+    def n_filled(self) -> int:
+        return int(self.filled.sum())
+
+
+def _runs(t: np.ndarray, period: float) -> list[tuple[float, float]]:
+    """(first, last) stamp of each run of samples at most 1.5 periods apart."""
+    if len(t) == 0:
+        return []
+    cut = np.flatnonzero(np.diff(t) > 1.5 * period) + 1
+    return [(float(r[0]), float(r[-1])) for r in np.split(t, cut)]
 
 
 def bridge_gaps(trajectory: Trajectory, imu: IMUData, config: IMUConfig, rng: np.random.Generator) -> BridgedIMU:
-    """Fill the IMU over ground-truth gaps of ``max_gap_s`` to ``bridge_max_gap_s`` (prediction only).
+    """Fill the IMU the file lacks where the motion is known well enough (prediction only, never training).
 
-    ``imu`` is the sequence's synthesised file, which has no samples in a gap (nor within ``edge_trim_s`` of
-    one). The trajectory is fitted again with gaps up to ``bridge_max_gap_s`` joined (the smoothing spline then
-    interpolates the motion across each, with no data to follow there), and the grid samples that ``imu`` lacks
-    around each such gap are synthesised from that fit, with the configured bias and noise drawn from ``rng``.
-    Samples ``imu`` has are kept as they are.
+    ``imu`` is the sequence's synthesised file: no samples in a ground-truth gap over ``max_gap_s``, nor within
+    ``edge_trim_s`` of one or of the trajectory's ends. The trajectory is fitted again with the gaps up to
+    ``bridge_max_gap_s`` joined (the smoothing spline then interpolates the motion across each, with no data to
+    follow there), and every grid sample inside a fitted stretch that ``imu`` lacks is synthesised from that fit,
+    with the configured bias and noise drawn from ``rng``: across the short gaps, and at the stretch's own ends
+    (where the spline's end effect biases the acceleration by up to ~0.7 m/s^2, see the module docstring; that
+    is what ``edge_trim_s`` keeps out of training). The file's samples are kept as they are.
     """
     stamps = trajectory.timestamps_s
     steps = np.diff(stamps)
     over = np.flatnonzero(steps > config.max_gap_s)
-    short = [(float(stamps[i]), float(stamps[i + 1])) for i in over if steps[i] <= config.bridge_max_gap_s]
+    short = tuple((float(stamps[i]), float(stamps[i + 1])) for i in over if steps[i] <= config.bridge_max_gap_s)
     long = tuple((float(stamps[i]), float(stamps[i + 1])) for i in over if steps[i] > config.bridge_max_gap_s)
-    if not short:
-        return BridgedIMU(imu, (), long, 0)
-    joined = fit_trajectory(trajectory, dataclasses.replace(config, max_gap_s=config.bridge_max_gap_s))
     gravity = np.asarray(config.gravity_world, dtype=np.float64)
     period = 1.0 / config.rate_hz
     bridged: list[tuple[float, float]] = []
     parts_t, parts_a, parts_g = [], [], []
-    for segment in joined:
-        inside = [(a, b) for a, b in short if segment.start_s <= a and b <= segment.end_s]
-        if not inside:
-            continue
-        grid = segment_sample_times(segment, config.rate_hz, config.edge_trim_s)
-        near = np.zeros(len(grid), dtype=bool)
-        for a, b in inside:
-            near |= (grid >= a - config.edge_trim_s - period) & (grid <= b + config.edge_trim_s + period)
-        t = grid[near]
-        if len(imu):
+    for segment in fit_trajectory(trajectory, dataclasses.replace(config, max_gap_s=config.bridge_max_gap_s)):
+        t = segment_sample_times(segment, config.rate_hz, 0.0)
+        if len(imu) and len(t):
             j = np.clip(np.searchsorted(imu.timestamps_s, t), 1, max(len(imu) - 1, 1))
-            have = np.minimum(np.abs(imu.timestamps_s[j - 1] - t), np.abs(imu.timestamps_s[j] - t)) < 0.5 * period
-            t = t[~have]
+            j0 = np.maximum(j - 1, 0)
+            nearest = np.minimum(np.abs(imu.timestamps_s[j0] - t), np.abs(imu.timestamps_s[j] - t))
+            t = t[nearest >= 0.5 * period]
         if t.size == 0:
             continue
-        bridged += inside
+        bridged += [(a, b) for a, b in short if segment.start_s <= a and b <= segment.end_s]
         rotations = segment.rotations(t)
         parts_t.append(t)
         parts_a.append(rotations.inv().apply(segment.accelerations_mps2(t) - gravity))
         parts_g.append(segment.body_rates_radps(t))
     if not parts_t:
-        return BridgedIMU(imu, (), long, 0)
+        return BridgedIMU(imu, np.zeros(len(imu), dtype=bool), (), long, ())
     extra = add_noise(IMUData(np.concatenate(parts_t), np.concatenate(parts_a), np.concatenate(parts_g)), config, rng)
     t = np.concatenate([imu.timestamps_s, extra.timestamps_s])
     order = np.argsort(t, kind="stable")
@@ -339,7 +346,14 @@ def bridge_gaps(trajectory: Trajectory, imu: IMUData, config: IMUConfig, rng: np
         np.concatenate([imu.accel_mps2, extra.accel_mps2])[order],
         np.concatenate([imu.gyro_radps, extra.gyro_radps])[order],
     )
-    return BridgedIMU(merged, tuple(sorted(bridged)), long, len(extra))
+    filled = np.concatenate([np.zeros(len(imu), dtype=bool), np.ones(len(extra), dtype=bool)])[order]
+    in_gap = np.zeros(len(extra), dtype=bool)
+    for a, b in bridged:
+        in_gap |= (extra.timestamps_s > a - config.edge_trim_s - period) & (
+            extra.timestamps_s < b + config.edge_trim_s + period
+        )
+    edges = tuple(_runs(np.sort(extra.timestamps_s[~in_gap]), period))
+    return BridgedIMU(merged, filled, tuple(sorted(bridged)), long, edges)
 
 
 def bridge_rng(seed: int, sequence_name: str) -> np.random.Generator:
@@ -413,14 +427,19 @@ def _nearest_samples(
     return query, nearest, np.abs(stamps[nearest] - query), period
 
 
-def imu_covers(imu: IMUData, start_s: np.ndarray, end_s: np.ndarray, n: int) -> np.ndarray:
-    """(M,) bool: which frame intervals :func:`imu_windows` would accept (every stamp has a sample near it)."""
+def imu_window_indices(imu: IMUData, start_s: np.ndarray, end_s: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """((M, n) indices of the samples :func:`imu_windows` takes, (M,) bool: which intervals it would accept)."""
     starts = np.atleast_1d(np.asarray(start_s, dtype=np.float64))
     ends = np.atleast_1d(np.asarray(end_s, dtype=np.float64))
     if len(imu) == 0 or len(starts) == 0:
-        return np.zeros(len(starts), dtype=bool)
-    _, _, error, period = _nearest_samples(imu.timestamps_s, starts, ends, n)
-    return np.all(error <= 0.55 * period, axis=1)
+        return np.zeros((len(starts), n), dtype=np.int64), np.zeros(len(starts), dtype=bool)
+    _, nearest, error, period = _nearest_samples(imu.timestamps_s, starts, ends, n)
+    return nearest, np.all(error <= 0.55 * period, axis=1)
+
+
+def imu_covers(imu: IMUData, start_s: np.ndarray, end_s: np.ndarray, n: int) -> np.ndarray:
+    """(M,) bool: which frame intervals :func:`imu_windows` would accept (every stamp has a sample near it)."""
+    return imu_window_indices(imu, start_s, end_s, n)[1]
 
 
 def imu_window(imu: IMUData, t0_s: float, t1_s: float, n: int, source: str = "IMU") -> np.ndarray:

@@ -127,8 +127,9 @@ class SequencePrediction:
             imu = c["imu"]
             lines.append(
                 f"IMU bridged over {len(imu['bridged_gaps_s'])} ground-truth gaps up to {imu['bridge_max_gap_s']:g} s "
-                f"({imu['pairs_bridged']} pairs); {imu['pairs_handed_over']} pairs without IMU estimated by "
-                f"{imu['handed_to'] or 'no other network'} (spans in {c['sidecar']})"
+                f"and filled at {len(imu['filled_ends_s'])} trimmed ends ({imu['pairs_bridged']} pairs); "
+                f"{imu['pairs_handed_over']} pairs without IMU estimated by {imu['handed_to'] or 'no other network'} "
+                f"(spans in {c['sidecar']})"
             )
         return lines
 
@@ -179,6 +180,7 @@ def predict_sequence(
         coverage["imu"] = {
             "bridge_max_gap_s": cfg.imu.bridge_max_gap_s,
             "bridged_gaps_s": [[round(a, 6), round(b, 6)] for a, b in samples.imu_bridged_gaps_s],
+            "filled_ends_s": [[round(a, 6), round(b, 6)] for a, b in samples.imu_edges_s],
             "long_gaps_s": [[round(a, 6), round(b, 6)] for a, b in samples.imu_long_gaps_s],
             "pairs_bridged": int(samples.pair_imu_bridged.sum()),
             "bridged_pair_spans_s": _spans(stamps, first, samples.pair_imu_bridged),
