@@ -439,3 +439,51 @@ def test_odometry_bad_input_is_one_line(smoke_root, tmp_path):
         "colour frame of 320x240 pixels; expected 640x480",
     )
     assert not any((tmp_path / f"{k}.txt").exists() for k in "abcd")
+
+
+# ------------------------------------------------------------------------------------------ issue 14: gaps
+
+
+def test_imu_network_estimates_every_frame_of_a_gapped_copy(smoke_root, tmp_path):
+    import shutil
+
+    from paper_repro.data import load_prediction_samples
+    from paper_repro.imu import write_sequence_imu
+    from paper_repro.predict import coverage_path, run_odometry
+    from paper_repro.train import train
+    from paper_repro.tum import read_trajectory
+
+    from .test_gaps import cut_groundtruth
+
+    cfg = _cfg(smoke_root)
+    models = {m: train(cfg, "smoke", m, verbose=0).model_path for m in ("rgb", "depth", "rgbd", "imu")}
+    original = smoke_root / "data" / "smoke_fr2_desk"
+    folder = tmp_path / "gapped_desk"
+    shutil.copytree(original, folder)
+    frames = load_prediction_samples(original, cfg).frame_stamps_s
+    t0 = frames[0]
+    # 0.5 s (bridged, under imu.bridge_max_gap_s = 1 s) and 1.2 s (handed to the rgbd network).
+    cut_groundtruth(
+        original / "groundtruth.txt", folder / "groundtruth.txt", [(t0 + 1.0, t0 + 1.5), (t0 + 2.5, t0 + 3.7)]
+    )
+    write_sequence_imu(folder, cfg.imu)
+    cache = (f'data.cache_dir="{tmp_path / "cache"}"',)
+    with pytest.raises(PaperReproError, match=r"frame pairs in 1 spans .* have no IMU, even with ground-truth gaps"):
+        run_odometry(models["imu"], folder, tmp_path / "refused.txt", overrides=cache)
+    assert not (tmp_path / "refused.txt").exists()
+    out = tmp_path / "imu.txt"
+    run_odometry(models["imu"], folder, out, overrides=cache, fallback_model_file=models["rgbd"])
+    traj = read_trajectory(out)
+    np.testing.assert_array_equal(traj.timestamps_s, frames)  # every 10 Hz frame, none dropped
+    assert np.all(np.isfinite(traj.positions_xyz_m))
+    moved = np.linalg.norm(np.diff(traj.positions_xyz_m, axis=0), axis=1)
+    assert np.all(moved > 0)  # no pose held still, neither in the bridged gap nor in the handed-over one
+    coverage = json.loads(coverage_path(out).read_text())
+    imu = coverage["imu"]
+    assert len(imu["bridged_gaps_s"]) == 1 and 0.45 < np.diff(imu["bridged_gaps_s"][0])[0] < 0.55
+    assert len(imu["long_gaps_s"]) == 1 and 10 <= imu["pairs_handed_over"] <= 14 and imu["pairs_bridged"] >= 5
+    assert str(models["rgbd"]) in imu["handed_to"] and len(imu["handed_over_spans_s"]) == 1
+    a, b = imu["handed_over_spans_s"][0]
+    assert a <= t0 + 2.6 and b >= t0 + 3.6
+    assert coverage["frames"] == len(frames) and coverage["frames_without_groundtruth"] >= 15
+    assert "IMU bridged over 1 ground-truth gaps up to 1 s" in out.read_text()
