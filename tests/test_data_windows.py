@@ -105,3 +105,14 @@ def test_trajectory_from_relative_holds_pose_across_breaks(rng):
     np.testing.assert_allclose(out[3], out[2], atol=1e-12)  # holds its pose across the break
     later = geometry.relative_poses(out[3:6])
     np.testing.assert_allclose(later, geometry.relative_poses(poses[3:6]), atol=1e-9)
+
+
+def test_cover_windows_of_a_mask_cover_its_pairs_once_and_no_other():
+    s = _samples([20])
+    mask = np.ones(s.n_pairs, bool)
+    mask[6:9] = False  # e.g. pairs without IMU, estimated by another network
+    covered = np.zeros(s.n_pairs, int)
+    for start, length, new in s.cover_windows(4, mask):
+        assert mask[start : start + length].all()
+        covered[start + length - new : start + length] += 1
+    assert covered.tolist() == mask.astype(int).tolist()
