@@ -45,7 +45,8 @@ from paper_repro.tum.files import (
 )
 from paper_repro.tum.layout import sequence_dir
 
-CACHE_VERSION = 1
+# Bump when the cache's content or key changes: older caches are then rebuilt. 2: the key covers every frame file.
+CACHE_VERSION = 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -298,12 +299,19 @@ def check_frame_size(frames: SequenceFrames) -> None:
 
 
 def _cache_key(samples: SequenceSamples, pre: Preprocessing) -> str:
+    """A digest of the preprocessing and of every input: the frame lists and each kept frame file's name, size
+    and modification time, so that a frame replaced in place (same name) gives a new key."""
+    from paper_repro.errors import TUMFormatError
+
     h = hashlib.sha256()
     h.update(json.dumps([CACHE_VERSION, dataclasses.asdict(pre), str(samples.folder.resolve())]).encode())
-    for rel in ("rgb.txt", "depth.txt"):
-        st = (samples.folder / rel).stat()
-        h.update(f"{rel}:{st.st_size}:{st.st_mtime_ns}".encode())
-    h.update("\n".join(samples.rgb_files + samples.depth_files).encode())
+    for rel in ("rgb.txt", "depth.txt", *samples.rgb_files, *samples.depth_files):
+        path = samples.folder / rel
+        try:
+            st = path.stat()
+        except FileNotFoundError:
+            raise TUMFormatError(path, "frame file not found (listed in rgb.txt or depth.txt)") from None
+        h.update(f"{rel}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     return h.hexdigest()[:16]
 
 

@@ -106,8 +106,9 @@ class IMUData:
 
 
 def _read_lines(path: Path) -> list[str]:
+    # utf-8-sig: a leading byte-order mark (editors on Windows write one) is dropped, not read as part of a field
     try:
-        with open(path, encoding="utf-8") as f:
+        with open(path, encoding="utf-8-sig") as f:
             return f.read().splitlines()
     except FileNotFoundError:
         raise TUMFormatError(path, "file not found") from None
