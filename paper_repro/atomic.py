@@ -2,17 +2,27 @@
 
 Every writer in the kit goes through these helpers so that an interrupted run never leaves a
 half-written file that looks finished; every recorded checksum comes from :func:`sha256_file`.
+
+A folder written by :func:`atomic_directory` is built as ``.<name>.XXXXXXXX.partial`` beside it (and an
+old one it replaces is moved to ``.<name>.XXXXXXXX.old`` before deletion). Writers of one output hold
+:func:`output_lock` (``fcntl.flock`` on ``.<name>.lock`` beside it, there while held), so any such temporary found while
+holding the lock was left by a killed run and is removed (:func:`remove_stale_temporaries`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import os
+import re
 import shutil
 import tempfile
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
+
+from paper_repro.errors import InputFileError, PaperReproError
 
 
 def _umask() -> int:
@@ -30,6 +40,8 @@ def _publish(tmp: str | os.PathLike, path: Path, mode: int = 0o666) -> None:
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename."""
     path = Path(path)
+    if path.is_dir():
+        raise InputFileError(path, "is a folder; expected the name of a file to write")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     try:
@@ -55,6 +67,8 @@ def atomic_output_path(path: str | os.PathLike) -> Iterator[Path]:
     name keeps the suffix so that libraries choosing a format by extension still work.
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputFileError(path, "is a folder; expected the name of a file to write")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".part{path.suffix}", dir=path.parent)
     os.close(fd)
@@ -67,31 +81,132 @@ def atomic_output_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+def output_path(path: str | os.PathLike) -> Path:
+    """``path`` made absolute with links resolved (``.`` gets its real name); refuses the file-system root."""
+    resolved = Path(path).resolve()
+    if not resolved.name:
+        raise PaperReproError(f"{path}: the file-system root cannot be an output folder")
+    return resolved
+
+
+_held = threading.local()  # the output locks this thread holds: output_lock is re-entrant
+
+
+def lock_file(path: str | os.PathLike) -> Path:
+    """The lock file of an output: ``.<name>.lock`` beside it."""
+    path = output_path(path)
+    return path.parent / f".{path.name}.lock"
+
+
+@contextlib.contextmanager
+def output_lock(
+    path: str | os.PathLike, *, wait: bool = True, note: Callable[[str], None] | None = None
+) -> Iterator[Path]:
+    """Hold the lock of output ``path`` (a file or folder) for the block; yields ``path`` made absolute.
+
+    Another process holding it makes this wait (``note`` is told once) or, with ``wait=False``, raise a
+    :class:`PaperReproError` naming the path. Re-entrant within one thread. The lock file
+    exists only while held: it is removed on release (a process that was waiting on it then locks a new one).
+    """
+    path = output_path(path)
+    held = _held.__dict__.setdefault("paths", set())
+    if path in held:
+        yield path
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock = lock_file(path)
+    fd = _acquire(path, lock, wait, note)
+    held.add(path)
+    try:
+        yield path
+    finally:
+        held.discard(path)
+        # Removed while still held; a process waiting on the removed file sees that and locks a new one
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(lock)
+        os.close(fd)
+
+
+def _acquire(path: Path, lock: Path, wait: bool, note: Callable[[str], None] | None) -> int:
+    noted = False
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                busy = f"{path}: another paper-repro process is writing it (it holds {lock})"
+                if not wait:
+                    raise PaperReproError(f"{busy}; run again when it has finished") from None
+                if note is not None and not noted:
+                    note(f"{busy}; waiting for it to finish")
+                    noted = True
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                current = os.stat(lock)
+            except FileNotFoundError:
+                current = None
+            mine = os.fstat(fd)
+            if current is not None and (current.st_dev, current.st_ino) == (mine.st_dev, mine.st_ino):
+                return fd
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)  # the holder removed this lock file on release: lock the one at the path now
+
+
+def _temporary_pattern(name: str) -> re.Pattern[str]:
+    # tempfile.mkdtemp(prefix=".<name>.", suffix=...) adds 8 characters of [a-z0-9_]: matching exactly those keeps
+    # ".a.b.XXXXXXXX.partial" (output "a.b") from being taken for a temporary of output "a"
+    return re.compile(rf"\.{re.escape(name)}\.[a-z0-9_]{{8}}\.(partial|old)")
+
+
+def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Delete the ``.<name>.XXXXXXXX.partial`` / ``.old`` folders of output ``path`` that a killed run left.
+
+    Call it while holding :func:`output_lock` of ``path``: every writer of ``path`` holds that lock while its
+    temporaries exist, so those found then are stale. Returns what was removed.
+    """
+    path = output_path(path)
+    if not path.parent.is_dir():
+        return []
+    pattern = _temporary_pattern(path.name)
+    removed = []
+    for entry in sorted(path.parent.iterdir()):
+        if pattern.fullmatch(entry.name) and entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+            removed.append(entry)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike, *, overwrite: bool = False) -> Iterator[Path]:
     """Yield an empty temporary folder beside ``path``; rename it to ``path`` when the block succeeds.
 
     On failure the temporary folder is removed, so ``path`` never exists half-filled. With
-    ``overwrite`` an existing ``path`` is replaced (it is moved aside first, then deleted).
+    ``overwrite`` an existing ``path`` is replaced (it is moved aside first, then deleted): callers decide
+    whether what is there may be deleted. The block runs holding :func:`output_lock` of ``path``; stale
+    temporaries of ``path`` are removed first.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
-    try:
-        yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp creates 0700 folders
-        if path.exists():
-            if not overwrite:
-                raise FileExistsError(f"{path} already exists")
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-            os.replace(path, old / "x")
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    path = output_path(path)
+    with output_lock(path):
+        remove_stale_temporaries(path)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
+        try:
+            yield tmp
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp creates 0700 folders
+            if path.exists() or path.is_symlink():
+                if not overwrite:
+                    raise FileExistsError(f"{path} already exists")
+                old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+                os.replace(path, old / "x")
+                os.replace(tmp, path)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
 
 
 def sha256_file(path: str | os.PathLike) -> str:

@@ -32,6 +32,8 @@ import dataclasses
 import json
 import multiprocessing
 import os
+import re
+import sys
 import time
 import zlib
 from collections.abc import Callable, Sequence
@@ -39,7 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from paper_repro.atomic import atomic_directory, atomic_write_text, sha256_file
+from paper_repro.atomic import (
+    atomic_directory,
+    atomic_write_text,
+    output_lock,
+    remove_stale_temporaries,
+    sha256_file,
+)
 from paper_repro.config import SynthConfig, SynthSensorConfig, config_to_dict
 from paper_repro.errors import PaperReproError
 from paper_repro.scene import Scene, build_scene
@@ -333,11 +341,27 @@ def _parameters(
     }
 
 
+GENERATOR = "paper_repro synth"
+# What a synthetic sequence folder may hold: what synth writes, imu.txt (paper-repro imu / prepare) and the
+# hidden temporaries of atomic writes. --force replaces only such folders.
+SEQUENCE_ENTRIES = frozenset({"rgb", "depth", "rgb.txt", "depth.txt", "groundtruth.txt", "imu.txt", SYNTH_METADATA})
+
+
 def _read_metadata(out_dir: Path) -> dict | None:
+    """The folder's synth.json when synth wrote it (its ``generator`` says so), else None."""
     try:
-        return json.loads((out_dir / SYNTH_METADATA).read_text(encoding="utf-8"))
+        metadata = json.loads((out_dir / SYNTH_METADATA).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
+    return metadata if isinstance(metadata, dict) and metadata.get("generator") == GENERATOR else None
+
+
+def _foreign_entry(out_dir: Path) -> str | None:
+    """The first entry of a synthetic sequence folder that synth and imu do not write, None when there is none."""
+    for entry in sorted(out_dir.iterdir()):
+        if entry.name not in SEQUENCE_ENTRIES and not re.fullmatch(r"\..+\.part(\.\w+)?", entry.name):
+            return entry.name
+    return None
 
 
 def _copy_groundtruth_rows(source: Path, target: Path, stamps_s: np.ndarray) -> None:
@@ -383,13 +407,57 @@ def synthesize_sequence(
     trajectory = read_groundtruth(trajectory_path)
     params = _parameters(trajectory_path, camera, start_s, duration_s, rate_hz, seed, config, photos)
     params = json.loads(json.dumps(params))  # compare as the file stores it (lists, not tuples)
-    if out_dir.exists():
-        existing = _read_metadata(out_dir)
-        if existing is not None and existing.get("parameters") == params and not force:
+    with output_lock(out_dir, note=lambda text: print(text, file=sys.stderr, flush=True)):
+        remove_stale_temporaries(out_dir)  # of a run that was killed
+        return _synthesize_locked(
+            trajectory,
+            trajectory_path,
+            out_dir,
+            camera,
+            config,
+            photos,
+            params,
+            start_s,
+            duration_s,
+            rate_hz,
+            seed,
+            force,
+        )
+
+
+def _synthesize_locked(
+    trajectory: Trajectory,
+    trajectory_path: Path,
+    out_dir: Path,
+    camera: str,
+    config: SynthConfig,
+    photos: TexturePhotos,
+    params: dict,
+    start_s: float,
+    duration_s: float | None,
+    rate_hz: float,
+    seed: int,
+    force: bool,
+) -> SynthResult:
+    if out_dir.exists() or out_dir.is_symlink():
+        existing = _read_metadata(out_dir) if out_dir.is_dir() else None
+        if existing is None:
+            # Not the kit's: never deleted, --force or not
+            raise SynthError(
+                f"{out_dir} already exists and is not a synthetic sequence (no {SYNTH_METADATA} written by "
+                "paper_repro synth); move it away or choose another output folder (--force replaces only "
+                "synthetic sequences)"
+            )
+        if existing.get("parameters") == params and not force:
             return SynthResult(out_dir, existing["n_frames"], 0.0, 0.0, 0, reused=True)
         if not force:
-            what = "was made with other parameters" if existing is not None else "is not a synthetic sequence"
-            raise SynthError(f"{out_dir} already exists and {what}; pass --force to replace it")
+            raise SynthError(f"{out_dir} already exists and was made with other parameters; pass --force to replace it")
+        foreign = _foreign_entry(out_dir)
+        if foreign is not None:
+            raise SynthError(
+                f"{out_dir / foreign}: not written by paper_repro synth; --force would delete it with the synthetic "
+                f"sequence {out_dir}: move it away first"
+            )
 
     started = time.perf_counter()
     plan = plan_frames(

@@ -199,6 +199,33 @@ def _check_same_training(cfg: ExperimentConfig, split: str, out: Path) -> None:
         )
 
 
+# What a run folder holds (see the module docstring); train --force deletes only folders holding nothing else.
+RUN_ENTRIES = frozenset(
+    {"model.keras", "config.toml", "history.csv", "tensorboard", "summary.json", "backup", "best.weights.h5"}
+)
+RUN_MARKERS = ("config.toml", "summary.json", "backup")  # one of them is there from the run's first moments
+
+
+def _remove_run_folder(out: Path) -> None:
+    """Delete a run folder for ``--force``; refuse (naming the path) anything that is not one of the kit's."""
+    import re
+    import shutil
+
+    if out.is_symlink() or not out.is_dir() or not any((out / m).exists() for m in RUN_MARKERS):
+        raise PaperReproError(
+            f"{out}: exists but is not a training run folder (no {', '.join(RUN_MARKERS)}); "
+            "--force deletes only run folders: move it away"
+        )
+    for entry in sorted(out.iterdir()):
+        # hidden temporaries of atomic writes and non-chief workers' folders are the run's too
+        if entry.name not in RUN_ENTRIES and not re.fullmatch(r"\.(worker\d+|.+\.part(\.\w+)?)", entry.name):
+            raise PaperReproError(
+                f"{entry}: not written by paper-repro train; --force would delete it with the run folder {out}: "
+                "move it away first"
+            )
+    shutil.rmtree(out)
+
+
 def _history_rows(path: Path) -> list[dict[str, str]]:
     import csv
 
@@ -252,10 +279,8 @@ def train(
         summary = json.loads(summary_path.read_text())
         _log(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")
         return TrainResult(out, out / "model.keras", summary["epochs"], summary["final_loss"], 0.0, 0, skipped=True)
-    if force and out.exists():
-        import shutil
-
-        shutil.rmtree(out)
+    if force and (out.exists() or out.is_symlink()):
+        _remove_run_folder(out)
 
     from paper_repro import distribute
 

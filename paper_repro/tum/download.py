@@ -42,7 +42,7 @@ from pathlib import Path, PurePosixPath
 from typing import TextIO
 
 from paper_repro import __version__
-from paper_repro.atomic import atomic_directory, atomic_write_text, sha256_file
+from paper_repro.atomic import atomic_directory, atomic_write_text, output_lock, remove_stale_temporaries, sha256_file
 from paper_repro.errors import DownloadError, InputFileError, PaperReproError
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.tum.sequences import TUM_HOST, SequenceInfo
@@ -98,6 +98,22 @@ def download_sequence(
     url = info.archive_url(host)
     if not re.match(r"^(https?|file)://", url):
         raise DownloadError(f"{info.name}: mirror {host!r} is not a URL; expected e.g. https://cvg.cit.tum.de")
+    # One process at a time per sequence (its partial archive and its folder): a second one waits, then finds
+    # the sequence complete.
+    with output_lock(root / info.name, note=lambda text: _note(progress, text)):
+        remove_stale_temporaries(root / info.name)  # of an extraction that was killed
+        return _download_locked(info, root, url, keep_archive, timeout_s, attempts, progress)
+
+
+def _download_locked(
+    info: SequenceInfo,
+    root: Path,
+    url: str,
+    keep_archive: bool,
+    timeout_s: float,
+    attempts: int,
+    progress: TextIO | None,
+) -> DownloadResult:
     done = complete_sequence_folder(root, info)
     if done is not None:
         return DownloadResult(info.name, done, True, 0, None)
@@ -396,12 +412,13 @@ def read_checksums(path: str | os.PathLike) -> dict[str, str]:
 def record_checksum(path: str | os.PathLike, name: str, digest: str) -> bool:
     """Append ``digest  name`` to the checksum file unless ``name`` is listed; True when a line was added."""
     path = Path(path)
-    if name in read_checksums(path):
-        return False
-    text = path.read_text(encoding="utf-8") if path.is_file() else ""
-    if text and not text.endswith("\n"):
-        text += "\n"
-    atomic_write_text(path, f"{text}{digest}  {name}\n")
+    with output_lock(path):  # downloads of other sequences into the same root append too
+        if name in read_checksums(path):
+            return False
+        text = path.read_text(encoding="utf-8") if path.is_file() else ""
+        if text and not text.endswith("\n"):
+            text += "\n"
+        atomic_write_text(path, f"{text}{digest}  {name}\n")
     return True
 
 
