@@ -16,6 +16,61 @@ from paper_repro import __version__
 from paper_repro.errors import PaperReproError
 
 EXIT_USAGE = 2
+
+
+# --------------------------------------------------------------------------------------------------------
+# Flag values: argparse types that refuse what no setting can mean (the message names the flag)
+
+
+def _number(text: str, *, lo: float | None = None, strict: bool = False) -> float:
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number. Received: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number. Received: {text!r}")
+    if lo is not None and (value <= lo if strict else value < lo):
+        raise argparse.ArgumentTypeError(f"expected a number {'>' if strict else '>='} {lo:g}. Received: {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    return _number(text, lo=0.0, strict=True)
+
+
+def non_negative_float(text: str) -> float:
+    return _number(text, lo=0.0)
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer. Received: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0. Received: {text!r}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors on one line (the kit's error style), exit status 2 as argparse has it."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _os_error_line(e: OSError) -> str:
+    """An OSError as one line that names its path(s): 'PATH: reason' rather than Python's '[Errno n] ...'."""
+    reason = e.strerror or str(e) or type(e).__name__
+    if e.filename is not None and e.filename2 is not None:
+        return f"{e.filename} -> {e.filename2}: {reason}"
+    if e.filename is not None:
+        return f"{e.filename}: {reason}"
+    return " ".join(str(e).split()) or reason
+
+
 # Commands that work without an experiment (imu, synth of one sequence) read their settings from the
 # checkout's experiments/base.toml (the kit is installed editable).
 DEFAULT_EXPERIMENT = Path(__file__).resolve().parents[1] / "experiments" / "base.toml"
@@ -55,7 +110,7 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("groundtruth", type=Path, help="ground-truth trajectory (TUM format)")
     p.add_argument("estimate", type=Path, help="estimated trajectory (TUM format)")
-    p.add_argument("--max-diff", type=float, default=0.02, help="association window in seconds (TUM: 0.02)")
+    p.add_argument("--max-diff", type=positive_float, default=0.02, help="association window in seconds (TUM: 0.02)")
     p.add_argument("--json", type=Path, help="also write every metric to this JSON file")
     p.set_defaults(run=_run_evaluate)
 
@@ -120,7 +175,9 @@ def _add_download(sub: argparse._SubParsersAction) -> None:
         help=f"host that replaces {TUM_HOST} in the archive URLs, e.g. {TUM_MIRROR_HOST}, a proxy or file:///copy",
     )
     p.add_argument("--keep-archive", action="store_true", help="keep the .tgz under ROOT/.downloads/")
-    p.add_argument("--timeout", type=float, default=30.0, metavar="S", help="socket timeout in seconds (default 30)")
+    p.add_argument(
+        "--timeout", type=positive_float, default=30.0, metavar="S", help="socket timeout in seconds (default 30)"
+    )
     p.set_defaults(run=_run_download)
 
 
@@ -162,7 +219,9 @@ def _run_download(args: argparse.Namespace) -> int:
 
 def _add_split_seed_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", action="append", help="split name (repeatable; default: every split of the experiment)")
-    p.add_argument("--seed", type=int, action="append", help="training seed (repeatable; default: train.seeds)")
+    p.add_argument(
+        "--seed", type=non_negative_int, action="append", help="training seed (repeatable; default: train.seeds)"
+    )
 
 
 def _splits_and_seeds(cfg, args: argparse.Namespace) -> tuple[list[str], list[int]]:
@@ -428,10 +487,10 @@ def _add_imu(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("sequence_dirs", nargs="*", type=Path, metavar="SEQUENCE_DIR", help="TUM sequence folder")
     _imu_config_args(p)
-    p.add_argument("--rate", type=float, help="samples per second (config imu.rate_hz; paper: 100)")
-    p.add_argument("--sigma-acc", type=float, help="accelerometer noise, m/s^2 per sample (paper: 0.5)")
-    p.add_argument("--sigma-gyro", type=float, help="gyroscope noise, rad/s per sample (paper: 0.5)")
-    p.add_argument("--seed", type=int, help="noise seed (config imu.seed)")
+    p.add_argument("--rate", type=positive_float, help="samples per second (config imu.rate_hz; paper: 100)")
+    p.add_argument("--sigma-acc", type=non_negative_float, help="accelerometer noise, m/s^2 per sample (paper: 0.5)")
+    p.add_argument("--sigma-gyro", type=non_negative_float, help="gyroscope noise, rad/s per sample (paper: 0.5)")
+    p.add_argument("--seed", type=non_negative_int, help="noise seed (config imu.seed)")
     p.set_defaults(run=_run_imu)
 
 
@@ -472,7 +531,7 @@ def _add_imu_check(sub: argparse._SubParsersAction) -> None:
         help="holds groundtruth.txt and accelerometer.txt",
     )
     _imu_config_args(p)
-    p.add_argument("--bandwidth", type=float, help="common low-pass in Hz (config imu.check_bandwidth_hz)")
+    p.add_argument("--bandwidth", type=positive_float, help="common low-pass in Hz (config imu.check_bandwidth_hz)")
     p.set_defaults(run=_run_imu_check)
 
 
@@ -565,10 +624,12 @@ def _add_synth(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trajectory", type=Path, help="a TUM groundtruth.txt to render along")
     p.add_argument("--out", type=Path, help="output sequence folder")
     p.add_argument("--camera", choices=["fr1", "fr2", "fr3"], help="TUM camera whose intrinsics to use")
-    p.add_argument("--start", type=float, default=0.0, help="seconds after the trajectory's first pose (default 0)")
-    p.add_argument("--duration", type=float, help="seconds to render (default: to the trajectory's end)")
-    p.add_argument("--rate", type=float, help="frames per second (default: synth.rate_hz, 30)")
-    p.add_argument("--seed", type=int, help="seed of the room, textures and noise (default: synth.seed)")
+    p.add_argument(
+        "--start", type=non_negative_float, default=0.0, help="seconds after the trajectory's first pose (default 0)"
+    )
+    p.add_argument("--duration", type=positive_float, help="seconds to render (default: to the trajectory's end)")
+    p.add_argument("--rate", type=positive_float, help="frames per second (default: synth.rate_hz, 30)")
+    p.add_argument("--seed", type=non_negative_int, help="seed of the room, textures and noise (default: synth.seed)")
     p.add_argument("--force", action="store_true", help="replace existing output folders")
     p.set_defaults(run=_run_synth)
 
@@ -599,9 +660,10 @@ def _run_synth(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     photos = load_texture_photos(config.textures)
     if single:
+        out = args.out.resolve()  # now: "--out ." may be the folder replaced (the working folder goes with it)
         result = synthesize_sequence(
             args.trajectory,
-            args.out,
+            out,
             args.camera,
             config,
             photos,
@@ -611,7 +673,7 @@ def _run_synth(args: argparse.Namespace) -> int:
             seed=args.seed,
             force=args.force,
         )
-        _print_synth(args.out.name, result)
+        _print_synth(out.name, result)
         return 0
     results = synthesize_experiment(config, photos, force=args.force, report=_print_synth)
     made = [r for r in results if not r.reused]
@@ -753,7 +815,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="paper-repro",
         description="Reproduction kit for 'SLAM for Robotic Navigation by Fusing RGB-D and Inertial Data in "
         "Recurrent and Convolutional Neural Networks'.",
@@ -774,8 +836,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"paper-repro {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as e:
-        # Disk full, permission denied, a folder where a file should be: one line, not a traceback.
-        print(f"paper-repro {args.command}: error: {e}", file=sys.stderr)
+        # Disk full, permission denied, a folder where a file should be: one line naming the path, no traceback.
+        print(f"paper-repro {args.command}: error: {_os_error_line(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"paper-repro {args.command}: interrupted", file=sys.stderr)
