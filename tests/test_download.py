@@ -88,6 +88,7 @@ class ServerState:
     drops: int = 0  # drop this many responses half-way through the file
     ignore_range: bool = False  # answer 200 with the whole file to a Range request
     stall: threading.Event | None = None  # hold every request until this is set
+    gate: threading.Event | None = None  # hold every request until this is set, then answer it
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -103,6 +104,8 @@ class _Handler(BaseHTTPRequestHandler):
         if state.stall is not None:
             state.stall.wait(10)
             return
+        if state.gate is not None:
+            state.gate.wait(20)
         data = state.files.get(self.path)
         if data is None:
             self.send_error(404, "Not Found")
@@ -145,8 +148,9 @@ def server(archive):
     thread.start()
     httpd.state.url = f"http://127.0.0.1:{httpd.server_address[1]}"
     yield httpd.state
-    if httpd.state.stall is not None:
-        httpd.state.stall.set()
+    for event in (httpd.state.stall, httpd.state.gate):
+        if event is not None:
+            event.set()
     httpd.shutdown()
     httpd.server_close()
 
@@ -456,3 +460,43 @@ def test_cli_names_and_paper_group(tmp_path, capsys):
     assert [line.split(": ")[2] for line in lines] == list(PAPER_SEQUENCES)
     assert main(["download", "fr1/desk", "--root", str(tmp_path), "--mirror", "ftp.example.org"]) == 2
     assert "is not a URL" in capsys.readouterr().err
+
+
+def test_two_concurrent_downloads_into_one_root(server, source, tmp_path):
+    """Two processes downloading one sequence: the second waits on the first's lock, then finds it complete."""
+    import subprocess
+    import sys
+    import time
+
+    from .conftest import REPO
+
+    server.gate = threading.Event()
+    root = tmp_path / "tum"
+    argv = [sys.executable, "-m", "paper_repro", "download", "fr1/desk", "--root", str(root)]
+    argv += ["--mirror", server.url, "--timeout", "20"]
+    logs = [tmp_path / "first.err", tmp_path / "second.err"]
+    first = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=logs[0].open("w"), text=True)
+    second = None
+    try:
+        deadline = time.monotonic() + 20
+        while not server.requests and time.monotonic() < deadline:  # the first one holds the lock and fetches
+            time.sleep(0.05)
+        assert server.requests
+        second = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=logs[1].open("w"), text=True)
+        while "waiting for it to finish" not in logs[1].read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        server.gate.set()
+        out_first, _ = first.communicate(timeout=30)
+        out_second, _ = second.communicate(timeout=30)
+    finally:
+        server.gate.set()
+        for proc in (first, second):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+    waiting = logs[1].read_text()
+    assert first.returncode == 0 and second.returncode == 0, (logs[0].read_text(), waiting)
+    assert f"{(root / INFO.name).resolve()}: another paper-repro process is writing it" in waiting
+    assert "downloaded" in out_first and "already complete" in out_second
+    assert len(server.requests) == 1  # fetched once
+    _assert_identical(root / INFO.name, source)
+    assert sorted(p.name for p in root.iterdir()) == sorted([INFO.name, "SHA256SUMS"])  # no lock or temporary left

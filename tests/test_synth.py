@@ -322,8 +322,14 @@ def test_force_replaces_and_a_failed_run_leaves_nothing(tmp_path, tum, config, p
     out = tmp_path / "seq"
     out.mkdir()
     (out / "notes.txt").write_text("not a sequence")
-    with pytest.raises(SynthError, match="is not a synthetic sequence; pass --force"):
-        synthesize_sequence(tum / FR1_DESK_GT, out, "fr1", cfg, photos, start_s=4.0, duration_s=0.1)
+    for force in (False, True):  # not the kit's: refused, --force or not
+        with pytest.raises(SynthError, match="is not a synthetic sequence"):
+            synthesize_sequence(tum / FR1_DESK_GT, out, "fr1", cfg, photos, start_s=4.0, duration_s=0.1, force=force)
+    assert (out / "notes.txt").read_text() == "not a sequence"
+    (out / "notes.txt").unlink()
+    synthesize_sequence(tum / FR1_DESK_GT, tmp_path / "made", "fr1", cfg, photos, start_s=4.0, duration_s=0.1)
+    out.rmdir()
+    (tmp_path / "made").rename(out)
 
     import paper_repro.synth as synth
 
@@ -337,8 +343,10 @@ def test_force_replaces_and_a_failed_run_leaves_nothing(tmp_path, tum, config, p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["seq"]  # no half-written folder left behind
     monkeypatch.undo()
 
-    result = synthesize_sequence(tum / FR1_DESK_GT, out, "fr1", cfg, photos, start_s=4.0, duration_s=0.1, force=True)
-    assert not result.reused and not (out / "notes.txt").exists() and (out / "synth.json").is_file()
+    result = synthesize_sequence(
+        tum / FR1_DESK_GT, out, "fr1", cfg, photos, start_s=4.0, duration_s=0.1, seed=9, force=True
+    )
+    assert not result.reused and (out / "synth.json").is_file() and '"seed": 9' in (out / "synth.json").read_text()
 
 
 @pytest.mark.parametrize(
