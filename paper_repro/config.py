@@ -57,10 +57,11 @@ class IMUConfig:
     position_cutoff_hz: float  # smoothing-spline cutoff (gain 1/2) of the fitted positions
     rotation_cutoff_hz: float  # smoothing-spline cutoff of the fitted quaternions
     edge_trim_s: float  # samples this close to a segment's ends are omitted (spline end effects)
-    # prediction only: a ground-truth gap up to this long gets IMU synthesised from the motion interpolated across it
-    bridge_max_gap_s: float
     check_bandwidth_hz: float  # imu-check: common low-pass of synthesised and real accelerometer
     check_max_offset_s: float  # imu-check: time offsets searched, +-
+    # prediction only: a ground-truth gap up to this long gets IMU synthesised from the motion interpolated across it.
+    # base.toml sets it; resolved configs written before the key existed load with 0 (no bridging).
+    bridge_max_gap_s: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -175,7 +175,8 @@ def training_settings(cfg: ExperimentConfig, split: str) -> dict:
 
     d = config_to_dict(cfg)
     train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
-    return {"data": d["data"], "imu": d["imu"], "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
+    imu_cfg = {k: v for k, v in d["imu"].items() if k != "bridge_max_gap_s"}  # prediction only
+    return {"data": d["data"], "imu": imu_cfg, "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
 
 
 def _check_same_training(cfg: ExperimentConfig, split: str, out: Path) -> None:
