@@ -132,7 +132,7 @@ define unseen_run
 	$(CLI) synth --experiment experiments/study.toml --trajectory $(2) --out $(UNSEEN)/$(1) --camera $(3) \
 	  --start $(4) --duration $(5) --seed $(6)
 	$(CLI) imu --experiment experiments/study.toml $(UNSEEN)/$(1)
-	$(CLI) unseen --sequence $(UNSEEN)/$(1) --out results/study/unseen \
+	$(CLI) unseen --experiment experiments/study.toml --sequence $(UNSEEN)/$(1) --out results/study/unseen \
 	  $(foreach m,fused rgbd rgb depth imu,$(foreach k,0 1 2,--model $(STUDY_WEIGHTS)/$(7)/$(m)/seed$(k)/model.keras))
 endef
 

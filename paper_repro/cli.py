@@ -357,13 +357,14 @@ def _add_unseen(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", action="append", required=True, type=Path, help="a model.keras (repeatable)")
     p.add_argument("--sequence", required=True, type=Path, help="a TUM-layout folder with imu.txt")
     p.add_argument("--out", required=True, type=Path, help="folder for <sequence>.{json,md} and the trajectories")
+    p.add_argument("--experiment", type=Path, help="the config the models were trained with (default: beside each)")
     p.set_defaults(run=_run_unseen)
 
 
 def _run_unseen(args: argparse.Namespace) -> int:
     from paper_repro.report.generalisation import unseen_report
 
-    path, _ = unseen_report(args.model, args.sequence, args.out)
+    path, _ = unseen_report(args.model, args.sequence, args.out, config_file=args.experiment)
     print(path.with_suffix(".md").read_text())
     print(f"wrote {path}")
     return 0

@@ -107,9 +107,15 @@ def format_generalisation(record: dict) -> str:
     return "\n".join(lines)
 
 
-def unseen_report(model_files: list[Path], folder: Path, out_dir: Path) -> tuple[Path, dict]:
+def unseen_report(
+    model_files: list[Path], folder: Path, out_dir: Path, config_file: Path | None = None
+) -> tuple[Path, dict]:
     """Shipped networks on a sequence the kit never trained, validated or tested on: ATE and per-frame RPE of each,
-    beside zero motion on the same frames -> ``out_dir/<sequence>.{json,md}`` and the trajectories beside them."""
+    beside zero motion on the same frames -> ``out_dir/<sequence>.{json,md}`` and the trajectories beside them.
+
+    ``config_file``: the experiment the models were trained with (default: the ``config.toml`` beside each). An
+    imu or fused network hands the pairs without IMU to the rgbd network of its run's split and seed, when shipped
+    beside it (``<split>/rgbd/seed<k>/``), as ``predict`` does."""
     from paper_repro.evaluate import evaluate_trajectory
     from paper_repro.predict import run_odometry
     from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
@@ -122,7 +128,14 @@ def unseen_report(model_files: list[Path], folder: Path, out_dir: Path) -> tuple
         run = model.parent  # .../<split>/<modality>/seed<k>/model.keras
         tag = f"{run.parent.parent.name}-{run.parent.name}-{run.name}"
         est_path = out_dir / folder.name / f"{tag}.txt"
-        run_odometry(model, folder, est_path)
+        fallback = run.parent.parent / "rgbd" / run.name / "model.keras"
+        run_odometry(
+            model,
+            folder,
+            est_path,
+            config_file=config_file,
+            fallback_model_file=fallback if fallback.is_file() and run.parent.name in ("imu", "fused") else None,
+        )
         est = read_trajectory(est_path)
         stamps = est.timestamps_s
         rows.append(
