@@ -267,16 +267,22 @@ def _pair_targets(frames: SequenceFrames, first: np.ndarray, rotation: str) -> n
     return targets
 
 
-def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = None) -> SequenceSamples:
-    """Build the 10 Hz frames and pair samples of one sequence folder. See the module docstring."""
-    folder = Path(folder)
+def read_sequence_imu(folder: Path) -> IMUData:
+    """``folder/imu.txt``, or a one-line error saying how to make it."""
     imu_path = folder / "imu.txt"
     if not imu_path.is_file():
         raise PaperReproError(
             f"{imu_path}: no IMU file; synthesise it from the ground truth first "
             f"(`paper-repro imu {folder}` or `make imu`)"
         )
-    imu = read_imu(imu_path)
+    return read_imu(imu_path)
+
+
+def load_sequence_samples(folder: str | os.PathLike, cfg, *, name: str | None = None) -> SequenceSamples:
+    """Build the 10 Hz frames and pair samples of one sequence folder. See the module docstring."""
+    folder = Path(folder)
+    imu_path = folder / "imu.txt"
+    imu = read_sequence_imu(folder)
     frames = load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, imu=imu, name=name)
     segments, stamps = frames.frame_segment, frames.frame_stamps_s
     samples_per_pair = round(cfg.imu.rate_hz / cfg.data.frame_rate_hz)
@@ -334,13 +340,7 @@ def load_prediction_samples(
     bridged_pairs = np.zeros(len(first), dtype=bool)
     bridged = BridgedIMU(IMUData(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))), np.zeros(0, bool), (), (), ())
     if with_imu:
-        imu_path = folder / "imu.txt"
-        if not imu_path.is_file():
-            raise PaperReproError(
-                f"{imu_path}: no IMU file; synthesise it from the ground truth first "
-                f"(`paper-repro imu {folder}` or `make imu`)"
-            )
-        imu = read_imu(imu_path)
+        imu = read_sequence_imu(folder)
         gt_path = folder / "groundtruth.txt"
         if gt_path.is_file():
             bridged = bridge_gaps(
