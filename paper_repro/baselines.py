@@ -32,6 +32,7 @@ def _frames(cfg: ExperimentConfig, sequence: str, rate_hz: float):
 
     folder = sequence_dir(cfg.data.root, sequence)
     f = data.load_sequence_frames(folder, cfg, rate_hz=rate_hz, name=sequence, groundtruth_required=False)
+    data.check_frame_size(f)  # the camera's intrinsics are for TUM's 640x480 frames
     return folder, f.frame_stamps_s, f.rgb_files, f.depth_files, f.frame_segment, f.frame_has_groundtruth
 
 

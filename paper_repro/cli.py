@@ -842,6 +842,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import os
+
+    # TensorFlow's C++ start-up notes (oneDNN, CPU features) would stand before the kit's own one-line errors and
+    # progress; TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back.
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

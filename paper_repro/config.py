@@ -542,6 +542,8 @@ def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     path = path.resolve()
     if path in seen:
         raise ConfigError(path, f"inheritance cycle: {' -> '.join(str(p) for p in (*seen, path))}")
+    if path.exists() and not path.is_dir() and not path.is_file():  # a FIFO or device would block the read
+        raise ConfigError(path, "expected a regular file (a FIFO, socket or device cannot be an experiment config)")
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)

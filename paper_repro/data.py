@@ -460,7 +460,10 @@ def _log(message: str) -> None:
 
 
 def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: str | os.PathLike) -> FrameCache:
-    """Decode and resize every kept frame once; reuse the cache when its key matches."""
+    """Decode and resize every kept frame once; reuse the cache when its key matches.
+
+    Every frame must be TUM's 640x480 (:func:`check_frame_size`): another size would be stretched silently."""
+    check_frame_size(samples)
     folder = Path(cache_dir) / f"{samples.name}-{_cache_key(samples, pre)}"
     rgb_path, depth_path = folder / "rgb.npy", folder / "depth.npy"
     if not (rgb_path.is_file() and depth_path.is_file()):

@@ -67,6 +67,9 @@ from paper_repro.tum.sequences import CAMERAS, Camera
 # Bump when a change to the scene, renderer or sensor model changes the output for the same parameters:
 # existing folders of an older version are then no longer reused.
 RENDERER_VERSION = 2  # 2: flat grey instead of NaN texels for textures below one noise octave
+# Seconds: 1e11 s is the year 5138, so larger stamps are nanoseconds or microseconds; %.6f of such a float64 would
+# not resolve 30 Hz frames.
+MAX_STAMP_S = 1e11
 ASSOCIATION_WINDOW_S = 0.02  # TUM's associate.py default: every depth frame must be this close to its colour frame
 STREAM_SCENE, STREAM_STAMPS, STREAM_RGB, STREAM_DEPTH = range(4)
 
@@ -146,6 +149,11 @@ def plan_frames(
         )
     stamps = trajectory.timestamps_s
     t_first, t_last = float(stamps[0]), float(stamps[-1])
+    if t_last > MAX_STAMP_S:
+        raise SynthError(
+            f"{source}: stamps up to {t_last:.6g}; expected seconds (TUM's Unix time, ~1.3e9). Stamps in nanoseconds "
+            "or microseconds would collapse to identical frame stamps and file names; convert them to seconds"
+        )
     begin = t_first + start_s + jitter
     if start_s < 0 or begin >= t_last:
         raise SynthError(

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from paper_repro.atomic import sha256_file
+from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
@@ -358,8 +358,14 @@ def train(
         + (f", resuming after epoch {initial}" if initial else "")
     )
     history_path = write_dir / "history.csv"
-    if not initial and history_path.exists():
-        history_path.unlink()  # a run that starts over keeps no rows of an earlier, unfinished one
+    if history_path.exists():
+        # Keep exactly the epochs the backup holds: a run that starts over keeps no rows of an earlier one, and a
+        # run killed after logging an epoch but before backing it up logs that epoch again, once.
+        lines = history_path.read_text().splitlines()
+        if initial and len(lines) > 1:
+            atomic_write_text(history_path, "\n".join(lines[: 1 + initial]) + "\n")
+        else:
+            history_path.unlink()
     callbacks = [
         keras.callbacks.BackupAndRestore(str(backup), delete_checkpoint=True),
         EpochSeeds(seed),
@@ -410,7 +416,7 @@ def train(
     if cfg.train.checkpoint == "best_validation":
         model.load_weights(str(best_path))
 
-    from paper_repro.atomic import atomic_output_path, atomic_write_text
+    from paper_repro.atomic import atomic_output_path
 
     with atomic_output_path(write_dir / "model.keras") as tmp:
         # The network alone, without the optimizer's moments (a third of the size); resuming uses backup/.

@@ -383,3 +383,59 @@ def test_frame_cache_key_follows_every_frame_file(tmp_path):
     (tmp_path / "c.png").unlink()
     with pytest.raises(PaperReproError, match="c.png: frame file not found"):
         _cache_key(samples, pre)
+
+
+# ------------------------------------------------------------------------------------------ more samples of the classes
+
+
+def test_a_fifo_is_refused_not_read(tmp_path):
+    import os
+
+    from paper_repro.config import load_experiment
+    from paper_repro.errors import ConfigError, TUMFormatError
+    from paper_repro.tum.files import read_groundtruth
+
+    fifo = tmp_path / "groundtruth.txt"
+    os.mkfifo(fifo)
+    with pytest.raises(TUMFormatError, match="expected a regular file"):
+        read_groundtruth(fifo)
+    with pytest.raises(ConfigError, match="expected a regular file"):
+        load_experiment(fifo)
+
+
+def test_synth_refuses_nanosecond_stamps(tmp_path, tum):
+    from paper_repro.tum.files import read_groundtruth, write_trajectory
+
+    gt = read_groundtruth(tum / "fr1_xyz" / "groundtruth.txt")
+    ns = type(gt)(gt.timestamps_s * 1e9, gt.positions_xyz_m, gt.quats_xyzw)
+    path = write_trajectory(tmp_path / "ns.txt", ns)
+    proc = subprocess.run(
+        [sys.executable, "-m", "paper_repro", "synth", "--trajectory", str(path), "--out", str(tmp_path / "out"),
+         "--camera", "fr1", "--duration", "0.3", "--rate", "10"],
+        capture_output=True, text=True, cwd=REPO, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "expected seconds" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_frames_of_another_size_are_refused_by_every_image_reader(tmp_path, tum):
+    import shutil
+
+    import cv2
+
+    from paper_repro import data
+    from paper_repro.errors import PaperReproError
+
+    folder = tmp_path / "seq"
+    shutil.copytree(tum / "fr1_desk_first9", folder)
+    first = sorted((folder / "rgb").glob("*.png"))[3]
+    cv2.imwrite(str(first), cv2.resize(cv2.imread(str(first)), (320, 240)))
+    frames = data.load_sequence_frames(folder, load_smoke(), rate_hz=30.0)
+    with pytest.raises(PaperReproError, match=r"colour frame of 320x240 pixels; expected 640x480"):
+        data.check_frame_size(frames)
+
+
+def load_smoke():
+    from paper_repro.config import load_experiment
+
+    return load_experiment(REPO / "experiments" / "smoke.toml")

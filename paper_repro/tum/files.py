@@ -107,6 +107,9 @@ class IMUData:
 
 def _read_lines(path: Path) -> list[str]:
     # utf-8-sig: a leading byte-order mark (editors on Windows write one) is dropped, not read as part of a field
+    if Path(path).exists() and not Path(path).is_dir() and not Path(path).is_file():
+        # a FIFO, socket or device: reading it could block forever
+        raise TUMFormatError(path, "expected a regular file (a FIFO, socket or device cannot be read as a TUM file)")
     try:
         with open(path, encoding="utf-8-sig") as f:
             return f.read().splitlines()
