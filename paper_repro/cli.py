@@ -844,8 +844,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     import os
 
-    # TensorFlow's C++ start-up notes (oneDNN, CPU features) would stand before the kit's own one-line errors and
-    # progress; TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back.
+    # TensorFlow's C++ notes (CPU features) would stand before the kit's own one-line errors and progress;
+    # TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back. (TF 2.22's oneDNN notice comes before its logging
+    # starts and is not affected.)
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -1,7 +1,7 @@
 """Bridged IMU vs the true IMU across gaps cut into gap-free real trajectories (the imu.bridge_max_gap_s choice).
 
 Run from the repository root: python tools/measure_imu_bridge.py (about 2 minutes on one core); it prints the
-figures of REPRODUCE.md section 11 as JSON.
+figures of REPRODUCE.md section 10 as JSON.
 """
 
 import dataclasses
