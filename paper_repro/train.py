@@ -268,9 +268,27 @@ def train(
     force: bool = False,
     verbose: int | None = None,
 ) -> TrainResult:
-    """Train one modality on the split's training sequences. Returns where the model was written."""
+    """Train one modality on the split's training sequences. Returns where the model was written.
+
+    The run folder is locked while this runs (``.seed<k>.lock`` beside it): a second process training the same
+    run waits, then finds it trained. A multi-worker run's workers share the folder by design and take no lock.
+    """
+    import contextlib
+
+    from paper_repro.atomic import output_lock
+
     check_modality(modality)
     seed = cfg.train.seeds[0] if seed is None else seed
+    lock = (
+        contextlib.nullcontext()
+        if cfg.train.strategy == "multi_worker"
+        else output_lock(run_dir(cfg, split, modality, seed), note=_log)
+    )
+    with lock:
+        return _train(cfg, split, modality, seed=seed, force=force, verbose=verbose)
+
+
+def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force: bool, verbose: int | None):
     split_cfg = cfg.split(split)
     out = run_dir(cfg, split, modality, seed)
     summary_path = out / "summary.json"

@@ -487,3 +487,17 @@ def test_imu_network_estimates_every_frame_of_a_gapped_copy(smoke_root, tmp_path
     assert a <= t0 + 2.6 and b >= t0 + 3.6
     assert coverage["frames"] == len(frames) and coverage["frames_without_groundtruth"] >= 15
     assert "IMU bridged over 1 ground-truth gaps up to 1 s" in out.read_text()
+
+
+def test_two_processes_training_one_run_do_not_mix(smoke_root, tmp_path):
+    sets = [x for o in _overrides(smoke_root, **{"train.runs_root": f'"{tmp_path}"'}) for x in ("--set", o)]
+    cmd = [sys.executable, "-m", "paper_repro", "train", "--modality", "imu", "--experiment", str(SMOKE), *sets]
+    procs = [subprocess.Popen(cmd, cwd=REPO, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    errs = [p.communicate(timeout=600)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], errs
+    joined = "\n".join(errs)
+    assert joined.count("final loss") == 1 and "already trained" in joined
+    run = tmp_path / "smoke" / "smoke" / "imu" / "seed0"
+    lines = (run / "history.csv").read_text().splitlines()
+    assert len(lines) == 1 + 4  # one run's epochs, logged once
+    assert not (run.parent / ".seed0.lock").exists()
