@@ -64,11 +64,18 @@ def pair_rpe(predicted: np.ndarray, target: np.ndarray, rotation: str) -> PairRP
     return PairRPE(len(target), rms(trans), rms(angle), rms(zero_trans), rms(zero_angle))
 
 
-def model_rpe(cfg, model, sequence: str, modality: str) -> PairRPE:
-    """Per-frame RPE of ``model`` on sequence ``sequence`` of ``cfg.data.root`` over the pairs with ground truth."""
+def model_rpe(cfg, model, sequence: str, modality: str, sources: dict | None = None) -> PairRPE:
+    """Per-frame RPE of ``model`` on sequence ``sequence`` of ``cfg.data.root`` over the pairs with ground truth.
+
+    ``sources``: a dict kept across calls, so that the samples, frame cache and bridged IMU of a (sequence,
+    modality) are built once for all the seeds measured on it, not once per model.
+    """
     from paper_repro.predict import predict_relative, sequence_source
 
-    source = sequence_source(cfg, sequence, modality)
+    sources = {} if sources is None else sources
+    if (sequence, modality) not in sources:
+        sources[(sequence, modality)] = sequence_source(cfg, sequence, modality)
+    source = sources[(sequence, modality)]
     samples = source.samples[0]
     # An IMU network is scored on the pairs it estimates itself (the rest would be another network's work).
     own = samples.pair_has_imu if "imu" in source.inputs else np.ones(samples.n_pairs, dtype=bool)
@@ -81,8 +88,9 @@ def split_roles(split_cfg) -> dict[str, tuple[str, ...]]:
     return {"train": split_cfg.train, "validation": split_cfg.validation, "test": split_cfg.test}
 
 
-def generalisation_report(cfg, split: str, modality: str, seed: int, model=None) -> dict:
-    """Per-frame RPE of one trained network on every sequence of its split, grouped by role.
+def generalisation_report(cfg, split: str, modality: str, seed: int, model=None, sources: dict | None = None) -> dict:
+    """Per-frame RPE of one trained network on every sequence of its split, grouped by role (``sources``: see
+    :func:`model_rpe`).
 
     Returns ``{"split", "modality", "seed", "roles": {role: {sequence: PairRPE.as_dict()}}}``.
     """
@@ -90,7 +98,7 @@ def generalisation_report(cfg, split: str, modality: str, seed: int, model=None)
 
     model = load_trained(cfg, split, modality, seed) if model is None else model
     roles = {
-        role: {name: model_rpe(cfg, model, name, modality).as_dict() for name in names}
+        role: {name: model_rpe(cfg, model, name, modality, sources).as_dict() for name in names}
         for role, names in split_roles(cfg.split(split)).items()
     }
     return {"split": split, "modality": modality, "seed": seed, "roles": roles}

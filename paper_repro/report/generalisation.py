@@ -29,13 +29,14 @@ def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | 
     reports = []
     for split in splits:
         for modality in modalities or MODALITIES:
+            sources: dict = {}  # each sequence's inputs of this modality, built once for all its seeds
             for seed in seeds:
                 if not trained_model_path(cfg, split, modality, seed).is_file():
                     if modalities:
                         raise PaperReproError(f"no trained {modality} model of split {split}, seed {seed}")
                     continue
                 print(f"generalisation: {split} {modality} seed {seed}", file=sys.stderr)
-                reports.append(generalisation_report(cfg, split, modality, seed))
+                reports.append(generalisation_report(cfg, split, modality, seed, sources=sources))
     if not reports:
         raise PaperReproError(f"no trained model under {cfg.train.runs_root}/{cfg.name}/; train first")
     record = {
