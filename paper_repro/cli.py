@@ -370,33 +370,34 @@ def _run_unseen(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_export_weights(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "export-weights",
-        help="copy the experiment's trained networks into results/<experiment>/weights/ with a sha256 manifest",
-    )
-    _add_experiment_args(p)
-    p.set_defaults(run=_run_export_weights)
+def _experiment_command(name: str, help: str, target: str) -> Callable[[argparse._SubParsersAction], None]:
+    """A subcommand that takes only --experiment/--set, calls ``module:function(cfg)`` and prints the path it wrote."""
+    module, function = target.split(":")
+
+    def run(args: argparse.Namespace) -> int:
+        import importlib
+
+        print(f"wrote {getattr(importlib.import_module(module), function)(_load_config(args))}")
+        return 0
+
+    def add(sub: argparse._SubParsersAction) -> None:
+        p = sub.add_parser(name, help=help)
+        _add_experiment_args(p)
+        p.set_defaults(run=run)
+
+    return add
 
 
-def _run_export_weights(args: argparse.Namespace) -> int:
-    from paper_repro.weights import export_weights
-
-    print(f"wrote {export_weights(_load_config(args))}")
-    return 0
-
-
-def _add_curves(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("curves", help="learning curves (train and validation loss per epoch) -> learning_curves.png")
-    _add_experiment_args(p)
-    p.set_defaults(run=_run_curves)
-
-
-def _run_curves(args: argparse.Namespace) -> int:
-    from paper_repro.report.curves import make_learning_curves
-
-    print(f"wrote {make_learning_curves(_load_config(args))}")
-    return 0
+_add_export_weights = _experiment_command(
+    "export-weights",
+    "copy the experiment's trained networks into results/<experiment>/weights/ with a sha256 manifest",
+    "paper_repro.weights:export_weights",
+)
+_add_curves = _experiment_command(
+    "curves",
+    "learning curves (train and validation loss per epoch) -> learning_curves.png",
+    "paper_repro.report.curves:make_learning_curves",
+)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -426,17 +427,11 @@ def _run_baseline(args: argparse.Namespace) -> int:
 # evaluate-all / table2 / figure5
 
 
-def _add_evaluate_all(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("evaluate-all", help="ATE and RPE of every trajectory of an experiment -> metrics.json")
-    _add_experiment_args(p)
-    p.set_defaults(run=_run_evaluate_all)
-
-
-def _run_evaluate_all(args: argparse.Namespace) -> int:
-    from paper_repro.report.metrics import evaluate_all
-
-    print(f"wrote {evaluate_all(_load_config(args))}")
-    return 0
+_add_evaluate_all = _experiment_command(
+    "evaluate-all",
+    "ATE and RPE of every trajectory of an experiment -> metrics.json",
+    "paper_repro.report.metrics:evaluate_all",
+)
 
 
 def _add_table2(sub: argparse._SubParsersAction) -> None:
