@@ -68,16 +68,14 @@ def _set_equal_3d(ax, xyz: np.ndarray, percentile: float = 0.0) -> None:
 def median_seed(cfg: ExperimentConfig, split: str, sequence: str, method: str) -> int:
     """The seed whose ATE is the median of ``method``'s seeds in metrics.json (the lower one of an even count), so
     the figure shows a typical run, not the best; the first configured seed when there is no metrics.json."""
-    import json
-
-    from paper_repro.report.metrics import results_dir
+    from paper_repro.report.metrics import read_metrics, results_dir
 
     path = results_dir(cfg) / "metrics.json"
     if not path.is_file():
         return cfg.train.seeds[0]
     entries = [
         e
-        for e in json.loads(path.read_text()).get("entries", [])
+        for e in read_metrics(path)["entries"]
         if (e["split"], e["sequence"], e["method"]) == (split, sequence, method) and e.get("seed") is not None
     ]
     if not entries:

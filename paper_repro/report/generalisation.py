@@ -117,11 +117,16 @@ def unseen_report(
     ``config_file``: the experiment the models were trained with (default: the ``config.toml`` beside each). An
     imu or fused network hands the pairs without IMU to the rgbd network of its run's split and seed, when shipped
     beside it (``<split>/rgbd/seed<k>/``), as ``predict`` does."""
+    from paper_repro.config import load_experiment
     from paper_repro.evaluate import evaluate_trajectory
-    from paper_repro.predict import run_odometry
+    from paper_repro.predict import model_config_path, run_odometry
     from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
 
     folder, out_dir = Path(folder), Path(out_dir)
+    if not model_files:
+        raise PaperReproError("no model given")
+    # The TUM association window of the experiment the models come from (evaluate.max_diff_s).
+    max_diff_s = load_experiment(config_file or model_config_path(model_files[0])).evaluate.max_diff_s
     gt = read_groundtruth(folder / "groundtruth.txt")
     rows, stamps = [], None
     for model in model_files:
@@ -140,13 +145,11 @@ def unseen_report(
         est = read_trajectory(est_path)
         stamps = est.timestamps_s
         rows.append(
-            {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, 0.02)}
+            {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, max_diff_s)}
         )
-    if stamps is None:
-        raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
     zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=["zero motion on the same frames"])
-    zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, 0.02)}
+    zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, max_diff_s)}
     record = {"sequence": str(folder), "models": rows, "zero": zero_row}
     path = atomic_write_text(out_dir / f"{folder.name}.json", json.dumps(record, indent=1) + "\n")
     lines = [
