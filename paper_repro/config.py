@@ -150,6 +150,9 @@ class SplitConfig:
     # Sequences for choosing hyperparameters and the checkpoint (validation loss per epoch); disjoint from
     # train and test (``paper-repro check`` verifies it). Empty: no validation, the last epoch is kept.
     validation: tuple[str, ...] = ()
+    # Training windows start every this many pairs for this split; 0 = train.window_stride. A split that trains
+    # on more sequences (the study's fr3 trains on fr1's and fr2's) can take the same steps per epoch as the others.
+    window_stride: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -401,6 +404,7 @@ RULES: dict[str, Rule] = {
     "splits.*.train": NAME,
     "splits.*.test": NAME,
     "splits.*.validation": NAME,
+    "splits.*.window_stride": NON_NEGATIVE,
     "train.epochs": COUNT,
     "train.batch_size": COUNT,
     "train.learning_rate": POSITIVE,

@@ -169,6 +169,11 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
     return data.make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
 
 
+def window_stride(cfg: ExperimentConfig, split: str) -> int:
+    """Pairs between the starts of two training windows of ``split``: its own ``window_stride``, else ``train``'s."""
+    return cfg.split(split).window_stride or cfg.train.window_stride
+
+
 def training_settings(cfg: ExperimentConfig, split: str) -> dict:
     """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences."""
     from paper_repro.config import config_to_dict
@@ -327,7 +332,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     caches = (
         [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else [None] * len(samples)
     )
-    windows = data.training_windows(samples, cfg.train.window, cfg.train.window_stride)
+    windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, caches if needs_images else [])
     source = data.WindowSource(samples, caches, cfg.train.window, inputs)
     validation = _validation_data(cfg, split_cfg, inputs, pre)

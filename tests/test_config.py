@@ -51,6 +51,7 @@ def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
         ("[imu]\nsigma_acc = true\n", [], "imu.sigma_acc must be a number"),
         ("", ["train.nope=1"], "unknown key train.'nope'"),
         ("[data\n", [], "not valid TOML"),
+        ("", ["splits.fr1.window_stride=-1"], "splits.fr1.window_stride must be >= 0"),
     ],
 )
 def test_bad_configs_name_the_file_and_key(tmp_path, text, overrides, expected):
@@ -103,3 +104,13 @@ def test_a_profile_defining_splits_replaces_the_parents(tmp_path):
         "smoke_fr1_desk_val",
         "smoke_fr2_desk",
     )
+
+
+def test_a_split_may_set_its_own_window_stride():
+    from paper_repro.train import window_stride
+
+    cfg = load_experiment(EXPERIMENTS / "study.toml")
+    assert cfg.train.window_stride == 2
+    assert window_stride(cfg, "fr1") == 2  # 0: the train section's
+    assert window_stride(cfg, "fr3") == 4
+    assert window_stride(load_experiment(EXPERIMENTS / "study.toml", ["splits.fr1.window_stride=3"]), "fr1") == 3
