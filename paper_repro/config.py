@@ -249,7 +249,7 @@ class ModelConfig:
     rgb_layers: tuple[ConvLayerConfig, ...]  # Table I, in order; no ReLU after the last
     depth_layers: tuple[ConvLayerConfig, ...]
     batch_norm: bool  # batch normalisation after every convolution
-    feature_reduction: str  # "flatten" (the paper, DeepVO) | "avgpool" (global average pooling)
+    feature_reduction: str  # "flatten" (DeepVO; the paper only says conv6 "is passed to the RNN") | "avgpool"
     imu_lstm_units: int
     imu_lstm_layers: int
     pose_lstm_units: int
