@@ -836,16 +836,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# The commands that build or run a network: TensorFlow is imported (quietly) before they start.
+TENSORFLOW_COMMANDS = frozenset(
+    {"train", "predict", "odometry", "generalisation", "unseen", "model-summary", "bench", "export-weights"}
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     import os
 
-    # TensorFlow's C++ notes (CPU features) would stand before the kit's own one-line errors and progress;
-    # TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back. (TF 2.22's oneDNN notice comes before its logging
-    # starts and is not affected.)
+    from paper_repro.native_stderr import import_tensorflow_quietly
+
+    # TensorFlow's C++ notes (oneDNN, CPU features) would stand before the kit's own one-line errors and progress;
+    # TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back (paper_repro/native_stderr.py).
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.command in TENSORFLOW_COMMANDS:
+            import_tensorflow_quietly()
         return int(args.run(args) or 0)
     except PaperReproError as e:
         print(f"paper-repro {args.command}: error: {e}", file=sys.stderr)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -55,3 +56,31 @@ def test_no_json_written_on_error(tmp_path):
         main(["evaluate", str(tmp_path / "gt.txt"), str(tmp_path / "est.txt"), "--json", str(tmp_path / "m.json")]) == 2
     )
     assert not (tmp_path / "m.json").exists()
+
+
+def test_a_tensorflow_command_error_is_the_only_line_on_stderr(tmp_path):
+    """TensorFlow's oneDNN / absl / CPU-feature notes are held back: the kit's one line is all of stderr."""
+    (tmp_path / "seq").mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "TF_CPP_MIN_LOG_LEVEL"}
+    model = tmp_path / "net.keras"
+    argv = ["odometry", "--model", str(model), "--sequence", str(tmp_path / "seq"), "--out", str(tmp_path / "e.txt")]
+    proc = subprocess.run(
+        [sys.executable, "-m", "paper_repro", *argv], capture_output=True, text=True, check=False, env=env
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"paper-repro odometry: error: {tmp_path / 'config.toml'}: no experiment config beside the model; "
+        "pass --experiment with the config it was trained with"
+    ]
+
+
+def test_held_stderr_echoes_what_it_caught_when_the_block_fails(capfd):
+    from paper_repro.native_stderr import held_stderr
+
+    with held_stderr():
+        os.write(2, b"hidden note\n")
+    assert capfd.readouterr().err == ""
+    with pytest.raises(RuntimeError), held_stderr():
+        os.write(2, b"the reason\n")
+        raise RuntimeError("import failed")
+    assert capfd.readouterr().err == "the reason\n"
