@@ -14,7 +14,7 @@ TUM_ROOT ?= data/tum
 MIRROR ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
+.PHONY: help venv test test-fast lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
         fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
         study study-report study-from-weights study-unseen generalisation curves export-weights
 
@@ -36,8 +36,11 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)  ## create .venv and install the kit with its test tools (idempotent)
 
-test: $(STAMP)  ## run the test suite
+test: $(STAMP)  ## run the test suite (every tier)
 	$(PY) -m pytest -q
+
+test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no training, no rendering of sequences)
+	$(PY) -m pytest -q -m "not slow"
 
 lint: $(STAMP)  ## ruff: lint and formatting
 	$(PY) -m ruff check paper_repro tests

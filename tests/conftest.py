@@ -11,15 +11,19 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("PAPER_REPRO_SHARED", REPO.parent / "shared"))
 TUM = SHARED / "tum"
 
-if not (TUM / "README.md").is_file():
-    raise pytest.UsageError(
-        f"the real TUM files are expected at {TUM} (the read-only ../shared beside the checkout); "
-        "set PAPER_REPRO_SHARED to the folder holding tum/"
-    )
+TUM_MISSING = (
+    None
+    if (TUM / "README.md").is_file()
+    else f"the real TUM files are expected at {TUM} (the read-only ../shared beside the checkout); "
+    "set PAPER_REPRO_SHARED to the folder holding tum/"
+)
 
 
 @pytest.fixture(scope="session")
 def tum() -> Path:
+    """The real TUM files; a test that needs them (directly or through a fixture) is skipped without them."""
+    if TUM_MISSING:
+        pytest.skip(TUM_MISSING)
     return TUM
 
 

@@ -40,7 +40,7 @@ def _overrides(root: Path, **extra) -> list[str]:
 
 
 @pytest.fixture(scope="session")
-def smoke_root(tmp_path_factory) -> Path:
+def smoke_root(tmp_path_factory, tum) -> Path:
     """The smoke profile's two synthetic sequences with their IMU, rendered once per test session."""
     from paper_repro.imu import write_sequence_imu
     from paper_repro.synth import load_texture_photos, synthesize_experiment
