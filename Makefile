@@ -16,7 +16,7 @@ MIRROR ?=
 .DEFAULT_GOAL := help
 .PHONY: help venv test lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
         fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
-        study study-report study-from-weights study-unseen generalisation curves export-weights
+        study study-report study-from-weights study-unseen generalisation curves export-weights rehearse
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -143,6 +143,18 @@ study-unseen: $(STAMP)  ## the shipped study networks on three never-seen sequen
 
 study-from-weights:  ## Table II, Figure 5 and the rest from the shipped weights in results/study/weights (no training)
 	$(MAKE) --no-print-directory data study-report EXP=study
+
+# The paper profile at full network size on a local TUM mirror (tools/rehearse.py, REPRODUCE.md section 1): archives
+# rendered along the six paper sequences' real trajectories (REHEARSE_SECONDS of each, their real ground-truth gaps
+# kept), served on 127.0.0.1, fetched by `paper-repro download`; then every stage, a few optimizer steps per network.
+# Work in data/rehearsal/ and runs/rehearsal/; per-stage time and memory in results/rehearsal/. Resumable.
+REHEARSE_SECONDS ?= 15
+REHEARSE_RATE ?= 30
+REHEARSE_STRIDE ?= 60
+REHEARSE_ARGS ?=
+rehearse: $(STAMP)  ## the paper profile end to end at full size on a local TUM mirror -> results/rehearsal/ (~35 GB disk)
+	$(PY) tools/rehearse.py run --seconds $(REHEARSE_SECONDS) --rate $(REHEARSE_RATE) --stride $(REHEARSE_STRIDE) \
+	  $(REHEARSE_ARGS)
 
 bench: $(STAMP)  ## speed and memory figures (needs make demo first for the data and the bf16 ATE) -> results/bench.json
 	$(CLI) bench
