@@ -612,7 +612,7 @@ def run(args: argparse.Namespace) -> int:
     from paper_repro.atomic import atomic_directory, atomic_write_text
     from paper_repro.config import load_experiment
 
-    name = args.name
+    name = args.name or ("rehearsal-tiny" if args.tiny else "rehearsal")
     work, runs = Path("data") / name, Path("runs") / name
     results = Path(args.results) if args.results else (work / "report" if args.tiny else RESULTS)
     if args.fresh:
@@ -879,7 +879,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stride", type=_positive_int, default=60, help="train.window_stride: windows every N pairs (60)")
     p.add_argument("--epochs", type=_positive_int, default=1, help="train.epochs (default 1)")
     p.add_argument("--batch", type=_positive_int, default=1, help="train.batch_size (default 1)")
-    p.add_argument("--name", default="rehearsal", help="experiment name: data/NAME/, runs/NAME/ (default rehearsal)")
+    p.add_argument(
+        "--name", help="experiment name: data/NAME/, runs/NAME/ (default rehearsal; rehearsal-tiny with --tiny)"
+    )
     p.add_argument("--results", help="where the report goes (default results/rehearsal; data/NAME/report with --tiny)")
     p.add_argument("--from", dest="from_stage", choices=STAGES, help="run this stage and every later one again")
     p.add_argument("--fresh", action="store_true", help="delete data/NAME/ and runs/NAME/ first")
