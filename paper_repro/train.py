@@ -17,6 +17,7 @@ dropout seeds are reset from (seed, epoch) at the start of every epoch (:class:`
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import sys
 import time
@@ -350,6 +351,10 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             sources = {m: load_trained(cfg, split, m, seed) for m in PRETRAINED_SOURCES[modality]}
             initialize_from_pretrained(model, sources)
             _log(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
+            # The source networks are copied; holding them through training would keep their weights in memory
+            # (about 2.4 GiB for the paper profile's fused network).
+            del sources
+            gc.collect()
         model.compile(
             optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=PoseLoss(cfg.train.rotation_weight)
         )
