@@ -204,10 +204,11 @@ def test_fit_stays_close_to_the_ground_truth(ideal, imu_config, name):
 
 def test_noise_has_the_configured_sigma_and_zero_mean(ideal, imu_config):
     _, clean = ideal["fr2_xyz"]
-    config = dataclasses.replace(imu_config, bias_acc=(0.0,) * 3, bias_gyro=(0.0,) * 3)
+    # base.toml has both sigmas at 0.5: distinct values here, so each sensor's own sigma must reach it.
+    config = dataclasses.replace(imu_config, bias_acc=(0.0,) * 3, bias_gyro=(0.0,) * 3, sigma_acc=0.3, sigma_gyro=0.02)
     noisy = add_noise(clean, config, np.random.default_rng(7))
     residual = np.hstack([noisy.accel_mps2 - clean.accel_mps2, noisy.gyro_radps - clean.gyro_radps])
-    sigma = np.array([config.sigma_acc] * 3 + [config.sigma_gyro] * 3)
+    sigma = np.array([0.3] * 3 + [0.02] * 3)
     n = len(residual)
     assert n > 2000
     assert np.all(np.abs(residual.std(axis=0) / sigma - 1.0) < 0.05)
@@ -246,6 +247,24 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tum, tmp_path, imu_config):
     assert (a / "imu.txt").read_bytes() != (b / "imu.txt").read_bytes()
     imu = read_imu(a / "imu.txt")
     assert len(imu) > 400 and np.all(np.diff(imu.timestamps_s) > 0)
+
+
+def test_imu_file_carries_each_sensors_own_noise_and_bias(tum, tmp_path, imu_config):
+    # The sequence's imu.txt, as training reads it: its ideal IMU plus the configured noise, per sensor.
+    trajectory = span(tum, "fr1_xyz").slice(slice(0, 1500))
+    folder = write_span(tmp_path / "freiburg1_xyz", trajectory)
+    config = dataclasses.replace(
+        imu_config, sigma_acc=0.25, sigma_gyro=0.01, bias_acc=(0.2, 0.0, -0.1), bias_gyro=(0.0, 0.03, 0.0)
+    )
+    write_sequence_imu(folder, config)
+    noisy, clean = read_imu(folder / "imu.txt"), ideal_imu(trajectory, config)
+    np.testing.assert_allclose(noisy.timestamps_s, clean.timestamps_s, atol=1e-6)
+    residual = np.hstack([noisy.accel_mps2 - clean.accel_mps2, noisy.gyro_radps - clean.gyro_radps])
+    assert len(residual) > 1000
+    sigma = np.array([0.25] * 3 + [0.01] * 3)
+    np.testing.assert_allclose(residual.std(axis=0) / sigma, 1.0, atol=0.08)
+    bias = np.array([0.2, 0.0, -0.1, 0.0, 0.03, 0.0])
+    assert np.all(np.abs(residual.mean(axis=0) - bias) < 4 * sigma / np.sqrt(len(residual)))
 
 
 # --------------------------------------------------------------------------------------------------------
