@@ -249,17 +249,38 @@ def test_opencv_odometry_recovers_the_motion_on_real_fr1_desk_frames(tum):
     assert translation_m < 0.01 and rotation_deg < 0.5
 
 
-def test_odometry_wrapper_returns_the_kits_relative_pose_convention(short_sequence):
-    # Swapping the frames inverts the estimate: T_0^-1 T_1 one way, T_1^-1 T_0 the other.
-    rgb_list = read_frame_list(short_sequence / "rgb.txt")
-    depth_list = read_frame_list(short_sequence / "depth.txt")
-    frames = [
-        (load_rgb(short_sequence / rgb_list.files[i]), load_depth(short_sequence / depth_list.files[i])) for i in (0, 2)
-    ]
-    forward = estimate_relative_pose(*frames[0], *frames[1], CAMERAS["fr1"])
-    backward = estimate_relative_pose(*frames[1], *frames[0], CAMERAS["fr1"])
-    np.testing.assert_allclose(forward @ backward, np.eye(4), atol=3e-3)
-    assert np.linalg.norm(forward[:3, 3]) > 0.005  # the camera moved
+def _motion_error(expected: np.ndarray, estimate: np.ndarray) -> tuple[float, float]:
+    """(metres, degrees) between two relative poses."""
+    error = invert(expected)[0] @ estimate
+    return float(np.linalg.norm(error[:3, 3])), float(np.degrees(rotation_angle_rad(error)[0]))
+
+
+@pytest.mark.parametrize("where", ["synthetic", "real"])
+def test_odometry_wrapper_returns_the_kits_relative_pose_convention(short_sequence, tum, where):
+    # One-sided: the estimate from frame a to frame b is the ground truth's T_a^-1 T_b, and not its inverse
+    # (which the camera's 2-4 cm and 2-4 degrees between the frames put far away). Swapping the frames gives the
+    # inverse motion, again against the ground truth.
+    folder = short_sequence if where == "synthetic" else tum / "fr1_desk_first9"
+    rgb_list = read_frame_list(folder / "rgb.txt")
+    depth_list = read_frame_list(folder / "depth.txt")
+    groundtruth = read_groundtruth(folder / "groundtruth.txt")
+    pairs = associate(rgb_list.timestamps_s, depth_list.timestamps_s)
+    for a, b in ((0, 2), (3, 6)):
+        (ia, ja), (ib, jb) = pairs[a], pairs[b]
+        frames = [
+            (load_rgb(folder / rgb_list.files[i]), load_depth(folder / depth_list.files[j]))
+            for i, j in ((ia, ja), (ib, jb))
+        ]
+        poses = interpolate_poses(rgb_list.timestamps_s[[ia, ib]], groundtruth.timestamps_s, groundtruth.poses)
+        motion = (invert(poses[:1]) @ poses[1:])[0]
+        assert np.linalg.norm(motion[:3, 3]) > 0.015 and np.degrees(rotation_angle_rad(motion)[0]) > 1.5
+        forward = estimate_relative_pose(*frames[0], *frames[1], CAMERAS["fr1"])
+        backward = estimate_relative_pose(*frames[1], *frames[0], CAMERAS["fr1"])
+        for estimate, truth in ((forward, motion), (backward, invert(motion)[0])):
+            translation_m, rotation_deg = _motion_error(truth, estimate)
+            assert translation_m < 0.012 and rotation_deg < 1.0, (where, a, b, translation_m, rotation_deg)
+            translation_m, rotation_deg = _motion_error(invert(truth)[0], estimate)
+            assert translation_m > 0.03 and rotation_deg > 3.0, (where, a, b, translation_m, rotation_deg)
 
 
 # --------------------------------------------------------------------------------------------------------
