@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
+import json
 
 import numpy as np
 import pytest
@@ -87,11 +89,42 @@ def test_method_names():
 
 
 def test_groundtruth_rows_are_cut_again_exactly(tum, tmp_path):
+    from paper_repro.report.check import CheckFailed, _groundtruth_from_provenance
+    from paper_repro.report.metrics import groundtruth_provenance
+    from paper_repro.tum.files import read_groundtruth
+
     source = tum / "fr2_desk" / "groundtruth.txt"
-    rows = rows_between(source, "1311868220.0", "1311868221.0")
-    assert 250 < len(rows) < 350
-    assert all(1311868220.0 <= float(r.split()[0]) <= 1311868221.0 for r in rows)
-    assert rows_sha256(rows) == rows_sha256(rows_between(source, "1311868220.0", "1311868221.0"))
+    data = [line.strip() for line in source.read_text().splitlines() if line.strip() and not line.startswith("#")]
+    inside = [line for line in data if 1311868220.0 <= float(line.split()[0]) <= 1311868221.0]
+    assert 250 < len(inside) < 350  # one second of fr2's ~300 Hz mocap
+    assert rows_between(source, "1311868220.0", "1311868221.0") == inside  # verbatim, in order, bounds included
+    assert rows_between(source, inside[1].split()[0], inside[-2].split()[0]) == inside[1:-1]
+    # A synthetic sequence's ground truth: those rows under its own header, its synth.json naming the source.
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    (seq / "groundtruth.txt").write_text("# ground truth trajectory\n# copied\n" + "\n".join(inside) + "\n")
+    (seq / "synth.json").write_text(json.dumps({"parameters": {"trajectory": str(source)}}))
+    provenance = groundtruth_provenance(seq / "groundtruth.txt")
+    assert provenance == {
+        "rows": len(inside),
+        "rows_sha256": hashlib.sha256("\n".join(inside).encode()).hexdigest(),
+        "source": str(source),
+        "first_s": inside[0].split()[0],
+        "last_s": inside[-1].split()[0],
+    }
+    # Cut again from the source alone, the rows and their digest are the same; one changed digit is not.
+    again = rows_between(source, provenance["first_s"], provenance["last_s"])
+    assert again == inside and rows_sha256(again) == provenance["rows_sha256"]
+    changed = [*inside[:100], inside[100][:-1] + ("2" if inside[100].endswith("1") else "1"), *inside[101:]]
+    assert rows_sha256(changed) != provenance["rows_sha256"]
+    cut = _groundtruth_from_provenance({"groundtruth_provenance": provenance}, tmp_path / "scratch.txt")
+    theirs = read_groundtruth(seq / "groundtruth.txt")
+    np.testing.assert_array_equal(cut.timestamps_s, theirs.timestamps_s)
+    np.testing.assert_array_equal(cut.poses, theirs.poses)
+    with pytest.raises(CheckFailed, match="its rows differ"):
+        _groundtruth_from_provenance(
+            {"groundtruth_provenance": {**provenance, "rows_sha256": rows_sha256(changed)}}, tmp_path / "x.txt"
+        )
 
 
 def test_backprojection_of_a_flat_wall_and_voxels(tmp_path):
