@@ -15,13 +15,19 @@ from paper_repro.tum import read_frame_list
 def test_select_frames_on_real_30hz_stamps_gives_10hz(tum):
     stamps = read_frame_list(tum / "fr1_xyz" / "rgb.txt").timestamps_s
     picks, segments = select_frames(stamps, 10.0)
+    # Each pick is the frame nearest one period after the previous one (computed here by brute force).
+    expected = [0]
+    while expected[-1] < len(stamps) - 1:
+        later = np.arange(expected[-1] + 1, len(stamps))
+        expected.append(int(later[np.argmin(np.abs(stamps[later] - stamps[expected[-1]] - 0.1))]))
+    assert picks.tolist() == expected
+    # fr1/xyz's stream has no hole (its longest step is 0.041 s): one segment, every third frame, 0.1 s apart to
+    # within the stamps' jitter; only the stream's last frame comes sooner (0.068 s after the last full period).
+    assert segments.tolist() == [0] * len(picks)
+    assert len(picks) == 267 and set(np.diff(picks[:-1]).tolist()) <= {2, 3, 4}
     steps = np.diff(stamps[picks])
-    assert np.all(np.diff(picks) > 0)
-    assert np.median(steps) == pytest.approx(0.1, abs=0.005)
-    within = segments[1:] == segments[:-1]
-    assert np.all(np.abs(steps[within] - 0.1) <= 0.05)
-    # About a third of the frames survive.
-    assert len(picks) == pytest.approx(len(stamps) / 3, rel=0.05)
+    assert np.all(np.abs(steps[:-1] - 0.1) < 0.005)
+    assert steps[-1] == pytest.approx(0.068, abs=0.001)
 
 
 def test_select_frames_breaks_segments_at_holes():
