@@ -278,3 +278,75 @@ def test_coverage_sidecar_path_and_header_name_the_bridged_spans():
     lines = SequencePrediction(traj, coverage).header_lines()
     assert "IMU bridged over 1 ground-truth gaps up to 1 s and filled at 0 trimmed ends (6 pairs)" in lines[1]
     json.dumps(coverage)
+
+
+# ------------------------------------------------------------------------------------------ real frames
+
+
+def _groundtruth_at(rows: np.ndarray, stamps: np.ndarray) -> np.ndarray:
+    """Poses of groundtruth rows ``[t x y z qx qy qz qw]`` at ``stamps``: positions linearly, rotations by slerp."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    poses = np.tile(np.eye(4), (len(stamps), 1, 1))
+    poses[:, :3, :3] = Slerp(rows[:, 0], Rotation.from_quat(rows[:, 4:8]))(stamps).as_matrix()
+    poses[:, :3, 3] = np.stack([np.interp(stamps, rows[:, 0], rows[:, 1 + k]) for k in range(3)], axis=1)
+    return poses
+
+
+def test_prediction_samples_of_real_frames_through_a_groundtruth_gap(tum, tmp_path):
+    # Every 30 Hz frame of the real fr1/desk folder, 0.11 s of its ground truth cut around frame 4: prediction
+    # keeps all nine frames in one chain; frames 3-5 have no ground truth (their bracketing poses are over
+    # max_gap_s apart), so exactly the pairs touching them have no target. imu.txt is first the full trajectory's.
+    from paper_repro.imu import imu_window, write_sequence_imu
+    from paper_repro.tum.files import read_imu
+
+    folder = tmp_path / "desk"
+    shutil.copytree(tum / "fr1_desk_first9", folder)
+    cfg = load_experiment(BASE, ["data.frame_rate_hz=30.0"])
+    write_sequence_imu(folder, cfg.imu)
+    stamps = np.array([float(line.split()[0]) for line in (folder / "rgb.txt").read_text().splitlines()[3:]])
+    gt_path = folder / "groundtruth.txt"
+    cut_groundtruth(tum / "fr1_desk_first9" / "groundtruth.txt", gt_path, [(stamps[4] - 0.055, stamps[4] + 0.055)])
+    rows = np.loadtxt(gt_path, comments="#")
+    after = np.searchsorted(rows[:, 0], stamps)
+    has_gt = rows[after, 0] - rows[after - 1, 0] <= cfg.imu.max_gap_s  # bracketing poses close enough
+    assert has_gt.tolist() == [True] * 3 + [False] * 3 + [True] * 3
+
+    s = load_prediction_samples(folder, cfg, with_imu=True)
+    np.testing.assert_array_equal(s.frame_stamps_s, stamps)
+    assert s.pair_first.tolist() == list(range(8)) and s.frame_segment.tolist() == [0] * 9
+    assert s.frame_has_groundtruth.tolist() == has_gt.tolist()
+    with_target = has_gt[:-1] & has_gt[1:]
+    assert s.pair_has_target.tolist() == with_target.tolist()
+    poses = _groundtruth_at(rows, stamps)
+    for k in np.flatnonzero(with_target):
+        expected = geometry.pose_to_vector(np.linalg.inv(poses[k]) @ poses[k + 1])[0]
+        np.testing.assert_allclose(s.pair_targets[k], expected, atol=1e-10)
+    assert np.isnan(s.pair_targets[~with_target]).all()
+    # The file's IMU covers every pair: each window is the file's, exactly, none bridged.
+    imu = read_imu(folder / "imu.txt")
+    assert s.pair_has_imu.all() and not s.pair_imu_bridged.any()
+    for k in range(8):
+        np.testing.assert_array_equal(s.pair_imu[k], imu_window(imu, stamps[k], stamps[k + 1], 3).astype(np.float32))
+    # Training on the same folder: only the frames with ground truth, the same targets, the same IMU.
+    train = load_sequence_samples(folder, cfg)
+    np.testing.assert_array_equal(train.frame_stamps_s, stamps[has_gt])
+    assert train.pair_first.tolist() == [0, 1, 3, 4]
+    np.testing.assert_array_equal(train.pair_targets, s.pair_targets[[0, 1, 6, 7]])
+    np.testing.assert_array_equal(train.pair_imu, s.pair_imu[[0, 1, 6, 7]])
+
+    # imu.txt synthesised from the cut ground truth, as `paper-repro imu` makes it: no sample within edge_trim_s of
+    # the gap, which covers all nine frames. The gap (0.11 s) is under bridge_max_gap_s: every window is bridged,
+    # from the fit across the gap, and follows the true motion to within the noise.
+    write_sequence_imu(folder, cfg.imu)
+    bridged = load_prediction_samples(folder, cfg, with_imu=True)
+    assert not imu_covers(read_imu(folder / "imu.txt"), stamps[:-1], stamps[1:], 3).any()
+    assert bridged.pair_has_imu.all() and bridged.pair_imu_bridged.all()
+    gap = [(float(rows[i, 0]), float(rows[i + 1, 0])) for i in np.flatnonzero(np.diff(rows[:, 0]) > cfg.imu.max_gap_s)]
+    assert len(gap) == 1 and bridged.imu_bridged_gaps_s == tuple(gap) and bridged.imu_long_gaps_s == ()
+    ideal = ideal_imu(read_groundtruth(tum / "fr1_desk_first9" / "groundtruth.txt"), cfg.imu)
+    truth = np.stack([imu_window(ideal, stamps[k], stamps[k + 1], 3) for k in range(8)])
+    err = bridged.pair_imu.astype(np.float64) - truth
+    assert np.sqrt(np.mean(err[..., :3] ** 2)) < 1.5 * cfg.imu.sigma_acc
+    assert np.sqrt(np.mean(err[..., 3:] ** 2)) < 1.5 * cfg.imu.sigma_gyro
+    np.testing.assert_array_equal(bridged.pair_targets, s.pair_targets)
