@@ -1,0 +1,142 @@
+"""The inference paths (`paper-repro odometry`, `predict`) on the real fr1/desk frames, with networks whose output
+is known: an untrained network whose pose statistics are mean = m, std ~ 0 outputs m for every frame pair, so the
+trajectory it writes is fixed by the frames it sees, how the pairs are chained and which network estimates each.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from paper_repro.cli import main
+from paper_repro.config import load_experiment, write_resolved
+
+from .conftest import REPO
+
+SMOKE = REPO / "experiments" / "smoke.toml"
+# The rows of groundtruth.txt within 0.055 s of the second 10 Hz frame are cut: that frame has no ground truth,
+# and (imu.edge_trim_s = 0.02) the IMU has no sample from 0.075 s before it to 0.075 s after it. With
+# imu.bridge_max_gap_s = 0.05 the 0.11 s gap is not bridged: the first two pairs have no IMU, the third has.
+MOTION_IMU = np.array([0.01, -0.02, 0.03, 0.02, -0.01, 0.04])
+MOTION_RGBD = np.array([-0.03, 0.01, 0.02, -0.05, 0.03, 0.01])
+MOTION_RGB = np.array([0.0, 0.04, -0.01, 0.01, 0.06, -0.02])
+
+
+def _motion(v: np.ndarray) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_rotvec(v[3:]).as_matrix()
+    m[:3, 3] = v[:3]
+    return m
+
+
+def _chain(motions: list[np.ndarray]) -> np.ndarray:
+    """Poses from the identity, each the previous one times the pair's motion (T_{k+1} = T_k M_k)."""
+    poses = [np.eye(4)]
+    for v in motions:
+        poses.append(poses[-1] @ _motion(v))
+    return np.array(poses)
+
+
+def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    rows = np.loadtxt(path, comments="#")
+    poses = np.tile(np.eye(4), (len(rows), 1, 1))
+    poses[:, :3, :3] = Rotation.from_quat(rows[:, 4:8]).as_matrix()
+    poses[:, :3, 3] = rows[:, 1:4]
+    return rows[:, 0], poses
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory, tum):
+    """A copy of fr1_desk_first9 with a ground-truth gap and its imu.txt, and three constant networks."""
+    from paper_repro.imu import write_sequence_imu
+    from paper_repro.models import set_input_statistics
+    from paper_repro.train import build_experiment_model, run_dir
+
+    root = tmp_path_factory.mktemp("inference")
+    folder = root / "data" / "desk"
+    shutil.copytree(tum / "fr1_desk_first9", folder)
+    lines = (folder / "rgb.txt").read_text().splitlines()
+    stamps = np.array([float(line.split()[0]) for line in lines if not line.startswith("#")])
+    frames = stamps[[0, 3, 6, 8]]  # the 10 Hz frames (tests/test_samples.py)
+    gt_lines = (folder / "groundtruth.txt").read_text().splitlines()
+    keep = [g for g in gt_lines if g.startswith("#") or abs(float(g.split()[0]) - frames[1]) >= 0.055]
+    (folder / "groundtruth.txt").write_text("\n".join(keep) + "\n")
+    overrides = [
+        'data.source="tum"',
+        f'data.root="{root / "data"}"',
+        f'data.cache_dir="{root / "cache"}"',
+        f'train.runs_root="{root / "runs"}"',
+        f'predict.results_root="{root / "results"}"',
+        "train.window=2",
+        "imu.edge_trim_s=0.02",
+        "imu.bridge_max_gap_s=0.05",
+        'splits.smoke.train=["other"]',
+        "splits.smoke.validation=[]",
+        'splits.smoke.test=["desk"]',
+    ]
+    cfg = load_experiment(SMOKE, overrides)
+    write_sequence_imu(folder, cfg.imu)
+    models = {}
+    for modality, motion in (("imu", MOTION_IMU), ("rgbd", MOTION_RGBD), ("rgb", MOTION_RGB)):
+        model = build_experiment_model(cfg, modality)
+        set_input_statistics(model, pose_mean=motion, pose_std=np.full(6, 1e-7))
+        out = run_dir(cfg, "smoke", modality, 0)
+        out.mkdir(parents=True)
+        model.save(out / "model.keras")
+        write_resolved(cfg, out / "config.toml")
+        models[modality] = out / "model.keras"
+    return {"cfg": cfg, "folder": folder, "frames": frames, "models": models, "root": root}
+
+
+def _assert_trajectory(path: Path, frames: np.ndarray, motions: list[np.ndarray]) -> None:
+    stamps, poses = _read_tum(path)
+    np.testing.assert_allclose(stamps, frames, atol=1e-6)
+    np.testing.assert_allclose(poses, _chain(motions), atol=2e-5)
+
+
+def test_odometry_writes_the_networks_motion_at_every_frame(setup, tmp_path, capsys):
+    out = tmp_path / "rgb.txt"
+    args = ["odometry", "--model", str(setup["models"]["rgb"]), "--sequence", str(setup["folder"]), "--out", str(out)]
+    assert main(args) == 0
+    _assert_trajectory(out, setup["frames"], [MOTION_RGB] * 3)
+    coverage = json.loads(out.with_name("rgb.coverage.json").read_text())
+    assert coverage["frames"] == 4 and coverage["pairs"] == 3 and coverage["frame_rate_hz"] == 10.0
+    # The second frame lies in the ground-truth gap: no ground truth there, and neither pair touching it has a target.
+    assert coverage["frames_without_groundtruth"] == 1 and coverage["pairs_without_target"] == 2
+    assert coverage["image_breaks_s"] == [] and "imu" not in coverage
+    assert f"by the rgb network {setup['models']['rgb']}" in out.read_text()
+
+
+def test_odometry_hands_pairs_without_imu_to_the_fallback(setup, tmp_path, capsys):
+    out = tmp_path / "imu.txt"
+    args = ["odometry", "--model", str(setup["models"]["imu"]), "--sequence", str(setup["folder"]), "--out", str(out)]
+    assert main(args) == 2
+    assert "2 frame pairs in 1 spans" in capsys.readouterr().err and not out.exists()
+    assert main([*args, "--fallback-model", str(setup["models"]["rgbd"])]) == 0
+    # Pairs 0 and 1 reach into the gap (no IMU): the rgbd network's motion; pair 2 has IMU: the imu network's.
+    _assert_trajectory(out, setup["frames"], [MOTION_RGBD, MOTION_RGBD, MOTION_IMU])
+    imu = json.loads(out.with_name("imu.coverage.json").read_text())["imu"]
+    f = setup["frames"]
+    assert imu["pairs_handed_over"] == 2 and imu["handed_over_spans_s"] == [[round(f[0], 6), round(f[2], 6)]]
+    assert imu["pairs_bridged"] == 0 and imu["bridged_gaps_s"] == [] and len(imu["long_gaps_s"]) == 1
+    a, b = imu["long_gaps_s"][0]
+    assert a < f[1] - 0.05 and b > f[1] + 0.05 and b - a == pytest.approx(0.11, abs=0.011)
+    assert str(setup["models"]["rgbd"]) in imu["handed_to"]
+
+
+def test_predict_uses_the_splits_runs_with_the_same_result(setup):
+    from paper_repro.predict import predict
+
+    cfg = setup["cfg"]
+    result = predict(cfg, "smoke", "desk", "imu")  # the split's rgbd run estimates the pairs without IMU
+    assert (
+        result.trajectory_path
+        == setup["root"] / "results" / "smoke" / "trajectories" / "smoke" / "desk" / "imu-seed0.txt"
+    )
+    _assert_trajectory(result.trajectory_path, setup["frames"], [MOTION_RGBD, MOTION_RGBD, MOTION_IMU])
+    _assert_trajectory(predict(cfg, "smoke", "desk", "rgb").trajectory_path, setup["frames"], [MOTION_RGB] * 3)
