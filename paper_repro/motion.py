@@ -68,6 +68,9 @@ def generate_motion(
 ) -> Trajectory:
     """A ``kind`` motion of ``duration_s`` whose median speed and median turn rate are the given ones.
 
+    The turn rate is the camera's whole rotation rate for ``handheld``, and its heading's (yaw about the world's
+    z) for ``robot``: the robot's small pitch and roll add to its whole rotation rate (by ~10-25 % at 15-20 deg/s).
+
     Raises :class:`PaperReproError` for an unknown kind or non-positive duration, speed, turn rate or rate.
     """
     if kind not in MOTION_KINDS:

@@ -111,6 +111,98 @@ def test_generated_motion_has_the_asked_speed_and_is_deterministic(kind):
     np.testing.assert_array_equal(motion_trajectory(motion).positions_xyz_m, traj.positions_xyz_m)
 
 
+@pytest.mark.parametrize(("speed", "turn"), [(0.1, 45.0), (0.4, 8.0)])
+def test_generated_motion_has_the_asked_speed_and_turn_rate_across_the_range(speed, turn):
+    from scipy.spatial.transform import Rotation
+
+    from paper_repro.motion import generate_motion
+
+    for kind in ("handheld", "robot"):
+        traj = generate_motion(
+            np.random.default_rng(5), kind=kind, duration_s=20.0, speed_m_s=speed, turn_rate_deg_s=turn, rate_hz=50.0
+        )
+        np.testing.assert_array_equal(traj.timestamps_s, 2.0e9 + np.arange(1001) / 50.0)
+        assert np.median(np.linalg.norm(np.diff(traj.positions_xyz_m, axis=0), axis=1)) * 50.0 == pytest.approx(
+            speed, rel=0.05
+        )
+        r = Rotation.from_quat(traj.quats_xyzw)
+        rate = np.degrees(np.median((r[:-1].inv() * r[1:]).magnitude())) * 50.0
+        # The robot's turn rate is its heading's (the optical axis's azimuth); its pitch and roll wobble adds to its
+        # total rotation rate (x1.4 at 8 deg/s). The hand-held camera's total rotation rate is the asked one.
+        axis = traj.poses[:, :3, 2]
+        heading = np.unwrap(np.arctan2(axis[:, 1], axis[:, 0]))
+        heading_rate = np.degrees(np.median(np.abs(np.diff(heading)))) * 50.0
+        if kind == "robot":
+            assert heading_rate == pytest.approx(turn, rel=0.01) and rate > heading_rate
+        else:
+            assert rate == pytest.approx(turn, rel=0.02)
+        # Rigid camera-to-world poses that start above the origin.
+        rotations = traj.poses[:, :3, :3]
+        np.testing.assert_allclose(
+            rotations @ np.transpose(rotations, (0, 2, 1)), np.tile(np.eye(3), (1001, 1, 1)), atol=1e-9
+        )
+        np.testing.assert_allclose(traj.positions_xyz_m[0, :2], 0.0, atol=1e-12)
+        assert traj.positions_xyz_m[0, 2] == pytest.approx(1.3, abs=0.2)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_generated_robot_drives_along_its_optical_axis_and_its_imu_feels_gravity_down(seed):
+    from paper_repro.imu import ideal_imu
+    from paper_repro.motion import generate_motion
+
+    traj = generate_motion(
+        np.random.default_rng(seed), kind="robot", duration_s=20.0, speed_m_s=0.25, turn_rate_deg_s=15.0
+    )
+    # Non-holonomic: each step goes along the camera's optical axis (z, TUM's optical frame), at the mast's height,
+    # the camera's x axis (right) nearly level.
+    step = np.diff(traj.positions_xyz_m, axis=0)
+    forward = np.sum(step * traj.poses[:-1, :3, 2], axis=1) / np.linalg.norm(step, axis=1)
+    assert forward.min() > 0.98
+    assert np.all(traj.positions_xyz_m[:, 2] == 1.3)
+    assert np.abs(traj.poses[:, 2, 0]).max() < 0.2
+    # The specific force of a level camera moving slowly in a z-up world is gravity's reaction, up: along the
+    # camera's -y (y points down), 9.81 m/s^2.
+    imu = ideal_imu(traj, load_experiment(REPO / "experiments" / "base.toml").imu)
+    np.testing.assert_allclose(imu.accel_mps2.mean(axis=0), [0.0, -9.81, 0.0], atol=0.2)
+    assert np.median(np.abs(imu.gyro_radps[:, 1])) > 3 * np.median(np.abs(imu.gyro_radps[:, [0, 2]]))  # turns about -y
+
+
+def test_generated_handheld_motion_is_upright_and_its_imu_feels_gravity(tmp_path):
+    from paper_repro.imu import ideal_imu
+    from paper_repro.motion import generate_motion
+
+    for seed in range(3):
+        traj = generate_motion(
+            np.random.default_rng(seed), kind="handheld", duration_s=20.0, speed_m_s=0.25, turn_rate_deg_s=15.0
+        )
+        assert np.median(traj.positions_xyz_m[:, 2]) == pytest.approx(1.3, abs=0.1)
+        imu = ideal_imu(traj, load_experiment(REPO / "experiments" / "base.toml").imu)
+        assert np.linalg.norm(imu.accel_mps2, axis=1).mean() == pytest.approx(9.81, abs=0.15)
+        assert imu.accel_mps2[:, 1].mean() < -9.0  # mostly along the camera's -y: the camera is held upright
+
+
+def test_written_motions_round_trip_and_are_deterministic(tmp_path):
+    from paper_repro.motion import motion_trajectory, write_motions
+    from paper_repro.tum.files import read_groundtruth
+
+    motions = (
+        MotionConfig("a", "handheld", 5.0, 0.3, 20.0, seed=1),
+        MotionConfig("b", "robot", 5.0, 0.2, 10.0, seed=2),
+    )
+    cfg = dataclasses.replace(load_experiment(STUDY).synth, root=str(tmp_path), motions=motions)
+    paths = write_motions(cfg)
+    assert [p.name for p in paths] == ["a-groundtruth.txt", "b-groundtruth.txt"]
+    first = [p.read_bytes() for p in paths]
+    assert [p.read_bytes() for p in write_motions(cfg)] == first  # same entries, same bytes
+    for motion, path in zip(motions, paths, strict=True):
+        read, made = read_groundtruth(path), motion_trajectory(motion)
+        np.testing.assert_allclose(read.timestamps_s, made.timestamps_s, atol=1e-6)
+        np.testing.assert_allclose(read.poses, made.poses, atol=1e-6)
+        assert read.timestamps_s[0] == pytest.approx(2.0e9 + 1000.0 * motion.seed)
+    other = dataclasses.replace(motions[0], seed=7)
+    assert not np.allclose(motion_trajectory(other).positions_xyz_m, motion_trajectory(motions[0]).positions_xyz_m)
+
+
 def test_generated_motion_rejects_bad_values():
     from paper_repro.motion import generate_motion
 
