@@ -179,6 +179,14 @@ def test_generated_handheld_motion_is_upright_and_its_imu_feels_gravity(tmp_path
         imu = ideal_imu(traj, load_experiment(REPO / "experiments" / "base.toml").imu)
         assert np.linalg.norm(imu.accel_mps2, axis=1).mean() == pytest.approx(9.81, abs=0.15)
         assert imu.accel_mps2[:, 1].mean() < -9.0  # mostly along the camera's -y: the camera is held upright
+    # Hand-held cameras look slightly down (0-20 degrees on average, swinging +-25 degrees about it).
+    elevation = []
+    for seed in range(8):
+        traj = generate_motion(
+            np.random.default_rng(seed), kind="handheld", duration_s=20.0, speed_m_s=0.25, turn_rate_deg_s=15.0
+        )
+        elevation.append(np.degrees(np.median(np.arcsin(traj.poses[:, 2, 2]))))
+    assert -20.0 < np.mean(elevation) < -5.0 and max(elevation) < 5.0
 
 
 def test_written_motions_round_trip_and_are_deterministic(tmp_path):
