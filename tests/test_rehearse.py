@@ -9,6 +9,7 @@ import dataclasses
 import importlib.util
 import json
 import os
+import subprocess
 import sys
 
 import numpy as np
@@ -102,9 +103,18 @@ def test_server_stops_and_rebuild_is_reused(rehearse, mirror):
 
 
 def test_run_measured_reports_the_child_peak_memory(rehearse):
-    # A child's ru_maxrss is at least its parent's RSS when it was forked (Linux counts the pre-exec image): the
-    # rehearsal's orchestrator holds ~40 MiB, this test process more, so only the 300 MiB child is compared.
-    big = rehearse.run_measured([sys.executable, "-c", "x = bytearray(300 * 2**20); x[::4096] = b'1' * len(x[::4096])"])
+    # A child's ru_maxrss is at least its parent's RSS when it was forked (Linux counts the pre-exec image). The
+    # rehearsal's orchestrator holds ~40 MiB; this test process may hold a GiB (TensorFlow, after other tests), so
+    # the measurement runs from a fresh, small interpreter, as the orchestrator does.
+    child = "x = bytearray(300 * 2**20); x[::4096] = b'1' * len(x[::4096])"
+    script = (
+        "import importlib.util, json, sys; "
+        f"spec = importlib.util.spec_from_file_location('rehearse', {str(REPO / 'tools' / 'rehearse.py')!r}); "
+        "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
+        f"print(json.dumps(m.run_measured([sys.executable, '-c', {child!r}])))"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
+    big = json.loads(out.strip().splitlines()[-1])
     assert big["rc"] == 0 and 300 < big["peak_rss_mib"] < 600 and big["wall_s"] > 0
     failed = rehearse.run_measured([sys.executable, "-c", "import sys; print('boom'); sys.exit(3)"])
     assert failed["rc"] == 3 and failed["tail"] == ["boom"]
