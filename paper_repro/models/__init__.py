@@ -5,8 +5,9 @@ Importing this package registers every class with Keras (package ``paper_repro``
 """
 
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
-from paper_repro.models.base import DTYPE_POLICIES, PaperModel
+from paper_repro.models.base import DTYPE_POLICIES, INFERENCE_POLICIES, PaperModel
 from paper_repro.models.encoders import ConvEncoder, DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
+from paper_repro.models.inference import INFERENCE_DTYPES, InferenceNetwork, StreamingOdometry
 from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 from paper_repro.models.odometry import (
     ENCODER_NAMES,
@@ -22,6 +23,8 @@ from paper_repro.models.odometry import (
 __all__ = [
     "DTYPE_POLICIES",
     "ENCODER_NAMES",
+    "INFERENCE_DTYPES",
+    "INFERENCE_POLICIES",
     "FEATURE_REDUCTIONS",
     "MODALITIES",
     "MODALITY_INPUTS",
@@ -30,9 +33,11 @@ __all__ = [
     "DepthEncoder",
     "FoldTime",
     "IMUEncoder",
+    "InferenceNetwork",
     "OdometryModel",
     "PaperModel",
     "RGBEncoder",
+    "StreamingOdometry",
     "UnfoldTime",
     "build_model",
     "conv_layer_specs",

@@ -13,6 +13,9 @@ import keras
 from paper_repro.errors import ModelError
 
 DTYPE_POLICIES: tuple[str, ...] = ("float32", "mixed_bfloat16", "mixed_float16")
+# Policies for prediction only (predict.dtype_policy): the trained weights cast once into a
+# paper_repro.models.inference.InferenceNetwork of that dtype (variables in bfloat16, not float32 cast per call).
+INFERENCE_POLICIES: tuple[str, ...] = ("bfloat16",)
 
 
 def check_dtype_policy(dtype_policy: str) -> str:

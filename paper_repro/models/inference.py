@@ -1,0 +1,443 @@
+"""Inference with a trained odometry network's weights cast once: streaming and windowed modes.
+
+:class:`InferenceNetwork` reads the weights of a trained :class:`~paper_repro.models.OdometryModel` once and
+keeps them as its own variables in one dtype, ``"bfloat16"`` or ``"float32"`` (the same weights in full
+precision, for accuracy checks). Nothing is cast per call: Keras' ``mixed_bfloat16`` policy keeps float32
+variables and casts every one of them to bfloat16 on every call (2.4 GB read per frame pair for the paper's
+fused network), while here each call reads the bfloat16 weights alone (1.2 GB).
+
+What is computed is the Keras model's function at inference (dropout off), layer for layer:
+
+- convolutions with batch normalisation folded into their kernel and bias (float32 arithmetic, then cast), so
+  one convolution and one bias add per layer; "same" padding; ReLU after every layer but the last;
+- the feature reduction (flatten or average pooling), the IMU encoder's LSTM, the concatenation;
+- the stacked pose LSTM. For a window of ``T`` pairs, the input projection of every layer is computed for the
+  whole window as one matrix product, ``(B * T, F) @ (F, 4U)``, so each input weight is read once per window;
+  then the small recurrent part ``h @ (U, 4U)`` step by step. (Keras' LSTM on a CPU multiplies the input by
+  the kernel step by step, reading the 143,488 x 4,000 kernel of the paper's fused network ``T`` times.)
+- the pose head and the de-standardisation, in float32.
+
+In ``bfloat16`` the matrix products and convolutions take bfloat16 operands (oneDNN accumulates in float32
+and rounds the result); the LSTM gates, the cell and hidden state, the LSTM biases, the pose head and the
+input / output statistics stay float32. In ``float32`` the result equals the Keras model's to float32
+rounding (tests/test_inference.py: rtol 1e-5, atol 1e-6).
+
+Two modes, each a ``tf.function`` with a fixed input signature (batch ``None``):
+
+- :meth:`InferenceNetwork.windowed`: inputs ``(B, T, ...)`` as the Keras model takes them, the LSTM state
+  starting from zeros as in the Keras model; output ``(B, T, 6)``. ``network(inputs, training=False)`` is
+  the same call, so :func:`paper_repro.predict.predict_relative` runs it in place of the Keras model.
+  One traced function per window length.
+- :meth:`InferenceNetwork.step`: one frame pair ``(B, ...)`` and the pose LSTM's state (``h, c`` of each
+  layer) -> the pair's pose ``(B, 6)`` and the new state. :class:`StreamingOdometry` carries the state from
+  pair to pair. Stepping through ``T`` pairs from :meth:`InferenceNetwork.initial_state` gives the windowed
+  (and Keras) output of those ``T`` pairs; what a stream over a whole sequence equals depends on where the
+  state is reset (:class:`StreamingOdometry`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import tensorflow as tf
+
+from paper_repro.errors import ModelError
+
+INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
+
+# Above this many elements a weight is cast to the inference dtype in row blocks, so the paper's 574 M-weight
+# LSTM kernel never needs a second float32 copy (2.3 GB) while it is cast.
+_CAST_BLOCK_ELEMENTS = 1 << 24
+
+__all__ = ["INFERENCE_DTYPES", "InferenceNetwork", "StreamingOdometry"]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Conv:
+    kernel: tf.Variable  # (k, k, c_in, c_out), batch normalisation folded in
+    bias: tf.Variable  # (c_out,)
+    stride: int
+    relu: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class _LSTM:
+    kernel: tf.Variable  # (F, 4U), compute dtype
+    recurrent_kernel: tf.Variable  # (U, 4U), compute dtype
+    bias: tf.Variable  # (4U,), float32
+    units: int
+
+
+def _value(variable) -> tf.Tensor:
+    """A Keras variable's value as a float32 tensor (no numpy copy)."""
+    return tf.convert_to_tensor(variable.value if hasattr(variable, "value") else variable, dtype=tf.float32)
+
+
+def _cast(value: tf.Tensor, dtype: tf.DType) -> tf.Tensor:
+    """``value`` in ``dtype``; large float32 tensors cast in row blocks (bounded extra memory)."""
+    value = tf.convert_to_tensor(value)
+    if value.dtype == dtype:
+        return value
+    n = int(np.prod(value.shape))
+    if n <= _CAST_BLOCK_ELEMENTS or value.shape.rank < 2:
+        return tf.cast(value, dtype)
+    rows = max(1, _CAST_BLOCK_ELEMENTS // int(np.prod(value.shape[1:])))
+    out = np.empty(value.shape, dtype=dtype.as_numpy_dtype)
+    for start in range(0, value.shape[0], rows):
+        out[start : start + rows] = tf.cast(value[start : start + rows], dtype).numpy()
+    return tf.convert_to_tensor(out)
+
+
+def _check_lstm(layer) -> None:
+    cell = getattr(layer, "cell", layer)
+    activation = getattr(cell.activation, "__name__", "")
+    recurrent = getattr(cell.recurrent_activation, "__name__", "")
+    if activation != "tanh" or recurrent != "sigmoid" or not cell.use_bias:
+        raise ModelError(
+            f"{layer.name}: the inference path computes an LSTM with tanh, sigmoid and a bias (Keras' defaults). "
+            f"Received: activation={activation!r}, recurrent_activation={recurrent!r}, use_bias={cell.use_bias}"
+        )
+
+
+class InferenceNetwork:
+    """A trained odometry network's inference function with its weights held once in ``dtype``.
+
+    Args:
+        model: a :class:`~paper_repro.models.OdometryModel` (any dtype policy: its variables are float32).
+            Its weights are read once, here; the network keeps no reference to the model, so the model (and
+            its float32 weights) can be dropped.
+        dtype: ``"bfloat16"`` or ``"float32"`` (:data:`INFERENCE_DTYPES`), the dtype of every convolution and
+            matrix-product weight.
+        jit_compile: compile the traced functions with XLA.
+
+    See the module docstring for what is computed and the two modes.
+    """
+
+    def __init__(self, model, dtype: str = "bfloat16", *, jit_compile: bool = False):
+        from paper_repro.models.odometry import ENCODER_NAMES, STATISTICS_NAMES, OdometryModel
+
+        if not isinstance(model, OdometryModel):
+            raise ModelError(f"expected a paper_repro OdometryModel. Received: {type(model).__name__}")
+        if dtype not in INFERENCE_DTYPES:
+            raise ModelError(f"dtype must be one of {', '.join(INFERENCE_DTYPES)}. Received: dtype={dtype!r}")
+        self.dtype = dtype
+        self.compute_dtype = tf.as_dtype(dtype)
+        self.jit_compile = bool(jit_compile)
+        self.modality = model.modality
+        self.input_names = tuple(model.input_names)
+        self.image_height, self.image_width = model.image_height, model.image_width
+        self.imu_samples = model.imu_samples
+        self.feature_reduction = model.feature_reduction
+        self.source_name = model.name
+        self._variables: list[tf.Variable] = []
+
+        self._rgb_mean = None
+        if "rgb" in self.input_names:
+            self._rgb_mean = self._keep(_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
+        self._convs: dict[str, list[_Conv]] = {}
+        for key in ("rgb", "depth"):
+            if key in self.input_names:
+                self._convs[key] = self._conv_stack(model.get_layer(ENCODER_NAMES[key]), key)
+        self._imu_lstm: list[_LSTM] = []
+        if "imu" in self.input_names:
+            stats = model.get_layer(STATISTICS_NAMES["imu"])
+            self._imu_mean = self._keep(_value(stats.mean), "imu_mean")
+            self._imu_std = self._keep(_value(stats.std), "imu_std")
+            encoder = model.get_layer(ENCODER_NAMES["imu"])
+            self._imu_lstm = [
+                self._lstm(encoder.get_layer(f"lstm_{i + 1}"), f"imu_lstm_{i + 1}") for i in range(encoder.num_layers)
+            ]
+        self._pose_lstm = [
+            self._lstm(model.get_layer(f"pose_lstm_{i + 1}"), f"pose_lstm_{i + 1}")
+            for i in range(model.pose_lstm_layers)
+        ]
+        head = model.get_layer("pose_head")
+        self._head_kernel = self._keep(_value(head.kernel), "pose_head_kernel")
+        self._head_bias = self._keep(_value(head.bias), "pose_head_bias")
+        pose = model.get_layer(STATISTICS_NAMES["pose"])
+        self._pose_mean = self._keep(_value(pose.mean), "pose_mean")
+        self._pose_std = self._keep(_value(pose.std), "pose_std")
+        n_features = sum(self._feature_sizes().values())
+        if self._pose_lstm[0].kernel.shape[0] != n_features:
+            raise ModelError(
+                f"{model.name}: pose_lstm_1 takes {self._pose_lstm[0].kernel.shape[0]} features, the encoders give "
+                f"{n_features}"
+            )
+        self._windowed_fns: dict[int, Any] = {}
+        self._step_fn = None
+
+    # ----------------------------------------------------------------------------------------------------
+    # Weights
+
+    def _keep(self, value: tf.Tensor, name: str, dtype: tf.DType = tf.float32) -> tf.Variable:
+        variable = tf.Variable(_cast(value, dtype), trainable=False, name=name)
+        self._variables.append(variable)
+        return variable
+
+    def _conv_stack(self, encoder, key: str) -> list[_Conv]:
+        layers = []
+        specs = encoder.conv_layers
+        for i, spec in enumerate(specs):
+            conv = encoder.get_layer(spec["name"])
+            kernel = _value(conv.kernel)
+            bias = _value(conv.bias) if conv.use_bias else tf.zeros(kernel.shape[-1])
+            if encoder.batch_norm:  # inference batch norm: x * gamma / sqrt(var + eps) + (beta - mean * ...)
+                bn = encoder.get_layer(f"{spec['name']}_bn")
+                inv = tf.math.rsqrt(_value(bn.moving_variance) + bn.epsilon)
+                if bn.scale:
+                    inv = inv * _value(bn.gamma)
+                shift = _value(bn.beta) if bn.center else tf.zeros_like(inv)
+                kernel = kernel * inv
+                bias = (bias - _value(bn.moving_mean)) * inv + shift
+            name = f"{key}_{spec['name']}"
+            layers.append(
+                _Conv(
+                    kernel=self._keep(kernel, f"{name}_kernel", self.compute_dtype),
+                    bias=self._keep(bias, f"{name}_bias", self.compute_dtype),
+                    stride=int(spec["stride"]),
+                    relu=i < len(specs) - 1,
+                )
+            )
+        return layers
+
+    def _lstm(self, layer, name: str) -> _LSTM:
+        _check_lstm(layer)
+        cell = layer.cell
+        return _LSTM(
+            kernel=self._keep(_value(cell.kernel), f"{name}_kernel", self.compute_dtype),
+            recurrent_kernel=self._keep(_value(cell.recurrent_kernel), f"{name}_recurrent_kernel", self.compute_dtype),
+            bias=self._keep(_value(cell.bias), f"{name}_bias"),
+            units=int(cell.units),
+        )
+
+    @property
+    def variables(self) -> tuple[tf.Variable, ...]:
+        """Every weight the network holds (and nothing else: it keeps no reference to the Keras model)."""
+        return tuple(self._variables)
+
+    def parameter_count(self) -> int:
+        return int(sum(np.prod(v.shape) for v in self._variables))
+
+    def weight_bytes(self) -> int:
+        """Bytes of all weights, each read once per call of either mode."""
+        return int(sum(np.prod(v.shape) * v.dtype.size for v in self._variables))
+
+    @property
+    def state_units(self) -> tuple[int, ...]:
+        """The pose LSTM's units per layer; the state is ``(h_1, c_1, h_2, c_2, ...)``, each ``(B, units)``."""
+        return tuple(lstm.units for lstm in self._pose_lstm)
+
+    def initial_state(self, batch_size: int = 1) -> tuple[tf.Tensor, ...]:
+        """The zero state the Keras model starts every window from: ``(h, c)`` of each pose LSTM layer, float32."""
+        return tuple(tf.zeros((batch_size, u), tf.float32) for u in self.state_units for _ in range(2))
+
+    # ----------------------------------------------------------------------------------------------------
+    # Sizes and multiply-accumulates
+
+    def _map_size(self, key: str) -> tuple[int, int, int]:
+        h, w = self.image_height, self.image_width
+        for conv in self._convs[key]:
+            h, w = -(-h // conv.stride), -(-w // conv.stride)
+        return h, w, int(self._convs[key][-1].kernel.shape[-1])
+
+    def _feature_sizes(self) -> dict[str, int]:
+        sizes = {}
+        for key in self._convs:
+            h, w, c = self._map_size(key)
+            sizes[key] = h * w * c if self.feature_reduction == "flatten" else c
+        if self._imu_lstm:
+            sizes["imu"] = self._imu_lstm[-1].units
+        return sizes
+
+    def macs_per_pair(self) -> int:
+        """Multiply-accumulates per frame pair (convolutions, LSTMs, head), as ``bench.model_macs_per_pair``."""
+        macs = 0
+        for convs in self._convs.values():
+            h, w = self.image_height, self.image_width
+            for conv in convs:
+                h, w = -(-h // conv.stride), -(-w // conv.stride)
+                kh, kw, c_in, c_out = conv.kernel.shape
+                macs += h * w * c_out * kh * kw * c_in
+        for lstm in self._imu_lstm:
+            macs += self.imu_samples * 4 * lstm.units * (lstm.kernel.shape[0] + lstm.units)
+        for lstm in self._pose_lstm:
+            macs += 4 * lstm.units * (lstm.kernel.shape[0] + lstm.units)
+        return int(macs + np.prod(self._head_kernel.shape))
+
+    # ----------------------------------------------------------------------------------------------------
+    # The computation (traced)
+
+    def _input_shape(self, key: str) -> tuple[int, ...]:
+        if key == "imu":
+            return (self.imu_samples, 6)
+        return (self.image_height, self.image_width, 6 if key == "rgb" else 2)
+
+    def _features(self, inputs: Mapping[str, tf.Tensor]) -> tf.Tensor:
+        """``(N, ...)`` per-pair inputs -> ``(N, F)`` features in the compute dtype (the pose LSTM's input)."""
+        cdt = self.compute_dtype
+        parts = []
+        for key, convs in self._convs.items():
+            x = inputs[key]
+            if key == "rgb":
+                x = x - tf.tile(self._rgb_mean, (2,))
+            x = tf.cast(x, cdt)
+            for conv in convs:
+                x = tf.nn.conv2d(x, conv.kernel, strides=conv.stride, padding="SAME")
+                x = tf.nn.bias_add(x, conv.bias)
+                if conv.relu:
+                    x = tf.nn.relu(x)
+            if self.feature_reduction == "flatten":
+                x = tf.reshape(x, (-1, int(np.prod(x.shape[1:]))))
+            else:
+                x = tf.cast(tf.reduce_mean(tf.cast(x, tf.float32), axis=(1, 2)), cdt)
+            parts.append(x)
+        if self._imu_lstm:
+            x = tf.cast((inputs["imu"] - self._imu_mean) / self._imu_std, cdt)
+            n = tf.shape(x)[0]
+            for i, lstm in enumerate(self._imu_lstm):
+                zeros = tf.zeros((n, lstm.units), tf.float32)
+                hs, _, _ = self._lstm_layer(lstm, x, zeros, zeros)
+                x = hs if i < len(self._imu_lstm) - 1 else hs[:, -1]
+            parts.append(tf.cast(x, cdt))
+        return parts[0] if len(parts) == 1 else tf.concat(parts, axis=-1)
+
+    def _lstm_layer(self, lstm: _LSTM, x: tf.Tensor, h: tf.Tensor, c: tf.Tensor):
+        """``x`` ``(B, T, F)`` (compute dtype, static T) -> hidden states ``(B, T, U)`` (compute dtype), h, c.
+
+        The input projection of all T steps is one matrix product; the recurrent part runs step by step.
+        """
+        cdt = self.compute_dtype
+        batch, steps, n_in = tf.shape(x)[0], x.shape[1], x.shape[2]
+        z_in = tf.matmul(tf.reshape(x, (-1, n_in)), lstm.kernel)  # (B * T, 4U): each weight read once
+        z_in = tf.reshape(tf.cast(z_in, tf.float32) + lstm.bias, (batch, steps, 4 * lstm.units))
+        outputs = []
+        for t in range(steps):
+            z = z_in[:, t] + tf.cast(tf.matmul(tf.cast(h, cdt), lstm.recurrent_kernel), tf.float32)
+            zi, zf, zc, zo = tf.split(z, 4, axis=1)
+            c = tf.sigmoid(zf) * c + tf.sigmoid(zi) * tf.tanh(zc)
+            h = tf.sigmoid(zo) * tf.tanh(c)
+            outputs.append(h)
+        return tf.cast(tf.stack(outputs, axis=1), cdt), h, c
+
+    def _forward(self, inputs: Mapping[str, tf.Tensor], state: tuple[tf.Tensor, ...]):
+        """``(B, T, ...)`` inputs (static T) and the pose LSTM state -> poses ``(B, T, 6)`` and the new state."""
+        first = inputs[self.input_names[0]]
+        batch, steps = tf.shape(first)[0], first.shape[1]
+        folded = {k: tf.reshape(inputs[k], (-1, *self._input_shape(k))) for k in self.input_names}
+        x = self._features(folded)
+        x = tf.reshape(x, (batch, steps, x.shape[-1]))
+        new_state = []
+        for i, lstm in enumerate(self._pose_lstm):
+            x, h, c = self._lstm_layer(lstm, x, state[2 * i], state[2 * i + 1])
+            new_state += [h, c]
+        hidden = tf.reshape(tf.cast(x, tf.float32), (-1, self._pose_lstm[-1].units))
+        pose = (tf.matmul(hidden, self._head_kernel) + self._head_bias) * self._pose_std + self._pose_mean
+        return tf.reshape(pose, (batch, steps, 6)), tuple(new_state)
+
+    # ----------------------------------------------------------------------------------------------------
+    # The two modes
+
+    def _spec(self, key: str, *lead: int | None) -> tf.TensorSpec:
+        return tf.TensorSpec((None, *lead, *self._input_shape(key)), tf.float32, name=key)
+
+    def windowed_function(self, steps: int):
+        """The traced windowed function for windows of ``steps`` pairs: ``{name: (B, steps, ...)} -> (B, steps, 6)``."""
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise ModelError(f"steps must be a positive integer. Received: steps={steps!r}")
+        if steps not in self._windowed_fns:
+            signature = [{k: self._spec(k, steps) for k in self.input_names}]
+
+            def windowed(inputs):
+                batch = tf.shape(inputs[self.input_names[0]])[0]
+                zero = tuple(tf.zeros((batch, u), tf.float32) for u in self.state_units for _ in range(2))
+                return self._forward(inputs, zero)[0]
+
+            self._windowed_fns[steps] = tf.function(windowed, input_signature=signature, jit_compile=self.jit_compile)
+        return self._windowed_fns[steps]
+
+    def step_function(self):
+        """The traced streaming step: ``({name: (B, ...)}, state) -> (pose (B, 6), state)``."""
+        if self._step_fn is None:
+            signature = [
+                {k: self._spec(k) for k in self.input_names},
+                tuple(tf.TensorSpec((None, u), tf.float32) for u in self.state_units for _ in range(2)),
+            ]
+
+            def step(pair, state):
+                poses, new_state = self._forward({k: v[:, None] for k, v in pair.items()}, state)
+                return poses[:, 0], new_state
+
+            self._step_fn = tf.function(step, input_signature=signature, jit_compile=self.jit_compile)
+        return self._step_fn
+
+    def _as_inputs(self, inputs: Mapping[str, Any]) -> dict[str, tf.Tensor]:
+        missing = [k for k in self.input_names if k not in inputs]
+        if missing:
+            raise ModelError(f"the {self.modality} network needs the inputs {', '.join(missing)}")
+        return {k: tf.convert_to_tensor(inputs[k], dtype=tf.float32) for k in self.input_names}
+
+    def windowed(self, inputs: Mapping[str, Any]) -> tf.Tensor:
+        """Poses ``(B, T, 6)`` float32 of windows ``{name: (B, T, ...)}``, the state starting from zeros.
+
+        The Keras model's function (to float32 rounding in ``float32``).
+        """
+        inputs = self._as_inputs(inputs)
+        return self.windowed_function(int(inputs[self.input_names[0]].shape[1]))(inputs)
+
+    def __call__(self, inputs: Mapping[str, Any], training: bool = False) -> tf.Tensor:
+        """:meth:`windowed`, called like the Keras model (``training`` must be false: inference only)."""
+        if training:
+            raise ModelError("an InferenceNetwork computes inference only; call it with training=False")
+        return self.windowed(inputs)
+
+    def step(self, pair: Mapping[str, Any], state: tuple[tf.Tensor, ...]) -> tuple[tf.Tensor, tuple]:
+        """One frame pair ``{name: (B, ...)}`` and the state -> its pose ``(B, 6)`` and the next state."""
+        return self.step_function()(self._as_inputs(pair), tuple(state))
+
+
+class StreamingOdometry:
+    """One frame pair per call, the pose LSTM state carried from the previous pair (what a robot at 10 Hz runs).
+
+    Args:
+        network: an :class:`InferenceNetwork`.
+        batch_size: independent streams run together (1 for a robot).
+        reset_every: reset the state to zeros every ``reset_every`` pairs; ``None`` carries it for ever.
+
+    What a stream equals:
+
+    - the first ``T`` poses after a reset are exactly :meth:`InferenceNetwork.windowed` (and the Keras model)
+      on those ``T`` pairs;
+    - with ``reset_every = train.window`` a stream over a segment equals :func:`paper_repro.predict.predict`'s
+      windows on every pair except the segment's last, partial window (prediction moves that window back to
+      end on the segment's last pair and runs it again from zeros; a live stream cannot know where the segment
+      ends). :func:`paper_repro.predict.stream_relative` replays prediction's windows exactly, state reset at
+      each window's first pair;
+    - with ``reset_every = None`` the state runs on over the whole sequence: a different function from the one
+      the network was trained on (windows of ``train.window`` pairs from a zero state).
+    """
+
+    def __init__(self, network: InferenceNetwork, *, batch_size: int = 1, reset_every: int | None = None):
+        if reset_every is not None and (isinstance(reset_every, bool) or not isinstance(reset_every, int)):
+            raise ModelError(f"reset_every must be a positive integer or None. Received: {reset_every!r}")
+        if reset_every is not None and reset_every < 1:
+            raise ModelError(f"reset_every must be a positive integer or None. Received: {reset_every!r}")
+        self.network = network
+        self.batch_size = batch_size
+        self.reset_every = reset_every
+        self.reset()
+
+    def reset(self) -> None:
+        """Start again from the zero state (a new segment)."""
+        self.state = self.network.initial_state(self.batch_size)
+        self.pairs_since_reset = 0
+
+    def __call__(self, pair: Mapping[str, Any]) -> np.ndarray:
+        """The pose ``(B, 6)`` of one frame pair ``{name: (B, ...)}``; the state moves on one pair."""
+        if self.reset_every is not None and self.pairs_since_reset == self.reset_every:
+            self.reset()
+        pose, self.state = self.network.step(pair, self.state)
+        self.pairs_since_reset += 1
+        return pose.numpy()

@@ -1,0 +1,233 @@
+"""The inference path with the weights cast once (models.InferenceNetwork): the windowed mode is the Keras
+model's function, the streaming mode replays prediction's windows, bfloat16 stays close to float32, the
+weights are held once in bfloat16."""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import weakref
+
+import numpy as np
+import pytest
+import tensorflow as tf
+
+from paper_repro.config import load_experiment
+from paper_repro.errors import ModelError
+from paper_repro.models import (
+    MODALITIES,
+    MODALITY_INPUTS,
+    InferenceNetwork,
+    StreamingOdometry,
+    build_model,
+    imu_samples_per_step,
+)
+
+from .conftest import REPO
+
+PAPER = REPO / "experiments" / "paper.toml"
+TINY_HW = (32, 48)
+TINY_LAYERS = (
+    '[{name="conv1", kernel=5, stride=2, channels=4}, {name="conv2", kernel=3, stride=2, channels=8},'
+    ' {name="conv3", kernel=3, stride=1, channels=8}, {name="conv6", kernel=3, stride=2, channels=8}]'
+)
+TINY = [
+    f"model.rgb_layers={TINY_LAYERS}",
+    f"model.depth_layers={TINY_LAYERS}",
+    "model.pose_lstm_units=8",
+    "model.imu_lstm_units=4",
+    f"data.image_height={TINY_HW[0]}",
+    f"data.image_width={TINY_HW[1]}",
+]
+RTOL, ATOL = 1e-5, 1e-6  # float32 rounding
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return load_experiment(PAPER, TINY)
+
+
+def _model(cfg, modality, seed=0, **changes):
+    model = build_model(
+        dataclasses.replace(cfg.model, **changes),
+        image_height=cfg.data.image_height,
+        image_width=cfg.data.image_width,
+        imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
+        modality=modality,
+    )
+    rng = np.random.default_rng(seed)
+    for v in model.weights:  # trained-looking weights: batch-norm statistics and input / output statistics set
+        value = rng.normal(0, 0.1, v.shape)
+        if "variance" in v.path or v.path.endswith("/std"):
+            value = np.abs(value) + 0.5
+        if v.path.endswith("rgb_normalization/mean"):
+            value = rng.uniform(80, 160, v.shape)
+        v.assign(value.astype(np.float32))
+    return model
+
+
+def _inputs(rng, modality, steps, batch=2):
+    h, w = TINY_HW
+    every = {
+        "rgb": rng.uniform(0, 255, (batch, steps, h, w, 6)),
+        "depth": rng.uniform(0, 10, (batch, steps, h, w, 2)),
+        "imu": rng.normal(0, 1, (batch, steps, 10, 6)),
+    }
+    return {k: every[k].astype(np.float32) for k in MODALITY_INPUTS[modality]}
+
+
+def _keras(model, inputs):
+    return np.asarray(model(inputs, training=False))
+
+
+# --------------------------------------------------------------------------------------------------------
+# Windowed: the Keras model's function
+
+
+@pytest.mark.parametrize("modality", MODALITIES)
+def test_windowed_float32_is_the_keras_model(tiny, rng, modality):
+    model = _model(tiny, modality)
+    network = InferenceNetwork(model, "float32")
+    for steps in (7, 1, 3):
+        x = _inputs(rng, modality, steps)
+        got = network.windowed(x).numpy()
+        assert got.shape == (2, steps, 6) and got.dtype == np.float32
+        np.testing.assert_allclose(got, _keras(model, x), rtol=RTOL, atol=ATOL)
+    # Called like the Keras model (what predict_relative does); inference only.
+    np.testing.assert_allclose(np.asarray(network(x, training=False)), _keras(model, x), rtol=RTOL, atol=ATOL)
+    with pytest.raises(ModelError, match="training=False"):
+        network(x, training=True)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"feature_reduction": "avgpool", "pose_lstm_layers": 1},
+        {"batch_norm": False, "imu_lstm_layers": 1, "pose_lstm_layers": 3},
+    ],
+)
+def test_windowed_float32_other_architectures(tiny, rng, changes):
+    model = _model(tiny, "fused", **changes)
+    x = _inputs(rng, "fused", 4)
+    np.testing.assert_allclose(InferenceNetwork(model, "float32").windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
+
+
+def test_windowed_input_projection_is_one_matrix_product_per_layer(tiny):
+    """Each pose-LSTM input kernel is read by exactly one MatMul per window, whatever T."""
+    network = InferenceNetwork(_model(tiny, "rgbd"), "float32")
+    graph = network.windowed_function(7).get_concrete_function().graph
+    placeholders = {}  # the graph's placeholder of each captured variable -> the variable's name
+    for external, internal in graph.captures:
+        for v in network.variables:
+            if external is v.handle:
+                placeholders[internal.op.name] = v.name
+    reads = {}  # variable name -> the types of the ops reading it
+    for op in graph.get_operations():
+        if op.type == "ReadVariableOp" and op.inputs[0].op.name in placeholders:
+            reads.setdefault(placeholders[op.inputs[0].op.name], []).extend(c.type for c in op.outputs[0].consumers())
+    for layer in (1, 2):
+        assert reads[f"pose_lstm_{layer}_kernel:0"] == ["MatMul"]  # one product for all 7 steps
+        assert reads[f"pose_lstm_{layer}_recurrent_kernel:0"] == ["MatMul"] * 7  # the small part per step
+
+
+def test_flops_match_the_bench_count(tiny):
+    from paper_repro.bench import model_macs_per_pair
+
+    for modality in MODALITIES:
+        model = _model(tiny, modality)
+        assert InferenceNetwork(model, "float32").macs_per_pair() == model_macs_per_pair(model)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Streaming
+
+
+def test_streaming_t_pairs_from_zero_state_is_the_window(tiny, rng):
+    model = _model(tiny, "fused")
+    network = InferenceNetwork(model, "float32")
+    x = _inputs(rng, "fused", 7)
+    stream = StreamingOdometry(network, batch_size=2)
+    poses = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(7)], axis=1)
+    np.testing.assert_allclose(poses, _keras(model, x), rtol=RTOL, atol=ATOL)
+    # The state is (h, c) per pose-LSTM layer, carried: a second pass without a reset differs.
+    assert [tuple(s.shape) for s in stream.state] == [(2, 8)] * 4
+    again = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(7)], axis=1)
+    assert np.abs(again - poses).max() > 1e-4
+    stream.reset()
+    np.testing.assert_allclose(stream({k: v[:, 0] for k, v in x.items()}), poses[:, 0], rtol=RTOL, atol=ATOL)
+
+
+def test_streaming_reset_every_window_is_consecutive_windows(tiny, rng):
+    model = _model(tiny, "rgb")
+    network = InferenceNetwork(model, "float32")
+    x = _inputs(rng, "rgb", 10, batch=1)
+    stream = StreamingOdometry(network, reset_every=4)
+    poses = np.concatenate([stream({"rgb": x["rgb"][:, t]}) for t in range(10)])
+    expected = np.concatenate([_keras(model, {"rgb": x["rgb"][:, s : s + 4]})[0] for s in (0, 4, 8)])
+    np.testing.assert_allclose(poses, expected, rtol=RTOL, atol=ATOL)
+    with pytest.raises(ModelError, match="reset_every"):
+        StreamingOdometry(network, reset_every=0)
+
+
+# --------------------------------------------------------------------------------------------------------
+# bfloat16: cast once, close to float32
+
+
+def test_bfloat16_is_close_to_float32(tiny, rng):
+    model = _model(tiny, "fused")
+    x = _inputs(rng, "fused", 7)
+    f32 = InferenceNetwork(model, "float32").windowed(x).numpy()
+    bf16 = InferenceNetwork(model, "bfloat16").windowed(x).numpy()
+    assert bf16.dtype == np.float32  # the pose head and output stay float32
+    error = np.abs(bf16 - f32).max()
+    assert 0 < error < 0.02 * np.abs(f32).max()
+    stream = StreamingOdometry(InferenceNetwork(model, "bfloat16"), batch_size=2)
+    streamed = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(7)], axis=1)
+    np.testing.assert_allclose(streamed, bf16, rtol=1e-2, atol=1e-4)
+
+
+def test_bfloat16_weights_are_cast_once(tiny):
+    model = _model(tiny, "fused")
+    kernel = model.get_layer("pose_lstm_1").cell.kernel
+    big_shape = tuple(kernel.shape)
+    network = InferenceNetwork(model, "bfloat16")
+    by_name = {v.name.split(":")[0]: v for v in network.variables}
+    float32 = {n for n, v in by_name.items() if v.dtype == tf.float32}
+    # float32: the input / output statistics, the LSTM biases (added to float32 gates) and the pose head only.
+    assert float32 == {
+        "rgb_mean",
+        "imu_mean",
+        "imu_std",
+        "pose_mean",
+        "pose_std",
+        "pose_head_kernel",
+        "pose_head_bias",
+        *(f"{p}_{i}_bias" for p, n in (("imu_lstm", 2), ("pose_lstm", 2)) for i in range(1, n + 1)),
+    }
+    assert (
+        by_name["pose_lstm_1_kernel"].dtype == tf.bfloat16 and tuple(by_name["pose_lstm_1_kernel"].shape) == big_shape
+    )
+    assert all(v.dtype == tf.bfloat16 for n, v in by_name.items() if "conv" in n)
+    assert not any(tuple(v.shape) == big_shape for v in network.variables if v.dtype == tf.float32)
+    assert network.weight_bytes() < 0.6 * sum(int(np.prod(v.shape)) * 4 for v in model.weights)
+    # No weight is cast in the traced computation: every Cast reads an activation, none a variable.
+    graph = network.windowed_function(7).get_concrete_function().graph
+    for op in graph.get_operations():
+        if op.type == "Cast":
+            assert op.inputs[0].op.type != "ReadVariableOp", op.name
+    # The network keeps no reference to the Keras model: dropping it frees the float32 kernel.
+    gone = weakref.ref(kernel)
+    del model, kernel
+    gc.collect()
+    assert gone() is None
+    assert network.windowed(_inputs(np.random.default_rng(0), "fused", 2)).shape == (2, 2, 6)
+
+
+def test_bad_arguments(tiny):
+    model = _model(tiny, "imu")
+    with pytest.raises(ModelError, match="dtype must be one of float32, bfloat16"):
+        InferenceNetwork(model, "float16")
+    with pytest.raises(ModelError, match="OdometryModel"):
+        InferenceNetwork(model.get_layer("imu_encoder"), "float32")
+    with pytest.raises(ModelError, match="needs the inputs imu"):
+        InferenceNetwork(model, "float32").windowed({"rgb": np.zeros((1, 1, 32, 48, 6), np.float32)})
