@@ -203,7 +203,7 @@ class TrainConfig:
 class PredictConfig:
     results_root: str  # results/<experiment>/...
     batch_size: int
-    dtype_policy: str  # "trained" (the policy the model was trained under) or one of models.DTYPE_POLICIES
+    dtype_policy: str  # "trained" (the model's own policy), one of models.DTYPE_POLICIES, or "bfloat16" (cast once)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -296,6 +296,7 @@ class ExperimentConfig:
 
 # Kept here so that loading a config imports neither TensorFlow nor scipy; tests check they equal the modules' own.
 DTYPE_POLICIES = ("float32", "mixed_bfloat16", "mixed_float16")  # paper_repro.models.base
+INFERENCE_POLICIES = ("bfloat16",)  # paper_repro.models.base: predict only, weights cast once
 FEATURE_REDUCTIONS = ("flatten", "avgpool")  # paper_repro.models.odometry
 ROTATIONS = ("rotvec", "euler")  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
 STRATEGIES = ("default", "mirrored", "multi_worker")  # paper_repro.distribute
@@ -425,7 +426,7 @@ RULES: dict[str, Rule] = {
     "train.augment.color": PROBABILITY,
     "train.augment.noise_sigma": NON_NEGATIVE,
     "predict.batch_size": COUNT,
-    "predict.dtype_policy": _choice("trained", *DTYPE_POLICIES),
+    "predict.dtype_policy": _choice("trained", *DTYPE_POLICIES, *INFERENCE_POLICIES),
     "evaluate.max_diff_s": POSITIVE,
     "baseline.opencv_rate_hz": POSITIVE,
     "check.opencv_max_ate_m": POSITIVE,

@@ -214,16 +214,62 @@ def write_prediction(path: Path, prediction: SequencePrediction, header: list[st
 
 
 def inference_policy(model, requested: str) -> str:
-    """The dtype policy to predict under: ``requested``, or the model's own for ``"trained"``."""
-    from paper_repro.models import DTYPE_POLICIES
+    """The dtype policy to predict under: ``requested``, or the model's own for ``"trained"``.
+
+    A Keras policy (``float32``, ``mixed_bfloat16``, ``mixed_float16``) recomputes the same float32 weights
+    under it; ``"bfloat16"`` casts them once into an :class:`~paper_repro.models.InferenceNetwork` with
+    bfloat16 weights (:func:`inference_model`).
+    """
+    from paper_repro.models import DTYPE_POLICIES, INFERENCE_POLICIES
 
     if requested == "trained":
         return model.dtype_policy.name
-    if requested not in DTYPE_POLICIES:
+    if requested not in DTYPE_POLICIES + INFERENCE_POLICIES:
         raise PaperReproError(
-            f'predict.dtype_policy must be "trained" or one of {", ".join(DTYPE_POLICIES)}; got {requested!r}'
+            f'predict.dtype_policy must be "trained" or one of {", ".join(DTYPE_POLICIES + INFERENCE_POLICIES)}; '
+            f"got {requested!r}"
         )
     return requested
+
+
+def inference_model(model, policy: str):
+    """``model`` to predict with under ``policy`` (from :func:`inference_policy`): the model itself under its own
+    policy, a copy under another Keras policy, or, for ``"bfloat16"``, an
+    :class:`~paper_repro.models.InferenceNetwork` holding the weights cast once (called like the model, the
+    same windows, the same function in bfloat16 arithmetic)."""
+    from paper_repro.models import INFERENCE_POLICIES, InferenceNetwork, with_dtype_policy
+
+    if policy in INFERENCE_POLICIES:
+        return InferenceNetwork(model, policy)
+    if policy != model.dtype_policy.name:
+        return with_dtype_policy(model, policy)
+    return model
+
+
+def stream_relative(network, source, samples_index: int, window: int, pairs: np.ndarray | None = None) -> np.ndarray:
+    """:func:`predict_relative`'s result computed in the streaming mode, one frame pair per call.
+
+    ``network`` is an :class:`~paper_repro.models.InferenceNetwork`. The state is reset at the first pair of each
+    of prediction's windows (:meth:`~paper_repro.data.SequenceSamples.cover_windows`), so the poses are those of
+    :func:`predict_relative` (to float32 rounding): a stream that resets every ``window`` pairs, except that
+    a segment's last window, moved back to end on the segment's last pair, is streamed again from its start.
+    """
+    from paper_repro.models import StreamingOdometry
+
+    samples = source.samples[samples_index]
+    out = np.full((samples.n_pairs, 6), np.nan)
+    wanted = np.ones(samples.n_pairs, dtype=bool) if pairs is None else np.asarray(pairs, dtype=bool)
+    stream = StreamingOdometry(network)
+    for start, length, new in samples.cover_windows(window, wanted):
+        arrays = source.window_arrays(samples_index, start, length)
+        stream.reset()
+        for t in range(length):
+            pose = stream({k: np.asarray(arrays[k][t : t + 1], dtype=np.float32) for k in source.inputs})
+            if t >= length - new:
+                out[start + t] = pose[0]
+    if np.isnan(out[wanted]).any():
+        raise AssertionError("cover_windows left pairs without a prediction")
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -238,7 +284,6 @@ def predict(
     """Predict one test sequence with the trained model of (split, modality, seed)."""
     from paper_repro.atomic import sha256_file
     from paper_repro.modalities import check_modality
-    from paper_repro.models import with_dtype_policy
     from paper_repro.train import load_trained
     from paper_repro.weights import trained_model_path
 
@@ -252,8 +297,7 @@ def predict(
     seed = cfg.train.seeds[0] if seed is None else seed
     model = load_trained(cfg, split, modality, seed)
     policy = inference_policy(model, cfg.predict.dtype_policy)
-    if policy != model.dtype_policy.name:
-        model = with_dtype_policy(model, policy)
+    model = inference_model(model, policy)
     source = sequence_source(cfg, sequence, modality)
     fallback, fallback_name = None, ""
     if pairs_without_imu(source).any():
@@ -328,7 +372,6 @@ def run_odometry(
     from paper_repro import data
     from paper_repro.atomic import sha256_file
     from paper_repro.config import load_experiment
-    from paper_repro.models import with_dtype_policy
 
     model_file, folder = Path(model_file), Path(sequence_folder)
     config_file = Path(config_file) if config_file is not None else model_config_path(model_file)
@@ -364,10 +407,9 @@ def run_odometry(
         cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
     source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
     policy = inference_policy(model, cfg.predict.dtype_policy)
-    if policy != model.dtype_policy.name:
-        model = with_dtype_policy(model, policy)
+    model = inference_model(model, policy)
     if fallback is not None and policy != fallback.dtype_policy.name:
-        fallback = with_dtype_policy(fallback, policy)
+        fallback = inference_model(fallback, policy)
     fallback_name = f"the rgbd network {fallback_model_file}" if fallback is not None else ""
     if cache is not None and not needs_frames:
         source = dataclasses.replace(source, caches=[cache])

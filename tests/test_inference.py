@@ -1,6 +1,6 @@
 """The inference path with the weights cast once (models.InferenceNetwork): the windowed mode is the Keras
 model's function, the streaming mode replays prediction's windows, bfloat16 stays close to float32, the
-weights are held once in bfloat16."""
+weights are held once in bfloat16, and predict / odometry take ``predict.dtype_policy = "bfloat16"``."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 import tensorflow as tf
 
-from paper_repro.config import load_experiment
-from paper_repro.errors import ModelError
+from paper_repro.config import load_experiment, write_resolved
+from paper_repro.data import SequenceSamples
+from paper_repro.errors import ConfigError, ModelError, PaperReproError
 from paper_repro.models import (
     MODALITIES,
     MODALITY_INPUTS,
@@ -169,6 +170,47 @@ def test_streaming_reset_every_window_is_consecutive_windows(tiny, rng):
         StreamingOdometry(network, reset_every=0)
 
 
+@dataclasses.dataclass
+class _Source:
+    """The part of a WindowSource that prediction reads: one sequence of pairs in segments, random inputs."""
+
+    samples: list
+    arrays: dict
+    inputs: tuple
+
+    def window_arrays(self, seq, start, length):
+        return {k: v[start : start + length] for k, v in self.arrays.items()}
+
+
+def _source(rng, modality, segment_lengths):
+    segment = np.concatenate([np.full(n, i) for i, n in enumerate(segment_lengths)])
+    n = len(segment)
+    samples = SequenceSamples.__new__(SequenceSamples)
+    object.__setattr__(samples, "pair_first", np.arange(n) + segment)  # a frame missing between segments
+    object.__setattr__(samples, "pair_segment", segment)
+    arrays = {k: v[0] for k, v in _inputs(rng, modality, n, batch=1).items()}
+    return _Source([samples], arrays, MODALITY_INPUTS[modality])
+
+
+def test_stream_relative_replays_predict_relative(tiny, rng):
+    """Prediction's windows (every train.window pairs, state from zeros, each segment's last window moved back)
+    in the streaming mode: the Keras model's poses on every pair."""
+    from paper_repro.predict import predict_relative, stream_relative
+
+    model = _model(tiny, "fused")
+    network = InferenceNetwork(model, "float32")
+    source = _source(rng, "fused", (17, 5, 7))  # 7 + 7 + a moved-back 7; a short segment; one exact window
+    assert source.samples[0].cover_windows(7)[:3] == [(0, 7, 7), (7, 7, 7), (10, 7, 3)]
+    expected = predict_relative(model, source, 0, 7, batch_size=4)
+    np.testing.assert_allclose(predict_relative(network, source, 0, 7, batch_size=4), expected, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(stream_relative(network, source, 0, 7), expected, rtol=RTOL, atol=ATOL)
+    # A stream that never resets is another function (the network was trained on windows from zero state).
+    stream = StreamingOdometry(network)
+    carried = np.concatenate([stream({k: v[t : t + 1] for k, v in source.arrays.items()}) for t in range(29)])
+    np.testing.assert_allclose(carried[:7], expected[:7], rtol=RTOL, atol=ATOL)
+    assert np.abs(carried[7:] - expected[7:]).max() > 1e-4
+
+
 # --------------------------------------------------------------------------------------------------------
 # bfloat16: cast once, close to float32
 
@@ -231,3 +273,54 @@ def test_bad_arguments(tiny):
         InferenceNetwork(model.get_layer("imu_encoder"), "float32")
     with pytest.raises(ModelError, match="needs the inputs imu"):
         InferenceNetwork(model, "float32").windowed({"rgb": np.zeros((1, 1, 32, 48, 6), np.float32)})
+
+
+# --------------------------------------------------------------------------------------------------------
+# Config, predict and the odometry command
+
+
+def test_config_takes_bfloat16_for_prediction_only():
+    from paper_repro import config
+    from paper_repro.models import base
+
+    assert config.INFERENCE_POLICIES == base.INFERENCE_POLICIES == ("bfloat16",)
+    assert load_experiment(PAPER, ['predict.dtype_policy="bfloat16"']).predict.dtype_policy == "bfloat16"
+    with pytest.raises(ConfigError, match="model.dtype_policy"):
+        load_experiment(PAPER, ['model.dtype_policy="bfloat16"'])  # training keeps the Keras policies
+
+
+def test_inference_model_per_policy(tiny):
+    from paper_repro.predict import inference_model, inference_policy
+
+    model = _model(tiny, "rgb")
+    assert inference_model(model, inference_policy(model, "trained")) is model
+    assert inference_model(model, "mixed_bfloat16").dtype_policy.name == "mixed_bfloat16"
+    network = inference_model(model, inference_policy(model, "bfloat16"))
+    assert isinstance(network, InferenceNetwork) and network.dtype == "bfloat16"
+    assert (network.modality, network.input_names) == ("rgb", ("rgb",))
+    with pytest.raises(PaperReproError, match="predict.dtype_policy must be"):
+        inference_policy(model, "float64")
+
+
+def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys):
+    from paper_repro.cli import main
+    from paper_repro.tum import read_trajectory
+
+    model = _model(tiny, "rgbd")
+    folder = tmp_path / "models"
+    folder.mkdir()
+    model.save(folder / "model.keras")
+    write_resolved(
+        dataclasses.replace(tiny, data=dataclasses.replace(tiny.data, cache_dir=str(tmp_path))), folder / "config.toml"
+    )
+    trajectories = {}
+    for policy in ("trained", "bfloat16"):
+        out = tmp_path / f"{policy}.txt"
+        args = ["odometry", "--model", str(folder / "model.keras"), "--sequence", str(tum / "fr1_desk_first9")]
+        assert main([*args, "--out", str(out), "--set", f'predict.dtype_policy="{policy}"']) == 0, capsys.readouterr()
+        trajectories[policy] = read_trajectory(out)
+        assert f"# inference dtype policy {'float32' if policy == 'trained' else policy}" in out.read_text()
+    f32, bf16 = trajectories["trained"], trajectories["bfloat16"]
+    assert len(f32) == len(bf16) >= 3
+    np.testing.assert_array_equal(f32.timestamps_s, bf16.timestamps_s)
+    np.testing.assert_allclose(bf16.positions_xyz_m, f32.positions_xyz_m, atol=0.02 * np.abs(f32.positions_xyz_m).max())

@@ -117,8 +117,17 @@ def test_train_and_predict_every_modality(smoke_root):
     bf16 = read_trajectory(bf16_out.trajectory_path)
     extent = np.ptp(f32.positions_xyz_m, axis=0).max()
     assert 0 < np.abs(bf16.positions_xyz_m - f32.positions_xyz_m).max() < 0.1 * extent
+    # The cast-once path: the weights held as bfloat16 variables (models.InferenceNetwork), the same windows.
+    cast_cfg = _cfg(
+        smoke_root,
+        **{"predict.dtype_policy": '"bfloat16"', "predict.results_root": f'"{smoke_root / "results-cast"}"'},
+    )
+    cast_out = predict(cast_cfg, "smoke", "smoke_fr2_desk", "fused")
+    assert "# inference dtype policy bfloat16" in cast_out.trajectory_path.read_text()
+    cast = read_trajectory(cast_out.trajectory_path)
+    assert 0 < np.abs(cast.positions_xyz_m - f32.positions_xyz_m).max() < 0.1 * extent
     with pytest.raises(PaperReproError, match="predict.dtype_policy"):
-        predict(_cfg(smoke_root, **{"predict.dtype_policy": '"bfloat16"'}), "smoke", "smoke_fr2_desk", "imu")
+        predict(_cfg(smoke_root, **{"predict.dtype_policy": '"float64"'}), "smoke", "smoke_fr2_desk", "imu")
 
 
 def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):
