@@ -265,6 +265,19 @@ def test_bfloat16_weights_are_cast_once(tiny):
     assert network.windowed(_inputs(np.random.default_rng(0), "fused", 2)).shape == (2, 2, 6)
 
 
+def test_large_weights_are_cast_in_blocks_to_the_same_values(tiny, monkeypatch):
+    from paper_repro.models import inference
+
+    model = _model(tiny, "rgbd")
+    whole = InferenceNetwork(model, "bfloat16")
+    monkeypatch.setattr(inference, "_CAST_BLOCK_ELEMENTS", 100)  # every kernel over 100 values: in row blocks
+    blocks = InferenceNetwork(model, "bfloat16")
+    assert [v.name for v in blocks.variables] == [v.name for v in whole.variables]
+    for a, b in zip(blocks.variables, whole.variables, strict=True):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a.numpy().astype(np.float32), b.numpy().astype(np.float32), err_msg=a.name)
+
+
 def test_bad_arguments(tiny):
     model = _model(tiny, "imu")
     with pytest.raises(ModelError, match="dtype must be one of float32, bfloat16"):

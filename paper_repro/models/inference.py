@@ -76,21 +76,6 @@ def _value(variable) -> tf.Tensor:
     return tf.convert_to_tensor(variable.value if hasattr(variable, "value") else variable, dtype=tf.float32)
 
 
-def _cast(value: tf.Tensor, dtype: tf.DType) -> tf.Tensor:
-    """``value`` in ``dtype``; large float32 tensors cast in row blocks (bounded extra memory)."""
-    value = tf.convert_to_tensor(value)
-    if value.dtype == dtype:
-        return value
-    n = int(np.prod(value.shape))
-    if n <= _CAST_BLOCK_ELEMENTS or value.shape.rank < 2:
-        return tf.cast(value, dtype)
-    rows = max(1, _CAST_BLOCK_ELEMENTS // int(np.prod(value.shape[1:])))
-    out = np.empty(value.shape, dtype=dtype.as_numpy_dtype)
-    for start in range(0, value.shape[0], rows):
-        out[start : start + rows] = tf.cast(value[start : start + rows], dtype).numpy()
-    return tf.convert_to_tensor(out)
-
-
 def _check_lstm(layer) -> None:
     cell = getattr(layer, "cell", layer)
     activation = getattr(cell.activation, "__name__", "")
@@ -169,11 +154,26 @@ class InferenceNetwork:
         self._windowed_fns: dict[int, Any] = {}
         self._step_fn = None
 
+    def set_jit_compile(self, jit_compile: bool) -> None:
+        """Trace the functions again, with XLA (``True``) or as plain graphs, on their next call."""
+        self.jit_compile = bool(jit_compile)
+        self._windowed_fns.clear()
+        self._step_fn = None
+
     # ----------------------------------------------------------------------------------------------------
     # Weights
 
     def _keep(self, value: tf.Tensor, name: str, dtype: tf.DType = tf.float32) -> tf.Variable:
-        variable = tf.Variable(_cast(value, dtype), trainable=False, name=name)
+        """A variable holding ``value`` cast to ``dtype``; a large weight is cast in row blocks into the variable,
+        so no second full-size copy is made while it is cast."""
+        value = tf.convert_to_tensor(value)
+        if value.dtype != dtype and value.shape.rank >= 2 and value.shape.num_elements() > _CAST_BLOCK_ELEMENTS:
+            variable = tf.Variable(tf.zeros(value.shape, dtype), trainable=False, name=name)
+            rows = max(1, _CAST_BLOCK_ELEMENTS // int(np.prod(value.shape[1:])))
+            for start in range(0, value.shape[0], rows):
+                variable[start : start + rows].assign(tf.cast(value[start : start + rows], dtype))
+        else:
+            variable = tf.Variable(tf.cast(value, dtype), trainable=False, name=name)
         self._variables.append(variable)
         return variable
 
