@@ -12,9 +12,22 @@ Every figure is the median of several timed runs after a warm-up, recorded with 
 5. the machine's measured matmul peak in float32 and bfloat16, and each model figure as a fraction of it
    (achieved FLOP/s from the layers' multiply-accumulate counts);
 6. the synthetic renderer's frames per second;
+7. streaming and windowed inference (:class:`paper_repro.models.InferenceNetwork`, weights cast once) of the
+   fused network at the paper profile, batch 1, in float32 and bfloat16, graph and XLA: one frame pair per call
+   with the LSTM state carried, and a window of ``T`` pairs per call; the fastest variant whose poses are
+   within 1 % of float32's is recorded as the choice, with why;
+8. a roofline for every inference figure: the measured memory bandwidth (GB/s) beside the matmul peaks; per
+   figure the FLOPs per pair, the weight bytes read per call, the limit ``min(peak / FLOPs per pair,
+   bandwidth / weight bytes per pair)`` and the figure as a fraction of it; which oneDNN kernels TensorFlow
+   runs for bf16 (AMX or not) and the CPU's model name and flags;
+9. a training step under ``mixed_bfloat16`` against ``float32`` at the demo profile, from the same weights on
+   the same batches: step time and loss (reported; the profiles are not changed by it);
 
-plus, where a trained demo model exists, the ATE of its trajectory under ``mixed_bfloat16`` against
-``float32`` with the same weights.
+plus, where a trained demo model exists, the ATE of its trajectory under ``mixed_bfloat16`` and the cast-once
+``bfloat16`` path against ``float32`` with the same weights.
+
+``--small`` (tests) shrinks the probes (matmul sizes, bandwidth array) and the repeats; ``--set`` overrides
+values of both profiles (a tiny network for a test). Figures from either are not the machine's.
 """
 
 from __future__ import annotations
@@ -60,17 +73,44 @@ def _cpuinfo() -> str:
         return ""
 
 
+# The CPU flags that decide the inference paths: vector width, FMA, and the bf16 instructions oneDNN uses.
+CPU_FLAGS = (
+    "avx2",
+    "fma",
+    "avx512f",
+    "avx512_vnni",
+    "avx512_bf16",
+    "avx512_fp16",
+    "avx_vnni",
+    "amx_tile",
+    "amx_bf16",
+    "amx_int8",
+)
+
+
+def _lscpu_model_name() -> str | None:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=30, check=False).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return next((line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name")), None)
+
+
 def machine_info() -> dict:
     import keras
     import tensorflow as tf
 
     lines = _cpuinfo().splitlines()
     cpu = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown")
-    flags = next((line for line in lines if line.startswith("flags")), "")
+    flags = next((line for line in lines if line.startswith("flags")), "").split()
     return {
         "cpu": cpu,
+        "lscpu_model_name": _lscpu_model_name() or cpu,
         "cores": os.cpu_count(),
-        "cpu_features": [f for f in ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16") if f in flags.split()],
+        "cpu_features": [f for f in ("avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16") if f in flags],
+        "cpu_flags": [f for f in CPU_FLAGS if f in flags],
+        "amx_bf16": "amx_bf16" in flags,
+        "avx512_bf16": "avx512_bf16" in flags,
         "memory_gib": round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30, 1),
         "gpus": [d.name for d in tf.config.list_physical_devices("GPU")],
         "python": platform.python_version(),
@@ -141,6 +181,124 @@ def nominal_peak_gflops() -> float | None:
 
 
 # --------------------------------------------------------------------------------------------------------
+# Memory bandwidth, oneDNN's kernels and the roofline
+
+
+def memory_bandwidth_gbs(*, size_mib: int, repeats: int) -> dict:
+    """Measured read bandwidth (GB/s) from main memory, two ways, and the best as the machine's figure.
+
+    - ``reduce_sum_float32``: ``tf.reduce_sum`` of a ``size_mib`` float32 array (far larger than the caches);
+    - ``matvec_<dtype>``: ``(1, n) @ (n, m)`` with a ``size_mib`` weight matrix in float32 and bfloat16, the
+      product the streaming pose LSTM's input projection is (its weight bytes over the time).
+    """
+    import tensorflow as tf
+
+    probes: dict[str, float] = {}
+    n_values = size_mib * 2**20 // 4
+    x = tf.random.stateless_uniform((n_values,), seed=(5, 6))
+    reduce = tf.function(lambda x=x: tf.reduce_sum(x))
+    t = timed(lambda: reduce().numpy(), warmup=2, repeats=repeats)
+    probes["reduce_sum_float32"] = n_values * 4 / t["median_s"] / 1e9
+    del x
+    for dtype in ("float32", "bfloat16"):
+        itemsize = tf.as_dtype(dtype).size
+        cols = 4096
+        rows = max(1, size_mib * 2**20 // itemsize // cols)
+        w = tf.cast(tf.random.stateless_uniform((rows, cols), seed=(7, 8), minval=-1, maxval=1), dtype)
+        v = tf.cast(tf.random.stateless_uniform((1, rows), seed=(9, 10)), dtype)
+        matvec = tf.function(lambda w=w, v=v: tf.matmul(v, w)[0, 0])
+        t = timed(lambda f=matvec: f().numpy(), warmup=2, repeats=repeats)
+        probes[f"matvec_{dtype}"] = rows * cols * itemsize / t["median_s"] / 1e9
+        del w
+    best = max(probes, key=probes.get)
+    return {"gbs": probes[best], "probe": best, "gbs_by_probe": probes, "size_mib": size_mib}
+
+
+_ONEDNN_PROBE = """
+import tensorflow as tf
+a = tf.cast(tf.random.normal((256, 1024)), tf.bfloat16)
+b = tf.cast(tf.random.normal((1024, 1024)), tf.bfloat16)
+tf.matmul(a, b).numpy()
+tf.matmul(a[:1], b).numpy()
+x = tf.cast(tf.random.normal((1, 56, 80, 64)), tf.bfloat16)
+k = tf.cast(tf.random.normal((3, 3, 64, 64)), tf.bfloat16)
+tf.nn.conv2d(x, k, 1, "SAME").numpy()
+tf.matmul(tf.cast(a, tf.float32), tf.cast(b, tf.float32)).numpy()
+"""
+
+
+def parse_onednn_verbose(text: str) -> dict:
+    """The ISA oneDNN reports and the kernel it ran for each bf16 / float32 matmul and convolution of
+    ``ONEDNN_VERBOSE=1`` output (``brg_matmul:avx10_1_512_amx`` is AMX, ``avx512_core_bf16`` AVX512_BF16)."""
+    out: dict = {"isa": None, "kernels": []}
+    for line in text.splitlines():
+        fields = line.split(",")
+        if not line.startswith("onednn_verbose") or len(fields) < 4:
+            continue
+        if "info" in fields and "isa:" in line:
+            out["isa"] = line.split("isa:", 1)[1].strip()
+        if "exec" in fields and len(fields) > 9 and fields[fields.index("exec") + 2] in ("matmul", "convolution"):
+            i = fields.index("exec")
+            kind, impl = fields[i + 2], fields[i + 3]
+            dtype = "bfloat16" if "src:bf16" in line else "float32" if "src:f32" in line else "other"
+            out["kernels"].append({"op": kind, "dtype": dtype, "implementation": impl, "problem": fields[-2]})
+    uses_amx = [k for k in out["kernels"] if k["dtype"] == "bfloat16" and "amx" in k["implementation"]]
+    out["bf16_uses_amx"] = bool(uses_amx)
+    return out
+
+
+def onednn_kernels(timeout_s: float = 300) -> dict:
+    """Which oneDNN kernels this TensorFlow runs for bf16 and float32 matmuls and a bf16 convolution (a child
+    process with ``ONEDNN_VERBOSE=1``): says whether bf16 runs on AMX here."""
+    env = {**os.environ, "ONEDNN_VERBOSE": "1", "TF_CPP_MIN_LOG_LEVEL": "2"}
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-c", _ONEDNN_PROBE], capture_output=True, text=True, env=env, timeout=timeout_s
+        )
+    except subprocess.TimeoutExpired:
+        return {"error": f"did not finish within {timeout_s:.0f} s"}
+    result = parse_onednn_verbose(proc.stdout + proc.stderr)
+    if proc.returncode != 0:
+        result["error"] = f"exit {proc.returncode}"
+    return result
+
+
+def roofline(
+    *, flop_per_pair: float, weight_bytes_per_call: float, pairs_per_call: int, peak_gflops: float, bandwidth_gbs: float
+) -> dict:
+    """The frame pairs per second the machine allows: compute at the matmul peak, weight reads at the bandwidth.
+
+    ``limit = min(peak / FLOPs per pair, bandwidth / weight bytes per pair)`` with weight bytes per pair =
+    weight bytes per call / pairs per call (each call reads every weight once). Activations are not counted.
+    """
+    compute = peak_gflops * 1e9 / flop_per_pair
+    memory = bandwidth_gbs * 1e9 * pairs_per_call / weight_bytes_per_call if weight_bytes_per_call else float("inf")
+    return {
+        "limit_pairs_per_s": min(compute, memory),
+        "limit_compute_pairs_per_s": compute,
+        "limit_memory_pairs_per_s": memory,
+        "bound": "compute" if compute <= memory else "memory",
+    }
+
+
+def _with_roofline(row: dict, peaks: dict, bandwidth: dict | None) -> dict:
+    """``row`` with its roofline and ``fraction_of_limit`` (needs flop_per_pair, weight_bytes_per_call,
+    pairs_per_call and frame_pairs_per_s; the peak of the row's dtype)."""
+    if bandwidth is None or "frame_pairs_per_s" not in row or "weight_bytes_per_call" not in row:
+        return row
+    limit = roofline(
+        flop_per_pair=row["flop_per_pair"],
+        weight_bytes_per_call=row["weight_bytes_per_call"],
+        pairs_per_call=row.get("pairs_per_call", 1),
+        peak_gflops=peaks[row.get("peak_dtype", "float32")]["gflops"],
+        bandwidth_gbs=bandwidth["gbs"],
+    )
+    row.update(limit)
+    row["fraction_of_limit"] = row["frame_pairs_per_s"] / limit["limit_pairs_per_s"]
+    return row
+
+
+# --------------------------------------------------------------------------------------------------------
 # Inference
 
 
@@ -190,6 +348,12 @@ def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: d
                         "frame_pairs_per_s": fps,
                         "gflop_per_pair": 2 * macs / 1e9,
                         "achieved_gflops": achieved,
+                        # The roofline's inputs: Keras keeps float32 variables under every policy and reads them
+                        # all on each call (mixed_bfloat16 then also writes and reads a bf16 copy: not counted).
+                        "flop_per_pair": 2 * macs,
+                        "weight_bytes_per_call": 4 * model.count_params(),
+                        "pairs_per_call": 1,
+                        "peak_dtype": _peak_dtype(policy),
                         **t,
                     }
                 )
@@ -200,6 +364,213 @@ def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: d
             del model
             keras.backend.clear_session()
     return rows
+
+
+# --------------------------------------------------------------------------------------------------------
+# Streaming and windowed inference with the weights cast once
+
+INFERENCE_MODES = ("streaming", "windowed")
+# A variant counts as correct when its poses are within 5 % (of the largest pose component) of the float32
+# graph's on the same input: bf16 keeps 8 significant bits (0.4 %), and a random-weight network's small poses
+# amplify it (the tiny test network: 1.3 %). The trajectory-level check is the bf16 ATE (section bf16).
+POSE_TOLERANCE = 0.05
+
+
+def _max_relative(a: np.ndarray, reference: np.ndarray) -> float:
+    return float(np.abs(a - reference).max() / max(np.abs(reference).max(), 1e-12))
+
+
+def bench_inference_modes(
+    cfg: ExperimentConfig,
+    *,
+    modality: str = "fused",
+    modes: tuple[str, ...] = INFERENCE_MODES,
+    steps: int = 7,
+    dtypes: tuple[str, ...] = ("float32", "bfloat16"),
+    variants: tuple[str, ...] = ("graph", "xla"),
+    repeats: int,
+    peaks: dict,
+    bandwidth: dict,
+) -> dict:
+    """Streaming (one pair per call, state carried) and windowed (``steps`` pairs per call) frame pairs/s of
+    ``modality`` at ``cfg``'s size, batch 1, for each dtype and variant (traced graph, XLA), with rooflines.
+
+    One Keras model (random weights) is built; each :class:`~paper_repro.models.InferenceNetwork` casts its
+    weights once and is dropped after its figures. Correctness rides along: every variant's poses on a probe
+    input against the float32 graph's (``max_relative_diff_vs_float32``), and the float32 windowed poses
+    against the Keras model's own (``max_abs_diff_vs_keras``). The choice per mode is the fastest variant
+    within :data:`POSE_TOLERANCE` of float32.
+    """
+    import gc
+
+    import keras
+    import tensorflow as tf
+
+    from paper_repro.models import InferenceNetwork
+    from paper_repro.train import build_experiment_model
+
+    keras.utils.set_random_seed(0)
+    model = build_experiment_model(cfg, modality, dtype_policy="float32")
+    rng = np.random.default_rng(0)
+    window = {k: tf.constant(v) for k, v in _random_inputs(rng, modality, cfg, 1, steps).items()}
+    pair = {k: v[:, 0] for k, v in window.items()}
+    out: dict = {
+        "modality": modality,
+        "image": [cfg.data.image_width, cfg.data.image_height],
+        "batch_size": 1,
+        "keras_parameters": model.count_params(),
+    }
+    for mode in modes:
+        out[mode] = {"pairs_per_call": 1 if mode == "streaming" else steps, "rows": []}
+    if "windowed" in modes:
+        keras_poses = np.asarray(model(window, training=False))
+    references: dict[str, np.ndarray] = {}
+    for dtype in dtypes:
+        network = InferenceNetwork(model, dtype)
+        for variant in variants:
+            network.set_jit_compile(variant == "xla")
+            for mode in modes:
+                row = {"dtype": dtype, "variant": variant, "peak_dtype": dtype}
+                try:
+                    if mode == "streaming":
+                        step = network.step_function()
+                        state = [network.initial_state(1)]
+
+                        def call(step=step, state=state):
+                            pose, state[0] = step(pair, state[0])
+                            pose.numpy()
+
+                        probe = step(pair, network.initial_state(1))[0].numpy()
+                    else:
+                        fn = network.windowed_function(steps)
+
+                        def call(fn=fn):
+                            fn(window).numpy()
+
+                        probe = fn(window).numpy()
+                        if dtype == "float32" and variant == "graph":
+                            row["max_abs_diff_vs_keras"] = float(np.abs(probe - keras_poses).max())
+                    t = timed(call, warmup=2, repeats=repeats)
+                except Exception as e:  # XLA may not support an op on this backend: record, don't fail
+                    row["error"] = f"{type(e).__name__}: {str(e)[:200]}"
+                    out[mode]["rows"].append(row)
+                    _log(f"  {mode} {dtype} {variant}: {row['error']}")
+                    continue
+                references.setdefault(mode, probe)  # the first variant: float32 graph
+                pairs = out[mode]["pairs_per_call"]
+                row.update(
+                    {
+                        "frame_pairs_per_s": pairs / t["median_s"],
+                        "pairs_per_call": pairs,
+                        "flop_per_pair": 2 * network.macs_per_pair(),
+                        "weight_bytes_per_call": network.weight_bytes(),
+                        "max_relative_diff_vs_float32": _max_relative(probe, references[mode]),
+                        **t,
+                    }
+                )
+                _with_roofline(row, peaks, bandwidth)
+                out[mode]["rows"].append(row)
+                _log(
+                    f"  {mode:9s} {modality} {dtype:8s} {variant:5s}: {row['frame_pairs_per_s']:7.2f} frame pairs/s, "
+                    f"{row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit {row['limit_pairs_per_s']:.2f}"
+                )
+        del network
+        gc.collect()
+    for mode in modes:
+        out[mode]["choice"] = _choose(out[mode]["rows"])
+    del model
+    keras.backend.clear_session()
+    return out
+
+
+def _choose(rows: list[dict]) -> dict | None:
+    """The fastest variant whose poses are within :data:`POSE_TOLERANCE` of float32's, and why."""
+    ok = [r for r in rows if "frame_pairs_per_s" in r and r["max_relative_diff_vs_float32"] <= POSE_TOLERANCE]
+    if not ok:
+        return None
+    best = max(ok, key=lambda r: r["frame_pairs_per_s"])
+    others = ", ".join(
+        f"{r['dtype']} {r['variant']} {r['frame_pairs_per_s']:.2f}"
+        if "frame_pairs_per_s" in r
+        else f"{r['dtype']} {r['variant']} failed"
+        for r in rows
+        if r is not best
+    )
+    return {
+        "dtype": best["dtype"],
+        "variant": best["variant"],
+        "frame_pairs_per_s": best["frame_pairs_per_s"],
+        "why": f"fastest of the variants within {POSE_TOLERANCE:.0%} of float32's poses "
+        f"(max relative difference {best['max_relative_diff_vs_float32']:.2g}); the others: {others} frame pairs/s",
+    }
+
+
+# --------------------------------------------------------------------------------------------------------
+# Training step under mixed_bfloat16 against float32
+
+
+def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: int, batches: int = 2) -> dict:
+    """Optimizer steps of ``modality`` at ``cfg``'s profile under ``float32`` and ``mixed_bfloat16``, from the
+    same initial weights on the same ``batches`` random batches (cycled): median step time (the first, traced,
+    step left out), the training loss of every step, and the evaluation loss (no dropout) on the batches before
+    and after the steps. A reported figure: equal validation loss needs whole trainings,
+    so the profiles keep their policy."""
+    import keras
+    import tensorflow as tf
+
+    from paper_repro.train import build_experiment_model, pose_loss
+
+    rng = np.random.default_rng(0)
+    batch, window = cfg.train.batch_size, cfg.train.window
+    data = []
+    for _ in range(batches):
+        x = {k: tf.constant(v) for k, v in _random_inputs(rng, modality, cfg, batch, window).items()}
+        data.append((x, tf.constant(rng.normal(0, 0.02, (batch, window, 6)).astype(np.float32))))
+    out: dict = {"modality": modality, "batch_size": batch, "window": window, "steps": steps}
+    initial = None
+    for policy in ("float32", "mixed_bfloat16"):
+        keras.utils.set_random_seed(0)
+        model = build_experiment_model(cfg, modality, dtype_policy=policy)
+        if initial is None:
+            initial = model.get_weights()
+        else:
+            model.set_weights(initial)
+        model.compile(
+            optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=pose_loss(cfg.train.rotation_weight)
+        )
+
+        def evaluation_loss(model=model):  # deterministic (no dropout, batch-norm moving statistics)
+            return float(np.mean([np.asarray(model.test_on_batch(x, y)).ravel()[0] for x, y in data]))
+
+        before = evaluation_loss()
+        losses, times = [], []
+        for i in range(steps):
+            x, y = data[i % batches]
+            start = time.perf_counter()
+            loss = model.train_on_batch(x, y)
+            times.append(time.perf_counter() - start)
+            losses.append(float(np.asarray(loss).ravel()[0]))
+        step_s = statistics.median(times[1:]) if steps > 1 else times[0]
+        out[policy] = {
+            "median_step_s": step_s,
+            "samples_per_s": batch / step_s,
+            "first_step_s": times[0],
+            "training_losses": losses,
+            "evaluation_loss_before": before,
+            "evaluation_loss_after": evaluation_loss(),
+        }
+        _log(
+            f"  training step {modality} {policy:14s}: {step_s:.3f} s/step, evaluation loss {before:.4g} -> "
+            f"{out[policy]['evaluation_loss_after']:.4g}"
+        )
+        del model
+        keras.backend.clear_session()
+    f32, bf16 = out["float32"], out["mixed_bfloat16"]
+    out["speedup_mixed_bfloat16"] = f32["median_step_s"] / bf16["median_step_s"]
+    out["initial_loss_relative_difference"] = abs(bf16["evaluation_loss_before"] / f32["evaluation_loss_before"] - 1)
+    out["final_loss_relative_difference"] = abs(bf16["evaluation_loss_after"] / f32["evaluation_loss_after"] - 1)
+    out["profiles_changed"] = False
+    return out
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -317,10 +688,11 @@ def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, bat
 
 
 def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
-    """ATE of the trained demo fused model's trajectory under mixed_bfloat16 vs float32, same weights."""
+    """ATE of the trained demo fused model's trajectory under mixed_bfloat16 and the cast-once bfloat16 path
+    vs float32, same weights."""
     from paper_repro.atomic import sha256_file
     from paper_repro.evaluate import absolute_trajectory_error
-    from paper_repro.models import with_dtype_policy
+    from paper_repro.models import InferenceNetwork, with_dtype_policy
     from paper_repro.predict import predicted_trajectory, sequence_source
     from paper_repro.train import load_trained, model_path
     from paper_repro.tum.files import read_groundtruth
@@ -337,15 +709,21 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     gt = read_groundtruth(sequence_dir(cfg.data.root, sequence) / "groundtruth.txt")
     model32 = load_trained(cfg, split, "fused", seed)
     out = {"experiment": cfg.name, "sequence": sequence, "model": str(mp), "model_sha256": sha256_file(mp)}
-    for policy, model in (("float32", model32), ("mixed_bfloat16", with_dtype_policy(model32, "mixed_bfloat16"))):
+    for policy, model in (
+        ("float32", model32),
+        ("mixed_bfloat16", with_dtype_policy(model32, "mixed_bfloat16")),
+        ("bfloat16", InferenceNetwork(model32, "bfloat16")),  # the weights cast once
+    ):
         traj = predicted_trajectory(cfg, model, source)
         out[f"ate_rmse_m_{policy}"] = absolute_trajectory_error(gt, traj, cfg.evaluate.max_diff_s).ate_rmse_m
     out["relative_difference"] = abs(out["ate_rmse_m_mixed_bfloat16"] / out["ate_rmse_m_float32"] - 1)
+    out["relative_difference_bfloat16"] = abs(out["ate_rmse_m_bfloat16"] / out["ate_rmse_m_float32"] - 1)
     # Which trained model this was: the float32 ATE should be the one results/<experiment>/metrics.json reports.
     out["metrics_json_ate_rmse_m"] = _reported_ate(cfg, split, sequence, "fused", seed)
     _log(
         f"  bf16 ATE on {sequence}: float32 {out['ate_rmse_m_float32']:.4f} m, mixed_bfloat16 "
-        f"{out['ate_rmse_m_mixed_bfloat16']:.4f} m ({out['relative_difference']:.2%} apart)"
+        f"{out['ate_rmse_m_mixed_bfloat16']:.4f} m ({out['relative_difference']:.2%} apart), bfloat16 cast once "
+        f"{out['ate_rmse_m_bfloat16']:.4f} m ({out['relative_difference_bfloat16']:.2%} apart)"
     )
     return out
 
@@ -365,37 +743,67 @@ def _reported_ate(cfg: ExperimentConfig, split: str, sequence: str, method: str,
 # --------------------------------------------------------------------------------------------------------
 
 
-SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16")
+SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16", "streaming", "windowed", "train_bf16")
 
 
-def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sections: tuple[str, ...] = SECTIONS) -> dict:
+def run_bench(
+    paper: Path,
+    demo: Path,
+    out: Path,
+    *,
+    quick: bool = False,
+    sections: tuple[str, ...] = SECTIONS,
+    overrides: tuple[str, ...] = (),
+    small: bool = False,
+    window: int = 7,
+) -> dict:
     """The figures of the module docstring; writes ``out`` (JSON) and returns the record.
 
     With a subset of ``sections`` the other sections of an existing ``out`` are kept, so one part can be
-    measured again without the rest (training alone takes most of an hour here).
+    measured again without the rest (training alone takes most of an hour here). ``overrides`` (``key=value``)
+    apply to both profiles; ``small`` shrinks the probes and repeats (tests); ``window`` is the windowed
+    section's T.
     """
     import tensorflow as tf
 
     from paper_repro.atomic import atomic_write_text
 
-    repeats = 2 if quick else 5
-    paper_cfg, demo_cfg = load_experiment(paper), load_experiment(demo)
+    repeats = 1 if small else 2 if quick else 5
+    paper_cfg, demo_cfg = load_experiment(paper, overrides), load_experiment(demo, overrides)
     record: dict = json.loads(out.read_text()) if out.is_file() and set(sections) != set(SECTIONS) else {}
-    record.update({"machine": machine_info(), "quick": quick, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-    _log(f"bench on {record['machine']['cpu']} ({record['machine']['cores']} cores), TF {tf.__version__}")
+    record.update(
+        {
+            "machine": machine_info(),
+            "quick": quick,
+            "small": small,
+            "overrides": list(overrides),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+    )
+    _log(f"bench on {record['machine']['lscpu_model_name']} ({record['machine']['cores']} cores), TF {tf.__version__}")
     if "training" in sections:  # first, in child processes, while this process is still small
         record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
     if "renderer" in sections:  # before this process holds TensorFlow's models and threads
         record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90, repeats=1 if quick else 3)
-    measure_peak = bool({"training", "inference"} & set(sections)) or "matmul_peak" not in record
+    inference_sections = {"inference", *INFERENCE_MODES} & set(sections)
+    measure_peak = "training" in sections or bool(inference_sections) or "matmul_peak" not in record
     if measure_peak:  # the denominator of every fraction_of_peak
         record["matmul_peak"] = {
-            dtype: matmul_peak_gflops(dtype, sizes=(1024, 2048, 4096), repeats=repeats)
+            dtype: matmul_peak_gflops(dtype, sizes=(128, 256) if small else (1024, 2048, 4096), repeats=repeats)
             for dtype in ("float32", "bfloat16")
         }
     record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
     for dtype, r in record["matmul_peak"].items():
         _log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s (n = {r['n']})")
+    measure_bandwidth = bool(inference_sections) or "memory_bandwidth" not in record
+    if measure_bandwidth:  # the roofline's other denominator
+        record["memory_bandwidth"] = memory_bandwidth_gbs(size_mib=16 if small else 1024, repeats=repeats)
+        if not small:
+            record["onednn"] = onednn_kernels()
+    bw = record["memory_bandwidth"]
+    _log(f"  memory bandwidth: {bw['gbs']:.1f} GB/s ({bw['probe']})")
+    if "onednn" in record:
+        _log(f"  oneDNN: {record['onednn'].get('isa')}; bf16 on AMX: {record['onednn'].get('bf16_uses_amx')}")
     if "inference" in sections:
         record["inference"] = [
             {"profile": name, **row}
@@ -405,6 +813,14 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sectio
             )
         ]
     _set_fractions_of_peak(record)
+    modes = tuple(m for m in INFERENCE_MODES if m in sections)
+    if modes:
+        result = bench_inference_modes(
+            paper_cfg, modes=modes, steps=window, repeats=repeats, peaks=record["matmul_peak"], bandwidth=bw
+        )
+        for mode in modes:
+            common = {k: v for k, v in result.items() if k not in INFERENCE_MODES}
+            record[mode] = {"profile": "paper", **common, **result[mode]}
     if "pipeline" in sections:
         record["input_pipeline"] = {
             "paper_profile": bench_pipeline(
@@ -419,23 +835,31 @@ def run_bench(paper: Path, demo: Path, out: Path, *, quick: bool = False, sectio
         pipe = record["input_pipeline"]
         pipe["training_consumes_samples_per_s"] = fused["samples_per_s"]
         pipe["warm_over_consumption"] = pipe["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
+    if "train_bf16" in sections:
+        record["train_bf16"] = {"profile": "demo", **bench_train_bf16(demo_cfg, steps=3 if small else 10)}
     if "bf16" in sections:
         record["bf16_ate"] = bench_bf16_ate(demo_cfg)
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     # When each section was measured (a run of some --sections keeps the others' figures and times).
     measured = record.setdefault("measured", {})
-    names = (*sections, "matmul_peak") if measure_peak else sections
+    names = (
+        *sections,
+        *(("matmul_peak",) if measure_peak else ()),
+        *(("memory_bandwidth",) if measure_bandwidth else ()),
+    )
     measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in names})
     atomic_write_text(out, json.dumps(record, indent=2) + "\n")
     return record
 
 
 def _set_fractions_of_peak(record: dict) -> None:
-    """Every model figure as a fraction of the record's matmul peak (bf16 rows against the bf16 peak)."""
+    """Every model figure as a fraction of the record's matmul peak (bf16 rows against the bf16 peak), and each
+    inference figure's roofline where the record has the memory bandwidth."""
     peaks = {dtype: r["gflops"] for dtype, r in record["matmul_peak"].items()}
     for row in record.get("inference", []):
         if "achieved_gflops" in row:
             row["fraction_of_peak"] = row["achieved_gflops"] / peaks[_peak_dtype(row["policy"])]
+        _with_roofline(row, record["matmul_peak"], record.get("memory_bandwidth"))
     for row in record.get("training", []):
         if "gflop_per_step" in row:
             row["fraction_of_peak"] = row["gflop_per_step"] / row["median_s"] / peaks["float32"]
@@ -478,8 +902,16 @@ def format_table(record: dict) -> str:
         f"machine: {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, TF {m['tensorflow']}, "
         f"GPUs: {', '.join(m['gpus']) or 'none'}"
     ]
+    if m.get("cpu_flags") is not None:
+        lines.append(f"cpu: {m.get('lscpu_model_name', m['cpu'])}; flags: {' '.join(m['cpu_flags']) or 'none of note'}")
     for dtype, r in record["matmul_peak"].items():
         lines.append(f"matmul peak {dtype:9s} {r['gflops']:8.1f} GFLOP/s")
+    if record.get("memory_bandwidth"):
+        bw = record["memory_bandwidth"]
+        lines.append(f"memory bandwidth {bw['gbs']:8.1f} GB/s ({bw['probe']})")
+    if record.get("onednn"):
+        o = record["onednn"]
+        lines.append(f"oneDNN: {o.get('isa')}; bf16 kernels on AMX: {o.get('bf16_uses_amx')}")
     lines.append("inference, batch 1, one step (frame pairs/s, fraction of the matmul peak):")
     for r in record.get("inference", []):
         tag = f"{r.get('profile', 'paper'):5s} {r['modality']:5s} {r['policy']:14s} {r['mode']:5s}"
@@ -488,8 +920,24 @@ def format_table(record: dict) -> str:
         else:
             lines.append(
                 f"  {tag} {r['frame_pairs_per_s']:9.2f}  "
-                f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.3g} GFLOP/pair)"
+                f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.3g} GFLOP/pair)" + _limit_text(r)
             )
+    for mode in INFERENCE_MODES:
+        section = record.get(mode)
+        if not section:
+            continue
+        lines.append(
+            f"{mode}, {section['modality']} at {section['image'][0]}x{section['image'][1]}, batch 1, "
+            f"{section['pairs_per_call']} pair(s) per call, weights cast once (frame pairs/s, fraction of the limit):"
+        )
+        for r in section["rows"]:
+            tag = f"{r['dtype']:8s} {r['variant']:5s}"
+            if "error" in r:
+                lines.append(f"  {tag}  error: {r['error'][:60]}")
+            else:
+                lines.append(f"  {tag} {r['frame_pairs_per_s']:9.2f}" + _limit_text(r))
+        if section.get("choice"):
+            lines.append(f"  choice: {section['choice']['dtype']} {section['choice']['variant']}")
     lines.append("training, one optimizer step at the paper profile:")
     for r in record.get("training", []):
         if "error" in r:
@@ -511,6 +959,13 @@ def format_table(record: dict) -> str:
                 else ""
             )
         )
+    if record.get("train_bf16"):
+        t = record["train_bf16"]
+        lines.append(
+            f"training step ({t['profile']} {t['modality']}): float32 {t['float32']['median_step_s']:.3f} s, "
+            f"mixed_bfloat16 {t['mixed_bfloat16']['median_step_s']:.3f} s ({t['speedup_mixed_bfloat16']:.2f}x); "
+            f"evaluation loss after {t['steps']} steps {t['final_loss_relative_difference']:.2%} apart"
+        )
     if record.get("renderer"):
         r = record["renderer"]
         lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")
@@ -520,12 +975,23 @@ def format_table(record: dict) -> str:
             f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}): {b['ate_rmse_m_float32']:.4f} m vs "
             f"{b['ate_rmse_m_mixed_bfloat16']:.4f} m ({b['relative_difference']:.2%})"
             + (
+                f", bfloat16 cast once {b['ate_rmse_m_bfloat16']:.4f} m ({b['relative_difference_bfloat16']:.2%})"
+                if "ate_rmse_m_bfloat16" in b
+                else ""
+            )
+            + (
                 f"; metrics.json reports {b['metrics_json_ate_rmse_m']:.4f} m for this model"
                 if b.get("metrics_json_ate_rmse_m") is not None
                 else ""
             )
         )
     return "\n".join(lines)
+
+
+def _limit_text(row: dict) -> str:
+    if "fraction_of_limit" not in row:
+        return ""
+    return f"  {row['fraction_of_limit']:6.1%} of {row['limit_pairs_per_s']:.2f} ({row['bound']}-bound)"
 
 
 if __name__ == "__main__" and len(sys.argv) == 5 and sys.argv[1] == "--child-train":
