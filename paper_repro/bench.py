@@ -387,13 +387,15 @@ def bench_inference_modes(
     modes: tuple[str, ...] = INFERENCE_MODES,
     steps: int = 7,
     dtypes: tuple[str, ...] = ("float32", "bfloat16"),
+    layouts: tuple[str, ...] = ("ab", "ba"),
     variants: tuple[str, ...] = ("graph", "xla"),
     repeats: int,
     peaks: dict,
     bandwidth: dict,
 ) -> dict:
     """Streaming (one pair per call, state carried) and windowed (``steps`` pairs per call) frame pairs/s of
-    ``modality`` at ``cfg``'s size, batch 1, for each dtype and variant (traced graph, XLA), with rooflines.
+    ``modality`` at ``cfg``'s size, batch 1, for each dtype, LSTM weight layout
+    (:data:`~paper_repro.models.inference.WEIGHT_LAYOUTS`) and variant (traced graph, XLA), with rooflines.
 
     One Keras model (random weights) is built; each :class:`~paper_repro.models.InferenceNetwork` casts its
     weights once and is dropped after its figures. Correctness rides along: every variant's poses on a probe
@@ -425,12 +427,12 @@ def bench_inference_modes(
     if "windowed" in modes:
         keras_poses = np.asarray(model(window, training=False))
     references: dict[str, np.ndarray] = {}
-    for dtype in dtypes:
-        network = InferenceNetwork(model, dtype)
+    for dtype, layout in ((d, lay) for d in dtypes for lay in layouts):
+        network = InferenceNetwork(model, dtype, weight_layout=layout)
         for variant in variants:
             network.set_jit_compile(variant == "xla")
             for mode in modes:
-                row = {"dtype": dtype, "variant": variant, "peak_dtype": dtype}
+                row = {"dtype": dtype, "layout": layout, "variant": variant, "peak_dtype": dtype}
                 try:
                     if mode == "streaming":
                         step = network.step_function()
@@ -448,15 +450,15 @@ def bench_inference_modes(
                             fn(window).numpy()
 
                         probe = fn(window).numpy()
-                        if dtype == "float32" and variant == "graph":
+                        if (dtype, layout, variant) == ("float32", "ab", "graph"):
                             row["max_abs_diff_vs_keras"] = float(np.abs(probe - keras_poses).max())
                     t = timed(call, warmup=2, repeats=repeats)
                 except Exception as e:  # XLA may not support an op on this backend: record, don't fail
                     row["error"] = f"{type(e).__name__}: {str(e)[:200]}"
                     out[mode]["rows"].append(row)
-                    _log(f"  {mode} {dtype} {variant}: {row['error']}")
+                    _log(f"  {mode} {dtype} {layout} {variant}: {row['error']}")
                     continue
-                references.setdefault(mode, probe)  # the first variant: float32 graph
+                references.setdefault(mode, probe)  # the first variant: float32, Keras' layout, graph
                 pairs = out[mode]["pairs_per_call"]
                 row.update(
                     {
@@ -471,8 +473,9 @@ def bench_inference_modes(
                 _with_roofline(row, peaks, bandwidth)
                 out[mode]["rows"].append(row)
                 _log(
-                    f"  {mode:9s} {modality} {dtype:8s} {variant:5s}: {row['frame_pairs_per_s']:7.2f} frame pairs/s, "
-                    f"{row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit {row['limit_pairs_per_s']:.2f}"
+                    f"  {mode:9s} {modality} {dtype:8s} {layout} {variant:5s}: {row['frame_pairs_per_s']:7.2f} "
+                    f"frame pairs/s, {row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit "
+                    f"{row['limit_pairs_per_s']:.2f}"
                 )
         del network
         gc.collect()
@@ -490,14 +493,15 @@ def _choose(rows: list[dict]) -> dict | None:
         return None
     best = max(ok, key=lambda r: r["frame_pairs_per_s"])
     others = ", ".join(
-        f"{r['dtype']} {r['variant']} {r['frame_pairs_per_s']:.2f}"
+        f"{r['dtype']} {r['layout']} {r['variant']} {r['frame_pairs_per_s']:.2f}"
         if "frame_pairs_per_s" in r
-        else f"{r['dtype']} {r['variant']} failed"
+        else f"{r['dtype']} {r['layout']} {r['variant']} failed"
         for r in rows
         if r is not best
     )
     return {
         "dtype": best["dtype"],
+        "layout": best["layout"],
         "variant": best["variant"],
         "frame_pairs_per_s": best["frame_pairs_per_s"],
         "why": f"fastest of the variants within {POSE_TOLERANCE:.0%} of float32's poses "
@@ -931,13 +935,14 @@ def format_table(record: dict) -> str:
             f"{section['pairs_per_call']} pair(s) per call, weights cast once (frame pairs/s, fraction of the limit):"
         )
         for r in section["rows"]:
-            tag = f"{r['dtype']:8s} {r['variant']:5s}"
+            tag = f"{r['dtype']:8s} {r['layout']} {r['variant']:5s}"
             if "error" in r:
                 lines.append(f"  {tag}  error: {r['error'][:60]}")
             else:
                 lines.append(f"  {tag} {r['frame_pairs_per_s']:9.2f}" + _limit_text(r))
         if section.get("choice"):
-            lines.append(f"  choice: {section['choice']['dtype']} {section['choice']['variant']}")
+            c = section["choice"]
+            lines.append(f"  choice: {c['dtype']} {c['layout']} {c['variant']}")
     lines.append("training, one optimizer step at the paper profile:")
     for r in record.get("training", []):
         if "error" in r:

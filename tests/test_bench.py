@@ -87,8 +87,8 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
     for mode, pairs in (("streaming", 1), ("windowed", 3)):
         section = record[mode]
         assert (section["modality"], section["image"], section["pairs_per_call"]) == ("fused", [48, 32], pairs)
-        assert {(r["dtype"], r["variant"]) for r in section["rows"]} == {
-            (d, v) for d in ("float32", "bfloat16") for v in ("graph", "xla")
+        assert {(r["dtype"], r["layout"], r["variant"]) for r in section["rows"]} == {
+            (d, lay, v) for d in ("float32", "bfloat16") for lay in ("ab", "ba") for v in ("graph", "xla")
         }
         for row in section["rows"]:
             if "error" in row:  # XLA may refuse an op on some backends: recorded, not raised
@@ -105,8 +105,10 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
                 assert key in row, (mode, row["dtype"], row["variant"], key)
             assert row["fraction_of_limit"] == pytest.approx(row["frame_pairs_per_s"] / row["limit_pairs_per_s"])
             assert row["max_relative_diff_vs_float32"] <= POSE_TOLERANCE
-        f32 = next(r for r in section["rows"] if (r["dtype"], r["variant"]) == ("float32", "graph"))
-        bf16 = next(r for r in section["rows"] if (r["dtype"], r["variant"]) == ("bfloat16", "graph"))
+        f32 = next(r for r in section["rows"] if (r["dtype"], r["layout"], r["variant"]) == ("float32", "ab", "graph"))
+        bf16 = next(
+            r for r in section["rows"] if (r["dtype"], r["layout"], r["variant"]) == ("bfloat16", "ba", "graph")
+        )
         assert bf16["weight_bytes_per_call"] < 0.6 * f32["weight_bytes_per_call"]  # bf16 variables
         assert section["choice"]["dtype"] in ("float32", "bfloat16") and "fastest" in section["choice"]["why"]
     assert record["windowed"]["rows"][0]["max_abs_diff_vs_keras"] < 1e-5  # float32 graph: the Keras function

@@ -113,9 +113,26 @@ def test_windowed_float32_other_architectures(tiny, rng, changes):
     np.testing.assert_allclose(InferenceNetwork(model, "float32").windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
 
 
-def test_windowed_input_projection_is_one_matrix_product_per_layer(tiny):
+def test_both_weight_layouts_compute_the_same_function(tiny, rng):
+    model = _model(tiny, "fused")
+    x = _inputs(rng, "fused", 7)
+    expected = _keras(model, x)
+    for layout in ("ab", "ba"):
+        network = InferenceNetwork(model, "float32", weight_layout=layout)
+        assert network.weight_layout == layout
+        np.testing.assert_allclose(network.windowed(x), expected, rtol=RTOL, atol=ATOL, err_msg=layout)
+    assert InferenceNetwork(model, "bfloat16").weight_layout == "ba"  # "auto"
+    assert InferenceNetwork(model, "float32").weight_layout == "ab"
+    bf16 = {layout: InferenceNetwork(model, "bfloat16", weight_layout=layout).windowed(x) for layout in ("ab", "ba")}
+    np.testing.assert_allclose(bf16["ab"], bf16["ba"], rtol=1e-2, atol=1e-4)
+    with pytest.raises(ModelError, match="weight_layout must be one of auto, ab, ba"):
+        InferenceNetwork(model, "float32", weight_layout="ca")
+
+
+@pytest.mark.parametrize("layout", ["ab", "ba"])
+def test_windowed_input_projection_is_one_matrix_product_per_layer(tiny, layout):
     """Each pose-LSTM input kernel is read by exactly one MatMul per window, whatever T."""
-    network = InferenceNetwork(_model(tiny, "rgbd"), "float32")
+    network = InferenceNetwork(_model(tiny, "rgbd"), "bfloat16", weight_layout=layout)
     graph = network.windowed_function(7).get_concrete_function().graph
     placeholders = {}  # the graph's placeholder of each captured variable -> the variable's name
     for external, internal in graph.captures:
@@ -246,11 +263,10 @@ def test_bfloat16_weights_are_cast_once(tiny):
         "pose_head_bias",
         *(f"{p}_{i}_bias" for p, n in (("imu_lstm", 2), ("pose_lstm", 2)) for i in range(1, n + 1)),
     }
-    assert (
-        by_name["pose_lstm_1_kernel"].dtype == tf.bfloat16 and tuple(by_name["pose_lstm_1_kernel"].shape) == big_shape
-    )
+    assert by_name["pose_lstm_1_kernel"].dtype == tf.bfloat16
+    assert tuple(by_name["pose_lstm_1_kernel"].shape) == big_shape[::-1]  # the "ba" layout (auto in bfloat16)
     assert all(v.dtype == tf.bfloat16 for n, v in by_name.items() if "conv" in n)
-    assert not any(tuple(v.shape) == big_shape for v in network.variables if v.dtype == tf.float32)
+    assert not any(tuple(v.shape) in (big_shape, big_shape[::-1]) for v in network.variables if v.dtype == tf.float32)
     assert network.weight_bytes() < 0.6 * sum(int(np.prod(v.shape)) * 4 for v in model.weights)
     # No weight is cast in the traced computation: every Cast reads an activation, none a variable.
     graph = network.windowed_function(7).get_concrete_function().graph
@@ -265,13 +281,14 @@ def test_bfloat16_weights_are_cast_once(tiny):
     assert network.windowed(_inputs(np.random.default_rng(0), "fused", 2)).shape == (2, 2, 6)
 
 
-def test_large_weights_are_cast_in_blocks_to_the_same_values(tiny, monkeypatch):
+@pytest.mark.parametrize(("dtype", "layout"), [("bfloat16", "ab"), ("bfloat16", "ba"), ("float32", "ba")])
+def test_large_weights_are_cast_in_blocks_to_the_same_values(tiny, monkeypatch, dtype, layout):
     from paper_repro.models import inference
 
     model = _model(tiny, "rgbd")
-    whole = InferenceNetwork(model, "bfloat16")
+    whole = InferenceNetwork(model, dtype, weight_layout=layout)
     monkeypatch.setattr(inference, "_CAST_BLOCK_ELEMENTS", 100)  # every kernel over 100 values: in row blocks
-    blocks = InferenceNetwork(model, "bfloat16")
+    blocks = InferenceNetwork(model, dtype, weight_layout=layout)
     assert [v.name for v in blocks.variables] == [v.name for v in whole.variables]
     for a, b in zip(blocks.variables, whole.variables, strict=True):
         assert a.dtype == b.dtype

@@ -15,6 +15,8 @@ What is computed is the Keras model's function at inference (dropout off), layer
   whole window as one matrix product, ``(B * T, F) @ (F, 4U)``, so each input weight is read once per window;
   then the small recurrent part ``h @ (U, 4U)`` step by step. (Keras' LSTM on a CPU multiplies the input by
   the kernel step by step, reading the 143,488 x 4,000 kernel of the paper's fused network ``T`` times.)
+  The LSTM weights may be stored transposed, ``(4U, F)`` (``weight_layout``, :data:`WEIGHT_LAYOUTS`): the
+  same products with oneDNN reading the weights in the other order.
 - the pose head and the de-standardisation, in float32.
 
 In ``bfloat16`` the matrix products and convolutions take bfloat16 operands (oneDNN accumulates in float32
@@ -47,12 +49,17 @@ import tensorflow as tf
 from paper_repro.errors import ModelError
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
+# How the LSTM weights are stored: "ab" (F, 4U) as Keras holds them, "ba" (4U, F) multiplied with transpose_b.
+# "auto": "ba" in bfloat16, "ab" in float32. On this kit's 2-core AMX Xeon (shared, so noisy), oneDNN's bf16
+# (1, F) @ (F, N) product read its weights at 4-7 GB/s in "ab" and 8-14 GB/s in "ba", and equally fast at
+# 7 rows; in float32 neither layout was consistently faster. The bench measures both (its choice says which).
+WEIGHT_LAYOUTS: tuple[str, ...] = ("auto", "ab", "ba")
 
 # Above this many elements a weight is cast to the inference dtype in row blocks, so the paper's 574 M-weight
 # LSTM kernel never needs a second float32 copy (2.3 GB) while it is cast.
 _CAST_BLOCK_ELEMENTS = 1 << 24
 
-__all__ = ["INFERENCE_DTYPES", "InferenceNetwork", "StreamingOdometry"]
+__all__ = ["INFERENCE_DTYPES", "WEIGHT_LAYOUTS", "InferenceNetwork", "StreamingOdometry"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,10 +72,11 @@ class _Conv:
 
 @dataclasses.dataclass(frozen=True)
 class _LSTM:
-    kernel: tf.Variable  # (F, 4U), compute dtype
-    recurrent_kernel: tf.Variable  # (U, 4U), compute dtype
+    kernel: tf.Variable  # (F, 4U) in the "ab" layout, (4U, F) in "ba"; compute dtype
+    recurrent_kernel: tf.Variable  # (U, 4U) or (4U, U); compute dtype
     bias: tf.Variable  # (4U,), float32
-    units: int
+    inputs: int  # F
+    units: int  # U
 
 
 def _value(variable) -> tf.Tensor:
@@ -97,18 +105,24 @@ class InferenceNetwork:
         dtype: ``"bfloat16"`` or ``"float32"`` (:data:`INFERENCE_DTYPES`), the dtype of every convolution and
             matrix-product weight.
         jit_compile: compile the traced functions with XLA.
+        weight_layout: how the LSTM weights are stored (:data:`WEIGHT_LAYOUTS`); the same products either way.
 
     See the module docstring for what is computed and the two modes.
     """
 
-    def __init__(self, model, dtype: str = "bfloat16", *, jit_compile: bool = False):
+    def __init__(self, model, dtype: str = "bfloat16", *, jit_compile: bool = False, weight_layout: str = "auto"):
         from paper_repro.models.odometry import ENCODER_NAMES, STATISTICS_NAMES, OdometryModel
 
         if not isinstance(model, OdometryModel):
             raise ModelError(f"expected a paper_repro OdometryModel. Received: {type(model).__name__}")
         if dtype not in INFERENCE_DTYPES:
             raise ModelError(f"dtype must be one of {', '.join(INFERENCE_DTYPES)}. Received: dtype={dtype!r}")
+        if weight_layout not in WEIGHT_LAYOUTS:
+            raise ModelError(
+                f"weight_layout must be one of {', '.join(WEIGHT_LAYOUTS)}. Received: weight_layout={weight_layout!r}"
+            )
         self.dtype = dtype
+        self.weight_layout = ("ba" if dtype == "bfloat16" else "ab") if weight_layout == "auto" else weight_layout
         self.compute_dtype = tf.as_dtype(dtype)
         self.jit_compile = bool(jit_compile)
         self.modality = model.modality
@@ -146,10 +160,9 @@ class InferenceNetwork:
         self._pose_mean = self._keep(_value(pose.mean), "pose_mean")
         self._pose_std = self._keep(_value(pose.std), "pose_std")
         n_features = sum(self._feature_sizes().values())
-        if self._pose_lstm[0].kernel.shape[0] != n_features:
+        if self._pose_lstm[0].inputs != n_features:
             raise ModelError(
-                f"{model.name}: pose_lstm_1 takes {self._pose_lstm[0].kernel.shape[0]} features, the encoders give "
-                f"{n_features}"
+                f"{model.name}: pose_lstm_1 takes {self._pose_lstm[0].inputs} features, the encoders give {n_features}"
             )
         self._windowed_fns: dict[int, Any] = {}
         self._step_fn = None
@@ -163,17 +176,26 @@ class InferenceNetwork:
     # ----------------------------------------------------------------------------------------------------
     # Weights
 
-    def _keep(self, value: tf.Tensor, name: str, dtype: tf.DType = tf.float32) -> tf.Variable:
-        """A variable holding ``value`` cast to ``dtype``; a large weight is cast in row blocks into the variable,
-        so no second full-size copy is made while it is cast."""
+    def _keep(
+        self, value: tf.Tensor, name: str, dtype: tf.DType = tf.float32, *, transpose: bool = False
+    ) -> tf.Variable:
+        """A variable holding ``value`` cast to ``dtype`` (and transposed); a large weight is cast in row blocks
+        into the variable, so no second full-size copy is made while it is cast or transposed."""
         value = tf.convert_to_tensor(value)
-        if value.dtype != dtype and value.shape.rank >= 2 and value.shape.num_elements() > _CAST_BLOCK_ELEMENTS:
-            variable = tf.Variable(tf.zeros(value.shape, dtype), trainable=False, name=name)
-            rows = max(1, _CAST_BLOCK_ELEMENTS // int(np.prod(value.shape[1:])))
+        large = value.shape.rank == 2 and value.shape.num_elements() > _CAST_BLOCK_ELEMENTS
+        if large and (value.dtype != dtype or transpose):
+            shape = value.shape[::-1] if transpose else value.shape
+            variable = tf.Variable(tf.zeros(shape, dtype), trainable=False, name=name)
+            rows = max(1, _CAST_BLOCK_ELEMENTS // int(value.shape[1]))
             for start in range(0, value.shape[0], rows):
-                variable[start : start + rows].assign(tf.cast(value[start : start + rows], dtype))
+                block = tf.cast(value[start : start + rows], dtype)
+                if transpose:
+                    variable[:, start : start + rows].assign(tf.transpose(block))
+                else:
+                    variable[start : start + rows].assign(block)
         else:
-            variable = tf.Variable(tf.cast(value, dtype), trainable=False, name=name)
+            value = tf.cast(value, dtype)
+            variable = tf.Variable(tf.transpose(value) if transpose else value, trainable=False, name=name)
         self._variables.append(variable)
         return variable
 
@@ -206,10 +228,14 @@ class InferenceNetwork:
     def _lstm(self, layer, name: str) -> _LSTM:
         _check_lstm(layer)
         cell = layer.cell
+        ba = self.weight_layout == "ba"
         return _LSTM(
-            kernel=self._keep(_value(cell.kernel), f"{name}_kernel", self.compute_dtype),
-            recurrent_kernel=self._keep(_value(cell.recurrent_kernel), f"{name}_recurrent_kernel", self.compute_dtype),
+            kernel=self._keep(_value(cell.kernel), f"{name}_kernel", self.compute_dtype, transpose=ba),
+            recurrent_kernel=self._keep(
+                _value(cell.recurrent_kernel), f"{name}_recurrent_kernel", self.compute_dtype, transpose=ba
+            ),
             bias=self._keep(_value(cell.bias), f"{name}_bias"),
+            inputs=int(cell.kernel.shape[0]),
             units=int(cell.units),
         )
 
@@ -262,9 +288,9 @@ class InferenceNetwork:
                 kh, kw, c_in, c_out = conv.kernel.shape
                 macs += h * w * c_out * kh * kw * c_in
         for lstm in self._imu_lstm:
-            macs += self.imu_samples * 4 * lstm.units * (lstm.kernel.shape[0] + lstm.units)
+            macs += self.imu_samples * 4 * lstm.units * (lstm.inputs + lstm.units)
         for lstm in self._pose_lstm:
-            macs += 4 * lstm.units * (lstm.kernel.shape[0] + lstm.units)
+            macs += 4 * lstm.units * (lstm.inputs + lstm.units)
         return int(macs + np.prod(self._head_kernel.shape))
 
     # ----------------------------------------------------------------------------------------------------
@@ -311,11 +337,12 @@ class InferenceNetwork:
         """
         cdt = self.compute_dtype
         batch, steps, n_in = tf.shape(x)[0], x.shape[1], x.shape[2]
-        z_in = tf.matmul(tf.reshape(x, (-1, n_in)), lstm.kernel)  # (B * T, 4U): each weight read once
+        ba = self.weight_layout == "ba"
+        z_in = tf.matmul(tf.reshape(x, (-1, n_in)), lstm.kernel, transpose_b=ba)  # (B * T, 4U): each weight once
         z_in = tf.reshape(tf.cast(z_in, tf.float32) + lstm.bias, (batch, steps, 4 * lstm.units))
         outputs = []
         for t in range(steps):
-            z = z_in[:, t] + tf.cast(tf.matmul(tf.cast(h, cdt), lstm.recurrent_kernel), tf.float32)
+            z = z_in[:, t] + tf.cast(tf.matmul(tf.cast(h, cdt), lstm.recurrent_kernel, transpose_b=ba), tf.float32)
             zi, zf, zc, zo = tf.split(z, 4, axis=1)
             c = tf.sigmoid(zf) * c + tf.sigmoid(zi) * tf.tanh(zc)
             h = tf.sigmoid(zo) * tf.tanh(c)
