@@ -698,13 +698,14 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     from paper_repro.evaluate import absolute_trajectory_error
     from paper_repro.models import InferenceNetwork, with_dtype_policy
     from paper_repro.predict import predicted_trajectory, sequence_source
-    from paper_repro.train import load_trained, model_path
+    from paper_repro.train import load_trained
     from paper_repro.tum.files import read_groundtruth
     from paper_repro.tum.layout import sequence_dir
+    from paper_repro.weights import trained_model_path
 
     split = next(iter(cfg.splits))
     seed = cfg.train.seeds[0]
-    mp = model_path(cfg, split, "fused", seed)
+    mp = trained_model_path(cfg, split, "fused", seed)  # the run's, else the shipped copy (what predict loads)
     if not mp.is_file():
         _log(f"  bf16 ATE: no trained fused model of {cfg.name!r} (run make demo first); skipped")
         return None
