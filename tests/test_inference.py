@@ -1,142 +1,356 @@
-"""The inference paths (`paper-repro odometry`, `predict`) on the real fr1/desk frames, with networks whose output
-is known: an untrained network whose pose statistics are mean = m, std ~ 0 outputs m for every frame pair, so the
-trajectory it writes is fixed by the frames it sees, how the pairs are chained and which network estimates each.
-"""
+"""The inference path with the weights cast once (models.InferenceNetwork): the windowed mode is the Keras
+model's function, the streaming mode replays prediction's windows, bfloat16 stays close to float32, the
+weights are held once in bfloat16, and predict / odometry take ``predict.dtype_policy = "bfloat16"``."""
 
 from __future__ import annotations
 
-import json
-import shutil
-from pathlib import Path
+import dataclasses
+import gc
+import weakref
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+import tensorflow as tf
 
-from paper_repro.cli import main
 from paper_repro.config import load_experiment, write_resolved
+from paper_repro.data import SequenceSamples
+from paper_repro.errors import ConfigError, ModelError, PaperReproError
+from paper_repro.models import (
+    MODALITIES,
+    MODALITY_INPUTS,
+    InferenceNetwork,
+    StreamingOdometry,
+    build_model,
+    imu_samples_per_step,
+)
 
 from .conftest import REPO
 
-SMOKE = REPO / "experiments" / "smoke.toml"
-# The rows of groundtruth.txt within 0.055 s of the second 10 Hz frame are cut: that frame has no ground truth,
-# and (imu.edge_trim_s = 0.02) the IMU has no sample from 0.075 s before it to 0.075 s after it. With
-# imu.bridge_max_gap_s = 0.05 the 0.11 s gap is not bridged: the first two pairs have no IMU, the third has.
-MOTION_IMU = np.array([0.01, -0.02, 0.03, 0.02, -0.01, 0.04])
-MOTION_RGBD = np.array([-0.03, 0.01, 0.02, -0.05, 0.03, 0.01])
-MOTION_RGB = np.array([0.0, 0.04, -0.01, 0.01, 0.06, -0.02])
-
-
-def _motion(v: np.ndarray) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, :3] = Rotation.from_rotvec(v[3:]).as_matrix()
-    m[:3, 3] = v[:3]
-    return m
-
-
-def _chain(motions: list[np.ndarray]) -> np.ndarray:
-    """Poses from the identity, each the previous one times the pair's motion (T_{k+1} = T_k M_k)."""
-    poses = [np.eye(4)]
-    for v in motions:
-        poses.append(poses[-1] @ _motion(v))
-    return np.array(poses)
-
-
-def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    rows = np.loadtxt(path, comments="#")
-    poses = np.tile(np.eye(4), (len(rows), 1, 1))
-    poses[:, :3, :3] = Rotation.from_quat(rows[:, 4:8]).as_matrix()
-    poses[:, :3, 3] = rows[:, 1:4]
-    return rows[:, 0], poses
+PAPER = REPO / "experiments" / "paper.toml"
+TINY_HW = (32, 48)
+TINY_LAYERS = (
+    '[{name="conv1", kernel=5, stride=2, channels=4}, {name="conv2", kernel=3, stride=2, channels=8},'
+    ' {name="conv3", kernel=3, stride=1, channels=8}, {name="conv6", kernel=3, stride=2, channels=8}]'
+)
+TINY = [
+    f"model.rgb_layers={TINY_LAYERS}",
+    f"model.depth_layers={TINY_LAYERS}",
+    "model.pose_lstm_units=8",
+    "model.imu_lstm_units=4",
+    f"data.image_height={TINY_HW[0]}",
+    f"data.image_width={TINY_HW[1]}",
+]
+RTOL, ATOL = 1e-5, 1e-6  # float32 rounding
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory, tum):
-    """A copy of fr1_desk_first9 with a ground-truth gap and its imu.txt, and three constant networks."""
-    from paper_repro.imu import write_sequence_imu
-    from paper_repro.models import set_input_statistics
-    from paper_repro.train import build_experiment_model, run_dir
-
-    root = tmp_path_factory.mktemp("inference")
-    folder = root / "data" / "desk"
-    shutil.copytree(tum / "fr1_desk_first9", folder)
-    lines = (folder / "rgb.txt").read_text().splitlines()
-    stamps = np.array([float(line.split()[0]) for line in lines if not line.startswith("#")])
-    frames = stamps[[0, 3, 6, 8]]  # the 10 Hz frames (tests/test_samples.py)
-    gt_lines = (folder / "groundtruth.txt").read_text().splitlines()
-    keep = [g for g in gt_lines if g.startswith("#") or abs(float(g.split()[0]) - frames[1]) >= 0.055]
-    (folder / "groundtruth.txt").write_text("\n".join(keep) + "\n")
-    overrides = [
-        'data.source="tum"',
-        f'data.root="{root / "data"}"',
-        f'data.cache_dir="{root / "cache"}"',
-        f'train.runs_root="{root / "runs"}"',
-        f'predict.results_root="{root / "results"}"',
-        "train.window=2",
-        "imu.edge_trim_s=0.02",
-        "imu.bridge_max_gap_s=0.05",
-        'splits.smoke.train=["other"]',
-        "splits.smoke.validation=[]",
-        'splits.smoke.test=["desk"]',
-    ]
-    cfg = load_experiment(SMOKE, overrides)
-    write_sequence_imu(folder, cfg.imu)
-    models = {}
-    for modality, motion in (("imu", MOTION_IMU), ("rgbd", MOTION_RGBD), ("rgb", MOTION_RGB)):
-        model = build_experiment_model(cfg, modality)
-        set_input_statistics(model, pose_mean=motion, pose_std=np.full(6, 1e-7))
-        out = run_dir(cfg, "smoke", modality, 0)
-        out.mkdir(parents=True)
-        model.save(out / "model.keras")
-        write_resolved(cfg, out / "config.toml")
-        models[modality] = out / "model.keras"
-    return {"cfg": cfg, "folder": folder, "frames": frames, "models": models, "root": root}
+def tiny():
+    return load_experiment(PAPER, TINY)
 
 
-def _assert_trajectory(path: Path, frames: np.ndarray, motions: list[np.ndarray]) -> None:
-    stamps, poses = _read_tum(path)
-    np.testing.assert_allclose(stamps, frames, atol=1e-6)
-    np.testing.assert_allclose(poses, _chain(motions), atol=2e-5)
-
-
-def test_odometry_writes_the_networks_motion_at_every_frame(setup, tmp_path, capsys):
-    out = tmp_path / "rgb.txt"
-    args = ["odometry", "--model", str(setup["models"]["rgb"]), "--sequence", str(setup["folder"]), "--out", str(out)]
-    assert main(args) == 0
-    _assert_trajectory(out, setup["frames"], [MOTION_RGB] * 3)
-    coverage = json.loads(out.with_name("rgb.coverage.json").read_text())
-    assert coverage["frames"] == 4 and coverage["pairs"] == 3 and coverage["frame_rate_hz"] == 10.0
-    # The second frame lies in the ground-truth gap: no ground truth there, and neither pair touching it has a target.
-    assert coverage["frames_without_groundtruth"] == 1 and coverage["pairs_without_target"] == 2
-    assert coverage["image_breaks_s"] == [] and "imu" not in coverage
-    assert f"by the rgb network {setup['models']['rgb']}" in out.read_text()
-
-
-def test_odometry_hands_pairs_without_imu_to_the_fallback(setup, tmp_path, capsys):
-    out = tmp_path / "imu.txt"
-    args = ["odometry", "--model", str(setup["models"]["imu"]), "--sequence", str(setup["folder"]), "--out", str(out)]
-    assert main(args) == 2
-    assert "2 frame pairs in 1 spans" in capsys.readouterr().err and not out.exists()
-    assert main([*args, "--fallback-model", str(setup["models"]["rgbd"])]) == 0
-    # Pairs 0 and 1 reach into the gap (no IMU): the rgbd network's motion; pair 2 has IMU: the imu network's.
-    _assert_trajectory(out, setup["frames"], [MOTION_RGBD, MOTION_RGBD, MOTION_IMU])
-    imu = json.loads(out.with_name("imu.coverage.json").read_text())["imu"]
-    f = setup["frames"]
-    assert imu["pairs_handed_over"] == 2 and imu["handed_over_spans_s"] == [[round(f[0], 6), round(f[2], 6)]]
-    assert imu["pairs_bridged"] == 0 and imu["bridged_gaps_s"] == [] and len(imu["long_gaps_s"]) == 1
-    a, b = imu["long_gaps_s"][0]
-    assert a < f[1] - 0.05 and b > f[1] + 0.05 and b - a == pytest.approx(0.11, abs=0.011)
-    assert str(setup["models"]["rgbd"]) in imu["handed_to"]
-
-
-def test_predict_uses_the_splits_runs_with_the_same_result(setup):
-    from paper_repro.predict import predict
-
-    cfg = setup["cfg"]
-    result = predict(cfg, "smoke", "desk", "imu")  # the split's rgbd run estimates the pairs without IMU
-    assert (
-        result.trajectory_path
-        == setup["root"] / "results" / "smoke" / "trajectories" / "smoke" / "desk" / "imu-seed0.txt"
+def _model(cfg, modality, seed=0, **changes):
+    model = build_model(
+        dataclasses.replace(cfg.model, **changes),
+        image_height=cfg.data.image_height,
+        image_width=cfg.data.image_width,
+        imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
+        modality=modality,
     )
-    _assert_trajectory(result.trajectory_path, setup["frames"], [MOTION_RGBD, MOTION_RGBD, MOTION_IMU])
-    _assert_trajectory(predict(cfg, "smoke", "desk", "rgb").trajectory_path, setup["frames"], [MOTION_RGB] * 3)
+    rng = np.random.default_rng(seed)
+    for v in model.weights:  # trained-looking weights: batch-norm statistics and input / output statistics set
+        value = rng.normal(0, 0.1, v.shape)
+        if "variance" in v.path or v.path.endswith("/std"):
+            value = np.abs(value) + 0.5
+        if v.path.endswith("rgb_normalization/mean"):
+            value = rng.uniform(80, 160, v.shape)
+        v.assign(value.astype(np.float32))
+    return model
+
+
+def _inputs(rng, modality, steps, batch=2):
+    h, w = TINY_HW
+    every = {
+        "rgb": rng.uniform(0, 255, (batch, steps, h, w, 6)),
+        "depth": rng.uniform(0, 10, (batch, steps, h, w, 2)),
+        "imu": rng.normal(0, 1, (batch, steps, 10, 6)),
+    }
+    return {k: every[k].astype(np.float32) for k in MODALITY_INPUTS[modality]}
+
+
+def _keras(model, inputs):
+    return np.asarray(model(inputs, training=False))
+
+
+# --------------------------------------------------------------------------------------------------------
+# Windowed: the Keras model's function
+
+
+@pytest.mark.parametrize("modality", MODALITIES)
+def test_windowed_float32_is_the_keras_model(tiny, rng, modality):
+    model = _model(tiny, modality)
+    network = InferenceNetwork(model, "float32")
+    for steps in (7, 1, 3):
+        x = _inputs(rng, modality, steps)
+        got = network.windowed(x).numpy()
+        assert got.shape == (2, steps, 6) and got.dtype == np.float32
+        np.testing.assert_allclose(got, _keras(model, x), rtol=RTOL, atol=ATOL)
+    # Called like the Keras model (what predict_relative does); inference only.
+    np.testing.assert_allclose(np.asarray(network(x, training=False)), _keras(model, x), rtol=RTOL, atol=ATOL)
+    with pytest.raises(ModelError, match="training=False"):
+        network(x, training=True)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"feature_reduction": "avgpool", "pose_lstm_layers": 1},
+        {"batch_norm": False, "imu_lstm_layers": 1, "pose_lstm_layers": 3},
+    ],
+)
+def test_windowed_float32_other_architectures(tiny, rng, changes):
+    model = _model(tiny, "fused", **changes)
+    x = _inputs(rng, "fused", 4)
+    np.testing.assert_allclose(InferenceNetwork(model, "float32").windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
+
+
+def test_both_weight_layouts_compute_the_same_function(tiny, rng):
+    model = _model(tiny, "fused")
+    x = _inputs(rng, "fused", 7)
+    expected = _keras(model, x)
+    for layout in ("ab", "ba"):
+        network = InferenceNetwork(model, "float32", weight_layout=layout)
+        assert network.weight_layout == layout
+        np.testing.assert_allclose(network.windowed(x), expected, rtol=RTOL, atol=ATOL, err_msg=layout)
+    assert InferenceNetwork(model, "bfloat16").weight_layout == "ba"  # "auto"
+    assert InferenceNetwork(model, "float32").weight_layout == "ab"
+    bf16 = {layout: InferenceNetwork(model, "bfloat16", weight_layout=layout).windowed(x) for layout in ("ab", "ba")}
+    np.testing.assert_allclose(bf16["ab"], bf16["ba"], rtol=1e-2, atol=1e-4)
+    with pytest.raises(ModelError, match="weight_layout must be one of auto, ab, ba"):
+        InferenceNetwork(model, "float32", weight_layout="ca")
+
+
+@pytest.mark.parametrize("layout", ["ab", "ba"])
+def test_windowed_input_projection_is_one_matrix_product_per_layer(tiny, layout):
+    """Each pose-LSTM input kernel is read by exactly one MatMul per window, whatever T."""
+    network = InferenceNetwork(_model(tiny, "rgbd"), "bfloat16", weight_layout=layout)
+    graph = network.windowed_function(7).get_concrete_function().graph
+    placeholders = {}  # the graph's placeholder of each captured variable -> the variable's name
+    for external, internal in graph.captures:
+        for v in network.variables:
+            if external is v.handle:
+                placeholders[internal.op.name] = v.name
+    reads = {}  # variable name -> the types of the ops reading it
+    for op in graph.get_operations():
+        if op.type == "ReadVariableOp" and op.inputs[0].op.name in placeholders:
+            reads.setdefault(placeholders[op.inputs[0].op.name], []).extend(c.type for c in op.outputs[0].consumers())
+    for layer in (1, 2):
+        assert reads[f"pose_lstm_{layer}_kernel:0"] == ["MatMul"]  # one product for all 7 steps
+        assert reads[f"pose_lstm_{layer}_recurrent_kernel:0"] == ["MatMul"] * 7  # the small part per step
+
+
+def test_flops_match_the_bench_count(tiny):
+    from paper_repro.bench import model_macs_per_pair
+
+    for modality in MODALITIES:
+        model = _model(tiny, modality)
+        assert InferenceNetwork(model, "float32").macs_per_pair() == model_macs_per_pair(model)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Streaming
+
+
+def test_streaming_t_pairs_from_zero_state_is_the_window(tiny, rng):
+    model = _model(tiny, "fused")
+    network = InferenceNetwork(model, "float32")
+    x = _inputs(rng, "fused", 7)
+    stream = StreamingOdometry(network, batch_size=2)
+    poses = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(7)], axis=1)
+    np.testing.assert_allclose(poses, _keras(model, x), rtol=RTOL, atol=ATOL)
+    # The state is (h, c) per pose-LSTM layer, carried: a second pass without a reset differs.
+    assert [tuple(s.shape) for s in stream.state] == [(2, 8)] * 4
+    again = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(7)], axis=1)
+    assert np.abs(again - poses).max() > 1e-4
+    stream.reset()
+    np.testing.assert_allclose(stream({k: v[:, 0] for k, v in x.items()}), poses[:, 0], rtol=RTOL, atol=ATOL)
+
+
+def test_streaming_reset_every_window_is_consecutive_windows(tiny, rng):
+    model = _model(tiny, "rgb")
+    network = InferenceNetwork(model, "float32")
+    x = _inputs(rng, "rgb", 10, batch=1)
+    stream = StreamingOdometry(network, reset_every=4)
+    poses = np.concatenate([stream({"rgb": x["rgb"][:, t]}) for t in range(10)])
+    expected = np.concatenate([_keras(model, {"rgb": x["rgb"][:, s : s + 4]})[0] for s in (0, 4, 8)])
+    np.testing.assert_allclose(poses, expected, rtol=RTOL, atol=ATOL)
+    with pytest.raises(ModelError, match="reset_every"):
+        StreamingOdometry(network, reset_every=0)
+
+
+@dataclasses.dataclass
+class _Source:
+    """The part of a WindowSource that prediction reads: one sequence of pairs in segments, random inputs."""
+
+    samples: list
+    arrays: dict
+    inputs: tuple
+
+    def window_arrays(self, seq, start, length):
+        return {k: v[start : start + length] for k, v in self.arrays.items()}
+
+
+def _source(rng, modality, segment_lengths):
+    segment = np.concatenate([np.full(n, i) for i, n in enumerate(segment_lengths)])
+    n = len(segment)
+    samples = SequenceSamples.__new__(SequenceSamples)
+    object.__setattr__(samples, "pair_first", np.arange(n) + segment)  # a frame missing between segments
+    object.__setattr__(samples, "pair_segment", segment)
+    arrays = {k: v[0] for k, v in _inputs(rng, modality, n, batch=1).items()}
+    return _Source([samples], arrays, MODALITY_INPUTS[modality])
+
+
+def test_stream_relative_replays_predict_relative(tiny, rng):
+    """Prediction's windows (every train.window pairs, state from zeros, each segment's last window moved back)
+    in the streaming mode: the Keras model's poses on every pair."""
+    from paper_repro.predict import predict_relative, stream_relative
+
+    model = _model(tiny, "fused")
+    network = InferenceNetwork(model, "float32")
+    source = _source(rng, "fused", (17, 5, 7))  # 7 + 7 + a moved-back 7; a short segment; one exact window
+    assert source.samples[0].cover_windows(7)[:3] == [(0, 7, 7), (7, 7, 7), (10, 7, 3)]
+    expected = predict_relative(model, source, 0, 7, batch_size=4)
+    np.testing.assert_allclose(predict_relative(network, source, 0, 7, batch_size=4), expected, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(stream_relative(network, source, 0, 7), expected, rtol=RTOL, atol=ATOL)
+    # A stream that never resets is another function (the network was trained on windows from zero state).
+    stream = StreamingOdometry(network)
+    carried = np.concatenate([stream({k: v[t : t + 1] for k, v in source.arrays.items()}) for t in range(29)])
+    np.testing.assert_allclose(carried[:7], expected[:7], rtol=RTOL, atol=ATOL)
+    assert np.abs(carried[7:] - expected[7:]).max() > 1e-4
+
+
+# --------------------------------------------------------------------------------------------------------
+# bfloat16: cast once, close to float32
+
+
+def test_bfloat16_is_close_to_float32(tiny, rng):
+    model = _model(tiny, "fused")
+    x = _inputs(rng, "fused", 7)
+    f32 = InferenceNetwork(model, "float32").windowed(x).numpy()
+    bf16 = InferenceNetwork(model, "bfloat16").windowed(x).numpy()
+    assert bf16.dtype == np.float32  # the pose head and output stay float32
+    error = np.abs(bf16 - f32).max()
+    assert 0 < error < 0.02 * np.abs(f32).max()
+    stream = StreamingOdometry(InferenceNetwork(model, "bfloat16"), batch_size=2)
+    streamed = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(7)], axis=1)
+    np.testing.assert_allclose(streamed, bf16, rtol=1e-2, atol=1e-4)
+
+
+def test_bfloat16_weights_are_cast_once(tiny):
+    model = _model(tiny, "fused")
+    kernel = model.get_layer("pose_lstm_1").cell.kernel
+    big_shape = tuple(kernel.shape)
+    network = InferenceNetwork(model, "bfloat16")
+    by_name = {v.name.split(":")[0]: v for v in network.variables}
+    float32 = {n for n, v in by_name.items() if v.dtype == tf.float32}
+    # float32: the input / output statistics, the LSTM biases (added to float32 gates) and the pose head only.
+    assert float32 == {
+        "rgb_mean",
+        "imu_mean",
+        "imu_std",
+        "pose_mean",
+        "pose_std",
+        "pose_head_kernel",
+        "pose_head_bias",
+        *(f"{p}_{i}_bias" for p, n in (("imu_lstm", 2), ("pose_lstm", 2)) for i in range(1, n + 1)),
+    }
+    assert by_name["pose_lstm_1_kernel"].dtype == tf.bfloat16
+    assert tuple(by_name["pose_lstm_1_kernel"].shape) == big_shape[::-1]  # the "ba" layout (auto in bfloat16)
+    assert all(v.dtype == tf.bfloat16 for n, v in by_name.items() if "conv" in n)
+    assert not any(tuple(v.shape) in (big_shape, big_shape[::-1]) for v in network.variables if v.dtype == tf.float32)
+    assert network.weight_bytes() < 0.6 * sum(int(np.prod(v.shape)) * 4 for v in model.weights)
+    # No weight is cast in the traced computation: every Cast reads an activation, none a variable.
+    graph = network.windowed_function(7).get_concrete_function().graph
+    for op in graph.get_operations():
+        if op.type == "Cast":
+            assert op.inputs[0].op.type != "ReadVariableOp", op.name
+    # The network keeps no reference to the Keras model: dropping it frees the float32 kernel.
+    gone = weakref.ref(kernel)
+    del model, kernel
+    gc.collect()
+    assert gone() is None
+    assert network.windowed(_inputs(np.random.default_rng(0), "fused", 2)).shape == (2, 2, 6)
+
+
+@pytest.mark.parametrize(("dtype", "layout"), [("bfloat16", "ab"), ("bfloat16", "ba"), ("float32", "ba")])
+def test_large_weights_are_cast_in_blocks_to_the_same_values(tiny, monkeypatch, dtype, layout):
+    from paper_repro.models import inference
+
+    model = _model(tiny, "rgbd")
+    whole = InferenceNetwork(model, dtype, weight_layout=layout)
+    monkeypatch.setattr(inference, "_CAST_BLOCK_ELEMENTS", 100)  # every kernel over 100 values: in row blocks
+    blocks = InferenceNetwork(model, dtype, weight_layout=layout)
+    assert [v.name for v in blocks.variables] == [v.name for v in whole.variables]
+    for a, b in zip(blocks.variables, whole.variables, strict=True):
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a.numpy().astype(np.float32), b.numpy().astype(np.float32), err_msg=a.name)
+
+
+def test_bad_arguments(tiny):
+    model = _model(tiny, "imu")
+    with pytest.raises(ModelError, match="dtype must be one of float32, bfloat16"):
+        InferenceNetwork(model, "float16")
+    with pytest.raises(ModelError, match="OdometryModel"):
+        InferenceNetwork(model.get_layer("imu_encoder"), "float32")
+    with pytest.raises(ModelError, match="needs the inputs imu"):
+        InferenceNetwork(model, "float32").windowed({"rgb": np.zeros((1, 1, 32, 48, 6), np.float32)})
+
+
+# --------------------------------------------------------------------------------------------------------
+# Config, predict and the odometry command
+
+
+def test_config_takes_bfloat16_for_prediction_only():
+    from paper_repro import config
+    from paper_repro.models import base
+
+    assert config.INFERENCE_POLICIES == base.INFERENCE_POLICIES == ("bfloat16",)
+    assert load_experiment(PAPER, ['predict.dtype_policy="bfloat16"']).predict.dtype_policy == "bfloat16"
+    with pytest.raises(ConfigError, match="model.dtype_policy"):
+        load_experiment(PAPER, ['model.dtype_policy="bfloat16"'])  # training keeps the Keras policies
+
+
+def test_inference_model_per_policy(tiny):
+    from paper_repro.predict import inference_model, inference_policy
+
+    model = _model(tiny, "rgb")
+    assert inference_model(model, inference_policy(model, "trained")) is model
+    assert inference_model(model, "mixed_bfloat16").dtype_policy.name == "mixed_bfloat16"
+    network = inference_model(model, inference_policy(model, "bfloat16"))
+    assert isinstance(network, InferenceNetwork) and network.dtype == "bfloat16"
+    assert (network.modality, network.input_names) == ("rgb", ("rgb",))
+    with pytest.raises(PaperReproError, match="predict.dtype_policy must be"):
+        inference_policy(model, "float64")
+
+
+def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys):
+    from paper_repro.cli import main
+    from paper_repro.tum import read_trajectory
+
+    model = _model(tiny, "rgbd")
+    folder = tmp_path / "models"
+    folder.mkdir()
+    model.save(folder / "model.keras")
+    write_resolved(
+        dataclasses.replace(tiny, data=dataclasses.replace(tiny.data, cache_dir=str(tmp_path))), folder / "config.toml"
+    )
+    trajectories = {}
+    for policy in ("trained", "bfloat16"):
+        out = tmp_path / f"{policy}.txt"
+        args = ["odometry", "--model", str(folder / "model.keras"), "--sequence", str(tum / "fr1_desk_first9")]
+        assert main([*args, "--out", str(out), "--set", f'predict.dtype_policy="{policy}"']) == 0, capsys.readouterr()
+        trajectories[policy] = read_trajectory(out)
+        assert f"# inference dtype policy {'float32' if policy == 'trained' else policy}" in out.read_text()
+    f32, bf16 = trajectories["trained"], trajectories["bfloat16"]
+    assert len(f32) == len(bf16) >= 3
+    np.testing.assert_array_equal(f32.timestamps_s, bf16.timestamps_s)
+    np.testing.assert_allclose(bf16.positions_xyz_m, f32.positions_xyz_m, atol=0.02 * np.abs(f32.positions_xyz_m).max())
