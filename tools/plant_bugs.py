@@ -99,7 +99,7 @@ BUGS = [
         "paper_repro/data.py",
         "index, has_imu = imu_window_indices(bridged.imu, stamps[first], stamps[first + 1], samples_per_pair)",
         "index, has_imu = imu_window_indices(bridged.imu, stamps[first] + 1 / cfg.data.frame_rate_hz, stamps[first + 1] + 1 / cfg.data.frame_rate_hz, samples_per_pair)",
-        ["tests/test_gaps.py", "tests/test_inference.py"],
+        ["tests/test_gaps.py", "tests/test_odometry.py"],
     ),
     (
         "5",
@@ -164,7 +164,7 @@ BUGS = [
         "paper_repro/data.py",
         "        covered = _covered(frame_stamps, gt.timestamps_s, cfg.imu.max_gap_s)\n",
         "        covered = _covered(frame_stamps, gt.timestamps_s, 10 * cfg.imu.max_gap_s)\n",
-        ["tests/test_gaps.py", "tests/test_inference.py"],
+        ["tests/test_gaps.py", "tests/test_odometry.py"],
     ),
     (
         "x5",
@@ -172,7 +172,7 @@ BUGS = [
         "paper_repro/predict.py",
         "rel[pair_first] = geometry.vector_to_pose(rel_vectors, rotation)",
         "rel[pair_first] = geometry.invert(geometry.vector_to_pose(rel_vectors, rotation))",
-        ["tests/test_inference.py"],
+        ["tests/test_odometry.py"],
     ),
     (
         "x6",
@@ -180,7 +180,7 @@ BUGS = [
         "paper_repro/predict.py",
         "rel[missing] = predict_relative(fallback_model, fb_source, 0, cfg.train.window, cfg.predict.batch_size)[missing]",
         "rel[missing] = 0.0",
-        ["tests/test_inference.py"],
+        ["tests/test_odometry.py"],
     ),
     (
         "x7",
