@@ -174,3 +174,17 @@ def test_depth_png_must_be_16_bit(tmp_path, tum):
         tf.load_depth(not_png)
     with pytest.raises(TUMFormatError, match="expected an 8-bit 3-channel colour PNG"):
         tf.load_rgb(tmp_path / "depth8.png")
+
+
+def test_a_corrupt_png_is_one_error_naming_libpngs_reason(tum, tmp_path, capfd):
+    """libpng writes 'IDAT: CRC error' to descriptor 2 itself: it becomes part of the error, not a stray line."""
+    data = bytearray(next((tum / "fr1_desk_first9" / "rgb").glob("*.png")).read_bytes())
+    data[data.find(b"IDAT") + 100] ^= 0xFF  # one flipped byte inside the first image chunk
+    broken = tmp_path / "crc.png"
+    broken.write_bytes(bytes(data))
+    with pytest.raises(TUMFormatError) as info:
+        tf.load_rgb(broken)
+    assert (
+        str(info.value) == f"{broken}: could not be decoded as an image (expected a PNG): libpng error: IDAT: CRC error"
+    )
+    assert capfd.readouterr().err == ""

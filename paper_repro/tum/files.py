@@ -23,6 +23,7 @@ import numpy as np
 
 from paper_repro.atomic import atomic_output_path, atomic_write_text
 from paper_repro.errors import TUMFormatError
+from paper_repro.native_stderr import captured_stderr
 
 DEPTH_UNITS_PER_M = 5000.0
 # Ground-truth quaternions are printed with 4 decimals, so their norm is off by up to ~1e-3;
@@ -319,9 +320,13 @@ def _imread(path: Path, flags: int) -> np.ndarray:
 
     if not path.is_file():
         raise TUMFormatError(path, "image file not found")
-    image = cv2.imread(str(path), flags)
+    with captured_stderr() as decoder:  # libpng reports a broken file on descriptor 2: into the error instead
+        image = cv2.imread(str(path), flags)
     if image is None:
-        raise TUMFormatError(path, "could not be decoded as an image (expected a PNG)")
+        detail = "; ".join(line.strip() for line in decoder.text.splitlines() if line.strip())
+        raise TUMFormatError(
+            path, "could not be decoded as an image (expected a PNG)" + (f": {detail}" if detail else "")
+        )
     return image
 
 
