@@ -15,9 +15,7 @@ import pytest
 from paper_repro.cli import main
 from paper_repro.config import load_experiment
 from paper_repro.geometry import interpolate_poses, invert, rotation_angle_rad
-from paper_repro.render import render_depth, render_inverse_depth, render_rgb, sensor_depth
 from paper_repro.rgbd_odometry import RGBDOdometry, estimate_relative_pose
-from paper_repro.scene import distance_to_scene, point_box_distance
 from paper_repro.synth import (
     SynthError,
     load_texture_photos,
@@ -25,6 +23,11 @@ from paper_repro.synth import (
     scene_for,
     synthesize_sequence,
 )
+from paper_repro.synth import frames as synth_frames
+from paper_repro.synth.layout import point_box_distance
+from paper_repro.synth.render import render_depth, render_inverse_depth, render_rgb
+from paper_repro.synth.scene import distance_to_scene
+from paper_repro.synth.sensor import sensor_depth
 from paper_repro.tum import CAMERAS, associate, load_depth, load_rgb, read_frame_list, read_groundtruth
 
 from .conftest import REPO
@@ -352,12 +355,10 @@ def test_force_replaces_and_a_failed_run_leaves_nothing(tmp_path, tum, config, p
     out.rmdir()
     (tmp_path / "made").rename(out)
 
-    import paper_repro.synth as synth
-
     def broken(job, index):
         raise RuntimeError("interrupted")
 
-    monkeypatch.setattr(synth, "render_frame_pngs", broken)
+    monkeypatch.setattr(synth_frames, "render_frame_pngs", broken)
     with pytest.raises(RuntimeError, match="interrupted"):
         synthesize_sequence(tum / FR1_DESK_GT, tmp_path / "new", "fr1", cfg, photos, start_s=4.0, duration_s=0.1)
     assert not (tmp_path / "new").exists()

@@ -1,4 +1,4 @@
-"""Rendering a :class:`~paper_repro.scene.Scene` through a pinhole camera, and the Kinect-like sensor model.
+"""Rendering a :class:`~paper_repro.synth.scene.Scene` through a pinhole camera (ideal images).
 
 Pure functions of arrays. The ideal renders are exact: every surface is a planar rectangle, so along the
 ray of pixel ``q = (x, y, 1)`` (pixel centres at integer coordinates, as in TUM's intrinsics) the inverse
@@ -12,10 +12,8 @@ matrix ``M`` with ``M q = (s / z, t / z, 1 / z)``:
   mip level matching the face's pixel footprint (neighbouring levels blended across the middle of each
   octave, so that levels change smoothly as the camera moves), copied where that face is nearest.
 
-The sensor model then turns ideal images into Kinect-like ones: no depth under ``depth_min_m`` or beyond
-``depth_max_m``, holes along depth discontinuities, noise and quantisation in disparity (so depth errors
-grow with depth squared), and mild blur and noise in colour. Random draws come from the caller's
-``np.random.Generator``. There is no lens distortion (real fr1/fr2 images have some; see
+The Kinect-like sensor model that turns these ideal images into measured-looking ones is
+:mod:`paper_repro.synth.sensor`. There is no lens distortion (real fr1/fr2 images have some; see
 :data:`paper_repro.tum.sequences.CAMERAS`).
 """
 
@@ -23,11 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
-from scipy.special import ndtri
 
-from paper_repro.config import SynthSensorConfig
-from paper_repro.scene import Scene
+from paper_repro.synth.scene import Scene
 from paper_repro.tum.sequences import Camera
 
 NEAR_PLANE_M = 0.01  # faces are clipped here before their image bounding box is taken
@@ -35,9 +32,6 @@ MIP_SAMPLE_STRIDE = 4  # pixels sampled per axis to estimate each face's footpri
 MIP_BLEND = (1 / 3, 2 / 3)  # a fractional level blends two levels only in this part of the octave
 TILE_ROWS = 32  # large faces are warped in bands of rows, each cut to the face's columns
 TILE_MIN_PX = 32 * 640  # ... when their box covers more pixels than this
-
-# 256 equiprobable standard-normal values: random bytes index them, which is ~5x faster than drawing floats.
-_GAUSS_LUT = ndtri((np.arange(256) + 0.5) / 256).astype(np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,8 +234,6 @@ def _texture_levels(
 
 
 def _warp(texture: np.ndarray, homography: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    import cv2
-
     return cv2.warpPerspective(
         texture, homography, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE
     )
@@ -276,8 +268,6 @@ def _tiles(mask: np.ndarray, x0: int, y0: int) -> list[tuple[int, int, int, int]
 
 def render_rgb(scene: Scene, camera: Camera, pose_wc: np.ndarray, mip_bias: float = 0.0) -> np.ndarray:
     """Ideal colour image (H, W, 3) uint8 RGB for one pose."""
-    import cv2
-
     proj = project_faces(scene, camera, pose_wc)
     inv_depth, ids = render_inverse_depth(scene, camera, pose_wc, proj)
     boxes = visible_face_boxes(ids, scene.n_faces)
@@ -301,57 +291,3 @@ def render_rgb(scene: Scene, camera: Camera, pose_wc: np.ndarray, mip_bias: floa
                 warped = part if warped is None else cv2.addWeighted(warped, picks[0][1], part, weight, 0.0)
             cv2.copyTo(warped, mask[ty0 - y0 : ty1 - y0, tx0 - x0 : tx1 - x0], image[ty0:ty1, tx0:tx1])
     return image
-
-
-# --------------------------------------------------------------------------------------------------------
-# Sensor model
-
-
-def _gaussian(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
-    """Standard-normal float32 noise, quantised to 256 equiprobable values (fast: one random byte each)."""
-    return _GAUSS_LUT[np.frombuffer(rng.bytes(int(np.prod(shape))), np.uint8).reshape(shape)]
-
-
-def sensor_depth(inv_depth: np.ndarray, rng: np.random.Generator, sensor: SynthSensorConfig) -> np.ndarray:
-    """Kinect-like depth (H, W) float32 metres, 0 = no measurement, from ideal inverse depth (1/m)."""
-    import cv2
-
-    depth = 1.0 / inv_depth
-    jump = sensor.edge_jump_rel
-    edges = np.zeros(depth.shape, np.uint8)
-    dx = np.abs(np.diff(depth, axis=1)) > jump * np.minimum(depth[:, 1:], depth[:, :-1])
-    dy = np.abs(np.diff(depth, axis=0)) > jump * np.minimum(depth[1:], depth[:-1])
-    edges[:, 1:] |= dx
-    edges[:, :-1] |= dx
-    edges[1:] |= dy
-    edges[:-1] |= dy
-    lost = np.zeros(depth.shape, bool)
-    if sensor.edge_hole_px > 0:
-        lost |= cv2.dilate(edges, np.ones((2 * sensor.edge_hole_px + 1,) * 2, np.uint8)) > 0
-    if sensor.edge_dropout_px > 0 and sensor.edge_dropout_prob > 0:
-        band = cv2.dilate(edges, np.ones((2 * sensor.edge_dropout_px + 1,) * 2, np.uint8)) > 0
-        coin = np.frombuffer(rng.bytes(depth.size), np.uint8).reshape(depth.shape)
-        lost |= band & (coin < sensor.edge_dropout_prob * 256)
-
-    disparity = sensor.focal_baseline_px_m * inv_depth + sensor.disparity_sigma_px * _gaussian(rng, depth.shape)
-    if sensor.disparity_step_px > 0:
-        disparity = np.rint(disparity / sensor.disparity_step_px) * sensor.disparity_step_px
-    with np.errstate(divide="ignore"):
-        measured = (sensor.focal_baseline_px_m / disparity).astype(np.float32)
-    lost |= ~((measured >= sensor.depth_min_m) & (measured <= sensor.depth_max_m))  # also catches inf and NaN
-    measured[lost] = 0.0
-    return measured
-
-
-def sensor_rgb(rgb: np.ndarray, rng: np.random.Generator, sensor: SynthSensorConfig) -> np.ndarray:
-    """Colour (H, W, 3) uint8 with optical blur and Gaussian noise (``rgb_noise_sigma`` 8-bit levels)."""
-    import cv2
-
-    out = cv2.GaussianBlur(rgb, (0, 0), sensor.rgb_blur_sigma_px) if sensor.rgb_blur_sigma_px > 0 else rgb.copy()
-    if sensor.rgb_noise_sigma > 0:
-        noise = sensor.rgb_noise_sigma * _GAUSS_LUT
-        up = np.clip(np.rint(noise), 0, 255).astype(np.uint8)
-        down = np.clip(np.rint(-noise), 0, 255).astype(np.uint8)
-        index = np.frombuffer(rng.bytes(out.size), np.uint8).reshape(out.shape)
-        out = cv2.subtract(cv2.add(out, cv2.LUT(index, up)), cv2.LUT(index, down))
-    return out

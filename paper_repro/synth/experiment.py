@@ -1,0 +1,49 @@
+"""Every synthetic sequence an experiment lists (``synth.sequences``), each with its own seed."""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro.config import SynthConfig
+from paper_repro.synth.plan import SynthError
+from paper_repro.synth.textures import TexturePhotos
+from paper_repro.synth.writer import SynthResult, synthesize_sequence
+
+
+def sequence_seed(seed: int, name: str) -> int:
+    """The seed of sequence ``name`` in an experiment with ``synth.seed = seed``: different rooms per name."""
+    return int(np.random.SeedSequence([seed, zlib.crc32(name.encode("utf-8"))]).generate_state(1)[0])
+
+
+def synthesize_experiment(
+    config: SynthConfig,
+    photos: TexturePhotos,
+    *,
+    force: bool = False,
+    report: Callable[[str, SynthResult], None] | None = None,
+) -> list[SynthResult]:
+    """Render every entry of ``config.sequences`` into ``config.root/<name>/`` (seed per name, see
+    :func:`sequence_seed`); ``report(name, result)`` is called after each."""
+    if not config.sequences:
+        raise SynthError("the experiment lists no synthetic sequences (synth.sequences is empty)")
+    results = []
+    for entry in config.sequences:
+        result = synthesize_sequence(
+            entry.trajectory,
+            Path(config.root) / entry.name,
+            entry.camera,
+            config,
+            photos,
+            start_s=entry.start_s,
+            duration_s=entry.duration_s,
+            seed=sequence_seed(config.seed, entry.name),
+            force=force,
+        )
+        results.append(result)
+        if report is not None:
+            report(entry.name, result)
+    return results
