@@ -365,7 +365,7 @@ def test_utf8_bom_is_accepted(tmp_path, tum, capsys):
 
 
 def test_frame_cache_key_follows_every_frame_file(tmp_path):
-    from paper_repro.data import CACHE_VERSION, Preprocessing, _cache_key
+    from paper_repro.data.frame_cache import CACHE_VERSION, Preprocessing, _cache_key
 
     assert CACHE_VERSION >= 2
     for name in ("rgb.txt", "depth.txt", "a.png", "b.png", "c.png", "d.png"):

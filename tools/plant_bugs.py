@@ -56,7 +56,7 @@ BUGS = [
     (
         "2",
         "data.py window_arrays: RGB pair = frame t twice",
-        "paper_repro/data.py",
+        "paper_repro/data/dataset.py",
         'out["rgb"] = np.concatenate([frames[local], frames[local + 1]], axis=-1)',
         'out["rgb"] = np.concatenate([frames[local], frames[local]], axis=-1)',
         ["tests/test_samples.py"],
@@ -64,7 +64,7 @@ BUGS = [
     (
         "3a",
         "data.py window_arrays: depth decoded with 1/1000",
-        "paper_repro/data.py",
+        "paper_repro/data/dataset.py",
         "frames *= np.float32(1.0 / DEPTH_UNITS_PER_M)",
         "frames *= np.float32(1.0 / 1000.0)",
         ["tests/test_samples.py"],
@@ -72,7 +72,7 @@ BUGS = [
     (
         "3b",
         "data.py preprocess_depth_units: cache written at 1000 units/m",
-        "paper_repro/data.py",
+        "paper_repro/data/frame_cache.py",
         "return np.rint(clipped * DEPTH_UNITS_PER_M).astype(np.uint16)",
         "return np.rint(clipped * 1000.0).astype(np.uint16)",
         ["tests/test_samples.py"],
@@ -80,7 +80,7 @@ BUGS = [
     (
         "4a",
         "data.py window_arrays: IMU window one pair late",
-        "paper_repro/data.py",
+        "paper_repro/data/dataset.py",
         'out["imu"] = s.pair_imu[start : start + t]',
         'out["imu"] = s.pair_imu[start + 1 : start + t + 1]',
         ["tests/test_samples.py"],
@@ -88,7 +88,7 @@ BUGS = [
     (
         "4b",
         "data.py load_sequence_samples: IMU windows one frame period late",
-        "paper_repro/data.py",
+        "paper_repro/data/samples.py",
         "imu_windows(imu, stamps[first], stamps[first + 1], samples_per_pair, source=str(imu_path))",
         "imu_windows(imu, stamps[first] + 1 / cfg.data.frame_rate_hz, stamps[first + 1] + 1 / cfg.data.frame_rate_hz, samples_per_pair, source=str(imu_path))",
         ["tests/test_samples.py"],
@@ -96,7 +96,7 @@ BUGS = [
     (
         "4c",
         "data.py load_prediction_samples: IMU windows one frame period late",
-        "paper_repro/data.py",
+        "paper_repro/data/samples.py",
         "index, has_imu = imu_window_indices(bridged.imu, stamps[first], stamps[first + 1], samples_per_pair)",
         "index, has_imu = imu_window_indices(bridged.imu, stamps[first] + 1 / cfg.data.frame_rate_hz, stamps[first + 1] + 1 / cfg.data.frame_rate_hz, samples_per_pair)",
         ["tests/test_gaps.py", "tests/test_inference.py"],
@@ -137,7 +137,7 @@ BUGS = [
     (
         "x1",
         "data.py _pair_targets: T_{i+1}^-1 T_i (order reversed)",
-        "paper_repro/data.py",
+        "paper_repro/data/samples.py",
         "rel = geometry.invert(poses[first[ok]]) @ poses[first[ok] + 1]",
         "rel = geometry.invert(poses[first[ok] + 1]) @ poses[first[ok]]",
         ["tests/test_samples.py"],
@@ -145,7 +145,7 @@ BUGS = [
     (
         "x2",
         "data.py select_frames: always the later candidate",
-        "paper_repro/data.py",
+        "paper_repro/data/samples.py",
         "k = min(candidates, key=lambda c: abs(stamps_s[c] - target))",
         "k = max(candidates)",
         ["tests/test_data_windows.py", "tests/test_samples.py"],
@@ -153,7 +153,7 @@ BUGS = [
     (
         "x3",
         "data.py input_statistics: pairs without IMU kept",
-        "paper_repro/data.py",
+        "paper_repro/data/dataset.py",
         "usable = [s.pair_has_target & np.isfinite(s.pair_imu).all(axis=(1, 2)) for s in samples]",
         "usable = [s.pair_has_target for s in samples]",
         ["tests/test_samples.py"],
@@ -161,7 +161,7 @@ BUGS = [
     (
         "x4",
         "data.py: frame ground-truth coverage at 10x max_gap_s (prediction)",
-        "paper_repro/data.py",
+        "paper_repro/data/samples.py",
         "        covered = _covered(frame_stamps, gt.timestamps_s, cfg.imu.max_gap_s)\n",
         "        covered = _covered(frame_stamps, gt.timestamps_s, 10 * cfg.imu.max_gap_s)\n",
         ["tests/test_gaps.py", "tests/test_inference.py"],
