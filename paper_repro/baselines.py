@@ -11,7 +11,7 @@ ground-truth requirement): OpenCV runs on the images straight through ground-tru
 
 from __future__ import annotations
 
-import sys
+import logging
 import time
 from pathlib import Path
 
@@ -22,6 +22,8 @@ from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.tum.files import Trajectory, load_depth, load_rgb, write_trajectory
 from paper_repro.tum.layout import sequence_camera, sequence_dir
+
+_logger = logging.getLogger(__name__)
 
 BASELINES = ("opencv", "zero")
 
@@ -56,7 +58,7 @@ def opencv_trajectory(cfg: ExperimentConfig, sequence: str, rate_hz: float) -> t
         previous = current
         if k % 100 == 0:
             rate = k / (time.monotonic() - start)
-            print(f"  opencv {sequence}: {k}/{len(stamps) - 1} pairs ({rate:.0f}/s)", file=sys.stderr)
+            _logger.info(f"  opencv {sequence}: {k}/{len(stamps) - 1} pairs ({rate:.0f}/s)")
     return Trajectory.from_poses(stamps, geometry.integrate_relative(rel)), len(stamps) - 1 - failed, failed
 
 
@@ -91,5 +93,5 @@ def run_baseline(cfg: ExperimentConfig, name: str, split: str, sequence: str) ->
             f"{ok} pairs registered, {failed} failed (taken as no motion)",
         ]
     write_trajectory(path, traj, header=[*header, coverage, f"experiment {cfg.name}, data source {cfg.data.source}"])
-    print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
+    _logger.info(f"wrote {path} ({len(traj)} poses)")
     return path

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -16,6 +17,8 @@ from paper_repro import __version__
 from paper_repro.errors import PaperReproError
 
 EXIT_USAGE = 2
+
+_logger = logging.getLogger(__name__)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -727,7 +730,7 @@ def _run_prepare(args: argparse.Namespace) -> int:
         from paper_repro.motion import write_motions
 
         for path in write_motions(cfg.synth):
-            print(f"{path}: generated motion", file=sys.stderr)
+            _logger.info(f"{path}: generated motion")
         synthesize_experiment(cfg.synth, load_texture_photos(cfg.synth.textures), report=_print_synth)
     elif cfg.data.source == "tum":
         from paper_repro.tum.download import download_sequence
@@ -830,6 +833,11 @@ def build_parser() -> argparse.ArgumentParser:
         "Recurrent and Convolutional Neural Networks'.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    verbosity = parser.add_mutually_exclusive_group()
+    verbosity.add_argument(
+        "--quiet", "-q", action="store_true", help="progress messages off (errors and command output stay)"
+    )
+    verbosity.add_argument("--verbose", "-v", action="store_true", help="debug messages too")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in COMMANDS:
         add(sub)
@@ -845,6 +853,7 @@ TENSORFLOW_COMMANDS = frozenset(
 def main(argv: list[str] | None = None) -> int:
     import os
 
+    from paper_repro.log import configure_logging
     from paper_repro.native_stderr import import_tensorflow_quietly
 
     # TensorFlow's C++ notes (oneDNN, CPU features) would stand before the kit's own one-line errors and progress;
@@ -852,6 +861,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
     try:
         if args.command in TENSORFLOW_COMMANDS:
             import_tensorflow_quietly()

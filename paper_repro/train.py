@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import gc
 import json
+import logging
 import sys
 import time
 from pathlib import Path
@@ -29,6 +30,8 @@ from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
+
+_logger = logging.getLogger(__name__)
 
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
 
@@ -121,10 +124,6 @@ class TrainResult:
     seconds: float
     resumed_from_epoch: int
     skipped: bool = False
-
-
-def _log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
 
 
 def _initial_epoch(backup: Path) -> int:
@@ -288,7 +287,7 @@ def train(
     lock = (
         contextlib.nullcontext()
         if cfg.train.strategy == "multi_worker"
-        else output_lock(run_dir(cfg, split, modality, seed), note=_log)
+        else output_lock(run_dir(cfg, split, modality, seed), note=_logger.info)
     )
     with lock:
         return _train(cfg, split, modality, seed=seed, force=force, verbose=verbose)
@@ -302,7 +301,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         _check_same_training(cfg, split, out)
     if summary_path.is_file() and not force:
         summary = json.loads(summary_path.read_text())
-        _log(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")
+        _logger.info(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")
         return TrainResult(out, out / "model.keras", summary["epochs"], summary["final_loss"], 0.0, 0, skipped=True)
     if force and (out.exists() or out.is_symlink()):
         _remove_run_folder(out)
@@ -350,7 +349,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         if modality in PRETRAINED_SOURCES:
             sources = {m: load_trained(cfg, split, m, seed) for m in PRETRAINED_SOURCES[modality]}
             initialize_from_pretrained(model, sources)
-            _log(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
+            _logger.info(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
             # The source networks are copied; holding them through training would keep their weights in memory
             # (about 2.4 GiB for the paper profile's fused network).
             del sources
@@ -379,7 +378,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         source, windows, order, cfg.train.batch_size, cfg.train.prefetch, augment=augment, keys=keys
     )
     distribute.prepare_model_for_strategy(model, strategy, dataset)
-    _log(
+    _logger.info(
         f"training {modality} on {', '.join(split_cfg.train)}: {len(windows)} windows of {cfg.train.window} pairs, "
         f"{steps} steps x {epochs} epochs, batch {cfg.train.batch_size}, "
         f"strategy {cfg.train.strategy} ({strategy.num_replicas_in_sync} replica(s))"
@@ -475,5 +474,5 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         "replicas": int(strategy.num_replicas_in_sync),
     }
     atomic_write_text(write_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-    _log(f"{modality}: final loss {final_loss:.6g} after {epochs} epochs; wrote {write_dir / 'model.keras'}")
+    _logger.info(f"{modality}: final loss {final_loss:.6g} after {epochs} epochs; wrote {write_dir / 'model.keras'}")
     return TrainResult(write_dir, write_dir / "model.keras", epochs, final_loss, seconds, initial)

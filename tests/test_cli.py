@@ -84,3 +84,19 @@ def test_held_stderr_echoes_what_it_caught_when_the_block_fails(capfd):
         os.write(2, b"the reason\n")
         raise RuntimeError("import failed")
     assert capfd.readouterr().err == "the reason\n"
+
+
+@pytest.mark.parametrize(("flags", "shown"), [([], True), (["--quiet"], False), (["--verbose"], True)])
+def test_progress_goes_to_stderr_unless_quiet(capsys, flags, shown):
+    import logging
+
+    from paper_repro.cli import build_parser
+    from paper_repro.log import configure_logging
+
+    args = build_parser().parse_args([*flags, "config", "--experiment", "experiments/smoke.toml"])
+    configure_logging(logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
+    logging.getLogger("paper_repro.train").info("training imu on fr1_desk")
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err == ("training imu on fr1_desk\n" if shown else "")
+    configure_logging()

@@ -9,8 +9,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -22,6 +22,8 @@ from paper_repro.config import ExperimentConfig
 from paper_repro.data.samples import SequenceFrames, SequenceSamples
 from paper_repro.errors import PaperReproError, TUMFormatError
 from paper_repro.tum.files import DEPTH_UNITS_PER_M, load_depth, load_rgb
+
+_logger = logging.getLogger(__name__)
 
 # Bump when the cache's content or key changes: older caches are then rebuilt. 2: the key covers every frame file.
 CACHE_VERSION = 2
@@ -118,10 +120,6 @@ class FrameCache:
     folder: Path
 
 
-def _log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
-
-
 def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: str | os.PathLike) -> FrameCache:
     """Decode and resize every kept frame once; reuse the cache when its key matches.
 
@@ -139,7 +137,9 @@ def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: s
             rgb[k] = preprocess_rgb(load_rgb(samples.folder / rf), pre)
             depth[k] = preprocess_depth_units(load_depth(samples.folder / df), pre)
             if (k + 1) % 200 == 0 or k + 1 == n:
-                _log(f"  cache {samples.name}: {k + 1}/{n} frames ({(k + 1) / (time.monotonic() - start):.0f}/s)")
+                _logger.info(
+                    f"  cache {samples.name}: {k + 1}/{n} frames ({(k + 1) / (time.monotonic() - start):.0f}/s)"
+                )
         for path, array in ((depth_path, depth), (rgb_path, rgb)):  # rgb last: its presence marks completion
             with atomic_output_path(path) as tmp:
                 np.save(tmp, array)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -30,15 +31,13 @@ from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.report.metrics import read_metrics, results_dir, rows_between, rows_sha256
 from paper_repro.tum.files import Trajectory, read_data_lines, read_groundtruth, read_trajectory
 
+_logger = logging.getLogger(__name__)
+
 RECOMPUTE_TOLERANCE_M = 1e-9  # the same files through the same code must give the same number
 
 
 class CheckFailed(PaperReproError):
     """A reproduction check failed; the message says which artifact and what was expected."""
-
-
-def _say(message: str) -> None:
-    print(f"ok: {message}")
 
 
 def _require(condition: bool, message: str) -> None:
@@ -68,7 +67,10 @@ def _check_artifacts(out: Path, record: dict) -> None:
         _require(len(cloud.vertices) > 100, f"{ply}: only {len(cloud.vertices)} points")
     for entry in record["entries"]:
         read_trajectory(entry["trajectory"])
-    _say(f"artifacts in {out} exist and parse ({len(record['entries'])} trajectories, {len(clouds)} point clouds)")
+    _logger.info(
+        "ok: %s",
+        f"artifacts in {out} exist and parse ({len(record['entries'])} trajectories, {len(clouds)} point clouds)",
+    )
 
 
 def _recompute(entry: dict, gt: Trajectory) -> None:
@@ -101,10 +103,10 @@ def _check_claims(cfg: ExperimentConfig, record: dict) -> None:
             _require(
                 fused < zero, f"{split}/{sequence}: fused ATE {fused:.4f} m is not below zero motion's {zero:.4f} m"
             )
-            _say(f"{split}/{sequence}: fused ATE {fused:.4f} m < zero motion {zero:.4f} m")
+            _logger.info("ok: %s", f"{split}/{sequence}: fused ATE {fused:.4f} m < zero motion {zero:.4f} m")
         bound = cfg.check.opencv_max_ate_m
         _require(opencv < bound, f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m exceeds the bound {bound} m")
-        _say(f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m < bound {bound} m")
+        _logger.info("ok: %s", f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m < bound {bound} m")
 
 
 def _synthetic_rows(cfg: ExperimentConfig, name: str) -> set[str]:
@@ -155,10 +157,11 @@ def check_splits(cfg: ExperimentConfig) -> None:
                     f"{other} (training or validation) is rendered along {len(shared)} ground-truth rows of test "
                     f"sequence {test}'s trajectory span: a test trajectory must never be trained or validated on",
                 )
-    _say(
+    _logger.info(
+        "ok: %s",
         f"splits: {len(tests)} test sequence(s) share no sequence"
         + (" and no ground-truth row" if cfg.data.source == "synthetic" else "")
-        + f" with the {len(used)} training and validation sequence(s)"
+        + f" with the {len(used)} training and validation sequence(s)",
     )
 
 
@@ -174,7 +177,7 @@ def check_experiment(cfg: ExperimentConfig) -> None:
         if path not in groundtruths:
             groundtruths[path] = read_groundtruth(path)
         _recompute(entry, groundtruths[path])
-    _say(f"all {len(record['entries'])} metrics.json entries recompute from their trajectory files")
+    _logger.info("ok: %s", f"all {len(record['entries'])} metrics.json entries recompute from their trajectory files")
     _check_claims(cfg, record)
 
 
@@ -211,7 +214,10 @@ def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
         _require(
             digest in header, f"{entry['trajectory']}: its header does not name the shipped model's sha256 {digest}"
         )
-    _say(f"{folder}: {n} files match MANIFEST.sha256; all {len(learned)} learned trajectories name a shipped model")
+    _logger.info(
+        "ok: %s",
+        f"{folder}: {n} files match MANIFEST.sha256; all {len(learned)} learned trajectories name a shipped model",
+    )
 
 
 def check_committed(cfg: ExperimentConfig) -> None:
@@ -234,8 +240,9 @@ def check_committed(cfg: ExperimentConfig) -> None:
     table = (out / "table2.md").read_text()
     rebuilt = render_markdown(record, build_rows(record), str(out / "metrics.json"))
     _require(table == rebuilt, f"{out / 'table2.md'}: differs from the table metrics.json gives (run make table2)")
-    _say(
+    _logger.info(
+        "ok: %s",
         f"committed {out / 'metrics.json'}: all {len(record['entries'])} entries recompute from the committed "
-        "trajectories and the ground truth rows in ../shared; table2.md is exactly the table it gives"
+        "trajectories and the ground truth rows in ../shared; table2.md is exactly the table it gives",
     )
     _check_claims(cfg, record)

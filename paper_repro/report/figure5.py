@@ -9,7 +9,7 @@ cloud is written as ``pointclouds/<sequence>.ply``.
 
 from __future__ import annotations
 
-import sys
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,8 @@ from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.tum.associate import associate
 from paper_repro.tum.files import Trajectory, load_depth, load_rgb, read_frame_list, read_groundtruth, read_trajectory
 from paper_repro.tum.layout import sequence_camera, sequence_dir
+
+_logger = logging.getLogger(__name__)
 
 
 def _aligned_poses(gt: Trajectory, est: Trajectory, max_diff_s: float):
@@ -110,7 +112,7 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
         gt = read_groundtruth(folder / "groundtruth.txt")
         est = read_trajectory(path)
         ate, poses = _aligned_poses(gt, est, cfg.evaluate.max_diff_s)
-        print(f"figure 5: {sequence}: reconstructing from {len(est)} estimated poses", file=sys.stderr)
+        _logger.info(f"figure 5: {sequence}: reconstructing from {len(est)} estimated poses")
         points, colours = reconstruct_sequence(
             folder, est.timestamps_s, poses, fig_cfg, sequence_camera(folder, sequence)
         )

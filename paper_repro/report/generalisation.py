@@ -8,7 +8,7 @@ that beats it on validation and test rooms measures motion. See :mod:`paper_repr
 from __future__ import annotations
 
 import json
-import sys
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +16,8 @@ import numpy as np
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITIES
+
+_logger = logging.getLogger(__name__)
 
 ROLES = ("train", "validation", "test")
 
@@ -35,7 +37,7 @@ def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | 
                     if modalities:
                         raise PaperReproError(f"no trained {modality} model of split {split}, seed {seed}")
                     continue
-                print(f"generalisation: {split} {modality} seed {seed}", file=sys.stderr)
+                _logger.info(f"generalisation: {split} {modality} seed {seed}")
                 reports.append(generalisation_report(cfg, split, modality, seed, sources=sources))
     if not reports:
         raise PaperReproError(f"no trained model under {cfg.train.runs_root}/{cfg.name}/; train first")

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import re
-import sys
 from pathlib import Path
 
 from paper_repro.atomic import sha256_file
@@ -20,6 +20,8 @@ from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.tum.files import read_data_lines, read_groundtruth, read_trajectory
 from paper_repro.tum.layout import SYNTH_METADATA, sequence_dir
+
+_logger = logging.getLogger(__name__)
 
 METHOD_PATTERN = re.compile(r"^(?P<method>[a-z0-9_]+?)(?:-seed(?P<seed>\d+))?$")
 METRICS_VERSION = 1
@@ -105,7 +107,7 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
                     }
                 )
                 entries.append(entry)
-                print(f"{split_name}/{sequence}/{path.stem}: ate_rmse_m {entry['ate_rmse_m']:.4f}", file=sys.stderr)
+                _logger.info(f"{split_name}/{sequence}/{path.stem}: ate_rmse_m {entry['ate_rmse_m']:.4f}")
     if not entries:
         raise PaperReproError(
             f"no trajectory files under {out / 'trajectories'}; run `make predict` and `make baselines` first"

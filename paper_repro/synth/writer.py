@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import re
-import sys
 import time
 from pathlib import Path
 
@@ -49,6 +49,8 @@ from paper_repro.tum.files import (
 )
 from paper_repro.tum.layout import SYNTH_METADATA
 from paper_repro.tum.sequences import CAMERAS
+
+_logger = logging.getLogger(__name__)
 
 # Bump when a change to the scene, renderer or sensor model changes the output for the same parameters:
 # existing folders of an older version are then no longer reused.
@@ -167,7 +169,7 @@ def synthesize_sequence(
     trajectory = read_groundtruth(trajectory_path)
     params = _parameters(trajectory_path, camera, start_s, duration_s, rate_hz, seed, config, photos)
     params = json.loads(json.dumps(params))  # compare as the file stores it (lists, not tuples)
-    with output_lock(out_dir, note=lambda text: print(text, file=sys.stderr, flush=True)):
+    with output_lock(out_dir, note=_logger.info):
         remove_stale_temporaries(out_dir)  # of a run that was killed
         return _synthesize_locked(
             trajectory,
