@@ -23,18 +23,45 @@ import tomllib
 import types
 import typing
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from paper_repro.errors import ConfigError
 from paper_repro.modalities import MODALITIES
 
 # --------------------------------------------------------------------------------------------------------
+# Choices: each Literal is the one list of its values, checked at load (``_build``). Kept here so that loading
+# a config imports neither TensorFlow nor scipy; tests check they equal the modules' own.
+
+Source = Literal["tum", "synthetic"]
+Rotation = Literal["rotvec", "euler"]  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
+Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distribute
+Checkpoint = Literal["last", "best_validation"]
+FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
+DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
+PredictDTypePolicy = Literal["trained", DTypePolicy]  # "trained": the policy the model was trained under
+MotionKind = Literal["handheld", "robot"]  # paper_repro.motion
+CameraName = Literal["fr1", "fr2", "fr3"]  # paper_repro.tum.sequences.CAMERAS
+Role = Literal["train", "validation", "test"]
+
+SOURCES: tuple[str, ...] = typing.get_args(Source)
+ROTATIONS: tuple[str, ...] = typing.get_args(Rotation)
+STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
+CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
+FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
+DTYPE_POLICIES: tuple[str, ...] = typing.get_args(DTypePolicy)
+MOTION_KINDS: tuple[str, ...] = typing.get_args(MotionKind)
+CAMERA_NAMES: tuple[str, ...] = typing.get_args(CameraName)
+ROLES: tuple[str, ...] = typing.get_args(Role)
+
+# --------------------------------------------------------------------------------------------------------
 # Schema
+
+INTERNAL = "paper_repro.internal"  # field metadata: set by the loader, not a config key
 
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-    source: str  # "tum" (downloaded archives) or "synthetic" (the embedded default)
+    source: Source  # "tum" (downloaded archives) or "synthetic" (the embedded default)
     root: str  # folder holding one folder per sequence
     frame_rate_hz: float  # the paper samples RGB-D at 10 Hz
     max_diff_s: float  # association window for rgb/depth/ground truth
@@ -68,10 +95,10 @@ class IMUConfig:
 class SynthSequenceConfig:
     name: str  # folder name under synth.root
     trajectory: str  # a real TUM groundtruth.txt
-    camera: str  # fr1 | fr2 | fr3
+    camera: CameraName
     start_s: float  # offset into the trajectory
     duration_s: float
-    role: str  # train | validation | test
+    role: Role
     # The TUM sequence whose real trajectory this one follows (its Table II row quotes the paper's TUM numbers
     # beside the synthetic measurement); empty for none
     follows: str = ""
@@ -121,7 +148,7 @@ class MotionConfig:
     """A generated camera trajectory (paper_repro.motion), written to ``<root>/motions/<name>-groundtruth.txt``."""
 
     name: str
-    kind: str  # "handheld" | "robot"
+    kind: MotionKind
     duration_s: float
     speed_m_s: float  # median speed
     turn_rate_deg_s: float  # median turn rate
@@ -181,19 +208,19 @@ class TrainConfig:
     learning_rate: float
     window: int  # T: consecutive frame pairs per training sample (LSTM unroll length)
     window_stride: int  # training windows start every window_stride pairs
-    rotation: str  # pose target rotation: "rotvec" or "euler" (paper_repro.geometry)
+    rotation: Rotation  # pose target rotation (paper_repro.geometry)
     rotation_weight: float  # loss = MSE(translation) + rotation_weight * MSE(rotation)
     shuffle: bool
     seeds: tuple[int, ...]  # one run per seed; tables report the median over seeds
     deterministic: bool  # tf.config.experimental.enable_op_determinism
-    strategy: str  # "default", "mirrored" or "multi_worker" (tf.distribute)
+    strategy: Strategy  # tf.distribute
     cpu_replicas: int  # logical CPU devices for "mirrored" on a machine without GPUs
     prefetch: int  # batches prepared ahead by tf.data
     runs_root: str  # runs/<experiment>/<split>/<modality>/seed<k>/
     augment: AugmentConfig = dataclasses.field(default_factory=_no_augmentation)
     # "last": keep the last epoch's weights; "best_validation": the epoch of least validation loss (needs the
     # split's validation sequences)
-    checkpoint: str = "last"
+    checkpoint: Checkpoint = "last"
     # Epochs of one modality where it differs from ``epochs`` (e.g. the fused network, which starts from trained
     # encoders); empty: every modality trains ``epochs``
     modality_epochs: dict[str, int] = dataclasses.field(default_factory=dict)
@@ -203,7 +230,7 @@ class TrainConfig:
 class PredictConfig:
     results_root: str  # results/<experiment>/...
     batch_size: int
-    dtype_policy: str  # "trained" (the policy the model was trained under) or one of models.DTYPE_POLICIES
+    dtype_policy: PredictDTypePolicy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,13 +276,13 @@ class ModelConfig:
     rgb_layers: tuple[ConvLayerConfig, ...]  # Table I, in order; no ReLU after the last
     depth_layers: tuple[ConvLayerConfig, ...]
     batch_norm: bool  # batch normalisation after every convolution
-    feature_reduction: str  # "flatten" (DeepVO; the paper only says conv6 "is passed to the RNN") | "avgpool"
+    feature_reduction: FeatureReduction  # "flatten": DeepVO; the paper only says conv6 "is passed to the RNN"
     imu_lstm_units: int
     imu_lstm_layers: int
     pose_lstm_units: int
     pose_lstm_layers: int
     dropout: float  # rate on the features entering the pose LSTM and on its output
-    dtype_policy: str  # "float32" | "mixed_bfloat16" | "mixed_float16"; the pose output stays float32
+    dtype_policy: DTypePolicy  # the pose output stays float32
 
 
 @dataclasses.dataclass(frozen=True)
@@ -274,11 +301,13 @@ class ExperimentConfig:
     figure5: Figure5Config
     check: CheckConfig
     model: ModelConfig
+    # The file it was loaded from (not a config key: never read from TOML nor written); errors name it.
+    path: Path | None = dataclasses.field(default=None, compare=False, repr=False, metadata={INTERNAL: True})
 
     def split(self, name: str) -> SplitConfig:
         if name not in self.splits:
             raise ConfigError(
-                f"experiments/{self.name}.toml",
+                self.path if self.path is not None else f"experiment {self.name!r}",
                 f"unknown split {name!r}; expected one of: {', '.join(sorted(self.splits)) or 'none defined'}",
             )
         return self.splits[name]
@@ -294,16 +323,7 @@ class ExperimentConfig:
 # --------------------------------------------------------------------------------------------------------
 # Ranges and choices, checked at load time (every float must also be finite)
 
-# Kept here so that loading a config imports neither TensorFlow nor scipy; tests check they equal the modules' own.
-DTYPE_POLICIES = ("float32", "mixed_bfloat16", "mixed_float16")  # paper_repro.models.base
-FEATURE_REDUCTIONS = ("flatten", "avgpool")  # paper_repro.models.odometry
-ROTATIONS = ("rotvec", "euler")  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
-STRATEGIES = ("default", "mirrored", "multi_worker")  # paper_repro.distribute
-MOTION_KINDS = ("handheld", "robot")  # paper_repro.motion
-CAMERA_NAMES = ("fr1", "fr2", "fr3")  # paper_repro.tum.sequences.CAMERAS
-ROLES = ("train", "validation", "test")
-CHECKPOINTS = ("last", "best_validation")
-SOURCES = ("tum", "synthetic")
+# (The string choices are Literal types of the schema, above.)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -343,7 +363,6 @@ POSITIVE, NON_NEGATIVE, COUNT, PROBABILITY = _gt(0), _ge(0), _ge(1), _between(0,
 RULES: dict[str, Rule] = {
     "name": NAME,
     "seed": NON_NEGATIVE,
-    "data.source": _choice(*SOURCES),
     "data.frame_rate_hz": POSITIVE,
     "data.max_diff_s": POSITIVE,
     "data.image_height": COUNT,
@@ -391,12 +410,9 @@ RULES: dict[str, Rule] = {
     "synth.sensor.rgb_noise_sigma": NON_NEGATIVE,
     "synth.sensor.rgb_blur_sigma_px": NON_NEGATIVE,
     "synth.sequences.name": NAME,
-    "synth.sequences.camera": _choice(*CAMERA_NAMES),
     "synth.sequences.start_s": NON_NEGATIVE,
     "synth.sequences.duration_s": POSITIVE,
-    "synth.sequences.role": _choice(*ROLES),
     "synth.motions.name": NAME,
-    "synth.motions.kind": _choice(*MOTION_KINDS),
     "synth.motions.duration_s": POSITIVE,
     "synth.motions.speed_m_s": POSITIVE,
     "synth.motions.turn_rate_deg_s": POSITIVE,
@@ -410,13 +426,10 @@ RULES: dict[str, Rule] = {
     "train.learning_rate": POSITIVE,
     "train.window": COUNT,
     "train.window_stride": COUNT,
-    "train.rotation": _choice(*ROTATIONS),
     "train.rotation_weight": NON_NEGATIVE,
     "train.seeds": NON_NEGATIVE,
-    "train.strategy": _choice(*STRATEGIES),
     "train.cpu_replicas": COUNT,
     "train.prefetch": COUNT,
-    "train.checkpoint": _choice(*CHECKPOINTS),
     "train.modality_epochs.*": COUNT,
     "train.augment.flip_prob": PROBABILITY,
     "train.augment.reverse_prob": PROBABILITY,
@@ -425,7 +438,6 @@ RULES: dict[str, Rule] = {
     "train.augment.color": PROBABILITY,
     "train.augment.noise_sigma": NON_NEGATIVE,
     "predict.batch_size": COUNT,
-    "predict.dtype_policy": _choice("trained", *DTYPE_POLICIES),
     "evaluate.max_diff_s": POSITIVE,
     "baseline.opencv_rate_hz": POSITIVE,
     "check.opencv_max_ate_m": POSITIVE,
@@ -444,13 +456,11 @@ RULES: dict[str, Rule] = {
     "model.depth_layers.kernel": COUNT,
     "model.depth_layers.stride": COUNT,
     "model.depth_layers.channels": COUNT,
-    "model.feature_reduction": _choice(*FEATURE_REDUCTIONS),
     "model.imu_lstm_units": COUNT,
     "model.imu_lstm_layers": COUNT,
     "model.pose_lstm_units": COUNT,
     "model.pose_lstm_layers": COUNT,
     "model.dropout": _between(0, 1, open_hi=True),
-    "model.dtype_policy": _choice(*DTYPE_POLICIES),
 }
 # Arrays of a fixed length: [min, max] ranges (min <= max) and 3-vectors
 PAIRS = (
@@ -570,6 +580,8 @@ def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
 
 
 def _type_name(tp: Any) -> str:
+    if typing.get_origin(tp) is Literal:
+        return "str"
     return getattr(tp, "__name__", str(tp))
 
 
@@ -613,6 +625,13 @@ def _build(tp: Any, value: Any, key: str, path: Path) -> Any:
         if not isinstance(value, str):
             raise ConfigError(path, f"{key} must be a string. Received: {value!r}")
         return _check_value(value, key, path)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if not isinstance(value, str):
+            raise ConfigError(path, f"{key} must be a string. Received: {value!r}")
+        if value not in choices:
+            raise ConfigError(path, f"{key} must be {_choice(*choices).expected}. Received: {value!r}")
+        return value
     if tp is Any:
         return value
     raise TypeError(f"config schema type {tp!r} at {key} is not supported")
@@ -620,7 +639,7 @@ def _build(tp: Any, value: Any, key: str, path: Path) -> Any:
 
 def _build_dataclass(cls: type, data: dict, prefix: str, path: Path) -> Any:
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get(INTERNAL)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         where = f"{prefix}." if prefix else ""
@@ -665,7 +684,8 @@ def load_experiment(path: str | os.PathLike, overrides: typing.Sequence[str] = (
         node[keys[-1]] = value
     data.setdefault("name", path.stem)
     try:
-        return _check_experiment(_build_dataclass(ExperimentConfig, data, "", path), path)
+        config = _check_experiment(_build_dataclass(ExperimentConfig, data, "", path), path)
+        return dataclasses.replace(config, path=path)
     except ConfigError as e:
         for text in overrides:  # a bad value that came from the command line: say so
             key = text.split("=", 1)[0].strip()
@@ -679,7 +699,7 @@ def config_to_dict(config: Any) -> dict:
 
     def convert(v: Any) -> Any:
         if dataclasses.is_dataclass(v):
-            return {f.name: convert(getattr(v, f.name)) for f in dataclasses.fields(v)}
+            return {f.name: convert(getattr(v, f.name)) for f in dataclasses.fields(v) if not f.metadata.get(INTERNAL)}
         if isinstance(v, dict):
             return {k: convert(x) for k, x in v.items()}
         if isinstance(v, tuple | list):

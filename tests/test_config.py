@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from paper_repro.cli import main
@@ -76,6 +78,28 @@ def test_unknown_split_is_a_clear_error():
     cfg = load_experiment(EXPERIMENTS / "paper.toml")
     with pytest.raises(ConfigError, match="unknown split 'fr9'; expected one of: fr1, fr2, fr3"):
         cfg.split("fr9")
+
+
+def test_split_errors_name_the_file_the_config_came_from(tmp_path):
+    resolved = write_resolved(load_experiment(EXPERIMENTS / "paper.toml"), tmp_path / "elsewhere.toml")
+    cfg = load_experiment(resolved)
+    with pytest.raises(ConfigError) as error:
+        cfg.split("fr9")
+    assert str(error.value).startswith(f"{resolved}: unknown split 'fr9'")
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("train.rotation=quat", "train.rotation must be one of 'rotvec', 'euler'. Received: 'quat'"),
+        ("model.feature_reduction=max", "model.feature_reduction must be one of 'flatten', 'avgpool'"),
+        ("predict.dtype_policy=float64", "predict.dtype_policy must be one of 'trained', 'float32', "),
+        ("train.checkpoint=1", "train.checkpoint must be a string. Received: 1"),
+    ],
+)
+def test_choices_are_checked_at_load(override, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        load_experiment(EXPERIMENTS / "smoke.toml", [override])
 
 
 def test_config_command_prints_resolved_toml(capsys):
