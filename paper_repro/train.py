@@ -11,7 +11,8 @@ rgb+depth) network then starts from their encoders. Everything a run writes goes
 
 Resuming is exact when ``train.deterministic`` is on: the batch order of each epoch depends only on
 (seed, epoch) (:func:`paper_repro.data.epoch_orders`), the optimizer state is in the backup, and the
-dropout seeds are reset from (seed, epoch) at the start of every epoch (:class:`EpochSeeds`).
+dropout seeds are reset from (seed, epoch) at the start of every epoch
+(:class:`paper_repro.keras_training.EpochSeeds`).
 """
 
 from __future__ import annotations
@@ -59,56 +60,14 @@ def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy
 
 
 # --------------------------------------------------------------------------------------------------------
-# Keras pieces
-
-
-def _keras_pieces():
-    """Loss and callbacks, defined on first use so that importing this module does not load TensorFlow."""
-    import keras
-    from keras import ops
-
-    @keras.saving.register_keras_serializable(package="paper_repro")
-    class PoseLoss(keras.losses.Loss):
-        """MSE of the translation (m) plus ``rotation_weight`` times the MSE of the rotation (rad).
-
-        y_true, y_pred: (batch, T, 6) ``[t, r]``. DeepVO's loss with its weight kappa.
-        """
-
-        def __init__(self, rotation_weight: float, name: str = "pose_loss", **kwargs):
-            super().__init__(name=name, **kwargs)
-            self.rotation_weight = float(rotation_weight)
-
-        def call(self, y_true, y_pred):
-            y_pred = ops.cast(y_pred, y_true.dtype)
-            err = ops.square(y_true - y_pred)
-            return ops.mean(err[..., :3], axis=-1) + self.rotation_weight * ops.mean(err[..., 3:], axis=-1)
-
-        def get_config(self):
-            return {**super().get_config(), "rotation_weight": self.rotation_weight}
-
-    class EpochSeeds(keras.callbacks.Callback):
-        """Set every dropout seed generator from (seed, epoch) when an epoch begins.
-
-        Keras does not save seed-generator states in its backups, so without this a resumed run would
-        draw different dropout masks than an uninterrupted one.
-        """
-
-        def __init__(self, seed: int):
-            super().__init__()
-            self.seed = seed
-
-        def on_epoch_begin(self, epoch, logs=None):
-            k = 0
-            for v in self.model.non_trainable_variables:
-                if v.path.endswith("seed_generator_state"):
-                    v.assign(np.array([self.seed * 1_000_003 + k, epoch << 32], dtype=v.dtype))
-                    k += 1
-
-    return PoseLoss, EpochSeeds
+# Keras pieces (paper_repro.keras_training, imported where a network trains: it loads TensorFlow)
 
 
 def pose_loss(rotation_weight: float):
-    return _keras_pieces()[0](rotation_weight)
+    """The training loss, :class:`paper_repro.keras_training.PoseLoss`."""
+    from paper_repro.keras_training import PoseLoss
+
+    return PoseLoss(rotation_weight)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -313,6 +272,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     import tensorflow as tf
 
     from paper_repro import data
+    from paper_repro.keras_training import EpochSeeds, PoseLoss
     from paper_repro.models import initialize_from_pretrained, set_input_statistics
 
     keras.utils.set_random_seed(seed)
@@ -342,7 +302,6 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             f"(splits.{split}.validation)"
         )
 
-    PoseLoss, EpochSeeds = _keras_pieces()
     with strategy.scope():
         model = build_experiment_model(cfg, modality)
         set_input_statistics(model, **stats)
