@@ -44,7 +44,7 @@ TABLE_I = [
     ("conv5_2", 3, 1, (20, 14), 512),
     ("conv6", 3, 2, (10, 7), 1024),
 ]
-# DESIGN.md section 3: the 6-layer depth CNN is Table I without the stride-1 layers.
+# REPRODUCE.md section 2 (Design choices): the 6-layer depth CNN is Table I without the stride-1 layers.
 DEPTH_ROWS = [row for row in TABLE_I if row[2] == 2]
 
 TINY_HW = (32, 48)

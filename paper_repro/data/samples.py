@@ -16,10 +16,10 @@ where the image stream has a hole, a pair without ground truth has a NaN target 
 and for the IMU networks short ground-truth gaps are bridged (:func:`paper_repro.imu.bridge_gaps`) and the
 pairs still without IMU are marked (``pair_has_imu``) for another network to estimate.
 
-Preprocessing follows DESIGN.md section 3: frames resized from 640x480 to the configured size (640x448 for
-the paper), RGB kept as 0..255 (the model subtracts the training set's per-channel mean, which it stores),
-depth in metres clipped to ``[0, data.depth_clip_m]``. Each frame is decoded and resized once, into an
-on-disk cache keyed by the sequence's files and the preprocessing settings (:mod:`paper_repro.data.frame_cache`).
+Preprocessing follows REPRODUCE.md section 2 (*Design choices*): frames resized from 640x480 to the configured
+size (640x448 for the paper), RGB kept as 0..255 (the model subtracts the training set's per-channel mean, which
+it stores), depth in metres clipped to ``[0, data.depth_clip_m]``. Each frame is decoded and resized once, into
+an on-disk cache keyed by the sequence's files and the preprocessing settings (:mod:`paper_repro.data.frame_cache`).
 """
 
 from __future__ import annotations
