@@ -6,6 +6,7 @@ import csv
 import hashlib
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +14,10 @@ import pytest
 from paper_repro.errors import PaperReproError
 from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.report.metrics import parse_method, rows_between, rows_sha256
-from paper_repro.report.table2 import build_rows, render_csv, render_markdown, render_tex
+from paper_repro.report.table2 import build_rows, render_csv, render_markdown, render_tex, write_table2
 from paper_repro.tum.sequences import CAMERAS
+
+from .conftest import REPO
 
 
 def _entry(split, sequence, method, seed, ate, source="tum"):
@@ -222,3 +225,13 @@ def test_bench_table_shows_every_section():
         "(0.50%)",
     ):
         assert expected in text, expected
+
+
+@pytest.mark.parametrize("experiment", ["demo", "study"])
+def test_table2_of_the_committed_results_regenerates_byte_for_byte(tmp_path, monkeypatch, experiment):
+    results = REPO / "results" / experiment
+    if not (results / "metrics.json").is_file():
+        pytest.skip(f"no committed results/{experiment}")
+    monkeypatch.chdir(REPO)  # the committed tables name metrics.json by its path relative to the repository
+    for path in write_table2(Path("results") / experiment / "metrics.json", tmp_path):
+        assert path.read_bytes() == (results / path.name).read_bytes(), path.name

@@ -8,11 +8,10 @@ experiment's test sequences; synthetic rows say so in their names, and a table h
 
 from __future__ import annotations
 
-import csv
-import io
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
@@ -188,27 +187,30 @@ def ranking_notes(rows: list[dict]) -> list[str]:
     return notes
 
 
-def render_csv(rows: list[dict]) -> str:
-    buf = io.StringIO()
-    fields = ["split", "sequence", "data_source"]
-    fields += [
+def table_frame(rows: list[dict]) -> pd.DataFrame:
+    """One row per (split, test sequence): quoted values (m, NaN where the paper has none) and each measured
+    method's median, min and max (m, formatted to 6 decimals; empty where not measured) and seed count."""
+    quoted = [
         f"quoted_{c.lower().replace(' ', '_').replace('-', '').replace('(', '').replace(')', '')}_m"
         for c in QUOTED_COLUMNS
     ]
-    for m, _ in MEASURED_COLUMNS:
-        fields += [f"{m}_median_m", f"{m}_min_m", f"{m}_max_m", f"{m}_n"]
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(fields)
+    records = []
     for r in rows:
-        values = [r["split"], r["sequence"], r["data_source"]]
-        values += ["" if r[f"quoted:{c}"] is None else r[f"quoted:{c}"] for c in QUOTED_COLUMNS]
+        record: dict = {"split": r["split"], "sequence": r["sequence"], "data_source": r["data_source"]}
+        record.update({name: r[f"quoted:{c}"] for name, c in zip(quoted, QUOTED_COLUMNS, strict=True)})
         for m, _ in MEASURED_COLUMNS:
             s = r[m]
-            values += (
-                ["", "", "", 0] if s is None else [f"{s['median']:.6f}", f"{s['min']:.6f}", f"{s['max']:.6f}", s["n"]]
-            )
-        writer.writerow(values)
-    return buf.getvalue()
+            record[f"{m}_median_m"] = "" if s is None else f"{s['median']:.6f}"
+            record[f"{m}_min_m"] = "" if s is None else f"{s['min']:.6f}"
+            record[f"{m}_max_m"] = "" if s is None else f"{s['max']:.6f}"
+            record[f"{m}_n"] = 0 if s is None else s["n"]
+        records.append(record)
+    return pd.DataFrame.from_records(records)
+
+
+def render_csv(rows: list[dict]) -> str:
+    # Object columns keep each value as built (None -> empty, floats as Python writes them).
+    return table_frame(rows).astype(object).to_csv(index=False, lineterminator="\n")
 
 
 def _tex_escape(text: str) -> str:
