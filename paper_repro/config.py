@@ -38,7 +38,8 @@ Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distrib
 Checkpoint = Literal["last", "best_validation"]
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
-PredictDTypePolicy = Literal["trained", DTypePolicy]  # "trained": the policy the model was trained under
+InferencePolicy = Literal["bfloat16"]  # paper_repro.models.base: predict only, weights cast once
+PredictDTypePolicy = Literal["trained", DTypePolicy, InferencePolicy]  # "trained": the policy it was trained under
 MotionKind = Literal["handheld", "robot"]  # paper_repro.motion
 CameraName = Literal["fr1", "fr2", "fr3"]  # paper_repro.tum.sequences.CAMERAS
 Role = Literal["train", "validation", "test"]
@@ -49,6 +50,7 @@ STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
 CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
 FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
 DTYPE_POLICIES: tuple[str, ...] = typing.get_args(DTypePolicy)
+INFERENCE_POLICIES: tuple[str, ...] = typing.get_args(InferencePolicy)
 MOTION_KINDS: tuple[str, ...] = typing.get_args(MotionKind)
 CAMERA_NAMES: tuple[str, ...] = typing.get_args(CameraName)
 ROLES: tuple[str, ...] = typing.get_args(Role)
@@ -230,7 +232,7 @@ class TrainConfig:
 class PredictConfig:
     results_root: str  # results/<experiment>/...
     batch_size: int
-    dtype_policy: PredictDTypePolicy
+    dtype_policy: PredictDTypePolicy  # "trained" (the model's own policy), a DTypePolicy, or "bfloat16" (cast once)
 
 
 @dataclasses.dataclass(frozen=True)
