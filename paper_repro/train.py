@@ -11,7 +11,8 @@ rgb+depth) network then starts from their encoders. Everything a run writes goes
 
 Resuming is exact when ``train.deterministic`` is on: the batch order of each epoch depends only on
 (seed, epoch) (:func:`paper_repro.data.epoch_orders`), the optimizer state is in the backup, and the
-dropout seeds are reset from (seed, epoch) at the start of every epoch (:class:`EpochSeeds`).
+dropout seeds are reset from (seed, epoch) at the start of every epoch
+(:class:`paper_repro.keras_training.EpochSeeds`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import gc
 import json
+import logging
 import sys
 import time
 from pathlib import Path
@@ -29,6 +31,8 @@ from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
+
+_logger = logging.getLogger(__name__)
 
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
 
@@ -56,56 +60,14 @@ def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy
 
 
 # --------------------------------------------------------------------------------------------------------
-# Keras pieces
-
-
-def _keras_pieces():
-    """Loss and callbacks, defined on first use so that importing this module does not load TensorFlow."""
-    import keras
-    from keras import ops
-
-    @keras.saving.register_keras_serializable(package="paper_repro")
-    class PoseLoss(keras.losses.Loss):
-        """MSE of the translation (m) plus ``rotation_weight`` times the MSE of the rotation (rad).
-
-        y_true, y_pred: (batch, T, 6) ``[t, r]``. DeepVO's loss with its weight kappa.
-        """
-
-        def __init__(self, rotation_weight: float, name: str = "pose_loss", **kwargs):
-            super().__init__(name=name, **kwargs)
-            self.rotation_weight = float(rotation_weight)
-
-        def call(self, y_true, y_pred):
-            y_pred = ops.cast(y_pred, y_true.dtype)
-            err = ops.square(y_true - y_pred)
-            return ops.mean(err[..., :3], axis=-1) + self.rotation_weight * ops.mean(err[..., 3:], axis=-1)
-
-        def get_config(self):
-            return {**super().get_config(), "rotation_weight": self.rotation_weight}
-
-    class EpochSeeds(keras.callbacks.Callback):
-        """Set every dropout seed generator from (seed, epoch) when an epoch begins.
-
-        Keras does not save seed-generator states in its backups, so without this a resumed run would
-        draw different dropout masks than an uninterrupted one.
-        """
-
-        def __init__(self, seed: int):
-            super().__init__()
-            self.seed = seed
-
-        def on_epoch_begin(self, epoch, logs=None):
-            k = 0
-            for v in self.model.non_trainable_variables:
-                if v.path.endswith("seed_generator_state"):
-                    v.assign(np.array([self.seed * 1_000_003 + k, epoch << 32], dtype=v.dtype))
-                    k += 1
-
-    return PoseLoss, EpochSeeds
+# Keras pieces (paper_repro.keras_training, imported where a network trains: it loads TensorFlow)
 
 
 def pose_loss(rotation_weight: float):
-    return _keras_pieces()[0](rotation_weight)
+    """The training loss, :class:`paper_repro.keras_training.PoseLoss`."""
+    from paper_repro.keras_training import PoseLoss
+
+    return PoseLoss(rotation_weight)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -121,10 +83,6 @@ class TrainResult:
     seconds: float
     resumed_from_epoch: int
     skipped: bool = False
-
-
-def _log(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
 
 
 def _initial_epoch(backup: Path) -> int:
@@ -288,7 +246,7 @@ def train(
     lock = (
         contextlib.nullcontext()
         if cfg.train.strategy == "multi_worker"
-        else output_lock(run_dir(cfg, split, modality, seed), note=_log)
+        else output_lock(run_dir(cfg, split, modality, seed), note=_logger.info)
     )
     with lock:
         return _train(cfg, split, modality, seed=seed, force=force, verbose=verbose)
@@ -302,7 +260,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         _check_same_training(cfg, split, out)
     if summary_path.is_file() and not force:
         summary = json.loads(summary_path.read_text())
-        _log(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")
+        _logger.info(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")
         return TrainResult(out, out / "model.keras", summary["epochs"], summary["final_loss"], 0.0, 0, skipped=True)
     if force and (out.exists() or out.is_symlink()):
         _remove_run_folder(out)
@@ -314,6 +272,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     import tensorflow as tf
 
     from paper_repro import data
+    from paper_repro.keras_training import EpochSeeds, PoseLoss
     from paper_repro.models import initialize_from_pretrained, set_input_statistics
 
     keras.utils.set_random_seed(seed)
@@ -343,14 +302,13 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             f"(splits.{split}.validation)"
         )
 
-    PoseLoss, EpochSeeds = _keras_pieces()
     with strategy.scope():
         model = build_experiment_model(cfg, modality)
         set_input_statistics(model, **stats)
         if modality in PRETRAINED_SOURCES:
             sources = {m: load_trained(cfg, split, m, seed) for m in PRETRAINED_SOURCES[modality]}
             initialize_from_pretrained(model, sources)
-            _log(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
+            _logger.info(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
             # The source networks are copied; holding them through training would keep their weights in memory
             # (about 2.4 GiB for the paper profile's fused network).
             del sources
@@ -379,7 +337,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         source, windows, order, cfg.train.batch_size, cfg.train.prefetch, augment=augment, keys=keys
     )
     distribute.prepare_model_for_strategy(model, strategy, dataset)
-    _log(
+    _logger.info(
         f"training {modality} on {', '.join(split_cfg.train)}: {len(windows)} windows of {cfg.train.window} pairs, "
         f"{steps} steps x {epochs} epochs, batch {cfg.train.batch_size}, "
         f"strategy {cfg.train.strategy} ({strategy.num_replicas_in_sync} replica(s))"
@@ -475,5 +433,5 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         "replicas": int(strategy.num_replicas_in_sync),
     }
     atomic_write_text(write_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
-    _log(f"{modality}: final loss {final_loss:.6g} after {epochs} epochs; wrote {write_dir / 'model.keras'}")
+    _logger.info(f"{modality}: final loss {final_loss:.6g} after {epochs} epochs; wrote {write_dir / 'model.keras'}")
     return TrainResult(write_dir, write_dir / "model.keras", epochs, final_loss, seconds, initial)
