@@ -42,9 +42,10 @@ test: $(STAMP)  ## run the test suite (every tier)
 test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no training, no rendering of sequences)
 	$(PY) -m pytest -q -m "not slow"
 
-lint: $(STAMP)  ## ruff: lint and formatting
+lint: $(STAMP)  ## ruff (lint and formatting) and mypy (types of paper_repro/)
 	$(PY) -m ruff check paper_repro tests
 	$(PY) -m ruff format --check paper_repro tests
+	$(PY) -m mypy paper_repro
 
 # --- data ---------------------------------------------------------------------------------------------
 download: $(STAMP)  ## fetch, verify and extract TUM sequences into data/tum (SEQUENCES="fr1/room fr2/desk", MIRROR=URL)

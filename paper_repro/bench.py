@@ -41,13 +41,14 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from paper_repro.config import ExperimentConfig, load_experiment
+from paper_repro.config import DTypePolicy, ExperimentConfig, load_experiment
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 
-POLICIES = ("float32", "mixed_bfloat16")
+POLICIES: tuple[DTypePolicy, ...] = ("float32", "mixed_bfloat16")
 
 
 def _log(message: str) -> None:
@@ -64,6 +65,11 @@ def timed(fn: Callable[[], object], *, warmup: int, repeats: int) -> dict:
         fn()
         times.append(time.perf_counter() - start)
     return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": repeats}
+
+
+def _fetched(fn: Callable[..., Any], *args: Any) -> Callable[[], object]:
+    """A call of ``fn(*args)`` that waits for its tensor result (``.numpy()``), for :func:`timed`."""
+    return lambda: fn(*args).numpy()
 
 
 def _cpuinfo() -> str:
@@ -162,9 +168,9 @@ def matmul_peak_gflops(dtype: str, *, sizes: tuple[int, ...], repeats: int) -> d
         a = tf.cast(tf.random.stateless_normal((n, n), seed=(1, 2)), dtype)
         b = tf.cast(tf.random.stateless_normal((n, n), seed=(3, 4)), dtype)
         step = tf.function(lambda a=a, b=b: tf.matmul(a, b)[0, 0])
-        t = timed(lambda f=step: f().numpy(), warmup=2, repeats=repeats)
+        t = timed(_fetched(step), warmup=2, repeats=repeats)
         by_size[str(n)] = 2 * n**3 / t["median_s"] / 1e9
-    best = max(by_size, key=by_size.get)
+    best = max(by_size, key=by_size.__getitem__)
     return {"gflops": by_size[best], "n": int(best), "gflops_by_size": by_size}
 
 
@@ -207,10 +213,10 @@ def memory_bandwidth_gbs(*, size_mib: int, repeats: int) -> dict:
         w = tf.cast(tf.random.stateless_uniform((rows, cols), seed=(7, 8), minval=-1, maxval=1), dtype)
         v = tf.cast(tf.random.stateless_uniform((1, rows), seed=(9, 10)), dtype)
         matvec = tf.function(lambda w=w, v=v: tf.matmul(v, w)[0, 0])
-        t = timed(lambda f=matvec: f().numpy(), warmup=2, repeats=repeats)
+        t = timed(_fetched(matvec), warmup=2, repeats=repeats)
         probes[f"matvec_{dtype}"] = rows * cols * itemsize / t["median_s"] / 1e9
         del w
-    best = max(probes, key=probes.get)
+    best = max(probes, key=probes.__getitem__)
     return {"gbs": probes[best], "probe": best, "gbs_by_probe": probes, "size_mib": size_mib}
 
 
@@ -333,7 +339,7 @@ def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: d
             for mode in ("graph", "xla"):
                 fn = tf.function(lambda x, m=model: m(x, training=False), jit_compile=(mode == "xla"))
                 try:
-                    t = timed(lambda f=fn, x=inputs: f(x).numpy(), warmup=2, repeats=repeats)
+                    t = timed(_fetched(fn, inputs), warmup=2, repeats=repeats)
                 except Exception as e:  # XLA may not support an op on this backend: record, don't fail
                     rows.append({"modality": modality, "policy": policy, "mode": mode, "error": str(e)[:200]})
                     continue
@@ -432,22 +438,27 @@ def bench_inference_modes(
         for variant in variants:
             network.set_jit_compile(variant == "xla")
             for mode in modes:
-                row = {"dtype": dtype, "layout": layout, "variant": variant, "peak_dtype": dtype}
+                row: dict[str, Any] = {"dtype": dtype, "layout": layout, "variant": variant, "peak_dtype": dtype}
+                call: Callable[[], object]
                 try:
                     if mode == "streaming":
                         step = network.step_function()
                         state = [network.initial_state(1)]
 
-                        def call(step=step, state=state):
+                        def call_streaming(step=step, state=state):
                             pose, state[0] = step(pair, state[0])
                             pose.numpy()
+
+                        call = call_streaming
 
                         probe = step(pair, network.initial_state(1))[0].numpy()
                     else:
                         fn = network.windowed_function(steps)
 
-                        def call(fn=fn):
+                        def call_windowed(fn=fn):
                             fn(window).numpy()
+
+                        call = call_windowed
 
                         probe = fn(window).numpy()
                         if (dtype, layout, variant) == ("float32", "ab", "graph"):
@@ -713,7 +724,12 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     source = sequence_source(cfg, sequence, "fused")
     gt = read_groundtruth(sequence_dir(cfg.data.root, sequence) / "groundtruth.txt")
     model32 = load_trained(cfg, split, "fused", seed)
-    out = {"experiment": cfg.name, "sequence": sequence, "model": str(mp), "model_sha256": sha256_file(mp)}
+    out: dict[str, Any] = {
+        "experiment": cfg.name,
+        "sequence": sequence,
+        "model": str(mp),
+        "model_sha256": sha256_file(mp),
+    }
     for policy, model in (
         ("float32", model32),
         ("mixed_bfloat16", with_dtype_policy(model32, "mixed_bfloat16")),

@@ -12,6 +12,7 @@ import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
 from paper_repro import __version__
 from paper_repro.errors import PaperReproError
@@ -60,7 +61,7 @@ def non_negative_int(text: str) -> int:
 class _Parser(argparse.ArgumentParser):
     """argparse with usage errors on one line (the kit's error style), exit status 2 as argparse has it."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
@@ -465,6 +466,7 @@ def _run_figure5(args: argparse.Namespace) -> int:
 
     for path in make_figure5(_load_config(args)):
         print(f"wrote {path}")
+    return 0
 
 
 # imu
@@ -581,6 +583,7 @@ def _run_imu_check(args: argparse.Namespace) -> int:
         rotation = np.array2string(results[best].rotation_sensor_from_camera, precision=3, suppress_small=True)
         print(f"best fit: gravity {best} ({results[best].n_samples} samples); rotation sensor-from-camera:")
         print(rotation)
+    return 0
 
 
 # model-summary

@@ -590,7 +590,7 @@ def _type_name(tp: Any) -> str:
 def _build(tp: Any, value: Any, key: str, path: Path) -> Any:
     """Convert a TOML value to ``tp``, checking types; ``key`` is the dotted name for messages."""
     origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(path, f"{key} must be a table. Received: {value!r}")
         return _build_dataclass(tp, value, key, path)

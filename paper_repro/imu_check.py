@@ -51,7 +51,7 @@ class AccelerometerAgreement:
     n_samples: samples compared (at the IMU rate).
     """
 
-    gravity_world: tuple[float, float, float]
+    gravity_world: tuple[float, ...]
     rotation_sensor_from_camera: np.ndarray
     offset_s: float
     correlation: np.ndarray
@@ -139,6 +139,8 @@ def compare_accelerometer(
         residual = float(np.sum((real - f_synth @ rotation.T) ** 2))
         if best is None or residual < best[0]:
             best = (residual, float(offset), rotation)
+    if best is None:
+        raise PaperReproError(f"{source}: no clock offset to try (check_max_offset_s = {max_offset!r})")
     _, offset, rotation = best
     real = at(offset)
     predicted = f_synth @ rotation.T

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.config import ExperimentConfig, write_resolved
+from paper_repro.config import DTypePolicy, ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
 
@@ -45,7 +45,7 @@ def model_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> P
     return run_dir(cfg, split, modality, seed) / "model.keras"
 
 
-def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: str | None = None):
+def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: DTypePolicy | None = None):
     """The untrained network of ``modality`` at ``cfg``'s input size (and dtype policy, unless given)."""
     from paper_repro.models import build_model, imu_samples_per_step
 
@@ -117,7 +117,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
 
     samples = data.load_split_samples(cfg, split_cfg.validation)
     needs_images = "rgb" in inputs or "depth" in inputs
-    caches = (
+    caches: list[data.FrameCache | None] = (
         [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else [None] * len(samples)
     )
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
@@ -289,11 +289,10 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     samples = data.load_split_samples(cfg, split_cfg.train)
     pre = data.Preprocessing.from_config(cfg)
     needs_images = "rgb" in inputs or "depth" in inputs
-    caches = (
-        [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else [None] * len(samples)
-    )
+    image_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else []
+    caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
-    stats = data.input_statistics(samples, caches if needs_images else [])
+    stats = data.input_statistics(samples, image_caches)
     source = data.WindowSource(samples, caches, cfg.train.window, inputs)
     validation = _validation_data(cfg, split_cfg, inputs, pre)
     if cfg.train.checkpoint == "best_validation" and validation is None:

@@ -24,9 +24,15 @@ class WindowSource:
     """Everything needed to cut windows from a list of sequences (samples plus their frame caches)."""
 
     samples: list[SequenceSamples]
-    caches: list[FrameCache]
+    caches: Sequence[FrameCache | None]  # None for a sequence whose inputs read no frames (IMU only)
     window: int
     inputs: tuple[str, ...]
+
+    def _cache(self, seq: int) -> FrameCache:
+        cache = self.caches[seq]
+        if cache is None:
+            raise ValueError(f"sequence {seq}: the inputs {self.inputs} read frames, but it has no frame cache")
+        return cache
 
     def window_arrays(self, seq: int, start: int, length: int | None = None) -> dict[str, np.ndarray]:
         """Inputs and target of ``length`` (default ``window``) pairs from pair ``start`` of sequence ``seq``.
@@ -35,15 +41,15 @@ class WindowSource:
         imu: (T, S, 6) float32; pose: (T, 6) float32 target.
         """
         t = self.window if length is None else length
-        s, cache = self.samples[seq], self.caches[seq]
+        s = self.samples[seq]
         first = s.pair_first[start : start + t]
         out: dict[str, np.ndarray] = {"pose": s.pair_targets[start : start + t].astype(np.float32)}
         if "rgb" in self.inputs:
-            frames = np.asarray(cache.rgb[first[0] : first[-1] + 2])
+            frames = np.asarray(self._cache(seq).rgb[first[0] : first[-1] + 2])
             local = first - first[0]
             out["rgb"] = np.concatenate([frames[local], frames[local + 1]], axis=-1)
         if "depth" in self.inputs:
-            frames = np.asarray(cache.depth_units[first[0] : first[-1] + 2]).astype(np.float32)
+            frames = np.asarray(self._cache(seq).depth_units[first[0] : first[-1] + 2]).astype(np.float32)
             frames *= np.float32(1.0 / DEPTH_UNITS_PER_M)
             local = first - first[0]
             out["depth"] = np.stack([frames[local], frames[local + 1]], axis=-1)

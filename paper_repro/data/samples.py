@@ -200,6 +200,8 @@ def load_sequence_frames(
         raise PaperReproError(f"{folder}: no RGB frame has a depth frame within {cfg.data.max_diff_s} s")
     stamps = rgb.timestamps_s[pairs[:, 0]]
     if groundtruth_required:
+        if gt is None:  # read above whenever it is required
+            raise PaperReproError(f"{gt_path}: ground truth required but not read")
         usable = _covered(stamps, gt.timestamps_s, cfg.imu.max_gap_s)
         if imu is not None:
             usable &= _covered(stamps, imu.timestamps_s, 1.5 / cfg.imu.rate_hz)

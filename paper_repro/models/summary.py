@@ -176,7 +176,7 @@ def format_summary(summary: dict) -> str:
         rows = encoder["rows"]
         if name == "imu_encoder":
             lines.append(f"{name}: input {encoder['input'][0]} samples x {encoder['input'][1]} channels")
-            table = [("layer", "units", "parameters")]
+            table: list[tuple[str, ...]] = [("layer", "units", "parameters")]
             table += [(r["layer"], str(r["units"]), f"{r['params']:,}") for r in rows]
         else:
             w, h, c = encoder["input"]

@@ -64,6 +64,8 @@ def _check_artifacts(out: Path, record: dict) -> None:
     _require(len(clouds) >= 1, f"{out / 'pointclouds'}: no .ply point cloud")
     for ply in clouds:
         cloud = trimesh.load(ply)
+        if not isinstance(cloud, trimesh.PointCloud | trimesh.Trimesh):
+            raise CheckFailed(f"{ply}: not a point cloud (loads as {type(cloud).__name__})")
         _require(len(cloud.vertices) > 100, f"{ply}: only {len(cloud.vertices)} points")
     for entry in record["entries"]:
         read_trajectory(entry["trajectory"])
@@ -98,7 +100,8 @@ def _check_claims(cfg: ExperimentConfig, record: dict) -> None:
         fused = _median_ate(entries, split, sequence, "fused")
         zero = _median_ate(entries, split, sequence, "zero")
         opencv = _median_ate(entries, split, sequence, "opencv")
-        _require(None not in (fused, zero, opencv), f"{split}/{sequence}: metrics.json lacks fused, zero or opencv")
+        if fused is None or zero is None or opencv is None:
+            raise CheckFailed(f"{split}/{sequence}: metrics.json lacks fused, zero or opencv")
         if record["data_source"] == "synthetic":
             _require(
                 fused < zero, f"{split}/{sequence}: fused ATE {fused:.4f} m is not below zero motion's {zero:.4f} m"
@@ -112,7 +115,8 @@ def _check_claims(cfg: ExperimentConfig, record: dict) -> None:
 def _synthetic_rows(cfg: ExperimentConfig, name: str) -> set[str]:
     """The real ground-truth rows a synthetic sequence is rendered along (its span of its trajectory file)."""
     entry = next((s for s in cfg.synth.sequences if s.name == name), None)
-    _require(entry is not None, f"sequence {name!r} of the splits is not in synth.sequences")
+    if entry is None:
+        raise CheckFailed(f"sequence {name!r} of the splits is not in synth.sequences")
     from paper_repro.motion import motion_path, motion_trajectory
     from paper_repro.tum.files import TIMESTAMP_FORMAT
 

@@ -149,6 +149,8 @@ def unseen_report(
         rows.append(
             {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, max_diff_s)}
         )
+    if stamps is None:  # unreachable: model_files is not empty
+        raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
     zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=["zero motion on the same frames"])
     zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, max_diff_s)}

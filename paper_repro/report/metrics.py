@@ -13,6 +13,7 @@ import json
 import logging
 import re
 from pathlib import Path
+from typing import Any
 
 from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
@@ -89,7 +90,7 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
             gt, gt_fields = read_groundtruth(gt_path), groundtruth_record(gt_path)  # once per sequence
             for path in files:
                 method, seed = parse_method(path.stem)
-                entry = {
+                entry: dict[str, Any] = {
                     "split": split_name,
                     "sequence": sequence,
                     "method": method,

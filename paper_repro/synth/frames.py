@@ -108,8 +108,8 @@ def render_frames(job: FrameJob, workers: int) -> None:
             _process_frame(job, i)
         return
     if "fork" not in multiprocessing.get_all_start_methods():
-        with ThreadPoolExecutor(workers) as threads:
-            for _ in threads.map(lambda i: _process_frame(job, i), indices):
+        with ThreadPoolExecutor(workers) as executor:
+            for _ in executor.map(lambda i: _process_frame(job, i), indices):
                 pass
         return
     threads = cv2.getNumThreads()

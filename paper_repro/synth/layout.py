@@ -45,7 +45,7 @@ class Box:
 def box_faces(min_xyz: np.ndarray, max_xyz: np.ndarray, inward: bool = False) -> list[tuple[np.ndarray, ...]]:
     """The six faces of an axis-aligned box as (origin, u, v, normal, size) with outward (or inward) normals."""
     eye = np.eye(3)
-    faces = []
+    faces: list[tuple[np.ndarray, ...]] = []
     for k in range(3):
         i, j = (k + 1) % 3, (k + 2) % 3
         for side in (0, 1):

@@ -182,10 +182,10 @@ def visible_face_boxes(ids: np.ndarray, n_faces: int) -> dict[int, tuple[int, in
     """Face index -> tight image bounding box ``(x0, x1, y0, y1)`` (half-open) of the pixels it covers."""
     height, width = ids.shape
     keys = ids.astype(np.int64)
-    rows = np.bincount((keys + n_faces * np.arange(height)[:, None]).ravel(), minlength=height * n_faces)
-    cols = np.bincount((keys + n_faces * np.arange(width)[None, :]).ravel(), minlength=width * n_faces)
-    rows = rows.reshape(height, n_faces) > 0
-    cols = cols.reshape(width, n_faces) > 0
+    row_counts = np.bincount((keys + n_faces * np.arange(height)[:, None]).ravel(), minlength=height * n_faces)
+    col_counts = np.bincount((keys + n_faces * np.arange(width)[None, :]).ravel(), minlength=width * n_faces)
+    rows = row_counts.reshape(height, n_faces) > 0
+    cols = col_counts.reshape(width, n_faces) > 0
     boxes = {}
     for f in np.flatnonzero(rows.any(axis=0)):
         r, c = np.flatnonzero(rows[:, f]), np.flatnonzero(cols[:, f])
@@ -225,7 +225,7 @@ def _texture_levels(
             w = float(inv_depth[y, x])
         ray = np.array([(x - camera.cx) / camera.fx, (y - camera.cy) / camera.fy, 1.0])
         distance = np.linalg.norm(ray) / w
-        cos = abs(float((rot.T @ scene.face_normals[f]) @ ray)) / np.linalg.norm(ray)
+        cos = float(abs(float((rot.T @ scene.face_normals[f]) @ ray)) / np.linalg.norm(ray))
         # Geometric mean of the footprint across (distance / f) and along (/ cos) the slant.
         footprint = distance / (focal * np.sqrt(max(cos, 0.05)))
         level = np.log2(footprint / scene.face_texel_m[f]) + mip_bias
@@ -270,6 +270,8 @@ def render_rgb(scene: Scene, camera: Camera, pose_wc: np.ndarray, mip_bias: floa
     """Ideal colour image (H, W, 3) uint8 RGB for one pose."""
     proj = project_faces(scene, camera, pose_wc)
     inv_depth, ids = render_inverse_depth(scene, camera, pose_wc, proj)
+    if ids is None:  # with_ids defaults to True
+        raise RuntimeError("render_inverse_depth returned no face indices")
     boxes = visible_face_boxes(ids, scene.n_faces)
     levels = _texture_levels(scene, camera, pose_wc, inv_depth, ids, boxes, mip_bias)
     image = np.zeros((camera.height, camera.width, 3), np.uint8)
@@ -289,5 +291,7 @@ def render_rgb(scene: Scene, camera: Camera, pose_wc: np.ndarray, mip_bias: floa
                 )
                 part = _warp(scene.textures[f][lvl], to_texel @ to_plane, (tx1 - tx0, ty1 - ty0))
                 warped = part if warped is None else cv2.addWeighted(warped, picks[0][1], part, weight, 0.0)
+            if warped is None:  # _mip_weights always gives at least one level
+                raise RuntimeError(f"no mip level picked for face {f} at level {levels[f]}")
             cv2.copyTo(warped, mask[ty0 - y0 : ty1 - y0, tx0 - x0 : tx1 - x0], image[ty0:ty1, tx0:tx1])
     return image

@@ -349,16 +349,16 @@ class _Progress:
         now = time.monotonic()
         if self.stream is not None and now - self.last >= self.interval_s:
             self.last = now
-            self._draw(done, now)
+            self._draw(self.stream, done, now)
 
     def close(self, done: int) -> None:
         if self.stream is not None:
-            self._draw(done, time.monotonic())
+            self._draw(self.stream, done, time.monotonic())
             if self.tty:
                 self.stream.write("\n")
                 self.stream.flush()
 
-    def _draw(self, done: int, now: float) -> None:
+    def _draw(self, stream: TextIO, done: int, now: float) -> None:
         elapsed = max(now - self.t0, 1e-6)
         rate = (done - self.start) / elapsed
         parts = [self.label]
@@ -374,11 +374,11 @@ class _Progress:
             parts.append(f"ETA {_clock(max(self.total - done, 0) / rate)}")
         line = "  ".join(parts)
         if self.tty:
-            self.stream.write("\r" + line.ljust(self.width))
+            stream.write("\r" + line.ljust(self.width))
             self.width = len(line)
         else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+            stream.write(line + "\n")
+        stream.flush()
 
 
 def _clock(seconds: float) -> str:
