@@ -20,6 +20,7 @@ import numpy as np
 from paper_repro import geometry
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
+from paper_repro.paths import trajectory_dir
 from paper_repro.tum.files import Trajectory, load_depth, load_rgb, write_trajectory
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 
@@ -69,8 +70,6 @@ def zero_trajectory(cfg: ExperimentConfig, sequence: str) -> Trajectory:
 
 def run_baseline(cfg: ExperimentConfig, name: str, split: str, sequence: str) -> Path:
     """Write ``results/<experiment>/trajectories/<split>/<sequence>/<name>.txt``."""
-    from paper_repro.predict import trajectory_dir
-
     if name not in BASELINES:
         raise PaperReproError(f"unknown baseline {name!r}; expected one of: {', '.join(BASELINES)}")
     if sequence not in cfg.split(split).test:

@@ -445,7 +445,7 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_table2(args: argparse.Namespace) -> int:
-    from paper_repro.report.metrics import results_dir
+    from paper_repro.paths import results_dir
     from paper_repro.report.table2 import write_table2
 
     out = results_dir(_load_config(args))

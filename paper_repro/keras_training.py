@@ -1,8 +1,8 @@
 """The Keras objects of training: the pose loss and the callback that reseeds dropout every epoch.
 
 Defined and registered once, at import (``paper_repro>PoseLoss`` in saved models). This module imports Keras,
-so :mod:`paper_repro.train` imports it only where it trains: the file-level commands that import ``train``
-(``curves``, through ``run_dir``) never load TensorFlow.
+so :mod:`paper_repro.train` imports it only where it trains, and importing ``train`` alone never loads
+TensorFlow.
 """
 
 from __future__ import annotations

@@ -28,15 +28,8 @@ import numpy as np
 from paper_repro import geometry
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
+from paper_repro.paths import method_name, trajectory_dir
 from paper_repro.tum.files import Trajectory, write_trajectory
-
-
-def trajectory_dir(cfg: ExperimentConfig, split: str, sequence: str) -> Path:
-    return Path(cfg.predict.results_root) / cfg.name / "trajectories" / split / sequence
-
-
-def method_name(modality: str, seed: int) -> str:
-    return f"{modality}-seed{seed}"
 
 
 def trajectory_from_relative(

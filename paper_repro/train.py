@@ -31,18 +31,11 @@ from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import DTypePolicy, ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
+from paper_repro.paths import run_dir
 
 _logger = logging.getLogger(__name__)
 
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
-
-
-def run_dir(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
-    return Path(cfg.train.runs_root) / cfg.name / split / modality / f"seed{seed}"
-
-
-def model_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
-    return run_dir(cfg, split, modality, seed) / "model.keras"
 
 
 def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: DTypePolicy | None = None):

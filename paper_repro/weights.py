@@ -17,23 +17,14 @@ from pathlib import Path
 from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
+from paper_repro.paths import model_path, run_dir, shipped_run_dir, weights_dir
 
 MANIFEST = "MANIFEST.sha256"
 SHIPPED_FILES = ("model.keras", "config.toml", "history.csv", "summary.json")
 
 
-def weights_dir(cfg: ExperimentConfig) -> Path:
-    return Path(cfg.predict.results_root) / cfg.name / "weights"
-
-
-def shipped_run_dir(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
-    return weights_dir(cfg) / split / modality / f"seed{seed}"
-
-
 def trained_model_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
     """The run's ``runs/.../model.keras`` if it exists, else the shipped copy (which may not exist either)."""
-    from paper_repro.train import model_path
-
     own = model_path(cfg, split, modality, seed)
     if own.is_file():
         return own
@@ -44,7 +35,6 @@ def trained_model_path(cfg: ExperimentConfig, split: str, modality: str, seed: i
 def export_weights(cfg: ExperimentConfig) -> Path:
     """Copy every finished run of ``cfg`` into ``weights_dir(cfg)`` and write the manifest; returns its path."""
     from paper_repro.modalities import MODALITIES
-    from paper_repro.train import run_dir
 
     out = weights_dir(cfg)
     copied = 0

@@ -55,7 +55,8 @@ def setup(tmp_path_factory, tum):
     """A copy of fr1_desk_first9 with a ground-truth gap and its imu.txt, and three constant networks."""
     from paper_repro.imu import write_sequence_imu
     from paper_repro.models import set_input_statistics
-    from paper_repro.train import build_experiment_model, run_dir
+    from paper_repro.paths import run_dir
+    from paper_repro.train import build_experiment_model
 
     root = tmp_path_factory.mktemp("inference")
     folder = root / "data" / "desk"

@@ -28,7 +28,8 @@ from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
-from paper_repro.report.metrics import read_metrics, results_dir, rows_between, rows_sha256
+from paper_repro.paths import results_dir, shipped_run_dir, weights_dir
+from paper_repro.report.metrics import read_metrics, rows_between, rows_sha256
 from paper_repro.tum.files import Trajectory, read_data_lines, read_groundtruth, read_trajectory
 
 _logger = logging.getLogger(__name__)
@@ -201,7 +202,7 @@ def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:
 def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
     """Shipped weights (if the experiment has them) match their manifest, and every learned trajectory names the
     sha256 of a shipped model of its split, modality and seed in its header: the trajectories came from them."""
-    from paper_repro.weights import shipped_run_dir, verify_manifest, weights_dir
+    from paper_repro.weights import verify_manifest
 
     folder = weights_dir(cfg)
     if not folder.is_dir():

@@ -13,12 +13,10 @@ from paper_repro.atomic import atomic_output_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITIES
+from paper_repro.paths import results_dir, run_dir, shipped_run_dir
 
 
 def history_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
-    from paper_repro.train import run_dir
-    from paper_repro.weights import shipped_run_dir
-
     own = run_dir(cfg, split, modality, seed) / "history.csv"
     return own if own.is_file() else shipped_run_dir(cfg, split, modality, seed) / "history.csv"
 
@@ -37,8 +35,6 @@ def make_learning_curves(cfg: ExperimentConfig) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from paper_repro.report.metrics import results_dir
 
     splits = list(cfg.splits)
     fig, axes = plt.subplots(len(splits), len(MODALITIES), figsize=(3.2 * len(MODALITIES), 2.6 * len(splits)))

@@ -18,6 +18,7 @@ from paper_repro.atomic import atomic_output_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import absolute_trajectory_error
+from paper_repro.paths import method_name, results_dir, trajectory_dir
 from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.tum.associate import associate
 from paper_repro.tum.files import Trajectory, load_depth, load_rgb, read_frame_list, read_groundtruth, read_trajectory
@@ -70,7 +71,7 @@ def _set_equal_3d(ax, xyz: np.ndarray, percentile: float = 0.0) -> None:
 def median_seed(cfg: ExperimentConfig, split: str, sequence: str, method: str) -> int:
     """The seed whose ATE is the median of ``method``'s seeds in metrics.json (the lower one of an even count), so
     the figure shows a typical run, not the best; the first configured seed when there is no metrics.json."""
-    from paper_repro.report.metrics import read_metrics, results_dir
+    from paper_repro.report.metrics import read_metrics
 
     path = results_dir(cfg) / "metrics.json"
     if not path.is_file():
@@ -93,9 +94,6 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
-
-    from paper_repro.predict import method_name, trajectory_dir
-    from paper_repro.report.metrics import results_dir
 
     fig_cfg = cfg.figure5
     rows = [(split, seq) for split, s in cfg.splits.items() for seq in s.test]

@@ -16,6 +16,7 @@ import numpy as np
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITIES
+from paper_repro.paths import results_dir
 
 _logger = logging.getLogger(__name__)
 
@@ -25,7 +26,6 @@ ROLES = ("train", "validation", "test")
 def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | None = None) -> tuple[Path, dict]:
     """Measure every trained (split, modality, seed) of ``cfg``; write the JSON and a markdown summary beside it."""
     from paper_repro.generalisation import generalisation_report
-    from paper_repro.report.metrics import results_dir
     from paper_repro.weights import trained_model_path
 
     reports = []

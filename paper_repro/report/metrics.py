@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import re
 from pathlib import Path
 from typing import Any
 
@@ -19,24 +18,13 @@ from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.paths import parse_method, results_dir, trajectory_dir
 from paper_repro.tum.files import read_data_lines, read_groundtruth, read_trajectory
 from paper_repro.tum.layout import SYNTH_METADATA, sequence_dir
 
 _logger = logging.getLogger(__name__)
 
-METHOD_PATTERN = re.compile(r"^(?P<method>[a-z0-9_]+?)(?:-seed(?P<seed>\d+))?$")
 METRICS_VERSION = 1
-
-
-def results_dir(cfg: ExperimentConfig) -> Path:
-    return Path(cfg.predict.results_root) / cfg.name
-
-
-def parse_method(stem: str) -> tuple[str, int | None]:
-    m = METHOD_PATTERN.match(stem)
-    if not m:
-        raise PaperReproError(f"trajectory file name {stem!r}: expected <method> or <method>-seed<k>")
-    return m["method"], int(m["seed"]) if m["seed"] is not None else None
 
 
 def rows_sha256(rows: list[str]) -> str:
@@ -82,7 +70,7 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
     follows = {s.name: s.follows for s in cfg.synth.sequences} if cfg.data.source == "synthetic" else {}
     for split_name, split in cfg.splits.items():
         for sequence in split.test:
-            folder = out / "trajectories" / split_name / sequence
+            folder = trajectory_dir(cfg, split_name, sequence)
             files = sorted(folder.glob("*.txt")) if folder.is_dir() else []
             if not files:
                 continue
