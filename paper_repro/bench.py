@@ -543,7 +543,7 @@ def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: i
         data.append((x, tf.constant(rng.normal(0, 0.02, (batch, window, 6)).astype(np.float32))))
     out: dict = {"modality": modality, "batch_size": batch, "window": window, "steps": steps}
     initial = None
-    for policy in ("float32", "mixed_bfloat16"):
+    for policy in POLICIES:
         keras.utils.set_random_seed(0)
         model = build_experiment_model(cfg, modality, dtype_policy=policy)
         if initial is None:

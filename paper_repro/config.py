@@ -525,8 +525,9 @@ def _check_experiment(config: ExperimentConfig, path: Path) -> ExperimentConfig:
             f"synth.sensor.depth_max_m must be > synth.sensor.depth_min_m ({sensor.depth_min_m}). "
             f"Received: {sensor.depth_max_m}",
         )
-    for what, entries in (("sequences", config.synth.sequences), ("motions", config.synth.motions)):
-        names = [e.name for e in entries]
+    sequence_names = [s.name for s in config.synth.sequences]
+    motion_names = [m.name for m in config.synth.motions]
+    for what, names in (("sequences", sequence_names), ("motions", motion_names)):
         for i, name in enumerate(names):
             if name in names[:i]:
                 raise ConfigError(path, f"synth.{what}[{i}].name {name!r} is used twice; names must be unique")

@@ -140,7 +140,8 @@ def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: s
                 _logger.info(
                     f"  cache {samples.name}: {k + 1}/{n} frames ({(k + 1) / (time.monotonic() - start):.0f}/s)"
                 )
-        for path, array in ((depth_path, depth), (rgb_path, rgb)):  # rgb last: its presence marks completion
+        outputs: tuple[tuple[Path, np.ndarray], ...] = ((depth_path, depth), (rgb_path, rgb))
+        for path, array in outputs:  # rgb last: its presence marks completion
             with atomic_output_path(path) as tmp:
                 np.save(tmp, array)
         atomic_write_text(

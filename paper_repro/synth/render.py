@@ -282,7 +282,7 @@ def render_rgb(scene: Scene, camera: Camera, pose_wc: np.ndarray, mip_bias: floa
         for tx0, tx1, ty0, ty1 in _tiles(mask, x0, y0):
             shift = np.array([[1.0, 0.0, tx0], [0.0, 1.0, ty0], [0.0, 0.0, 1.0]])
             to_plane = proj.plane[f] @ shift
-            warped = None
+            warped: np.ndarray | None = None
             for lvl, weight in picks:
                 scale = 2.0**lvl
                 # Level-l texel j is centred on plane coordinate (j * 2^l + 0.5) * texel (pyrDown's alignment).

@@ -39,7 +39,7 @@ import urllib.request
 import zlib
 from collections.abc import Iterator
 from pathlib import Path, PurePosixPath
-from typing import TextIO
+from typing import IO, TextIO, cast
 
 from paper_repro import __version__
 from paper_repro.atomic import atomic_directory, atomic_write_text, output_lock, remove_stale_temporaries, sha256_file
@@ -466,7 +466,8 @@ def _member_path(member: tarfile.TarInfo, archive: Path, top: str) -> PurePosixP
 def _members(archive: Path) -> Iterator[tuple[tarfile.TarFile, Iterator[tarfile.TarInfo]]]:
     """Stream the members of a gzip tar, then read the gzip stream to its end so its CRC and length are checked."""
     try:
-        with gzip.open(archive, "rb") as gz, tarfile.open(fileobj=gz, mode="r|") as tar:
+        # cast: older typeshed (mypy 1.10's) does not see a GzipFile as an IO[bytes]
+        with gzip.open(archive, "rb") as gz, tarfile.open(fileobj=cast(IO[bytes], gz), mode="r|") as tar:
             yield tar, iter(tar)
             while gz.read(CHUNK_BYTES):
                 pass
