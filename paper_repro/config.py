@@ -525,8 +525,9 @@ def _check_experiment(config: ExperimentConfig, path: Path) -> ExperimentConfig:
             f"synth.sensor.depth_max_m must be > synth.sensor.depth_min_m ({sensor.depth_min_m}). "
             f"Received: {sensor.depth_max_m}",
         )
-    for what, entries in (("sequences", config.synth.sequences), ("motions", config.synth.motions)):
-        names = [e.name for e in entries]
+    sequence_names = [s.name for s in config.synth.sequences]
+    motion_names = [m.name for m in config.synth.motions]
+    for what, names in (("sequences", sequence_names), ("motions", motion_names)):
         for i, name in enumerate(names):
             if name in names[:i]:
                 raise ConfigError(path, f"synth.{what}[{i}].name {name!r} is used twice; names must be unique")
@@ -590,7 +591,7 @@ def _type_name(tp: Any) -> str:
 def _build(tp: Any, value: Any, key: str, path: Path) -> Any:
     """Convert a TOML value to ``tp``, checking types; ``key`` is the dotted name for messages."""
     origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(path, f"{key} must be a table. Received: {value!r}")
         return _build_dataclass(tp, value, key, path)

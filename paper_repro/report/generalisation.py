@@ -16,6 +16,7 @@ import numpy as np
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITIES
+from paper_repro.paths import results_dir
 
 _logger = logging.getLogger(__name__)
 
@@ -25,7 +26,6 @@ ROLES = ("train", "validation", "test")
 def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | None = None) -> tuple[Path, dict]:
     """Measure every trained (split, modality, seed) of ``cfg``; write the JSON and a markdown summary beside it."""
     from paper_repro.generalisation import generalisation_report
-    from paper_repro.report.metrics import results_dir
     from paper_repro.weights import trained_model_path
 
     reports = []
@@ -149,6 +149,8 @@ def unseen_report(
         rows.append(
             {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, max_diff_s)}
         )
+    if stamps is None:  # unreachable: model_files is not empty
+        raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
     zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=["zero motion on the same frames"])
     zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, max_diff_s)}
