@@ -1,9 +1,9 @@
 """Messages that native libraries write straight to file descriptor 2, held back or turned into the kit's errors.
 
 TensorFlow 2.22 writes its oneDNN notice, absl's "log messages before absl::InitializeLog()" warning and the
-CPU-feature note straight to file descriptor 2 while it is imported and its devices start, before its logging
+CPU-feature note straight to file descriptor 2 while it is imported before its logging
 honours ``TF_CPP_MIN_LOG_LEVEL`` (tensorflow/tensorflow#100442). They would stand before the kit's own progress
-and one-line errors. :func:`import_tensorflow_quietly` imports TensorFlow and starts its CPU device with
+and one-line errors. :func:`import_tensorflow_quietly` imports TensorFlow with
 descriptor 2 pointed at a temporary file, and writes what was held to stderr only if the import fails.
 ``TF_CPP_MIN_LOG_LEVEL=0`` in the environment shows the notes. :func:`captured_stderr` does the same around one
 call and hands over what was written (libpng's "IDAT: CRC error" becomes part of the kit's one-line error).
@@ -69,10 +69,10 @@ def held_stderr() -> Iterator[None]:
 
 
 def import_tensorflow_quietly() -> None:
-    """Import TensorFlow and start its CPU device without its C++ notes (a no-op once imported)."""
+    """Import TensorFlow without its C++ notes (a no-op once imported)."""
     if "tensorflow" in sys.modules or os.environ.get("TF_CPP_MIN_LOG_LEVEL") == "0":
         return
+    # Import only: starting a device here would fix TensorFlow's device list before a "mirrored" training run
+    # splits the CPU into logical devices (paper_repro.distribute), which must come first.
     with held_stderr():
-        import tensorflow as tf
-
-        tf.config.list_logical_devices("CPU")
+        import tensorflow  # noqa: F401
