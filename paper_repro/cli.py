@@ -8,14 +8,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
 from paper_repro import __version__
 from paper_repro.errors import PaperReproError
 
 EXIT_USAGE = 2
+
+_logger = logging.getLogger(__name__)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -57,7 +61,7 @@ def non_negative_int(text: str) -> int:
 class _Parser(argparse.ArgumentParser):
     """argparse with usage errors on one line (the kit's error style), exit status 2 as argparse has it."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
@@ -441,7 +445,7 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_table2(args: argparse.Namespace) -> int:
-    from paper_repro.report.metrics import results_dir
+    from paper_repro.paths import results_dir
     from paper_repro.report.table2 import write_table2
 
     out = results_dir(_load_config(args))
@@ -462,6 +466,7 @@ def _run_figure5(args: argparse.Namespace) -> int:
 
     for path in make_figure5(_load_config(args)):
         print(f"wrote {path}")
+    return 0
 
 
 # imu
@@ -578,6 +583,7 @@ def _run_imu_check(args: argparse.Namespace) -> int:
         rotation = np.array2string(results[best].rotation_sensor_from_camera, precision=3, suppress_small=True)
         print(f"best fit: gravity {best} ({results[best].n_samples} samples); rotation sensor-from-camera:")
         print(rotation)
+    return 0
 
 
 # model-summary
@@ -727,7 +733,7 @@ def _run_prepare(args: argparse.Namespace) -> int:
         from paper_repro.motion import write_motions
 
         for path in write_motions(cfg.synth):
-            print(f"{path}: generated motion", file=sys.stderr)
+            _logger.info(f"{path}: generated motion")
         synthesize_experiment(cfg.synth, load_texture_photos(cfg.synth.textures), report=_print_synth)
     elif cfg.data.source == "tum":
         from paper_repro.tum.download import download_sequence
@@ -784,13 +790,31 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
         choices=SECTIONS,
         help="measure only these (the other sections of an existing --out file are kept); default: all",
     )
+    p.add_argument("--window", type=int, default=7, help="pairs per call of the windowed section (default 7)")
+    p.add_argument(
+        "--small",
+        action="store_true",
+        help="small probes and one repeat (tests; with --set for a tiny network): not the machine's figures",
+    )
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value of both"
+    )
     p.set_defaults(run=_run_bench)
 
 
 def _run_bench(args: argparse.Namespace) -> int:
     from paper_repro.bench import SECTIONS, format_table, run_bench
 
-    record = run_bench(args.paper, args.demo, args.out, quick=args.quick, sections=tuple(args.sections or SECTIONS))
+    record = run_bench(
+        args.paper,
+        args.demo,
+        args.out,
+        quick=args.quick,
+        sections=tuple(args.sections or SECTIONS),
+        overrides=tuple(args.overrides),
+        small=args.small,
+        window=args.window,
+    )
     print(format_table(record))
     print(f"wrote {args.out}")
     return 0
@@ -830,22 +854,38 @@ def build_parser() -> argparse.ArgumentParser:
         "Recurrent and Convolutional Neural Networks'.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    verbosity = parser.add_mutually_exclusive_group()
+    verbosity.add_argument(
+        "--quiet", "-q", action="store_true", help="progress messages off (errors and command output stay)"
+    )
+    verbosity.add_argument("--verbose", "-v", action="store_true", help="debug messages too")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in COMMANDS:
         add(sub)
     return parser
 
 
+# The commands that build or run a network: TensorFlow is imported (quietly) before they start.
+TENSORFLOW_COMMANDS = frozenset(
+    {"train", "predict", "odometry", "generalisation", "unseen", "model-summary", "bench", "export-weights"}
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     import os
 
-    # TensorFlow's C++ notes (CPU features) would stand before the kit's own one-line errors and progress;
-    # TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back. (TF 2.22's oneDNN notice comes before its logging
-    # starts and is not affected.)
+    from paper_repro.log import configure_logging
+    from paper_repro.native_stderr import import_tensorflow_quietly
+
+    # TensorFlow's C++ notes (oneDNN, CPU features) would stand before the kit's own one-line errors and progress;
+    # TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back (paper_repro/native_stderr.py).
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
     try:
+        if args.command in TENSORFLOW_COMMANDS:
+            import_tensorflow_quietly()
         return int(args.run(args) or 0)
     except PaperReproError as e:
         print(f"paper-repro {args.command}: error: {e}", file=sys.stderr)

@@ -8,7 +8,7 @@ that beats it on validation and test rooms measures motion. See :mod:`paper_repr
 from __future__ import annotations
 
 import json
-import sys
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +16,9 @@ import numpy as np
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITIES
+from paper_repro.paths import results_dir
+
+_logger = logging.getLogger(__name__)
 
 ROLES = ("train", "validation", "test")
 
@@ -23,7 +26,6 @@ ROLES = ("train", "validation", "test")
 def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | None = None) -> tuple[Path, dict]:
     """Measure every trained (split, modality, seed) of ``cfg``; write the JSON and a markdown summary beside it."""
     from paper_repro.generalisation import generalisation_report
-    from paper_repro.report.metrics import results_dir
     from paper_repro.weights import trained_model_path
 
     reports = []
@@ -35,7 +37,7 @@ def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | 
                     if modalities:
                         raise PaperReproError(f"no trained {modality} model of split {split}, seed {seed}")
                     continue
-                print(f"generalisation: {split} {modality} seed {seed}", file=sys.stderr)
+                _logger.info(f"generalisation: {split} {modality} seed {seed}")
                 reports.append(generalisation_report(cfg, split, modality, seed, sources=sources))
     if not reports:
         raise PaperReproError(f"no trained model under {cfg.train.runs_root}/{cfg.name}/; train first")
@@ -147,6 +149,8 @@ def unseen_report(
         rows.append(
             {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, max_diff_s)}
         )
+    if stamps is None:  # unreachable: model_files is not empty
+        raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
     zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=["zero motion on the same frames"])
     zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, max_diff_s)}

@@ -39,7 +39,7 @@ import urllib.request
 import zlib
 from collections.abc import Iterator
 from pathlib import Path, PurePosixPath
-from typing import TextIO
+from typing import IO, TextIO, cast
 
 from paper_repro import __version__
 from paper_repro.atomic import atomic_directory, atomic_write_text, output_lock, remove_stale_temporaries, sha256_file
@@ -349,16 +349,16 @@ class _Progress:
         now = time.monotonic()
         if self.stream is not None and now - self.last >= self.interval_s:
             self.last = now
-            self._draw(done, now)
+            self._draw(self.stream, done, now)
 
     def close(self, done: int) -> None:
         if self.stream is not None:
-            self._draw(done, time.monotonic())
+            self._draw(self.stream, done, time.monotonic())
             if self.tty:
                 self.stream.write("\n")
                 self.stream.flush()
 
-    def _draw(self, done: int, now: float) -> None:
+    def _draw(self, stream: TextIO, done: int, now: float) -> None:
         elapsed = max(now - self.t0, 1e-6)
         rate = (done - self.start) / elapsed
         parts = [self.label]
@@ -374,11 +374,11 @@ class _Progress:
             parts.append(f"ETA {_clock(max(self.total - done, 0) / rate)}")
         line = "  ".join(parts)
         if self.tty:
-            self.stream.write("\r" + line.ljust(self.width))
+            stream.write("\r" + line.ljust(self.width))
             self.width = len(line)
         else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+            stream.write(line + "\n")
+        stream.flush()
 
 
 def _clock(seconds: float) -> str:
@@ -466,7 +466,8 @@ def _member_path(member: tarfile.TarInfo, archive: Path, top: str) -> PurePosixP
 def _members(archive: Path) -> Iterator[tuple[tarfile.TarFile, Iterator[tarfile.TarInfo]]]:
     """Stream the members of a gzip tar, then read the gzip stream to its end so its CRC and length are checked."""
     try:
-        with gzip.open(archive, "rb") as gz, tarfile.open(fileobj=gz, mode="r|") as tar:
+        # cast: older typeshed (mypy 1.10's) does not see a GzipFile as an IO[bytes]
+        with gzip.open(archive, "rb") as gz, tarfile.open(fileobj=cast(IO[bytes], gz), mode="r|") as tar:
             yield tar, iter(tar)
             while gz.read(CHUNK_BYTES):
                 pass
