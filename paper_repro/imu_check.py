@@ -7,6 +7,8 @@ clock offset, and the Kinect's noise. This module fits those and reports the agr
 the gravity direction of the ground-truth world frame (``gravity_world``): only the right one makes the
 gravity-dominated mean and the motion-dominated variation agree under one rotation.
 
+``paper-repro imu-check`` prints :func:`format_imu_check` of each sequence folder.
+
 Procedure (:func:`compare_accelerometer`):
 
 1. synthesise the noise-free specific force of the ground truth (:func:`paper_repro.imu.ideal_imu`) for a
@@ -24,7 +26,9 @@ Procedure (:func:`compare_accelerometer`):
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import os
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 import numpy as np
 from scipy import signal
@@ -32,7 +36,7 @@ from scipy import signal
 from paper_repro.config import IMUConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.imu import gap_free_segments, ideal_imu
-from paper_repro.tum.files import Trajectory
+from paper_repro.tum.files import Trajectory, read_accelerometer, read_groundtruth
 
 # A 4th-order Butterworth (applied forwards and backwards: zero phase, effective order 8) is a standard
 # choice that keeps the passband flat and the transition short; the bandwidth is the config key.
@@ -148,3 +152,37 @@ def compare_accelerometer(
     rms = np.sqrt(np.mean((real - predicted) ** 2, axis=0))
     scale = float(np.sum(real * predicted) / np.sum(predicted * predicted))
     return AccelerometerAgreement(gravity, rotation, offset, correlation, rms, scale, len(t_synth))
+
+
+def imu_check_lines(sequence_dir: str | os.PathLike, config: IMUConfig) -> Iterator[str]:
+    """The ``imu-check`` report of one TUM folder (``groundtruth.txt`` and ``accelerometer.txt``), line by line
+    as each gravity candidate is fitted: per-axis correlation and RMS difference, clock offset and scale for
+    gravity along each world axis, then the best fit's rotation."""
+    folder = Path(sequence_dir)
+    magnitude = float(np.linalg.norm(config.gravity_world))
+    gt_path = folder / "groundtruth.txt"
+    trajectory = read_groundtruth(gt_path)
+    stamps, accel = read_accelerometer(folder / "accelerometer.txt")
+    yield f"{folder}: synthesised vs real accelerometer, low-passed to {config.check_bandwidth_hz:g} Hz"
+    yield "gravity   corr_x  corr_y  corr_z   rms_x  rms_y  rms_z (m/s^2)  offset_s  scale"
+    results = {}
+    for name, g in gravity_candidates(magnitude).items():
+        r = compare_accelerometer(trajectory, stamps, accel, config, g, source=str(gt_path))
+        results[name] = r
+        configured = " (configured)" if np.allclose(g, config.gravity_world) else ""
+        yield (
+            f"{name:>7}  "
+            + "  ".join(f"{c:6.4f}" for c in r.correlation)
+            + "  "
+            + " ".join(f"{v:6.4f}" for v in r.rms_mps2)
+            + f"        {r.offset_s:+.3f}  {r.scale:.4f}{configured}"
+        )
+    best = min(results, key=lambda k: float(np.sum(results[k].rms_mps2 ** 2)))
+    rotation = np.array2string(results[best].rotation_sensor_from_camera, precision=3, suppress_small=True)
+    yield f"best fit: gravity {best} ({results[best].n_samples} samples); rotation sensor-from-camera:"
+    yield rotation
+
+
+def format_imu_check(sequence_dir: str | os.PathLike, config: IMUConfig) -> str:
+    """:func:`imu_check_lines` as one text (no final newline)."""
+    return "\n".join(imu_check_lines(sequence_dir, config))
