@@ -298,10 +298,10 @@ def test_os_error_names_its_path(tmp_path, tum, capsys, monkeypatch):
 
 
 def test_os_error_line_forms():
-    from paper_repro.cli import _os_error_line
+    from paper_repro.cli.common import os_error_line
 
-    assert _os_error_line(PermissionError(errno.EACCES, "Permission denied", "/a")) == "/a: Permission denied"
-    assert _os_error_line(OSError(errno.EXDEV, "Invalid cross-device link", "/a", None, "/b")) == (
+    assert os_error_line(PermissionError(errno.EACCES, "Permission denied", "/a")) == "/a: Permission denied"
+    assert os_error_line(OSError(errno.EXDEV, "Invalid cross-device link", "/a", None, "/b")) == (
         "/a -> /b: Invalid cross-device link"
     )
 

@@ -1,0 +1,124 @@
+"""What every command module shares: flag types, the one-line usage errors, the experiment flags and loading."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import NoReturn
+
+from paper_repro.config import ExperimentConfig, load_experiment
+
+EXIT_USAGE = 2
+
+
+# --------------------------------------------------------------------------------------------------------
+# Flag values: argparse types that refuse what no setting can mean (the message names the flag)
+
+
+def _number(text: str, *, lo: float | None = None, strict: bool = False) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number. Received: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number. Received: {text!r}")
+    if lo is not None and (value <= lo if strict else value < lo):
+        raise argparse.ArgumentTypeError(f"expected a number {'>' if strict else '>='} {lo:g}. Received: {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    return _number(text, lo=0.0, strict=True)
+
+
+def non_negative_float(text: str) -> float:
+    return _number(text, lo=0.0)
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer. Received: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0. Received: {text!r}")
+    return value
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with usage errors on one line (the kit's error style), exit status 2 as argparse has it."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def os_error_line(e: OSError) -> str:
+    """An OSError as one line that names its path(s): 'PATH: reason' rather than Python's '[Errno n] ...'."""
+    reason = e.strerror or str(e) or type(e).__name__
+    if e.filename is not None and e.filename2 is not None:
+        return f"{e.filename} -> {e.filename2}: {reason}"
+    if e.filename is not None:
+        return f"{e.filename}: {reason}"
+    return " ".join(str(e).split()) or reason
+
+
+# Commands that work without an experiment (imu, synth of one sequence) read their settings from the
+# checkout's experiments/base.toml (the kit is installed editable).
+DEFAULT_EXPERIMENT = Path(__file__).resolve().parents[2] / "experiments" / "base.toml"
+
+
+def add_experiment_args(
+    p: argparse.ArgumentParser, *, required: bool = True, help: str = "experiment config, e.g. experiments/demo.toml"
+) -> None:
+    p.add_argument("--experiment", required=required, type=Path, help=help)
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set train.epochs=2 (repeatable)",
+    )
+
+
+def load_config(args: argparse.Namespace) -> ExperimentConfig:
+    """The experiment of --experiment (experiments/base.toml where it is optional and not given)."""
+    return load_experiment(args.experiment or DEFAULT_EXPERIMENT, args.overrides)
+
+
+# --------------------------------------------------------------------------------------------------------
+# --split / --seed, and the commands that take only --experiment
+
+
+def add_split_seed_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--split", action="append", help="split name (repeatable; default: every split of the experiment)")
+    p.add_argument(
+        "--seed", type=non_negative_int, action="append", help="training seed (repeatable; default: train.seeds)"
+    )
+
+
+def splits_and_seeds(cfg: ExperimentConfig, args: argparse.Namespace) -> tuple[list[str], list[int]]:
+    splits = args.split or list(cfg.splits)
+    for name in splits:
+        cfg.split(name)  # a clear error for an unknown split before any work starts
+    return splits, args.seed or list(cfg.train.seeds)
+
+
+def experiment_command(name: str, help: str, target: str) -> Callable[[argparse._SubParsersAction], None]:
+    """A subcommand that takes only --experiment/--set, calls ``module:function(cfg)`` and prints the path it wrote."""
+    module, function = target.split(":")
+
+    def run(args: argparse.Namespace) -> int:
+        import importlib
+
+        print(f"wrote {getattr(importlib.import_module(module), function)(load_config(args))}")
+        return 0
+
+    def add(sub: argparse._SubParsersAction) -> None:
+        p = sub.add_parser(name, help=help)
+        add_experiment_args(p)
+        p.set_defaults(run=run)
+
+    return add

@@ -1,0 +1,153 @@
+"""The prediction commands: ``predict`` (trained networks over the test sequences), ``odometry`` (one network
+over any TUM folder), ``generalisation``, ``unseen`` (against zero motion) and ``baseline``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from paper_repro.cli.common import add_experiment_args, add_split_seed_args, load_config, splits_and_seeds
+from paper_repro.errors import PaperReproError
+
+# --------------------------------------------------------------------------------------------------------
+# predict / odometry / generalisation / unseen
+
+
+def add_predict(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("predict", help="run trained networks over test sequences and write TUM trajectories")
+    add_experiment_args(p)
+    add_split_seed_args(p)
+    p.add_argument("--sequence", action="append", help="test sequence (repeatable; default: the split's test set)")
+    p.add_argument(
+        "--modality", action="append", help="modality (repeatable; default: every modality with a trained model)"
+    )
+    p.set_defaults(run=_run_predict)
+
+
+def _run_predict(args: argparse.Namespace) -> int:
+    from paper_repro.modalities import MODALITIES, check_modality
+    from paper_repro.predict import predict
+    from paper_repro.weights import trained_model_path
+
+    cfg = load_config(args)
+    splits, seeds = splits_and_seeds(cfg, args)
+    for m in args.modality or []:
+        check_modality(m)
+    done = 0
+    for split in splits:
+        for sequence in args.sequence or cfg.split(split).test:
+            for seed in seeds:
+                for modality in args.modality or MODALITIES:
+                    if not args.modality and not trained_model_path(cfg, split, modality, seed).is_file():
+                        continue
+                    predict(cfg, split, sequence, modality, seed=seed)
+                    done += 1
+    if done == 0:
+        raise PaperReproError(f"no trained model found under {cfg.train.runs_root}/{cfg.name}/; train first")
+    return 0
+
+
+def add_odometry(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "odometry",
+        help="run one trained network (a .keras file) over any TUM-layout folder and write its TUM trajectory",
+        description="Settings come from the config.toml saved beside the model (or --experiment). The folder "
+        "needs rgb.txt and depth.txt (every 10 Hz frame is estimated) and, for the imu and fused networks, imu.txt "
+        "(plus groundtruth.txt to bridge its short gaps; longer ones need --fallback-model).",
+    )
+    p.add_argument(
+        "--model", required=True, type=Path, help="a trained model.keras (runs/... or results/<profile>/weights/...)"
+    )
+    p.add_argument("--sequence", required=True, type=Path, help="a TUM-layout sequence folder")
+    p.add_argument("--out", required=True, type=Path, help="the estimated trajectory to write (TUM format)")
+    p.add_argument(
+        "--fallback-model",
+        type=Path,
+        help="an rgbd network's .keras file: estimates the frame pairs an imu or fused network has no IMU for",
+    )
+    p.add_argument("--experiment", type=Path, help="the config the model was trained with (default: beside the model)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value")
+    p.set_defaults(run=_run_odometry)
+
+
+def _run_odometry(args: argparse.Namespace) -> int:
+    from paper_repro.predict import run_odometry
+
+    run_odometry(
+        args.model,
+        args.sequence,
+        args.out,
+        config_file=args.experiment,
+        overrides=tuple(args.overrides),
+        fallback_model_file=args.fallback_model,
+    )
+    return 0
+
+
+def add_generalisation(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "generalisation",
+        help="per-frame RPE of trained networks on their training, validation and test sequences, vs zero motion",
+    )
+    add_experiment_args(p)
+    add_split_seed_args(p)
+    p.add_argument("--modality", action="append", help="modality (repeatable; default: every trained one)")
+    p.add_argument(
+        "--json", type=Path, help="write the report here (default: results/<experiment>/generalisation.json)"
+    )
+    p.set_defaults(run=_run_generalisation)
+
+
+def _run_generalisation(args: argparse.Namespace) -> int:
+    from paper_repro.report.generalisation import format_generalisation, write_generalisation
+
+    cfg = load_config(args)
+    splits, seeds = splits_and_seeds(cfg, args)
+    path, record = write_generalisation(cfg, splits, seeds, args.modality, args.json)
+    print(format_generalisation(record))
+    print(f"wrote {path}")
+    return 0
+
+
+def add_unseen(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "unseen",
+        help="trained networks (model files) on a sequence nothing trained or tested on, against zero motion",
+    )
+    p.add_argument("--model", action="append", required=True, type=Path, help="a model.keras (repeatable)")
+    p.add_argument("--sequence", required=True, type=Path, help="a TUM-layout folder with imu.txt")
+    p.add_argument("--out", required=True, type=Path, help="folder for <sequence>.{json,md} and the trajectories")
+    p.add_argument("--experiment", type=Path, help="the config the models were trained with (default: beside each)")
+    p.set_defaults(run=_run_unseen)
+
+
+def _run_unseen(args: argparse.Namespace) -> int:
+    from paper_repro.report.generalisation import unseen_report
+
+    path, _ = unseen_report(args.model, args.sequence, args.out, config_file=args.experiment)
+    print(path.with_suffix(".md").read_text())
+    print(f"wrote {path}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
+# baseline
+
+
+def add_baseline(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("baseline", help="baseline trajectories: OpenCV RGB-D odometry or zero motion")
+    p.add_argument("name", choices=("opencv", "zero"), help="which baseline")
+    add_experiment_args(p)
+    p.add_argument("--split", action="append", help="split name (repeatable; default: every split)")
+    p.add_argument("--sequence", action="append", help="test sequence (repeatable; default: the split's test set)")
+    p.set_defaults(run=_run_baseline)
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
+    from paper_repro.baselines import run_baseline
+
+    cfg = load_config(args)
+    for split in args.split or list(cfg.splits):
+        for sequence in args.sequence or cfg.split(split).test:
+            run_baseline(cfg, args.name, split, sequence)
+    return 0
