@@ -4,15 +4,20 @@ small probes (the figures are not the machine's; the keys and the arithmetic are
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 from paper_repro.bench import (
     POSE_TOLERANCE,
+    child,
     format_table,
     parse_onednn_verbose,
     roofline,
     run_bench,
+    training,
 )
 
 from .conftest import REPO
@@ -120,3 +125,34 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
     text = format_table(record)
     for expected in ("memory bandwidth", "streaming, fused at 48x32", "windowed, fused at 48x32", "training step"):
         assert expected in text, expected
+
+
+def test_the_training_child_is_a_module_with_its_own_flags():
+    assert training.CHILD_COMMAND == (sys.executable, "-m", "paper_repro.bench.child")
+    parser = child.build_parser()
+    args = parser.parse_args(["--experiment", "experiments/paper.toml", "--modality", "fused", "--repeats", "2"])
+    assert (args.experiment, args.modality, args.repeats) == (Path("experiments/paper.toml"), "fused", 2)
+    good = ["--experiment", "experiments/paper.toml"]
+    for bad in (["--modality", "sonar"], ["--modality", "rgb", "--repeats", "0"], ["--repeats", "2"]):
+        with pytest.raises(SystemExit):
+            parser.parse_args(good + bad)
+    proc = subprocess.run([*training.CHILD_COMMAND, "--help"], capture_output=True, text=True, cwd=REPO, check=False)
+    assert proc.returncode == 0 and "--modality" in proc.stdout
+
+
+def test_the_core_never_imports_the_bench():
+    import ast
+
+    package = REPO / "paper_repro"
+    for path in package.rglob("*.py"):
+        if path.is_relative_to(package / "bench") or path == package / "cli" / "bench.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            assert not any(n == "paper_repro.bench" or n.startswith("paper_repro.bench.") for n in names), path

@@ -1,0 +1,83 @@
+"""``make bench``: measured speed and memory figures -> ``results/bench.json`` and a printed table.
+
+Every figure is the median of several timed runs after a warm-up, recorded with the machine it came from:
+
+1. inference: frame pairs per second of each model at the paper's 640x448, batch 1, one step, under the
+   ``float32`` and ``mixed_bfloat16`` policies, as a traced graph and with XLA;
+2. training: samples (windows) per second of one optimizer step per modality at the paper profile;
+3. the input pipeline: samples per second from the tf.data pipeline with the frame cache cold (decoding and
+   resizing PNGs) and warm, against what a training step consumes;
+4. peak resident memory of training each modality at the paper profile and batch size (one child process
+   per modality, so each peak is its own);
+5. the machine's measured matmul peak in float32 and bfloat16, and each model figure as a fraction of it
+   (achieved FLOP/s from the layers' multiply-accumulate counts);
+6. the synthetic renderer's frames per second;
+7. streaming and windowed inference (:class:`paper_repro.models.InferenceNetwork`, weights cast once) of the
+   fused network at the paper profile, batch 1, in float32 and bfloat16, graph and XLA: one frame pair per call
+   with the LSTM state carried, and a window of ``T`` pairs per call; the fastest variant whose poses are
+   within 1 % of float32's is recorded as the choice, with why;
+8. a roofline for every inference figure: the measured memory bandwidth (GB/s) beside the matmul peaks; per
+   figure the FLOPs per pair, the weight bytes read per call, the limit ``min(peak / FLOPs per pair,
+   bandwidth / weight bytes per pair)`` and the figure as a fraction of it; which oneDNN kernels TensorFlow
+   runs for bf16 (AMX or not) and the CPU's model name and flags;
+9. a training step under ``mixed_bfloat16`` against ``float32`` at the demo profile, from the same weights on
+   the same batches: step time and loss (reported; the profiles are not changed by it);
+
+plus, where a trained demo model exists, the ATE of its trajectory under ``mixed_bfloat16`` and the cast-once
+``bfloat16`` path against ``float32`` with the same weights.
+
+``--small`` (tests) shrinks the probes (matmul sizes, bandwidth array) and the repeats; ``--set`` overrides
+
+The package sits outside the core (no module of ``paper_repro`` imports it); ``paper-repro bench`` runs it.
+:mod:`~paper_repro.bench.run` orders the sections and writes the record; :mod:`~paper_repro.bench.machine` (CPU
+and versions), :mod:`~paper_repro.bench.roofline` (FLOP counts, matmul peak, bandwidth, oneDNN, limits),
+:mod:`~paper_repro.bench.inference` (1, 7, 8), :mod:`~paper_repro.bench.training` (2, 4, 9) with its child
+process :mod:`~paper_repro.bench.child`, :mod:`~paper_repro.bench.pipeline` (3, 6),
+:mod:`~paper_repro.bench.accuracy` (the bf16 ATE) and :mod:`~paper_repro.bench.table` (the printed table)
+measure and show them; :mod:`~paper_repro.bench.timing` has what they share.
+"""
+
+from paper_repro.bench.accuracy import bench_bf16_ate
+from paper_repro.bench.inference import INFERENCE_MODES, POSE_TOLERANCE, bench_inference, bench_inference_modes
+from paper_repro.bench.machine import CPU_FLAGS, machine_info
+from paper_repro.bench.pipeline import bench_pipeline, bench_renderer
+from paper_repro.bench.roofline import (
+    matmul_peak_gflops,
+    memory_bandwidth_gbs,
+    model_macs_per_pair,
+    nominal_peak_gflops,
+    onednn_kernels,
+    parse_onednn_verbose,
+    roofline,
+)
+from paper_repro.bench.run import SECTIONS, run_bench
+from paper_repro.bench.table import format_table
+from paper_repro.bench.timing import POLICIES, timed
+from paper_repro.bench.training import bench_train_bf16, bench_training, training_step_figures
+
+__all__ = [
+    "CPU_FLAGS",
+    "INFERENCE_MODES",
+    "POLICIES",
+    "POSE_TOLERANCE",
+    "SECTIONS",
+    "bench_bf16_ate",
+    "bench_inference",
+    "bench_inference_modes",
+    "bench_pipeline",
+    "bench_renderer",
+    "bench_train_bf16",
+    "bench_training",
+    "format_table",
+    "machine_info",
+    "matmul_peak_gflops",
+    "memory_bandwidth_gbs",
+    "model_macs_per_pair",
+    "nominal_peak_gflops",
+    "onednn_kernels",
+    "parse_onednn_verbose",
+    "roofline",
+    "run_bench",
+    "timed",
+    "training_step_figures",
+]

@@ -1,0 +1,213 @@
+"""Inference sections: Keras models per modality and policy (``inference``), and the cast-once
+:class:`~paper_repro.models.InferenceNetwork` one pair per call (``streaming``) and ``T`` per call (``windowed``)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from paper_repro.bench.roofline import model_macs_per_pair, with_roofline
+from paper_repro.bench.timing import POLICIES, fetched, log, peak_dtype, random_inputs, timed
+from paper_repro.config import ExperimentConfig
+
+# --------------------------------------------------------------------------------------------------------
+# Inference
+
+
+def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: dict) -> list[dict]:
+    import keras
+    import tensorflow as tf
+
+    from paper_repro.train import build_experiment_model
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for modality in modalities:
+        for policy in POLICIES:
+            model = build_experiment_model(cfg, modality, dtype_policy=policy)
+            inputs = {k: tf.constant(v) for k, v in random_inputs(rng, modality, cfg, 1, 1).items()}
+            macs = model_macs_per_pair(model)
+            for mode in ("graph", "xla"):
+                fn = tf.function(lambda x, m=model: m(x, training=False), jit_compile=(mode == "xla"))
+                try:
+                    t = timed(fetched(fn, inputs), warmup=2, repeats=repeats)
+                except Exception as e:  # XLA may not support an op on this backend: record, don't fail
+                    rows.append({"modality": modality, "policy": policy, "mode": mode, "error": str(e)[:200]})
+                    continue
+                fps = 1.0 / t["median_s"]
+                peak = peaks[peak_dtype(policy)]["gflops"]
+                achieved = 2 * macs * fps / 1e9
+                rows.append(
+                    {
+                        "modality": modality,
+                        "policy": policy,
+                        "mode": mode,
+                        "frame_pairs_per_s": fps,
+                        "gflop_per_pair": 2 * macs / 1e9,
+                        "achieved_gflops": achieved,
+                        # The roofline's inputs: Keras keeps float32 variables under every policy and reads them
+                        # all on each call (mixed_bfloat16 then also writes and reads a bf16 copy: not counted).
+                        "flop_per_pair": 2 * macs,
+                        "weight_bytes_per_call": 4 * model.count_params(),
+                        "pairs_per_call": 1,
+                        "peak_dtype": peak_dtype(policy),
+                        **t,
+                    }
+                )
+                log(
+                    f"  inference {modality:5s} {policy:14s} {mode:5s}: {fps:8.2f} frame pairs/s "
+                    f"({achieved:.1f} GFLOP/s, {achieved / peak:.0%} of the matmul peak)"
+                )
+            del model
+            keras.backend.clear_session()
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------------
+# Streaming and windowed inference with the weights cast once
+
+INFERENCE_MODES = ("streaming", "windowed")
+# A variant counts as correct when its poses are within 5 % (of the largest pose component) of the float32
+# graph's on the same input: bf16 keeps 8 significant bits (0.4 %), and a random-weight network's small poses
+# amplify it (the tiny test network: 1.3 %). The trajectory-level check is the bf16 ATE (section bf16).
+POSE_TOLERANCE = 0.05
+
+
+def _max_relative(a: np.ndarray, reference: np.ndarray) -> float:
+    return float(np.abs(a - reference).max() / max(np.abs(reference).max(), 1e-12))
+
+
+def bench_inference_modes(
+    cfg: ExperimentConfig,
+    *,
+    modality: str = "fused",
+    modes: tuple[str, ...] = INFERENCE_MODES,
+    steps: int = 7,
+    dtypes: tuple[str, ...] = ("float32", "bfloat16"),
+    layouts: tuple[str, ...] = ("ab", "ba"),
+    variants: tuple[str, ...] = ("graph", "xla"),
+    repeats: int,
+    peaks: dict,
+    bandwidth: dict,
+) -> dict:
+    """Streaming (one pair per call, state carried) and windowed (``steps`` pairs per call) frame pairs/s of
+    ``modality`` at ``cfg``'s size, batch 1, for each dtype, LSTM weight layout
+    (:data:`~paper_repro.models.inference.WEIGHT_LAYOUTS`) and variant (traced graph, XLA), with rooflines.
+
+    One Keras model (random weights) is built; each :class:`~paper_repro.models.InferenceNetwork` casts its
+    weights once and is dropped after its figures. Correctness rides along: every variant's poses on a probe
+    input against the float32 graph's (``max_relative_diff_vs_float32``), and the float32 windowed poses
+    against the Keras model's own (``max_abs_diff_vs_keras``). The choice per mode is the fastest variant
+    within :data:`POSE_TOLERANCE` of float32.
+    """
+    import gc
+
+    import keras
+    import tensorflow as tf
+
+    from paper_repro.models import InferenceNetwork
+    from paper_repro.train import build_experiment_model
+
+    keras.utils.set_random_seed(0)
+    model = build_experiment_model(cfg, modality, dtype_policy="float32")
+    rng = np.random.default_rng(0)
+    window = {k: tf.constant(v) for k, v in random_inputs(rng, modality, cfg, 1, steps).items()}
+    pair = {k: v[:, 0] for k, v in window.items()}
+    out: dict = {
+        "modality": modality,
+        "image": [cfg.data.image_width, cfg.data.image_height],
+        "batch_size": 1,
+        "keras_parameters": model.count_params(),
+    }
+    for mode in modes:
+        out[mode] = {"pairs_per_call": 1 if mode == "streaming" else steps, "rows": []}
+    if "windowed" in modes:
+        keras_poses = np.asarray(model(window, training=False))
+    references: dict[str, np.ndarray] = {}
+    for dtype, layout in ((d, lay) for d in dtypes for lay in layouts):
+        network = InferenceNetwork(model, dtype, weight_layout=layout)
+        for variant in variants:
+            network.set_jit_compile(variant == "xla")
+            for mode in modes:
+                row: dict[str, Any] = {"dtype": dtype, "layout": layout, "variant": variant, "peak_dtype": dtype}
+                call: Callable[[], object]
+                try:
+                    if mode == "streaming":
+                        step = network.step_function()
+                        state = [network.initial_state(1)]
+
+                        def call_streaming(step=step, state=state):
+                            pose, state[0] = step(pair, state[0])
+                            pose.numpy()
+
+                        call = call_streaming
+
+                        probe = step(pair, network.initial_state(1))[0].numpy()
+                    else:
+                        fn = network.windowed_function(steps)
+
+                        def call_windowed(fn=fn):
+                            fn(window).numpy()
+
+                        call = call_windowed
+
+                        probe = fn(window).numpy()
+                        if (dtype, layout, variant) == ("float32", "ab", "graph"):
+                            row["max_abs_diff_vs_keras"] = float(np.abs(probe - keras_poses).max())
+                    t = timed(call, warmup=2, repeats=repeats)
+                except Exception as e:  # XLA may not support an op on this backend: record, don't fail
+                    row["error"] = f"{type(e).__name__}: {str(e)[:200]}"
+                    out[mode]["rows"].append(row)
+                    log(f"  {mode} {dtype} {layout} {variant}: {row['error']}")
+                    continue
+                references.setdefault(mode, probe)  # the first variant: float32, Keras' layout, graph
+                pairs = out[mode]["pairs_per_call"]
+                row.update(
+                    {
+                        "frame_pairs_per_s": pairs / t["median_s"],
+                        "pairs_per_call": pairs,
+                        "flop_per_pair": 2 * network.macs_per_pair(),
+                        "weight_bytes_per_call": network.weight_bytes(),
+                        "max_relative_diff_vs_float32": _max_relative(probe, references[mode]),
+                        **t,
+                    }
+                )
+                with_roofline(row, peaks, bandwidth)
+                out[mode]["rows"].append(row)
+                log(
+                    f"  {mode:9s} {modality} {dtype:8s} {layout} {variant:5s}: {row['frame_pairs_per_s']:7.2f} "
+                    f"frame pairs/s, {row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit "
+                    f"{row['limit_pairs_per_s']:.2f}"
+                )
+        del network
+        gc.collect()
+    for mode in modes:
+        out[mode]["choice"] = _choose(out[mode]["rows"])
+    del model
+    keras.backend.clear_session()
+    return out
+
+
+def _choose(rows: list[dict]) -> dict | None:
+    """The fastest variant whose poses are within :data:`POSE_TOLERANCE` of float32's, and why."""
+    ok = [r for r in rows if "frame_pairs_per_s" in r and r["max_relative_diff_vs_float32"] <= POSE_TOLERANCE]
+    if not ok:
+        return None
+    best = max(ok, key=lambda r: r["frame_pairs_per_s"])
+    others = ", ".join(
+        f"{r['dtype']} {r['layout']} {r['variant']} {r['frame_pairs_per_s']:.2f}"
+        if "frame_pairs_per_s" in r
+        else f"{r['dtype']} {r['layout']} {r['variant']} failed"
+        for r in rows
+        if r is not best
+    )
+    return {
+        "dtype": best["dtype"],
+        "layout": best["layout"],
+        "variant": best["variant"],
+        "frame_pairs_per_s": best["frame_pairs_per_s"],
+        "why": f"fastest of the variants within {POSE_TOLERANCE:.0%} of float32's poses "
+        f"(max relative difference {best['max_relative_diff_vs_float32']:.2g}); the others: {others} frame pairs/s",
+    }

@@ -1,0 +1,147 @@
+"""The bench's sections in order (:func:`run_bench`), written to one JSON record."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from paper_repro.bench.accuracy import bench_bf16_ate
+from paper_repro.bench.inference import INFERENCE_MODES, bench_inference, bench_inference_modes
+from paper_repro.bench.machine import machine_info
+from paper_repro.bench.pipeline import bench_pipeline, bench_renderer, with_data
+from paper_repro.bench.roofline import (
+    matmul_peak_gflops,
+    memory_bandwidth_gbs,
+    nominal_peak_gflops,
+    onednn_kernels,
+    with_roofline,
+)
+from paper_repro.bench.timing import log, peak_dtype
+from paper_repro.bench.training import bench_train_bf16, bench_training
+from paper_repro.config import load_experiment
+from paper_repro.modalities import MODALITIES
+
+# --------------------------------------------------------------------------------------------------------
+
+
+SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16", "streaming", "windowed", "train_bf16")
+
+
+def run_bench(
+    paper: Path,
+    demo: Path,
+    out: Path,
+    *,
+    quick: bool = False,
+    sections: tuple[str, ...] = SECTIONS,
+    overrides: tuple[str, ...] = (),
+    small: bool = False,
+    window: int = 7,
+) -> dict:
+    """The figures of the module docstring; writes ``out`` (JSON) and returns the record.
+
+    With a subset of ``sections`` the other sections of an existing ``out`` are kept, so one part can be
+    measured again without the rest (training alone takes most of an hour here). ``overrides`` (``key=value``)
+    apply to both profiles; ``small`` shrinks the probes and repeats (tests); ``window`` is the windowed
+    section's T.
+    """
+    import tensorflow as tf
+
+    from paper_repro.atomic import atomic_write_text
+
+    repeats = 1 if small else 2 if quick else 5
+    paper_cfg, demo_cfg = load_experiment(paper, overrides), load_experiment(demo, overrides)
+    record: dict = json.loads(out.read_text()) if out.is_file() and set(sections) != set(SECTIONS) else {}
+    record.update(
+        {
+            "machine": machine_info(),
+            "quick": quick,
+            "small": small,
+            "overrides": list(overrides),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+    )
+    log(f"bench on {record['machine']['lscpu_model_name']} ({record['machine']['cores']} cores), TF {tf.__version__}")
+    if "training" in sections:  # first, in child processes, while this process is still small
+        record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
+    if "renderer" in sections:  # before this process holds TensorFlow's models and threads
+        record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90, repeats=1 if quick else 3)
+    inference_sections = {"inference", *INFERENCE_MODES} & set(sections)
+    measure_peak = "training" in sections or bool(inference_sections) or "matmul_peak" not in record
+    if measure_peak:  # the denominator of every fraction_of_peak
+        record["matmul_peak"] = {
+            dtype: matmul_peak_gflops(dtype, sizes=(128, 256) if small else (1024, 2048, 4096), repeats=repeats)
+            for dtype in ("float32", "bfloat16")
+        }
+    record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
+    for dtype, r in record["matmul_peak"].items():
+        log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s (n = {r['n']})")
+    measure_bandwidth = bool(inference_sections) or "memory_bandwidth" not in record
+    if measure_bandwidth:  # the roofline's other denominator
+        record["memory_bandwidth"] = memory_bandwidth_gbs(size_mib=16 if small else 1024, repeats=repeats)
+        if not small:
+            record["onednn"] = onednn_kernels()
+    bw = record["memory_bandwidth"]
+    log(f"  memory bandwidth: {bw['gbs']:.1f} GB/s ({bw['probe']})")
+    if "onednn" in record:
+        log(f"  oneDNN: {record['onednn'].get('isa')}; bf16 on AMX: {record['onednn'].get('bf16_uses_amx')}")
+    if "inference" in sections:
+        record["inference"] = [
+            {"profile": name, **row}
+            for name, cfg in (("paper", paper_cfg), ("demo", demo_cfg))
+            for row in bench_inference(
+                cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
+            )
+        ]
+    _set_fractions_of_peak(record)
+    modes = tuple(m for m in INFERENCE_MODES if m in sections)
+    if modes:
+        result = bench_inference_modes(
+            paper_cfg, modes=modes, steps=window, repeats=repeats, peaks=record["matmul_peak"], bandwidth=bw
+        )
+        for mode in modes:
+            common = {k: v for k, v in result.items() if k not in INFERENCE_MODES}
+            record[mode] = {"profile": "paper", **common, **result[mode]}
+    if "pipeline" in sections:
+        record["input_pipeline"] = {
+            "paper_profile": bench_pipeline(
+                with_data(paper_cfg, demo_cfg),
+                "fused",
+                Path(demo_cfg.data.cache_dir) / "bench",
+                batches=4 if quick else 10,
+            ),
+        }
+    fused = next((r for r in record.get("training", []) if r.get("modality") == "fused" and "samples_per_s" in r), None)
+    if fused and "input_pipeline" in record:
+        pipe = record["input_pipeline"]
+        pipe["training_consumes_samples_per_s"] = fused["samples_per_s"]
+        pipe["warm_over_consumption"] = pipe["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
+    if "train_bf16" in sections:
+        record["train_bf16"] = {"profile": "demo", **bench_train_bf16(demo_cfg, steps=3 if small else 10)}
+    if "bf16" in sections:
+        record["bf16_ate"] = bench_bf16_ate(demo_cfg)
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    # When each section was measured (a run of some --sections keeps the others' figures and times).
+    measured = record.setdefault("measured", {})
+    names = (
+        *sections,
+        *(("matmul_peak",) if measure_peak else ()),
+        *(("memory_bandwidth",) if measure_bandwidth else ()),
+    )
+    measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in names})
+    atomic_write_text(out, json.dumps(record, indent=2) + "\n")
+    return record
+
+
+def _set_fractions_of_peak(record: dict) -> None:
+    """Every model figure as a fraction of the record's matmul peak (bf16 rows against the bf16 peak), and each
+    inference figure's roofline where the record has the memory bandwidth."""
+    peaks = {dtype: r["gflops"] for dtype, r in record["matmul_peak"].items()}
+    for row in record.get("inference", []):
+        if "achieved_gflops" in row:
+            row["fraction_of_peak"] = row["achieved_gflops"] / peaks[peak_dtype(row["policy"])]
+        with_roofline(row, record["matmul_peak"], record.get("memory_bandwidth"))
+    for row in record.get("training", []):
+        if "gflop_per_step" in row:
+            row["fraction_of_peak"] = row["gflop_per_step"] / row["median_s"] / peaks["float32"]

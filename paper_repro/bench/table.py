@@ -1,0 +1,104 @@
+"""The bench record as a printed table (``paper-repro bench`` prints it after writing the JSON)."""
+
+from __future__ import annotations
+
+from paper_repro.bench.inference import INFERENCE_MODES
+
+
+def format_table(record: dict) -> str:
+    m = record["machine"]
+    lines = [
+        f"machine: {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, TF {m['tensorflow']}, "
+        f"GPUs: {', '.join(m['gpus']) or 'none'}"
+    ]
+    if m.get("cpu_flags") is not None:
+        lines.append(f"cpu: {m.get('lscpu_model_name', m['cpu'])}; flags: {' '.join(m['cpu_flags']) or 'none of note'}")
+    for dtype, r in record["matmul_peak"].items():
+        lines.append(f"matmul peak {dtype:9s} {r['gflops']:8.1f} GFLOP/s")
+    if record.get("memory_bandwidth"):
+        bw = record["memory_bandwidth"]
+        lines.append(f"memory bandwidth {bw['gbs']:8.1f} GB/s ({bw['probe']})")
+    if record.get("onednn"):
+        o = record["onednn"]
+        lines.append(f"oneDNN: {o.get('isa')}; bf16 kernels on AMX: {o.get('bf16_uses_amx')}")
+    lines.append("inference, batch 1, one step (frame pairs/s, fraction of the matmul peak):")
+    for r in record.get("inference", []):
+        tag = f"{r.get('profile', 'paper'):5s} {r['modality']:5s} {r['policy']:14s} {r['mode']:5s}"
+        if "error" in r:
+            lines.append(f"  {tag}  error: {r['error'][:60]}")
+        else:
+            lines.append(
+                f"  {tag} {r['frame_pairs_per_s']:9.2f}  "
+                f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.3g} GFLOP/pair)" + _limit_text(r)
+            )
+    for mode in INFERENCE_MODES:
+        section = record.get(mode)
+        if not section:
+            continue
+        lines.append(
+            f"{mode}, {section['modality']} at {section['image'][0]}x{section['image'][1]}, batch 1, "
+            f"{section['pairs_per_call']} pair(s) per call, weights cast once (frame pairs/s, fraction of the limit):"
+        )
+        for r in section["rows"]:
+            tag = f"{r['dtype']:8s} {r['layout']} {r['variant']:5s}"
+            if "error" in r:
+                lines.append(f"  {tag}  error: {r['error'][:60]}")
+            else:
+                lines.append(f"  {tag} {r['frame_pairs_per_s']:9.2f}" + _limit_text(r))
+        if section.get("choice"):
+            c = section["choice"]
+            lines.append(f"  choice: {c['dtype']} {c['layout']} {c['variant']}")
+    lines.append("training, one optimizer step at the paper profile:")
+    for r in record.get("training", []):
+        if "error" in r:
+            lines.append(f"  {r['modality']:5s} error: {r['error']}")
+        else:
+            lines.append(
+                f"  {r['modality']:5s} {r['samples_per_s']:8.3f} samples/s  {r['median_s']:8.2f} s/step  "
+                f"peak RSS {r['peak_rss_gib']:5.1f} GiB  {r.get('fraction_of_peak', float('nan')):6.1%} of peak"
+            )
+    p = record.get("input_pipeline")
+    if p:
+        lines.append(
+            f"input pipeline (640x448, fused inputs): warm {p['paper_profile']['warm_samples_per_s']:.1f} samples/s, "
+            f"cold decode {p['paper_profile']['cold_frames_per_s']:.1f} frames/s"
+            + (
+                f"; training consumes {p['training_consumes_samples_per_s']:.3f} samples/s "
+                f"(warm pipeline = {p['warm_over_consumption']:.0f}x)"
+                if "warm_over_consumption" in p
+                else ""
+            )
+        )
+    if record.get("train_bf16"):
+        t = record["train_bf16"]
+        lines.append(
+            f"training step ({t['profile']} {t['modality']}): float32 {t['float32']['median_step_s']:.3f} s, "
+            f"mixed_bfloat16 {t['mixed_bfloat16']['median_step_s']:.3f} s ({t['speedup_mixed_bfloat16']:.2f}x); "
+            f"evaluation loss after {t['steps']} steps {t['final_loss_relative_difference']:.2%} apart"
+        )
+    if record.get("renderer"):
+        r = record["renderer"]
+        lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")
+    if record.get("bf16_ate"):
+        b = record["bf16_ate"]
+        lines.append(
+            f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}): {b['ate_rmse_m_float32']:.4f} m vs "
+            f"{b['ate_rmse_m_mixed_bfloat16']:.4f} m ({b['relative_difference']:.2%})"
+            + (
+                f", bfloat16 cast once {b['ate_rmse_m_bfloat16']:.4f} m ({b['relative_difference_bfloat16']:.2%})"
+                if "ate_rmse_m_bfloat16" in b
+                else ""
+            )
+            + (
+                f"; metrics.json reports {b['metrics_json_ate_rmse_m']:.4f} m for this model"
+                if b.get("metrics_json_ate_rmse_m") is not None
+                else ""
+            )
+        )
+    return "\n".join(lines)
+
+
+def _limit_text(row: dict) -> str:
+    if "fraction_of_limit" not in row:
+        return ""
+    return f"  {row['fraction_of_limit']:6.1%} of {row['limit_pairs_per_s']:.2f} ({row['bound']}-bound)"
