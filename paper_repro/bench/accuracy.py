@@ -8,9 +8,6 @@ from typing import Any
 from paper_repro.bench.timing import log
 from paper_repro.config import ExperimentConfig
 
-# --------------------------------------------------------------------------------------------------------
-# bf16 trajectory against float32
-
 
 def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     """ATE of the trained demo fused model's trajectory under mixed_bfloat16 and the cast-once bfloat16 path

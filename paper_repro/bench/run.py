@@ -22,9 +22,6 @@ from paper_repro.bench.training import bench_train_bf16, bench_training
 from paper_repro.config import load_experiment
 from paper_repro.modalities import MODALITIES
 
-# --------------------------------------------------------------------------------------------------------
-
-
 SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16", "streaming", "windowed", "train_bf16")
 
 

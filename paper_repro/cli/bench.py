@@ -5,9 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-# --------------------------------------------------------------------------------------------------------
-# bench
-
 
 def add_bench(sub: argparse._SubParsersAction) -> None:
     from paper_repro.bench import SECTIONS
