@@ -100,3 +100,17 @@ def test_progress_goes_to_stderr_unless_quiet(capsys, flags, shown):
     assert captured.out == ""
     assert captured.err == ("training imu on fr1_desk\n" if shown else "")
     configure_logging()
+
+
+def test_prepare_refuses_synthetic_data_read_where_it_is_not_rendered(tmp_path, capsys):
+    from .conftest import REPO
+
+    experiment = REPO / "experiments" / "demo.toml"
+    code = main(["prepare", "--experiment", str(experiment), "--set", f"data.root={tmp_path / 'elsewhere'}"])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    assert captured.err == (
+        f"paper-repro prepare: error: {experiment}: synthetic data must be rendered where it is read "
+        "(synth.root = data.root) and every split's sequence must be in synth.sequences; missing: none\n"
+    )
+    assert not (tmp_path / "elsewhere").exists()  # refused before any work
