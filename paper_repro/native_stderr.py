@@ -49,23 +49,19 @@ def captured_stderr() -> Iterator[Captured]:
 
 @contextlib.contextmanager
 def held_stderr() -> Iterator[None]:
-    """Point file descriptor 2 at a temporary file for the block; echo what it caught if the block raises."""
-    sys.stderr.flush()
-    saved = os.dup(2)
+    """:func:`captured_stderr`, echoing what it caught to stderr if the block raises."""
+    failed = False
     try:
-        with tempfile.TemporaryFile() as held:
-            os.dup2(held.fileno(), 2)
+        with captured_stderr() as caught:
             try:
                 yield
             except BaseException:
-                os.dup2(saved, 2)
-                held.seek(0)
-                sys.stderr.write(held.read().decode(errors="replace"))
+                failed = True
                 raise
     finally:
-        sys.stderr.flush()
-        os.dup2(saved, 2)
-        os.close(saved)
+        if failed:
+            sys.stderr.write(caught.text)
+            sys.stderr.flush()
 
 
 def import_tensorflow_quietly() -> None:

@@ -11,6 +11,21 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("PAPER_REPRO_SHARED", REPO.parent / "shared"))
 TUM = SHARED / "tum"
 
+# Overrides for a tiny network of the paper's shape (model tests; builds in well under a second).
+TINY_HW = (32, 48)
+TINY_LAYERS = (
+    '[{name="conv1", kernel=5, stride=2, channels=4}, {name="conv2", kernel=3, stride=2, channels=8},'
+    ' {name="conv3", kernel=3, stride=1, channels=8}, {name="conv6", kernel=3, stride=2, channels=8}]'
+)
+TINY = [
+    f"model.rgb_layers={TINY_LAYERS}",
+    f"model.depth_layers={TINY_LAYERS}",
+    "model.pose_lstm_units=8",
+    "model.imu_lstm_units=4",
+    f"data.image_height={TINY_HW[0]}",
+    f"data.image_width={TINY_HW[1]}",
+]
+
 TUM_MISSING = (
     None
     if (TUM / "README.md").is_file()

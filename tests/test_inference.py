@@ -24,22 +24,9 @@ from paper_repro.models import (
     imu_samples_per_step,
 )
 
-from .conftest import REPO
+from .conftest import REPO, TINY, TINY_HW
 
 PAPER = REPO / "experiments" / "paper.toml"
-TINY_HW = (32, 48)
-TINY_LAYERS = (
-    '[{name="conv1", kernel=5, stride=2, channels=4}, {name="conv2", kernel=3, stride=2, channels=8},'
-    ' {name="conv3", kernel=3, stride=1, channels=8}, {name="conv6", kernel=3, stride=2, channels=8}]'
-)
-TINY = [
-    f"model.rgb_layers={TINY_LAYERS}",
-    f"model.depth_layers={TINY_LAYERS}",
-    "model.pose_lstm_units=8",
-    "model.imu_lstm_units=4",
-    f"data.image_height={TINY_HW[0]}",
-    f"data.image_width={TINY_HW[1]}",
-]
 RTOL, ATOL = 1e-5, 1e-6  # float32 rounding
 
 

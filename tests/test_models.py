@@ -28,7 +28,7 @@ from paper_repro.models import (
 )
 from paper_repro.models.summary import encoder_table, parameter_counts
 
-from .conftest import REPO
+from .conftest import REPO, TINY, TINY_HW
 
 PAPER = REPO / "experiments" / "paper.toml"
 
@@ -46,20 +46,6 @@ TABLE_I = [
 ]
 # REPRODUCE.md section 2 (Design choices): the 6-layer depth CNN is Table I without the stride-1 layers.
 DEPTH_ROWS = [row for row in TABLE_I if row[2] == 2]
-
-TINY_HW = (32, 48)
-TINY_LAYERS = (
-    '[{name="conv1", kernel=5, stride=2, channels=4}, {name="conv2", kernel=3, stride=2, channels=8},'
-    ' {name="conv3", kernel=3, stride=1, channels=8}, {name="conv6", kernel=3, stride=2, channels=8}]'
-)
-TINY = [
-    f"model.rgb_layers={TINY_LAYERS}",
-    f"model.depth_layers={TINY_LAYERS}",
-    "model.pose_lstm_units=8",
-    "model.imu_lstm_units=4",
-    f"data.image_height={TINY_HW[0]}",
-    f"data.image_width={TINY_HW[1]}",
-]
 
 
 @pytest.fixture(scope="module")

@@ -37,14 +37,22 @@ def non_negative_float(text: str) -> float:
     return _number(text, lo=0.0)
 
 
-def non_negative_int(text: str) -> int:
+def _integer(text: str, *, lo: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer. Received: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0. Received: {text!r}")
+    if value < lo:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {lo}. Received: {text!r}")
     return value
+
+
+def non_negative_int(text: str) -> int:
+    return _integer(text, lo=0)
+
+
+def positive_int(text: str) -> int:
+    return _integer(text, lo=1)
 
 
 class Parser(argparse.ArgumentParser):
