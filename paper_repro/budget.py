@@ -168,6 +168,7 @@ class MotionDecomposition:
     gain_translation, gain_rotation: least-squares gain of the estimated per-pair motion on the true one
     (``sum(est . true) / sum(true . true)`` over the translation or rotation-vector components): 1 for an
     unbiased estimate, 0 for zero motion, below 1 for one shrunk toward zero motion.
+    gains_per_axis: the same gain per component ``[tx ty tz r1 r2 r3]`` (camera axes: x right, y down, z forward).
     ate_rotation_only_m: ATE of the true motions with the estimate's rotations (its translation error removed).
     ate_translation_only_m: ATE of the true motions with the estimate's translations (its rotation error removed).
     """
@@ -177,6 +178,7 @@ class MotionDecomposition:
     ate_translation_only_m: float
     gain_translation: float
     gain_rotation: float
+    gains_per_axis: tuple[float, ...]
 
 
 def decompose(gt: Trajectory, est: Trajectory) -> MotionDecomposition:
@@ -204,4 +206,5 @@ def decompose(gt: Trajectory, est: Trajectory) -> MotionDecomposition:
         ate_translation_only_m=ate_of(translation_only),
         gain_translation=gain(slice(0, 3)),
         gain_rotation=gain(slice(3, 6)),
+        gains_per_axis=tuple(gain(slice(i, i + 1)) for i in range(6)),
     )

@@ -106,5 +106,6 @@ def test_decompose_true_zero_and_half_translation(fr1_desk2):
     half = Trajectory.from_poses(reference.timestamps_s, integrate_relative(rel, reference.poses[0]))
     parts = decompose(gt, half)
     assert parts.gain_translation == pytest.approx(0.5) and parts.gain_rotation == pytest.approx(1.0)
+    np.testing.assert_allclose(parts.gains_per_axis, [0.5, 0.5, 0.5, 1.0, 1.0, 1.0])
     assert parts.ate_rotation_only_m < 1e-3  # its rotations are the true ones
     assert parts.ate_translation_only_m == pytest.approx(parts.ate_rmse_m, rel=1e-6)
