@@ -1,0 +1,308 @@
+"""The experiment schema: frozen dataclasses naming every key and its type, and the ``Literal`` choices.
+
+Every hyperparameter lives in a TOML file, never in code: the dataclasses below declare only names and
+types, and ``experiments/base.toml`` gives every value (:mod:`paper_repro.config.loader` reads it,
+:mod:`paper_repro.config.rules` checks the ranges).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+from typing import Literal
+
+from paper_repro.errors import ConfigError
+
+# --------------------------------------------------------------------------------------------------------
+# Choices: each Literal is the one list of its values, checked at load (``loader._build``). Kept here so that
+# loading a config imports neither TensorFlow nor scipy; tests check they equal the modules' own.
+
+Source = Literal["tum", "synthetic"]
+Rotation = Literal["rotvec", "euler"]  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
+Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distribute
+Checkpoint = Literal["last", "best_validation"]
+FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
+DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
+InferencePolicy = Literal["bfloat16"]  # paper_repro.models.base: predict only, weights cast once
+PredictDTypePolicy = Literal["trained", DTypePolicy, InferencePolicy]  # "trained": the policy it was trained under
+MotionKind = Literal["handheld", "robot"]  # paper_repro.motion
+CameraName = Literal["fr1", "fr2", "fr3"]  # paper_repro.tum.sequences.CAMERAS
+Role = Literal["train", "validation", "test"]
+
+SOURCES: tuple[str, ...] = typing.get_args(Source)
+ROTATIONS: tuple[str, ...] = typing.get_args(Rotation)
+STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
+CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
+FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
+DTYPE_POLICIES: tuple[str, ...] = typing.get_args(DTypePolicy)
+INFERENCE_POLICIES: tuple[str, ...] = typing.get_args(InferencePolicy)
+MOTION_KINDS: tuple[str, ...] = typing.get_args(MotionKind)
+CAMERA_NAMES: tuple[str, ...] = typing.get_args(CameraName)
+ROLES: tuple[str, ...] = typing.get_args(Role)
+
+# --------------------------------------------------------------------------------------------------------
+# Schema
+
+INTERNAL = "paper_repro.internal"  # field metadata: set by the loader, not a config key
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    source: Source  # "tum" (downloaded archives) or "synthetic" (the embedded default)
+    root: str  # folder holding one folder per sequence
+    frame_rate_hz: float  # the paper samples RGB-D at 10 Hz
+    max_diff_s: float  # association window for rgb/depth/ground truth
+    image_height: int
+    image_width: int
+    depth_clip_m: float  # depth in metres clipped to [0, depth_clip_m]
+    cache_dir: str  # on-disk cache of preprocessed frames
+
+
+@dataclasses.dataclass(frozen=True)
+class IMUConfig:
+    rate_hz: float
+    sigma_acc: float  # m/s^2, white noise per sample
+    sigma_gyro: float  # rad/s, white noise per sample
+    bias_acc: tuple[float, ...]  # constant bias, m/s^2, camera frame
+    bias_gyro: tuple[float, ...]  # constant bias, rad/s, camera frame
+    gravity_world: tuple[float, ...]  # gravity vector in the ground-truth world frame, m/s^2
+    max_gap_s: float  # a ground-truth gap longer than this splits the spline fit
+    seed: int
+    position_cutoff_hz: float  # smoothing-spline cutoff (gain 1/2) of the fitted positions
+    rotation_cutoff_hz: float  # smoothing-spline cutoff of the fitted quaternions
+    edge_trim_s: float  # samples this close to a segment's ends are omitted (spline end effects)
+    check_bandwidth_hz: float  # imu-check: common low-pass of synthesised and real accelerometer
+    check_max_offset_s: float  # imu-check: time offsets searched, +-
+    # prediction only: a ground-truth gap up to this long gets IMU synthesised from the motion interpolated across it.
+    # base.toml sets it; resolved configs written before the key existed load with 0 (no bridging).
+    bridge_max_gap_s: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthSequenceConfig:
+    name: str  # folder name under synth.root
+    trajectory: str  # a real TUM groundtruth.txt
+    camera: CameraName
+    start_s: float  # offset into the trajectory
+    duration_s: float
+    role: Role
+    # The TUM sequence whose real trajectory this one follows (its Table II row quotes the paper's TUM numbers
+    # beside the synthetic measurement); empty for none
+    follows: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthSceneConfig:
+    """The room and furniture drawn around a trajectory ([min, max] pairs are uniform ranges)."""
+
+    room_margin_m: tuple[float, ...]  # [min, max] gap from the trajectory's bounding box to each wall
+    floor_below_m: tuple[float, ...]  # [min, max] floor height below the lowest camera position
+    ceiling_above_m: tuple[float, ...]  # [min, max] ceiling height above the highest camera position
+    min_room_height_m: float
+    n_desks: int
+    n_shelves: int
+    n_boxes: int  # on the floor or on desks
+    clearance_m: float  # furniture keeps at least this distance from every camera position
+    furniture_distance_m: tuple[float, ...]  # [min, max] distance along a view ray where furniture is put
+    texel_m: float  # finest texture resolution on a surface
+    photo_tile_m: tuple[float, ...]  # [min, max] width one TUM photo covers on a surface
+    photo_fraction: float  # share of surfaces textured with TUM photos (the rest procedural)
+    ambient: float  # light baked into textures: ambient share, the rest from ceiling lights
+    mip_bias: float  # texture level offset (+1 = one octave blurrier than the pixel footprint)
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthSensorConfig:
+    """The Kinect-like sensor model applied to the ideal renders."""
+
+    depth_min_m: float  # no measurement closer than this
+    depth_max_m: float  # ... or farther than this
+    focal_baseline_px_m: float  # IR focal length (px) x projector baseline (m): depth = this / disparity
+    disparity_sigma_px: float  # disparity noise; depth noise grows with depth squared
+    disparity_step_px: float  # disparity quantisation (Kinect: 1/8 px sub-pixel steps)
+    edge_jump_rel: float  # neighbouring depths differing by more than this fraction form a discontinuity
+    edge_hole_px: int  # every pixel within this distance of a discontinuity has no measurement
+    edge_dropout_px: int  # ... and within this distance, pixels drop out at random
+    edge_dropout_prob: float
+    depth_offset_s: tuple[float, ...]  # [min, max] depth stamp minus colour stamp
+    stamp_jitter_s: float  # colour stamps deviate from the regular grid by up to this
+    rgb_noise_sigma: float  # Gaussian colour noise, in 8-bit levels
+    rgb_blur_sigma_px: float  # optical blur of the colour image
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionConfig:
+    """A generated camera trajectory (paper_repro.motion), written to ``<root>/motions/<name>-groundtruth.txt``."""
+
+    name: str
+    kind: MotionKind
+    duration_s: float
+    speed_m_s: float  # median speed
+    turn_rate_deg_s: float  # median turn rate
+    seed: int  # the draw; also sets the first stamp (2e9 + 1000 seed s), so no two motions share a stamp
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthConfig:
+    root: str
+    rate_hz: float
+    seed: int
+    textures: str  # folder searched for real TUM colour frames (*/rgb/*.png)
+    max_gap_s: float  # a ground-truth gap longer than this inside a requested span is an error
+    workers: int  # processes rendering and encoding frames
+    png_compression: int  # zlib level of the written PNGs (1 = fast)
+    scene: SynthSceneConfig
+    sensor: SynthSensorConfig
+    sequences: tuple[SynthSequenceConfig, ...]
+    motions: tuple[MotionConfig, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class SplitConfig:
+    train: tuple[str, ...]
+    test: tuple[str, ...]
+    # Sequences for choosing hyperparameters and the checkpoint (validation loss per epoch); disjoint from
+    # train and test (``paper-repro check`` verifies it). Empty: no validation, the last epoch is kept.
+    validation: tuple[str, ...] = ()
+    # Training windows start every this many pairs for this split; 0 = train.window_stride. A split that trains
+    # on more sequences (the study's fr3 trains on fr1's and fr2's) can take the same steps per epoch as the others.
+    window_stride: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class AugmentConfig:
+    """Training-time augmentation of each window, drawn from (train seed, epoch, slot); all zero = none.
+
+    The geometric ones transform the target with the images and the IMU, so the sample stays a true one.
+    """
+
+    flip_prob: float = 0.0  # mirror left-right: images flipped, t_x, r_y, r_z, a_x, w_y, w_z negated
+    reverse_prob: float = 0.0  # play the window backwards: pairs and frames swapped, motion inverted, gyro negated
+    brightness: float = 0.0  # gain drawn from [1 - b, 1 + b] per window (all frames of it)
+    contrast: float = 0.0  # contrast about the window's mean drawn from [1 - c, 1 + c]
+    color: float = 0.0  # per-channel gain drawn from [1 - c, 1 + c]
+    noise_sigma: float = 0.0  # Gaussian noise per pixel, 8-bit levels
+
+
+def _no_augmentation() -> AugmentConfig:
+    return AugmentConfig()
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    epochs: int
+    batch_size: int  # windows per optimizer step
+    learning_rate: float
+    window: int  # T: consecutive frame pairs per training sample (LSTM unroll length)
+    window_stride: int  # training windows start every window_stride pairs
+    rotation: Rotation  # pose target rotation (paper_repro.geometry)
+    rotation_weight: float  # loss = MSE(translation) + rotation_weight * MSE(rotation)
+    shuffle: bool
+    seeds: tuple[int, ...]  # one run per seed; tables report the median over seeds
+    deterministic: bool  # tf.config.experimental.enable_op_determinism
+    strategy: Strategy  # tf.distribute
+    cpu_replicas: int  # logical CPU devices for "mirrored" on a machine without GPUs
+    prefetch: int  # batches prepared ahead by tf.data
+    runs_root: str  # runs/<experiment>/<split>/<modality>/seed<k>/
+    augment: AugmentConfig = dataclasses.field(default_factory=_no_augmentation)
+    # "last": keep the last epoch's weights; "best_validation": the epoch of least validation loss (needs the
+    # split's validation sequences)
+    checkpoint: Checkpoint = "last"
+    # Epochs of one modality where it differs from ``epochs`` (e.g. the fused network, which starts from trained
+    # encoders); empty: every modality trains ``epochs``
+    modality_epochs: dict[str, int] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictConfig:
+    results_root: str  # results/<experiment>/...
+    batch_size: int
+    dtype_policy: PredictDTypePolicy  # "trained" (the model's own policy), a DTypePolicy, or "bfloat16" (cast once)
+
+
+@dataclasses.dataclass(frozen=True)
+class BaselineConfig:
+    opencv_rate_hz: float  # frame rate of the OpenCV odometry baseline (10 = the networks' frames; 30 = all)
+
+
+@dataclasses.dataclass(frozen=True)
+class Figure5Config:
+    method: str  # whose trajectory Figure 5 shows (a modality: "fused" as in the paper)
+    every_k_frames: int  # back-project every k-th estimated frame into the point cloud
+    pixel_step: int  # and every pixel_step-th pixel of it in each direction
+    voxel_m: float  # voxel edge of the downsampled cloud
+    max_depth_m: float  # ignore depth beyond this (Kinect noise grows with depth squared)
+    max_plot_points: int  # points drawn in the PNG (the PLY keeps all)
+    point_size: float
+    view_elevation_deg: float
+    view_azimuth_deg: float
+    dpi: int
+    seed: int  # which points are drawn when there are more than max_plot_points
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckConfig:
+    opencv_max_ate_m: float  # reproduce-check: the OpenCV baseline's ATE must stay below this
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluateConfig:
+    max_diff_s: float  # TUM's ATE association window
+
+
+@dataclasses.dataclass(frozen=True)
+class ConvLayerConfig:
+    name: str  # the paper's layer name, e.g. "conv3_1"
+    kernel: int  # square kernel size, pixels
+    stride: int
+    channels: int  # output channels (filters)
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    rgb_layers: tuple[ConvLayerConfig, ...]  # Table I, in order; no ReLU after the last
+    depth_layers: tuple[ConvLayerConfig, ...]
+    batch_norm: bool  # batch normalisation after every convolution
+    feature_reduction: FeatureReduction  # "flatten": DeepVO; the paper only says conv6 "is passed to the RNN"
+    imu_lstm_units: int
+    imu_lstm_layers: int
+    pose_lstm_units: int
+    pose_lstm_layers: int
+    dropout: float  # rate on the features entering the pose LSTM and on its output
+    dtype_policy: DTypePolicy  # the pose output stays float32
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    name: str  # derived from the file name unless given
+    description: str
+    seed: int
+    data: DataConfig
+    imu: IMUConfig
+    synth: SynthConfig
+    splits: dict[str, SplitConfig]
+    train: TrainConfig
+    predict: PredictConfig
+    evaluate: EvaluateConfig
+    baseline: BaselineConfig
+    figure5: Figure5Config
+    check: CheckConfig
+    model: ModelConfig
+    # The file it was loaded from (not a config key: never read from TOML nor written); errors name it.
+    path: Path | None = dataclasses.field(default=None, compare=False, repr=False, metadata={INTERNAL: True})
+
+    def split(self, name: str) -> SplitConfig:
+        if name not in self.splits:
+            raise ConfigError(
+                self.path if self.path is not None else f"experiment {self.name!r}",
+                f"unknown split {name!r}; expected one of: {', '.join(sorted(self.splits)) or 'none defined'}",
+            )
+        return self.splits[name]
+
+    def sequence_names(self) -> tuple[str, ...]:
+        """Every sequence any split uses (training, validation, test), in first-mention order."""
+        names: dict[str, None] = {}
+        for split in self.splits.values():
+            names.update(dict.fromkeys((*split.train, *split.validation, *split.test)))
+        return tuple(names)
