@@ -111,8 +111,8 @@ BUGS = [
     ),
     (
         "6",
-        "imu.py: sigma_gyro applied to the accelerometer",
-        "paper_repro/imu.py",
+        "imu/synthesis.py: sigma_gyro applied to the accelerometer",
+        "paper_repro/imu/synthesis.py",
         "imu.accel_mps2 + bias_acc + config.sigma_acc * noise[:, :3]",
         "imu.accel_mps2 + bias_acc + config.sigma_gyro * noise[:, :3]",
         ["tests/test_imu.py"],
@@ -232,8 +232,8 @@ BUGS = [
     ),
     (
         "x12",
-        "imu.py add_noise: gyro bias added to the accelerometer",
-        "paper_repro/imu.py",
+        "imu/synthesis.py add_noise: gyro bias added to the accelerometer",
+        "paper_repro/imu/synthesis.py",
         "imu.gyro_radps + bias_gyro + config.sigma_gyro * noise[:, 3:]",
         "imu.gyro_radps + bias_acc + config.sigma_gyro * noise[:, 3:]",
         ["tests/test_imu.py"],
