@@ -270,11 +270,11 @@ def test_bfloat16_weights_are_cast_once(tiny):
 
 @pytest.mark.parametrize(("dtype", "layout"), [("bfloat16", "ab"), ("bfloat16", "ba"), ("float32", "ba")])
 def test_large_weights_are_cast_in_blocks_to_the_same_values(tiny, monkeypatch, dtype, layout):
-    from paper_repro.models import inference
+    from paper_repro.models import inference_weights
 
     model = _model(tiny, "rgbd")
     whole = InferenceNetwork(model, dtype, weight_layout=layout)
-    monkeypatch.setattr(inference, "_CAST_BLOCK_ELEMENTS", 100)  # every kernel over 100 values: in row blocks
+    monkeypatch.setattr(inference_weights, "_CAST_BLOCK_ELEMENTS", 100)  # every kernel over 100 values: in row blocks
     blocks = InferenceNetwork(model, dtype, weight_layout=layout)
     assert [v.name for v in blocks.variables] == [v.name for v in whole.variables]
     for a, b in zip(blocks.variables, whole.variables, strict=True):

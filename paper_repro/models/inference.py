@@ -39,7 +39,6 @@ Two modes, each a ``tf.function`` with a fixed input signature (batch ``None``):
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -47,6 +46,8 @@ import numpy as np
 import tensorflow as tf
 
 from paper_repro.errors import ModelError
+from paper_repro.models.inference_weights import ConvWeights, LSTMWeights, WeightStore, float32_value
+from paper_repro.models.odometry import ENCODER_NAMES, STATISTICS_NAMES, OdometryModel
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # How the LSTM weights are stored: "ab" (F, 4U) as Keras holds them, "ba" (4U, F) multiplied with transpose_b.
@@ -55,44 +56,7 @@ INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # 7 rows; in float32 neither layout was consistently faster. The bench measures both (its choice says which).
 WEIGHT_LAYOUTS: tuple[str, ...] = ("auto", "ab", "ba")
 
-# Above this many elements a weight is cast to the inference dtype in row blocks, so the paper's 574 M-weight
-# LSTM kernel never needs a second float32 copy (2.3 GB) while it is cast.
-_CAST_BLOCK_ELEMENTS = 1 << 24
-
 __all__ = ["INFERENCE_DTYPES", "WEIGHT_LAYOUTS", "InferenceNetwork", "StreamingOdometry"]
-
-
-@dataclasses.dataclass(frozen=True)
-class _Conv:
-    kernel: tf.Variable  # (k, k, c_in, c_out), batch normalisation folded in
-    bias: tf.Variable  # (c_out,)
-    stride: int
-    relu: bool
-
-
-@dataclasses.dataclass(frozen=True)
-class _LSTM:
-    kernel: tf.Variable  # (F, 4U) in the "ab" layout, (4U, F) in "ba"; compute dtype
-    recurrent_kernel: tf.Variable  # (U, 4U) or (4U, U); compute dtype
-    bias: tf.Variable  # (4U,), float32
-    inputs: int  # F
-    units: int  # U
-
-
-def _value(variable) -> tf.Tensor:
-    """A Keras variable's value as a float32 tensor (no numpy copy)."""
-    return tf.convert_to_tensor(variable.value if hasattr(variable, "value") else variable, dtype=tf.float32)
-
-
-def _check_lstm(layer) -> None:
-    cell = getattr(layer, "cell", layer)
-    activation = getattr(cell.activation, "__name__", "")
-    recurrent = getattr(cell.recurrent_activation, "__name__", "")
-    if activation != "tanh" or recurrent != "sigmoid" or not cell.use_bias:
-        raise ModelError(
-            f"{layer.name}: the inference path computes an LSTM with tanh, sigmoid and a bias (Keras' defaults). "
-            f"Received: activation={activation!r}, recurrent_activation={recurrent!r}, use_bias={cell.use_bias}"
-        )
 
 
 class InferenceNetwork:
@@ -111,8 +75,6 @@ class InferenceNetwork:
     """
 
     def __init__(self, model, dtype: str = "bfloat16", *, jit_compile: bool = False, weight_layout: str = "auto"):
-        from paper_repro.models.odometry import ENCODER_NAMES, STATISTICS_NAMES, OdometryModel
-
         if not isinstance(model, OdometryModel):
             raise ModelError(f"expected a paper_repro OdometryModel. Received: {type(model).__name__}")
         if dtype not in INFERENCE_DTYPES:
@@ -131,34 +93,35 @@ class InferenceNetwork:
         self.imu_samples = model.imu_samples
         self.feature_reduction = model.feature_reduction
         self.source_name = model.name
-        self._variables: list[tf.Variable] = []
+        weights = WeightStore(self.compute_dtype, self.weight_layout)
+        self._variables = weights.variables  # the store appends to this list
 
         self._rgb_mean = None
         if "rgb" in self.input_names:
-            self._rgb_mean = self._keep(_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
-        self._convs: dict[str, list[_Conv]] = {}
+            self._rgb_mean = weights.keep(float32_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
+        self._convs: dict[str, list[ConvWeights]] = {}
         for key in ("rgb", "depth"):
             if key in self.input_names:
-                self._convs[key] = self._conv_stack(model.get_layer(ENCODER_NAMES[key]), key)
-        self._imu_lstm: list[_LSTM] = []
+                self._convs[key] = weights.conv_stack(model.get_layer(ENCODER_NAMES[key]), key)
+        self._imu_lstm: list[LSTMWeights] = []
         if "imu" in self.input_names:
             stats = model.get_layer(STATISTICS_NAMES["imu"])
-            self._imu_mean = self._keep(_value(stats.mean), "imu_mean")
-            self._imu_std = self._keep(_value(stats.std), "imu_std")
+            self._imu_mean = weights.keep(float32_value(stats.mean), "imu_mean")
+            self._imu_std = weights.keep(float32_value(stats.std), "imu_std")
             encoder = model.get_layer(ENCODER_NAMES["imu"])
             self._imu_lstm = [
-                self._lstm(encoder.get_layer(f"lstm_{i + 1}"), f"imu_lstm_{i + 1}") for i in range(encoder.num_layers)
+                weights.lstm(encoder.get_layer(f"lstm_{i + 1}"), f"imu_lstm_{i + 1}") for i in range(encoder.num_layers)
             ]
         self._pose_lstm = [
-            self._lstm(model.get_layer(f"pose_lstm_{i + 1}"), f"pose_lstm_{i + 1}")
+            weights.lstm(model.get_layer(f"pose_lstm_{i + 1}"), f"pose_lstm_{i + 1}")
             for i in range(model.pose_lstm_layers)
         ]
         head = model.get_layer("pose_head")
-        self._head_kernel = self._keep(_value(head.kernel), "pose_head_kernel")
-        self._head_bias = self._keep(_value(head.bias), "pose_head_bias")
+        self._head_kernel = weights.keep(float32_value(head.kernel), "pose_head_kernel")
+        self._head_bias = weights.keep(float32_value(head.bias), "pose_head_bias")
         pose = model.get_layer(STATISTICS_NAMES["pose"])
-        self._pose_mean = self._keep(_value(pose.mean), "pose_mean")
-        self._pose_std = self._keep(_value(pose.std), "pose_std")
+        self._pose_mean = weights.keep(float32_value(pose.mean), "pose_mean")
+        self._pose_std = weights.keep(float32_value(pose.std), "pose_std")
         n_features = sum(self._feature_sizes().values())
         if self._pose_lstm[0].inputs != n_features:
             raise ModelError(
@@ -174,70 +137,7 @@ class InferenceNetwork:
         self._step_fn = None
 
     # ----------------------------------------------------------------------------------------------------
-    # Weights
-
-    def _keep(
-        self, value: tf.Tensor, name: str, dtype: tf.DType = tf.float32, *, transpose: bool = False
-    ) -> tf.Variable:
-        """A variable holding ``value`` cast to ``dtype`` (and transposed); a large weight is cast in row blocks
-        into the variable, so no second full-size copy is made while it is cast or transposed."""
-        value = tf.convert_to_tensor(value)
-        large = value.shape.rank == 2 and value.shape.num_elements() > _CAST_BLOCK_ELEMENTS
-        if large and (value.dtype != dtype or transpose):
-            shape = value.shape[::-1] if transpose else value.shape
-            variable = tf.Variable(tf.zeros(shape, dtype), trainable=False, name=name)
-            rows = max(1, _CAST_BLOCK_ELEMENTS // int(value.shape[1]))
-            for start in range(0, value.shape[0], rows):
-                block = tf.cast(value[start : start + rows], dtype)
-                if transpose:
-                    variable[:, start : start + rows].assign(tf.transpose(block))
-                else:
-                    variable[start : start + rows].assign(block)
-        else:
-            value = tf.cast(value, dtype)
-            variable = tf.Variable(tf.transpose(value) if transpose else value, trainable=False, name=name)
-        self._variables.append(variable)
-        return variable
-
-    def _conv_stack(self, encoder, key: str) -> list[_Conv]:
-        layers = []
-        specs = encoder.conv_layers
-        for i, spec in enumerate(specs):
-            conv = encoder.get_layer(spec["name"])
-            kernel = _value(conv.kernel)
-            bias = _value(conv.bias) if conv.use_bias else tf.zeros(kernel.shape[-1])
-            if encoder.batch_norm:  # inference batch norm: x * gamma / sqrt(var + eps) + (beta - mean * ...)
-                bn = encoder.get_layer(f"{spec['name']}_bn")
-                inv = tf.math.rsqrt(_value(bn.moving_variance) + bn.epsilon)
-                if bn.scale:
-                    inv = inv * _value(bn.gamma)
-                shift = _value(bn.beta) if bn.center else tf.zeros_like(inv)
-                kernel = kernel * inv
-                bias = (bias - _value(bn.moving_mean)) * inv + shift
-            name = f"{key}_{spec['name']}"
-            layers.append(
-                _Conv(
-                    kernel=self._keep(kernel, f"{name}_kernel", self.compute_dtype),
-                    bias=self._keep(bias, f"{name}_bias", self.compute_dtype),
-                    stride=int(spec["stride"]),
-                    relu=i < len(specs) - 1,
-                )
-            )
-        return layers
-
-    def _lstm(self, layer, name: str) -> _LSTM:
-        _check_lstm(layer)
-        cell = layer.cell
-        ba = self.weight_layout == "ba"
-        return _LSTM(
-            kernel=self._keep(_value(cell.kernel), f"{name}_kernel", self.compute_dtype, transpose=ba),
-            recurrent_kernel=self._keep(
-                _value(cell.recurrent_kernel), f"{name}_recurrent_kernel", self.compute_dtype, transpose=ba
-            ),
-            bias=self._keep(_value(cell.bias), f"{name}_bias"),
-            inputs=int(cell.kernel.shape[0]),
-            units=int(cell.units),
-        )
+    # Weights (made by paper_repro.models.inference_weights.WeightStore) and state
 
     @property
     def variables(self) -> tuple[tf.Variable, ...]:
@@ -330,7 +230,7 @@ class InferenceNetwork:
             parts.append(tf.cast(x, cdt))
         return parts[0] if len(parts) == 1 else tf.concat(parts, axis=-1)
 
-    def _lstm_layer(self, lstm: _LSTM, x: tf.Tensor, h: tf.Tensor, c: tf.Tensor):
+    def _lstm_layer(self, lstm: LSTMWeights, x: tf.Tensor, h: tf.Tensor, c: tf.Tensor):
         """``x`` ``(B, T, F)`` (compute dtype, static T) -> hidden states ``(B, T, U)`` (compute dtype), h, c.
 
         The input projection of all T steps is one matrix product; the recurrent part runs step by step.
