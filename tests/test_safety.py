@@ -125,13 +125,13 @@ def test_train_force_refuses_what_is_not_a_run_folder(tmp_path, capsys):
 
 
 def test_train_force_removes_a_run_folder_of_its_own(tmp_path):
-    from paper_repro.train import _remove_run_folder
+    from paper_repro.train import remove_run_folder
 
     run = tmp_path / "seed0"
     (run / "backup").mkdir(parents=True)
     for name in ("config.toml", "history.csv", ".summary.json.abcd.part", "model.keras"):
         (run / name).write_text("")
-    _remove_run_folder(run)
+    remove_run_folder(run)
     assert not run.exists()
 
 

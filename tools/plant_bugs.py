@@ -27,8 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 BUGS = [
     (
         "1a",
-        "train.py: RGB mean from the test split's caches",
-        "paper_repro/train.py",
+        "train/loop.py: RGB mean from the test split's caches",
+        "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
         "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"
@@ -37,16 +37,16 @@ BUGS = [
     ),
     (
         "1b",
-        "train.py: IMU and pose statistics from the test split's samples",
-        "paper_repro/train.py",
+        "train/loop.py: IMU and pose statistics from the test split's samples",
+        "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
         "    stats = data.input_statistics(data.load_split_samples(cfg, split_cfg.test), caches if needs_images else [])\n",
         ["tests/test_samples.py"],
     ),
     (
         "1c",
-        "train.py: statistics over training + test sequences",
-        "paper_repro/train.py",
+        "train/loop.py: statistics over training + test sequences",
+        "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
         "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"

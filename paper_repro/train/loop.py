@@ -1,22 +1,8 @@
-"""Training one modality's pose network, as the paper does: Adam, 200 epochs, dropout and batch norm.
-
-RGB, depth and IMU networks are trained separately, each with its own pose LSTM; the fused (and the
-rgb+depth) network then starts from their encoders. Everything a run writes goes to
-``runs/<experiment>/<split>/<modality>/seed<k>/``:
-
-- ``model.keras`` (weights, architecture, the input statistics the model holds), written last;
-- ``config.toml`` (the resolved experiment config), ``history.csv`` (loss per epoch), ``tensorboard/``;
-- ``summary.json``: what was trained on, how long it took, the final loss, the model's sha256;
-- ``backup/`` while training runs: Keras ``BackupAndRestore``, so a killed run resumes where it stopped.
-
-Resuming is exact when ``train.deterministic`` is on: the batch order of each epoch depends only on
-(seed, epoch) (:func:`paper_repro.data.epoch_orders`), the optimizer state is in the backup, and the
-dropout seeds are reset from (seed, epoch) at the start of every epoch
-(:class:`paper_repro.keras_training.EpochSeeds`).
-"""
+"""One training run: the split's windows and statistics, the network, Keras ``fit``, and what the run writes."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import gc
 import json
@@ -25,43 +11,27 @@ import sys
 import time
 from pathlib import Path
 
+import keras
 import numpy as np
+import tensorflow as tf
 
-from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.config import DTypePolicy, ExperimentConfig, write_resolved
+from paper_repro import data, distribute, models
+from paper_repro.atomic import atomic_output_path, atomic_write_text, output_lock, sha256_file
+from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
+from paper_repro.keras_training import EpochSeeds, PoseLoss
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
 from paper_repro.paths import run_dir
+from paper_repro.train.networks import PRETRAINED_SOURCES, build_experiment_model, inference_model, load_trained
+from paper_repro.train.run_folder import (
+    best_so_far,
+    check_same_training,
+    history_rows,
+    initial_epoch,
+    remove_run_folder,
+)
 
 _logger = logging.getLogger(__name__)
-
-PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
-
-
-def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: DTypePolicy | None = None):
-    """The untrained network of ``modality`` at ``cfg``'s input size (and dtype policy, unless given)."""
-    from paper_repro.models import build_model, imu_samples_per_step
-
-    model_cfg = cfg.model if dtype_policy is None else dataclasses.replace(cfg.model, dtype_policy=dtype_policy)
-    return build_model(
-        model_cfg,
-        image_height=cfg.data.image_height,
-        image_width=cfg.data.image_width,
-        imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
-        modality=modality,
-    )
-
-
-# --------------------------------------------------------------------------------------------------------
-# Keras pieces (paper_repro.keras_training, imported where a network trains: it loads TensorFlow)
-
-
-def pose_loss(rotation_weight: float):
-    """The training loss, :class:`paper_repro.keras_training.PoseLoss`."""
-    from paper_repro.keras_training import PoseLoss
-
-    return PoseLoss(rotation_weight)
-
 
 # --------------------------------------------------------------------------------------------------------
 # Training
@@ -78,20 +48,6 @@ class TrainResult:
     skipped: bool = False
 
 
-def _initial_epoch(backup: Path) -> int:
-    meta = backup / "training_metadata.json"
-    if not meta.is_file():
-        return 0
-    return int(json.loads(meta.read_text())["epoch"])
-
-
-def inference_model(model):
-    """An uncompiled copy of ``model`` with its weights (what is saved: no optimizer state)."""
-    clone = type(model).from_config(model.get_config())
-    clone.set_weights(model.get_weights())
-    return clone
-
-
 AUGMENT_KEY_STRIDE = 1 << 32  # keys of epoch e: e * stride + slot (an epoch has far fewer than 2^32 windows)
 
 
@@ -106,8 +62,6 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
     """
     if not split_cfg.validation:
         return None
-    from paper_repro import data
-
     samples = data.load_split_samples(cfg, split_cfg.validation)
     needs_images = "rgb" in inputs or "depth" in inputs
     caches: list[data.FrameCache | None] = (
@@ -126,96 +80,6 @@ def window_stride(cfg: ExperimentConfig, split: str) -> int:
     return cfg.split(split).window_stride or cfg.train.window_stride
 
 
-def training_settings(cfg: ExperimentConfig, split: str) -> dict:
-    """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences."""
-    from paper_repro.config import config_to_dict
-
-    d = config_to_dict(cfg)
-    train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
-    imu_cfg = {k: v for k, v in d["imu"].items() if k != "bridge_max_gap_s"}  # prediction only
-    return {"data": d["data"], "imu": imu_cfg, "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
-
-
-def _check_same_training(cfg: ExperimentConfig, split: str, out: Path) -> None:
-    """Refuse to resume or skip a run that was started with other training settings (its config.toml says)."""
-    from paper_repro.config import load_experiment
-
-    saved_path = out / "config.toml"
-    if not saved_path.is_file():
-        return
-    saved, now = training_settings(load_experiment(saved_path), split), training_settings(cfg, split)
-    if saved != now:
-        diff = sorted(
-            f"{section}.{key}"
-            for section in now
-            for key in set(now[section]) | set(saved[section])
-            if now[section].get(key) != saved[section].get(key)
-        )
-        raise PaperReproError(
-            f"{out} was trained with other settings ({', '.join(diff[:5])} differ from {saved_path}); "
-            "pass --force to train it again from the start"
-        )
-
-
-# What a run folder holds (see the module docstring); train --force deletes only folders holding nothing else.
-RUN_ENTRIES = frozenset(
-    {"model.keras", "config.toml", "history.csv", "tensorboard", "summary.json", "backup", "best.weights.h5"}
-)
-RUN_MARKERS = ("config.toml", "summary.json", "backup")  # one of them is there from the run's first moments
-
-
-def _remove_run_folder(out: Path) -> None:
-    """Delete a run folder for ``--force``; refuse (naming the path) anything that is not one of the kit's."""
-    import re
-    import shutil
-
-    if out.is_symlink() or not out.is_dir() or not any((out / m).exists() for m in RUN_MARKERS):
-        raise PaperReproError(
-            f"{out}: exists but is not a training run folder (no {', '.join(RUN_MARKERS)}); "
-            "--force deletes only run folders: move it away"
-        )
-    for entry in sorted(out.iterdir()):
-        # hidden temporaries of atomic writes and non-chief workers' folders are the run's too
-        if entry.name not in RUN_ENTRIES and not re.fullmatch(r"\.(worker\d+|.+\.part(\.\w+)?)", entry.name):
-            raise PaperReproError(
-                f"{entry}: not written by paper-repro train; --force would delete it with the run folder {out}: "
-                "move it away first"
-            )
-    shutil.rmtree(out)
-
-
-def _history_rows(path: Path) -> list[dict[str, str]]:
-    import csv
-
-    if not path.is_file():
-        return []
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def _best_so_far(history_path: Path, epochs_done: int) -> float | None:
-    """The least validation loss of the first ``epochs_done`` epochs of a resumed run (ModelCheckpoint's bar)."""
-    val = [float(r["val_loss"]) for r in _history_rows(history_path)[:epochs_done] if r.get("val_loss")]
-    return min(val) if val else None
-
-
-def load_trained(cfg: ExperimentConfig, split: str, modality: str, seed: int):
-    """The trained ``model.keras`` of a run, or a clear error naming the run and how to make it."""
-    import keras
-
-    import paper_repro.models  # noqa: F401  (registers the kit's layers for load_model)
-    from paper_repro.weights import trained_model_path
-
-    path = trained_model_path(cfg, split, modality, seed)  # runs/ first, then the shipped copy under results/
-    if not path.is_file():
-        target = {"rgb": "train-rgb", "depth": "train-depth", "imu": "train-imu"}.get(modality, f"train-{modality}")
-        raise PaperReproError(
-            f"no trained {modality} model at {path}; train it first: "
-            f"`paper-repro train --experiment <config> --split {split} --modality {modality}` (make {target})"
-        )
-    return keras.models.load_model(path, compile=False)
-
-
 def train(
     cfg: ExperimentConfig,
     split: str,
@@ -230,10 +94,6 @@ def train(
     The run folder is locked while this runs (``.seed<k>.lock`` beside it): a second process training the same
     run waits, then finds it trained. A multi-worker run's workers share the folder by design and take no lock.
     """
-    import contextlib
-
-    from paper_repro.atomic import output_lock
-
     check_modality(modality)
     seed = cfg.train.seeds[0] if seed is None else seed
     lock = (
@@ -250,24 +110,15 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     out = run_dir(cfg, split, modality, seed)
     summary_path = out / "summary.json"
     if (summary_path.is_file() or (out / "backup").is_dir()) and not force:
-        _check_same_training(cfg, split, out)
+        check_same_training(cfg, split, out)
     if summary_path.is_file() and not force:
         summary = json.loads(summary_path.read_text())
         _logger.info(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")
         return TrainResult(out, out / "model.keras", summary["epochs"], summary["final_loss"], 0.0, 0, skipped=True)
     if force and (out.exists() or out.is_symlink()):
-        _remove_run_folder(out)
+        remove_run_folder(out)
 
-    from paper_repro import distribute
-
-    distribute.configure_devices(cfg.train.strategy, cfg.train.cpu_replicas)
-    import keras
-    import tensorflow as tf
-
-    from paper_repro import data
-    from paper_repro.keras_training import EpochSeeds, PoseLoss
-    from paper_repro.models import initialize_from_pretrained, set_input_statistics
-
+    distribute.configure_devices(cfg.train.strategy, cfg.train.cpu_replicas)  # before any TensorFlow op
     keras.utils.set_random_seed(seed)
     if cfg.train.deterministic:
         tf.config.experimental.enable_op_determinism()
@@ -296,10 +147,10 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
 
     with strategy.scope():
         model = build_experiment_model(cfg, modality)
-        set_input_statistics(model, **stats)
+        models.set_input_statistics(model, **stats)
         if modality in PRETRAINED_SOURCES:
             sources = {m: load_trained(cfg, split, m, seed) for m in PRETRAINED_SOURCES[modality]}
-            initialize_from_pretrained(model, sources)
+            models.initialize_from_pretrained(model, sources)
             _logger.info(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
             # The source networks are copied; holding them through training would keep their weights in memory
             # (about 2.4 GiB for the paper profile's fused network).
@@ -310,7 +161,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         )
 
     backup = write_dir / "backup"
-    initial = _initial_epoch(backup)
+    initial = initial_epoch(backup)
     write_resolved(cfg, write_dir / "config.toml")  # first, so a resumed run can be checked against it
     steps = len(windows) // cfg.train.batch_size
     # Epochs still to run; a backup taken after the last epoch still needs a (never consumed) dataset.
@@ -362,7 +213,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
                     monitor="val_loss",
                     save_best_only=True,
                     save_weights_only=True,
-                    initial_value_threshold=_best_so_far(history_path, initial) if best_path.is_file() else None,
+                    initial_value_threshold=best_so_far(history_path, initial) if best_path.is_file() else None,
                 )
             )
     if verbose is None:
@@ -385,7 +236,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             f"{write_dir}: the training loss is {final_loss} after epoch {epochs}; no model written "
             "(lower train.learning_rate or check the data)"
         )
-    rows = _history_rows(history_path)
+    rows = history_rows(history_path)
     best_epoch, best_val_loss = None, None
     if validation is not None and rows:
         val = np.array([float(r.get("val_loss", "nan")) for r in rows])
@@ -393,8 +244,6 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         best_val_loss = float(val[best_epoch - 1])
     if cfg.train.checkpoint == "best_validation":
         model.load_weights(str(best_path))
-
-    from paper_repro.atomic import atomic_output_path
 
     with atomic_output_path(write_dir / "model.keras") as tmp:
         # The network alone, without the optimizer's moments (a third of the size); resuming uses backup/.

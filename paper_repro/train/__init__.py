@@ -1,0 +1,53 @@
+"""Training one modality's pose network, as the paper does: Adam, 200 epochs, dropout and batch norm.
+
+RGB, depth and IMU networks are trained separately, each with its own pose LSTM; the fused (and the
+rgb+depth) network then starts from their encoders. Everything a run writes goes to
+``runs/<experiment>/<split>/<modality>/seed<k>/``:
+
+- ``model.keras`` (weights, architecture, the input statistics the model holds), written last;
+- ``config.toml`` (the resolved experiment config), ``history.csv`` (loss per epoch), ``tensorboard/``;
+- ``summary.json``: what was trained on, how long it took, the final loss, the model's sha256;
+- ``backup/`` while training runs: Keras ``BackupAndRestore``, so a killed run resumes where it stopped.
+
+Resuming is exact when ``train.deterministic`` is on: the batch order of each epoch depends only on
+(seed, epoch) (:func:`paper_repro.data.epoch_orders`), the optimizer state is in the backup, and the
+dropout seeds are reset from (seed, epoch) at the start of every epoch
+(:class:`paper_repro.keras_training.EpochSeeds`).
+
+Modules: :mod:`~.loop` (one run: data, model, ``fit``, what is written), :mod:`~.networks` (building a
+network for an experiment, loading a trained one), :mod:`~.run_folder` (what a run folder holds, the checks
+before resuming or skipping it, ``--force``'s removal).
+"""
+
+from paper_repro.train.loop import AUGMENT_KEY_STRIDE, TrainResult, train, window_stride
+from paper_repro.train.networks import (
+    PRETRAINED_SOURCES,
+    build_experiment_model,
+    inference_model,
+    load_trained,
+    pose_loss,
+)
+from paper_repro.train.run_folder import (
+    RUN_ENTRIES,
+    RUN_MARKERS,
+    check_same_training,
+    remove_run_folder,
+    training_settings,
+)
+
+__all__ = [
+    "AUGMENT_KEY_STRIDE",
+    "PRETRAINED_SOURCES",
+    "RUN_ENTRIES",
+    "RUN_MARKERS",
+    "TrainResult",
+    "build_experiment_model",
+    "check_same_training",
+    "inference_model",
+    "load_trained",
+    "pose_loss",
+    "remove_run_folder",
+    "train",
+    "training_settings",
+    "window_stride",
+]

@@ -1,0 +1,51 @@
+"""The networks of an experiment: built untrained at its input size, or loaded from a trained run."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import keras
+
+from paper_repro import models  # registers the kit's layers for load_model
+from paper_repro.config import DTypePolicy, ExperimentConfig
+from paper_repro.errors import PaperReproError
+from paper_repro.keras_training import PoseLoss
+from paper_repro.weights import trained_model_path
+
+PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
+
+
+def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: DTypePolicy | None = None):
+    """The untrained network of ``modality`` at ``cfg``'s input size (and dtype policy, unless given)."""
+    model_cfg = cfg.model if dtype_policy is None else dataclasses.replace(cfg.model, dtype_policy=dtype_policy)
+    return models.build_model(
+        model_cfg,
+        image_height=cfg.data.image_height,
+        image_width=cfg.data.image_width,
+        imu_samples=models.imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
+        modality=modality,
+    )
+
+
+def pose_loss(rotation_weight: float):
+    """The training loss, :class:`paper_repro.keras_training.PoseLoss`."""
+    return PoseLoss(rotation_weight)
+
+
+def inference_model(model):
+    """An uncompiled copy of ``model`` with its weights (what is saved: no optimizer state)."""
+    clone = type(model).from_config(model.get_config())
+    clone.set_weights(model.get_weights())
+    return clone
+
+
+def load_trained(cfg: ExperimentConfig, split: str, modality: str, seed: int):
+    """The trained ``model.keras`` of a run, or a clear error naming the run and how to make it."""
+    path = trained_model_path(cfg, split, modality, seed)  # runs/ first, then the shipped copy under results/
+    if not path.is_file():
+        target = {"rgb": "train-rgb", "depth": "train-depth", "imu": "train-imu"}.get(modality, f"train-{modality}")
+        raise PaperReproError(
+            f"no trained {modality} model at {path}; train it first: "
+            f"`paper-repro train --experiment <config> --split {split} --modality {modality}` (make {target})"
+        )
+    return keras.models.load_model(path, compile=False)

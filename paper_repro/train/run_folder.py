@@ -1,0 +1,83 @@
+"""A training run's folder: what it holds, the checks before a run resumes or is skipped, ``--force``'s removal."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import shutil
+from pathlib import Path
+
+from paper_repro.config import ExperimentConfig, config_to_dict, load_experiment
+from paper_repro.errors import PaperReproError
+
+# What a run folder holds (see the paper_repro.train docstring); train --force deletes only folders holding
+# nothing else.
+RUN_ENTRIES = frozenset(
+    {"model.keras", "config.toml", "history.csv", "tensorboard", "summary.json", "backup", "best.weights.h5"}
+)
+RUN_MARKERS = ("config.toml", "summary.json", "backup")  # one of them is there from the run's first moments
+
+
+def initial_epoch(backup: Path) -> int:
+    meta = backup / "training_metadata.json"
+    if not meta.is_file():
+        return 0
+    return int(json.loads(meta.read_text())["epoch"])
+
+
+def training_settings(cfg: ExperimentConfig, split: str) -> dict:
+    """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences."""
+    d = config_to_dict(cfg)
+    train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
+    imu_cfg = {k: v for k, v in d["imu"].items() if k != "bridge_max_gap_s"}  # prediction only
+    return {"data": d["data"], "imu": imu_cfg, "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
+
+
+def check_same_training(cfg: ExperimentConfig, split: str, out: Path) -> None:
+    """Refuse to resume or skip a run that was started with other training settings (its config.toml says)."""
+    saved_path = out / "config.toml"
+    if not saved_path.is_file():
+        return
+    saved, now = training_settings(load_experiment(saved_path), split), training_settings(cfg, split)
+    if saved != now:
+        diff = sorted(
+            f"{section}.{key}"
+            for section in now
+            for key in set(now[section]) | set(saved[section])
+            if now[section].get(key) != saved[section].get(key)
+        )
+        raise PaperReproError(
+            f"{out} was trained with other settings ({', '.join(diff[:5])} differ from {saved_path}); "
+            "pass --force to train it again from the start"
+        )
+
+
+def remove_run_folder(out: Path) -> None:
+    """Delete a run folder for ``--force``; refuse (naming the path) anything that is not one of the kit's."""
+    if out.is_symlink() or not out.is_dir() or not any((out / m).exists() for m in RUN_MARKERS):
+        raise PaperReproError(
+            f"{out}: exists but is not a training run folder (no {', '.join(RUN_MARKERS)}); "
+            "--force deletes only run folders: move it away"
+        )
+    for entry in sorted(out.iterdir()):
+        # hidden temporaries of atomic writes and non-chief workers' folders are the run's too
+        if entry.name not in RUN_ENTRIES and not re.fullmatch(r"\.(worker\d+|.+\.part(\.\w+)?)", entry.name):
+            raise PaperReproError(
+                f"{entry}: not written by paper-repro train; --force would delete it with the run folder {out}: "
+                "move it away first"
+            )
+    shutil.rmtree(out)
+
+
+def history_rows(path: Path) -> list[dict[str, str]]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def best_so_far(history_path: Path, epochs_done: int) -> float | None:
+    """The least validation loss of the first ``epochs_done`` epochs of a resumed run (ModelCheckpoint's bar)."""
+    val = [float(r["val_loss"]) for r in history_rows(history_path)[:epochs_done] if r.get("val_loss")]
+    return min(val) if val else None
