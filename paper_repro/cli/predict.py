@@ -1,5 +1,9 @@
 """The prediction commands: ``predict`` (trained networks over the test sequences), ``odometry`` (one network
-over any TUM folder), ``generalisation``, ``unseen`` (against zero motion) and ``baseline``."""
+over any TUM folder), ``generalisation``, ``unseen`` (against zero motion) and ``baseline``.
+
+Each command imports its library module when it runs, not at start-up: most of them load TensorFlow, which
+``paper-repro`` imports quietly first, and only for the commands that need it (``cli.TENSORFLOW_COMMANDS``).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,6 @@ import argparse
 from pathlib import Path
 
 from paper_repro.cli.common import add_experiment_args, add_split_seed_args, load_config, splits_and_seeds
-from paper_repro.errors import PaperReproError
 
 # --------------------------------------------------------------------------------------------------------
 # predict / odometry / generalisation / unseen
@@ -25,25 +28,11 @@ def add_predict(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_predict(args: argparse.Namespace) -> int:
-    from paper_repro.modalities import MODALITIES, check_modality
-    from paper_repro.predict import predict
-    from paper_repro.weights import trained_model_path
+    from paper_repro.predict import predict_trained
 
     cfg = load_config(args)
     splits, seeds = splits_and_seeds(cfg, args)
-    for m in args.modality or []:
-        check_modality(m)
-    done = 0
-    for split in splits:
-        for sequence in args.sequence or cfg.split(split).test:
-            for seed in seeds:
-                for modality in args.modality or MODALITIES:
-                    if not args.modality and not trained_model_path(cfg, split, modality, seed).is_file():
-                        continue
-                    predict(cfg, split, sequence, modality, seed=seed)
-                    done += 1
-    if done == 0:
-        raise PaperReproError(f"no trained model found under {cfg.train.runs_root}/{cfg.name}/; train first")
+    predict_trained(cfg, splits, seeds, sequences=args.sequence or (), modalities=args.modality or ())
     return 0
 
 

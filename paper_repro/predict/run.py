@@ -1,0 +1,196 @@
+"""The library side of ``paper-repro predict`` (trained runs over the split's test sequences) and ``odometry``
+(one network file over any TUM-layout folder)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import keras
+
+from paper_repro import data
+from paper_repro.atomic import sha256_file
+from paper_repro.config import ExperimentConfig, load_experiment
+from paper_repro.errors import PaperReproError
+from paper_repro.modalities import MODALITIES, check_modality
+from paper_repro.models import OdometryModel  # importing paper_repro.models registers its layers for load_model
+from paper_repro.paths import method_name, trajectory_dir
+from paper_repro.predict.relative import inference_model, inference_policy
+from paper_repro.predict.sequence import pairs_without_imu, predict_sequence, sequence_source, write_prediction
+from paper_repro.train import load_trained
+from paper_repro.weights import trained_model_path
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictResult:
+    """Where one sequence's estimated trajectory was written, and its number of poses."""
+
+    trajectory_path: Path
+    n_frames: int
+
+
+def predict(
+    cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, seed: int | None = None
+) -> PredictResult:
+    """Predict one test sequence with the trained model of (split, modality, seed)."""
+    check_modality(modality)
+    split_cfg = cfg.split(split)
+    if sequence not in split_cfg.test:
+        raise PaperReproError(
+            f"sequence {sequence!r} is not a test sequence of split {split!r}; expected one of: "
+            f"{', '.join(split_cfg.test)}"
+        )
+    seed = cfg.train.seeds[0] if seed is None else seed
+    model = load_trained(cfg, split, modality, seed)
+    policy = inference_policy(model, cfg.predict.dtype_policy)
+    model = inference_model(model, policy)
+    source = sequence_source(cfg, sequence, modality)
+    fallback, fallback_name = None, ""
+    if pairs_without_imu(source).any():
+        fallback = load_trained(cfg, split, "rgbd", seed)
+        fp = trained_model_path(cfg, split, "rgbd", seed)
+        fallback_name = f"the rgbd network {fp} (sha256 {sha256_file(fp)})"
+    prediction = predict_sequence(cfg, model, source, fallback, fallback_name)
+    traj = prediction.trajectory
+    path = trajectory_dir(cfg, split, sequence) / f"{method_name(modality, seed)}.txt"
+    mp = trained_model_path(cfg, split, modality, seed)
+    write_prediction(
+        path,
+        prediction,
+        [
+            f"estimated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
+            f"model {mp} sha256 {sha256_file(mp)}",
+            f"data source {cfg.data.source}",
+            f"inference dtype policy {policy}",
+        ],
+    )
+    print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
+    return PredictResult(path, len(traj))
+
+
+def predict_trained(
+    cfg: ExperimentConfig,
+    splits: Sequence[str],
+    seeds: Sequence[int],
+    *,
+    sequences: Sequence[str] = (),
+    modalities: Sequence[str] = (),
+) -> list[PredictResult]:
+    """:func:`predict` for every split, test sequence (or ``sequences``), seed and modality (or ``modalities``).
+
+    Without ``modalities``, every modality with a trained model is predicted and the others are skipped; with
+    them, a missing model is an error. Raises when no trained model was found at all.
+    """
+    for m in modalities:
+        check_modality(m)
+    results = []
+    for split in splits:
+        for sequence in sequences or cfg.split(split).test:
+            for seed in seeds:
+                for modality in modalities or MODALITIES:
+                    if not modalities and not trained_model_path(cfg, split, modality, seed).is_file():
+                        continue
+                    results.append(predict(cfg, split, sequence, modality, seed=seed))
+    if not results:
+        raise PaperReproError(f"no trained model found under {cfg.train.runs_root}/{cfg.name}/; train first")
+    return results
+
+
+# --------------------------------------------------------------------------------------------------------
+# Any trained network on any TUM-layout folder
+
+
+def load_model_file(path: str | os.PathLike):
+    """A trained :class:`~paper_repro.models.OdometryModel` from a ``.keras`` file, or a one-line error."""
+    path = Path(path)
+    if not path.is_file():
+        raise PaperReproError(f"{path}: no such model file")
+    try:
+        model = keras.models.load_model(path, compile=False)
+    except Exception as e:  # Keras raises ValueError, OSError, zipfile errors ... for a file that is not a model
+        raise PaperReproError(f"{path}: not a Keras model saved by paper_repro ({type(e).__name__}: {e})") from None
+    if not isinstance(model, OdometryModel):
+        raise PaperReproError(f"{path}: a Keras model, but not a paper_repro odometry network ({type(model).__name__})")
+    return model
+
+
+def model_config_path(model_file: str | os.PathLike) -> Path:
+    """The resolved experiment config written beside a trained model (``config.toml`` of its run folder)."""
+    return Path(model_file).parent / "config.toml"
+
+
+def run_odometry(
+    model_file: str | os.PathLike,
+    sequence_folder: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    config_file: str | os.PathLike | None = None,
+    overrides: tuple[str, ...] = (),
+    fallback_model_file: str | os.PathLike | None = None,
+) -> PredictResult:
+    """Run a trained network over any TUM-layout folder and write its trajectory (TUM format) to ``out``.
+
+    Settings (image size, frame rate, IMU rate, window, rotation parameterisation, inference policy, IMU bridging)
+    come from ``config_file``, by default the ``config.toml`` saved beside the model. The folder needs ``rgb.txt``
+    and ``depth.txt``; every 10 Hz frame with colour and depth is estimated. The imu and fused networks also need
+    ``imu.txt`` (and ``groundtruth.txt`` to bridge its short gaps); pairs with no IMU are estimated by
+    ``fallback_model_file`` (an rgbd network), or refused with a one-line error without one. Frames must be
+    640x480, as TUM's (and the kit's synthetic ones) are. A ``<out stem>.coverage.json`` sidecar records what was
+    bridged and handed over.
+    """
+    model_file, folder = Path(model_file), Path(sequence_folder)
+    config_file = Path(config_file) if config_file is not None else model_config_path(model_file)
+    if not config_file.is_file():
+        raise PaperReproError(
+            f"{config_file}: no experiment config beside the model; "
+            "pass --experiment with the config it was trained with"
+        )
+    cfg = load_experiment(config_file, overrides)
+    model = load_model_file(model_file)
+    fallback = load_model_file(fallback_model_file) if fallback_model_file is not None else None
+    for m, f in ((model, model_file), (fallback, fallback_model_file)):
+        if m is not None and (m.image_height, m.image_width) != (cfg.data.image_height, cfg.data.image_width):
+            raise PaperReproError(
+                f"{f}: built for {m.image_width}x{m.image_height} frames, but {config_file} preprocesses "
+                f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
+            )
+    if fallback is not None and fallback.modality != "rgbd":
+        raise PaperReproError(
+            f"{fallback_model_file}: a {fallback.modality} network; expected an rgbd network as the fallback"
+        )
+    if not folder.is_dir():
+        raise PaperReproError(f"{folder}: no such sequence folder")
+    if "imu" in model.input_names and not (folder / "imu.txt").is_file():
+        raise PaperReproError(
+            f"{folder / 'imu.txt'}: missing; the {model.modality} network reads the IMU "
+            f"(synthesise it with `paper-repro imu {folder}`)"
+        )
+    samples = data.load_prediction_samples(folder, cfg, name=folder.name, with_imu="imu" in model.input_names)
+    cache = None
+    needs_frames = {"rgb", "depth"} & set(model.input_names)
+    if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
+        cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
+    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
+    policy = inference_policy(model, cfg.predict.dtype_policy)
+    model = inference_model(model, policy)
+    if fallback is not None and policy != fallback.dtype_policy.name:
+        fallback = inference_model(fallback, policy)
+    fallback_name = f"the rgbd network {fallback_model_file}" if fallback is not None else ""
+    if cache is not None and not needs_frames:
+        source = dataclasses.replace(source, caches=[cache])
+    prediction = predict_sequence(cfg, model, source, fallback, fallback_name)
+    out = Path(out)
+    write_prediction(
+        out,
+        prediction,
+        [
+            f"estimated trajectory of {folder} by the {model.modality} network {model_file}",
+            f"model sha256 {sha256_file(model_file)}, config {config_file}",
+            f"inference dtype policy {policy}",
+        ],
+    )
+    print(f"wrote {out} ({len(prediction.trajectory)} poses)", file=sys.stderr)
+    return PredictResult(out, len(prediction.trajectory))
