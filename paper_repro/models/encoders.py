@@ -6,7 +6,8 @@ Each encoder sees one frame pair (one step) and returns its feature:
   already mean-subtracted, -> the last convolution's map ``(H / s, W / s, C)`` where ``s`` is the product
   of the strides. The paper profile is Table I: 640x448x6 -> 10x7x1024 after conv6.
 - :class:`DepthEncoder`: the two depth maps, ``(H, W, 2)``, metres in [0, depth_clip_m] -> the same size of
-  map. The paper says only "6 layers"; DESIGN.md section 3 takes Table I without the stride-1 layers.
+  map. The paper says only "6 layers"; the kit takes Table I without the stride-1 layers (REPRODUCE.md,
+  section 2, "Design choices").
 - :class:`IMUEncoder`: the ``S`` IMU samples between the two frames, ``(S, 6)`` ``[ax ay az gx gy gz]``
   (standardised) -> the last LSTM layer's final hidden state ``(units,)``.
 
