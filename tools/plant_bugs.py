@@ -27,8 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 BUGS = [
     (
         "1a",
-        "train.py: RGB mean from the test split's caches",
-        "paper_repro/train.py",
+        "train/loop.py: RGB mean from the test split's caches",
+        "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
         "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"
@@ -37,16 +37,16 @@ BUGS = [
     ),
     (
         "1b",
-        "train.py: IMU and pose statistics from the test split's samples",
-        "paper_repro/train.py",
+        "train/loop.py: IMU and pose statistics from the test split's samples",
+        "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
         "    stats = data.input_statistics(data.load_split_samples(cfg, split_cfg.test), caches if needs_images else [])\n",
         ["tests/test_samples.py"],
     ),
     (
         "1c",
-        "train.py: statistics over training + test sequences",
-        "paper_repro/train.py",
+        "train/loop.py: statistics over training + test sequences",
+        "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
         "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"
@@ -111,8 +111,8 @@ BUGS = [
     ),
     (
         "6",
-        "imu.py: sigma_gyro applied to the accelerometer",
-        "paper_repro/imu.py",
+        "imu/synthesis.py: sigma_gyro applied to the accelerometer",
+        "paper_repro/imu/synthesis.py",
         "imu.accel_mps2 + bias_acc + config.sigma_acc * noise[:, :3]",
         "imu.accel_mps2 + bias_acc + config.sigma_gyro * noise[:, :3]",
         ["tests/test_imu.py"],
@@ -168,16 +168,16 @@ BUGS = [
     ),
     (
         "x5",
-        "predict.py: relative motions chained the wrong way round",
-        "paper_repro/predict.py",
+        "predict/relative.py: relative motions chained the wrong way round",
+        "paper_repro/predict/relative.py",
         "rel[pair_first] = geometry.vector_to_pose(rel_vectors, rotation)",
         "rel[pair_first] = geometry.invert(geometry.vector_to_pose(rel_vectors, rotation))",
         ["tests/test_odometry.py"],
     ),
     (
         "x6",
-        "predict.py: fallback ignored for pairs without IMU",
-        "paper_repro/predict.py",
+        "predict/sequence.py: fallback ignored for pairs without IMU",
+        "paper_repro/predict/sequence.py",
         "rel[missing] = predict_relative(fallback_model, fb_source, 0, cfg.train.window, cfg.predict.batch_size)[missing]",
         "rel[missing] = 0.0",
         ["tests/test_odometry.py"],
@@ -232,8 +232,8 @@ BUGS = [
     ),
     (
         "x12",
-        "imu.py add_noise: gyro bias added to the accelerometer",
-        "paper_repro/imu.py",
+        "imu/synthesis.py add_noise: gyro bias added to the accelerometer",
+        "paper_repro/imu/synthesis.py",
         "imu.gyro_radps + bias_gyro + config.sigma_gyro * noise[:, 3:]",
         "imu.gyro_radps + bias_acc + config.sigma_gyro * noise[:, 3:]",
         ["tests/test_imu.py"],
