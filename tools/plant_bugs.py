@@ -29,7 +29,7 @@ BUGS = [
         "1a",
         "train/loop.py: RGB mean from the test split's caches",
         "paper_repro/train/loop.py",
-        "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
+        "    stats = data.input_statistics(samples, image_caches)\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
         "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"
         "    stats = data.input_statistics(samples, _test_caches)\n",
@@ -39,18 +39,18 @@ BUGS = [
         "1b",
         "train/loop.py: IMU and pose statistics from the test split's samples",
         "paper_repro/train/loop.py",
-        "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
-        "    stats = data.input_statistics(data.load_split_samples(cfg, split_cfg.test), caches if needs_images else [])\n",
+        "    stats = data.input_statistics(samples, image_caches)\n",
+        "    stats = data.input_statistics(data.load_split_samples(cfg, split_cfg.test), image_caches)\n",
         ["tests/test_samples.py"],
     ),
     (
         "1c",
         "train/loop.py: statistics over training + test sequences",
         "paper_repro/train/loop.py",
-        "    stats = data.input_statistics(samples, caches if needs_images else [])\n",
+        "    stats = data.input_statistics(samples, image_caches)\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
         "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"
-        "    stats = data.input_statistics(samples + _test, (caches + _test_caches) if needs_images else [])\n",
+        "    stats = data.input_statistics(samples + _test, (image_caches + _test_caches) if needs_images else [])\n",
         ["tests/test_samples.py"],
     ),
     (
