@@ -28,4 +28,5 @@ def test_planted_text_occurs_once(bug):
     text = (REPO / rel).read_text()
     assert text.count(old) == 1, f"bug {bid} ({what}): its text occurs {text.count(old)} times in {rel}"
     assert planted != old
-    assert tests and all((REPO / t).is_file() for t in tests), f"bug {bid}: a listed test file is missing"
+    files = [t.split("::")[0] for t in tests]  # a test file, or one test in it
+    assert files and all((REPO / f).is_file() for f in files), f"bug {bid}: a listed test file is missing"
