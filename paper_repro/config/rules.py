@@ -134,6 +134,12 @@ RULES: dict[str, Rule] = {
     "evaluate.max_diff_s": POSITIVE,
     "baseline.opencv_rate_hz": POSITIVE,
     "check.opencv_max_ate_m": POSITIVE,
+    "budget.goal_ate_m.*": POSITIVE,
+    "budget.rotation_rpe_deg": POSITIVE,
+    "budget.translation_rpe_m": POSITIVE,
+    "budget.grid_points": _ge(2),
+    "budget.draws": COUNT,
+    "budget.seed": NON_NEGATIVE,
     "figure5.method": choice(*MODALITIES),
     "figure5.every_k_frames": COUNT,
     "figure5.pixel_step": COUNT,
@@ -163,6 +169,8 @@ PAIRS = (
     "synth.scene.furniture_distance_m",
     "synth.scene.photo_tile_m",
     "synth.sensor.depth_offset_s",
+    "budget.rotation_rpe_deg",
+    "budget.translation_rpe_m",
 )
 VECTORS = ("imu.bias_acc", "imu.bias_gyro", "imu.gravity_world")
 NON_EMPTY = ("train.seeds", "splits.*.train", "splits.*.test")
@@ -174,6 +182,8 @@ def _rule_key(key: str) -> str:
         key = re.sub(r"^splits\.[^.]+", "splits.*", key)
     if key.startswith("train.modality_epochs."):
         key = "train.modality_epochs.*"
+    if key.startswith("budget.goal_ate_m."):
+        key = "budget.goal_ate_m.*"
     return key
 
 

@@ -247,6 +247,22 @@ class CheckConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class BudgetConfig:
+    """``paper-repro budget``: the per-frame accuracy an ATE goal needs (paper_repro.budget)."""
+
+    goal_ate_m: dict[str, float]  # test sequence -> the ATE goal it is judged against (none: no budget)
+    rotation_rpe_deg: tuple[float, ...]  # [min, max] of the per-frame rotation RPE grid (log-spaced)
+    translation_rpe_m: tuple[float, ...]  # [min, max] of the per-frame translation RPE grid
+    grid_points: int  # points of each grid
+    draws: int  # perturbed trajectories per grid point
+    seed: int  # of the perturbations (with the sequence's name)
+
+
+def _no_budget() -> BudgetConfig:
+    return BudgetConfig({}, (0.01, 5.0), (1e-4, 0.1), 16, 16, 0)
+
+
+@dataclasses.dataclass(frozen=True)
 class EvaluateConfig:
     max_diff_s: float  # TUM's ATE association window
 
@@ -289,6 +305,8 @@ class ExperimentConfig:
     figure5: Figure5Config
     check: CheckConfig
     model: ModelConfig
+    # Resolved configs written before [budget] existed (results/*/config.toml) load with no goals.
+    budget: BudgetConfig = dataclasses.field(default_factory=_no_budget)
     # The file it was loaded from (not a config key: never read from TOML nor written); errors name it.
     path: Path | None = dataclasses.field(default=None, compare=False, repr=False, metadata={INTERNAL: True})
 
