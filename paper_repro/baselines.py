@@ -21,7 +21,8 @@ from paper_repro import geometry
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.paths import trajectory_dir
-from paper_repro.tum.files import Trajectory, load_depth, load_rgb, write_trajectory
+from paper_repro.tum.files import Trajectory, write_trajectory
+from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 
 _logger = logging.getLogger(__name__)

@@ -3,7 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from paper_repro.tum import associate, read_frame_list
+from paper_repro.tum.associate import associate
+from paper_repro.tum.files import read_frame_list
 
 
 def _tum_reference(first, second, offset, max_difference):

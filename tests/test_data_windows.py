@@ -9,7 +9,7 @@ from paper_repro import geometry
 from paper_repro.data import SequenceSamples, epoch_orders, select_frames, training_windows
 from paper_repro.errors import PaperReproError
 from paper_repro.predict import trajectory_from_relative
-from paper_repro.tum import read_frame_list
+from paper_repro.tum.files import read_frame_list
 
 
 def test_select_frames_on_real_30hz_stamps_gives_10hz(tum):

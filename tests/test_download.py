@@ -22,7 +22,8 @@ import pytest
 from paper_repro.cli import main
 from paper_repro.errors import DownloadError, InputFileError, PaperReproError
 from paper_repro.tum.download import check_archive, download_sequence, read_checksums, record_checksum
-from paper_repro.tum.files import load_depth, load_rgb, read_frame_list, read_groundtruth
+from paper_repro.tum.files import read_frame_list, read_groundtruth
+from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.tum.sequences import PAPER_SEQUENCES, get_sequence
 

@@ -27,8 +27,7 @@ from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.generalisation import pair_rpe
 from paper_repro.imu import bridge_gaps, bridge_rng, ideal_imu, imu_covers
 from paper_repro.predict import trajectory_from_relative
-from paper_repro.tum import read_groundtruth
-from paper_repro.tum.files import FrameList, Trajectory, write_frame_list, write_trajectory
+from paper_repro.tum.files import FrameList, Trajectory, read_groundtruth, write_frame_list, write_trajectory
 
 from .conftest import REPO
 

@@ -321,7 +321,7 @@ def test_inference_model_per_policy(tiny):
 
 def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys):
     from paper_repro.cli import main
-    from paper_repro.tum import read_trajectory
+    from paper_repro.tum.files import read_trajectory
 
     model = _model(tiny, "rgbd")
     folder = tmp_path / "models"

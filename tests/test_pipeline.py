@@ -87,7 +87,7 @@ def test_train_and_predict_every_modality(smoke_root):
     from paper_repro.modalities import MODALITIES
     from paper_repro.predict import predict
     from paper_repro.train import train
-    from paper_repro.tum import read_trajectory
+    from paper_repro.tum.files import read_trajectory
 
     cfg = _cfg(smoke_root)
     for modality in MODALITIES:  # fused and rgbd start from the rgb, depth (and imu) runs before them
@@ -347,7 +347,7 @@ def test_odometry_runs_a_model_file_on_any_folder(smoke_root, tmp_path):
 
     from paper_repro.predict import predict
     from paper_repro.train import train
-    from paper_repro.tum import read_trajectory
+    from paper_repro.tum.files import read_trajectory
 
     cfg = _cfg(smoke_root, **{"train.runs_root": f'"{tmp_path / "runs"}"', "predict.results_root": f'"{tmp_path}"'})
     run = train(cfg, "smoke", "rgb", verbose=0)
@@ -460,7 +460,7 @@ def test_imu_network_estimates_every_frame_of_a_gapped_copy(smoke_root, tmp_path
     from paper_repro.imu import write_sequence_imu
     from paper_repro.predict import coverage_path, run_odometry
     from paper_repro.train import train
-    from paper_repro.tum import read_trajectory
+    from paper_repro.tum.files import read_trajectory
 
     from .test_gaps import cut_groundtruth
 

@@ -28,7 +28,10 @@ from paper_repro.synth.layout import point_box_distance
 from paper_repro.synth.render import render_depth, render_inverse_depth, render_rgb
 from paper_repro.synth.scene import distance_to_scene
 from paper_repro.synth.sensor import sensor_depth
-from paper_repro.tum import CAMERAS, associate, load_depth, load_rgb, read_frame_list, read_groundtruth
+from paper_repro.tum.associate import associate
+from paper_repro.tum.files import read_frame_list, read_groundtruth
+from paper_repro.tum.images import load_depth, load_rgb
+from paper_repro.tum.sequences import CAMERAS
 
 from .conftest import REPO
 

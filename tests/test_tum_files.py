@@ -8,6 +8,7 @@ import pytest
 
 from paper_repro.errors import TUMFormatError
 from paper_repro.tum import files as tf
+from paper_repro.tum import images
 
 
 def test_reads_real_groundtruth(tum):
@@ -81,8 +82,8 @@ def test_load_real_images(tum):
     folder = tum / "fr1_desk_first9"
     rgb_list = tf.read_frame_list(folder / "rgb.txt")
     depth_list = tf.read_frame_list(folder / "depth.txt")
-    rgb = tf.load_rgb(folder / rgb_list.files[0])
-    depth = tf.load_depth(folder / depth_list.files[0])
+    rgb = images.load_rgb(folder / rgb_list.files[0])
+    depth = images.load_depth(folder / depth_list.files[0])
     assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
     assert depth.shape == (480, 640) and depth.dtype == np.float32
     raw = cv2.imread(str(folder / depth_list.files[0]), cv2.IMREAD_UNCHANGED)
@@ -95,10 +96,10 @@ def test_load_real_images(tum):
 
 def test_image_round_trip(tmp_path, rng):
     rgb = rng.integers(0, 256, size=(12, 16, 3), dtype=np.uint8)
-    np.testing.assert_array_equal(tf.load_rgb(tf.write_rgb(tmp_path / "a.png", rgb)), rgb)
+    np.testing.assert_array_equal(images.load_rgb(images.write_rgb(tmp_path / "a.png", rgb)), rgb)
     depth = rng.uniform(0.5, 5.0, size=(12, 16)).astype(np.float32)
     depth[0, 0] = 0.0
-    again = tf.load_depth(tf.write_depth(tmp_path / "d.png", depth))
+    again = images.load_depth(images.write_depth(tmp_path / "d.png", depth))
     np.testing.assert_allclose(again, depth, atol=0.5 / 5000 + 1e-7)
     assert again[0, 0] == 0.0
 
@@ -162,18 +163,18 @@ def test_depth_png_must_be_16_bit(tmp_path, tum):
         TUMFormatError,
         match=r"expected a 16-bit single-channel depth PNG \(5000 per metre\), found uint8 with 1 channel",
     ):
-        tf.load_depth(eight_bit)
+        images.load_depth(eight_bit)
     # A colour frame handed in as depth is refused too.
     rgb_file = next((tum / "fr1_desk_first9" / "rgb").glob("*.png"))
     copy = tmp_path / "rgb_as_depth.png"
     shutil.copy(rgb_file, copy)
     with pytest.raises(TUMFormatError, match="found uint8 with 3 channels"):
-        tf.load_depth(copy)
+        images.load_depth(copy)
     not_png = _write(tmp_path, "hello", "broken.png")
     with pytest.raises(TUMFormatError, match="could not be decoded"):
-        tf.load_depth(not_png)
+        images.load_depth(not_png)
     with pytest.raises(TUMFormatError, match="expected an 8-bit 3-channel colour PNG"):
-        tf.load_rgb(tmp_path / "depth8.png")
+        images.load_rgb(tmp_path / "depth8.png")
 
 
 def test_a_corrupt_png_is_one_error_naming_libpngs_reason(tum, tmp_path, capfd):
@@ -183,7 +184,7 @@ def test_a_corrupt_png_is_one_error_naming_libpngs_reason(tum, tmp_path, capfd):
     broken = tmp_path / "crc.png"
     broken.write_bytes(bytes(data))
     with pytest.raises(TUMFormatError) as info:
-        tf.load_rgb(broken)
+        images.load_rgb(broken)
     assert (
         str(info.value) == f"{broken}: could not be decoded as an image (expected a PNG): libpng error: IDAT: CRC error"
     )

@@ -21,7 +21,8 @@ from paper_repro.atomic import atomic_output_path, atomic_write_text
 from paper_repro.config import ExperimentConfig
 from paper_repro.data.samples import SequenceFrames, SequenceSamples
 from paper_repro.errors import PaperReproError, TUMFormatError
-from paper_repro.tum.files import DEPTH_UNITS_PER_M, load_depth, load_rgb
+from paper_repro.tum.files import DEPTH_UNITS_PER_M
+from paper_repro.tum.images import load_depth, load_rgb
 
 _logger = logging.getLogger(__name__)
 

@@ -21,7 +21,8 @@ from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.paths import method_name, results_dir, trajectory_dir
 from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.tum.associate import associate
-from paper_repro.tum.files import Trajectory, load_depth, load_rgb, read_frame_list, read_groundtruth, read_trajectory
+from paper_repro.tum.files import Trajectory, read_frame_list, read_groundtruth, read_trajectory
+from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 
 _logger = logging.getLogger(__name__)

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from paper_repro.tum.files import load_rgb
+from paper_repro.tum.images import load_rgb
 
 MAX_TEXTURE_PX = 2048  # the longest side of a face texture; larger faces get coarser texels
 

@@ -4,8 +4,8 @@ Conventions are converted exactly once, here:
 
 - trajectory rows are ``timestamp tx ty tz qx qy qz qw`` (Hamilton quaternion, scalar last); in memory a
   :class:`Trajectory` keeps ``positions_xyz_m`` and ``quats_xyzw`` and builds (N, 4, 4) camera-to-world poses;
-- RGB PNGs are decoded by OpenCV as BGR and flipped to RGB here, so every array the kit passes around is RGB;
-- depth PNGs are uint16 with 5000 units per metre (0 = no measurement) and become float32 metres here.
+- depth PNGs are uint16 with 5000 units per metre (0 = no measurement): :func:`depth_to_png_units` here; the
+  PNG frames themselves (RGB/BGR, depth to float32 metres) are read and written in :mod:`paper_repro.tum.images`.
 
 Every malformed input raises :class:`~paper_repro.errors.TUMFormatError` naming the file, the line and what
 was expected.
@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from paper_repro.atomic import atomic_output_path, atomic_write_text
+from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import TUMFormatError
-from paper_repro.native_stderr import captured_stderr
+from paper_repro.geometry import poses_from_positions_quats, positions_quats_from_poses
 
 DEPTH_UNITS_PER_M = 5000.0
 # Ground-truth quaternions are printed with 4 decimals, so their norm is off by up to ~1e-3;
@@ -59,14 +59,10 @@ class Trajectory:
     @property
     def poses(self) -> np.ndarray:
         """(N, 4, 4) camera-to-world homogeneous transforms."""
-        from paper_repro.geometry import poses_from_positions_quats
-
         return poses_from_positions_quats(self.positions_xyz_m, self.quats_xyzw)
 
     @classmethod
     def from_poses(cls, timestamps_s: np.ndarray, poses: np.ndarray) -> Trajectory:
-        from paper_repro.geometry import positions_quats_from_poses
-
         positions, quats = positions_quats_from_poses(poses)
         return cls(np.asarray(timestamps_s, dtype=np.float64), positions, quats)
 
@@ -312,79 +308,10 @@ def write_imu(path: str | os.PathLike, imu: IMUData, header: Sequence[str] = ())
 
 
 # --------------------------------------------------------------------------------------------------------
-# Images
-
-
-def _imread(path: Path, flags: int) -> np.ndarray:
-    import cv2
-
-    if not path.is_file():
-        raise TUMFormatError(path, "image file not found")
-    with captured_stderr() as decoder:  # libpng reports a broken file on descriptor 2: into the error instead
-        image = cv2.imread(str(path), flags)
-    if image is None:
-        detail = "; ".join(line.strip() for line in decoder.text.splitlines() if line.strip())
-        raise TUMFormatError(
-            path, "could not be decoded as an image (expected a PNG)" + (f": {detail}" if detail else "")
-        )
-    return image
-
-
-def load_rgb(path: str | os.PathLike) -> np.ndarray:
-    """Load a colour frame as (H, W, 3) uint8 in **RGB** order (OpenCV's BGR is converted here, once)."""
-    import cv2
-
-    path = Path(path)
-    image = _imread(path, cv2.IMREAD_UNCHANGED)
-    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] not in (3, 4):
-        raise TUMFormatError(path, f"expected an 8-bit 3-channel colour PNG, found {_describe(image)}")
-    return np.ascontiguousarray(image[:, :, 2::-1])
-
-
-def load_depth(path: str | os.PathLike) -> np.ndarray:
-    """Load a depth map as (H, W) float32 metres; 0 means no measurement."""
-    import cv2
-
-    path = Path(path)
-    image = _imread(path, cv2.IMREAD_UNCHANGED)
-    if image.dtype != np.uint16 or image.ndim != 2:
-        raise TUMFormatError(
-            path,
-            f"expected a 16-bit single-channel depth PNG ({DEPTH_UNITS_PER_M:g} per metre), found {_describe(image)}",
-        )
-    return image.astype(np.float32) / np.float32(DEPTH_UNITS_PER_M)
-
-
-def _describe(image: np.ndarray) -> str:
-    channels = 1 if image.ndim == 2 else image.shape[2]
-    return f"{image.dtype} with {channels} channel{'s' if channels != 1 else ''}"
-
-
-def write_rgb(path: str | os.PathLike, rgb: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 RGB array as a PNG (converted to OpenCV's BGR here)."""
-    import cv2
-
-    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"write_rgb expects (H, W, 3) uint8. Received: {rgb.shape} {rgb.dtype}")
-    with atomic_output_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[:, :, ::-1])):
-            raise OSError(f"could not write {path}")
-    return Path(path)
+# Depth units
 
 
 def depth_to_png_units(depth_m: np.ndarray) -> np.ndarray:
     """Metres -> uint16 TUM units (5000 per metre, rounded; 0 stays 0 = no measurement; clipped to uint16)."""
     units = np.rint(np.nan_to_num(depth_m, nan=0.0, posinf=0.0) * DEPTH_UNITS_PER_M)
     return np.clip(units, 0, np.iinfo(np.uint16).max).astype(np.uint16)
-
-
-def write_depth(path: str | os.PathLike, depth_m: np.ndarray) -> Path:
-    """Write an (H, W) depth map in metres as a TUM 16-bit PNG."""
-    import cv2
-
-    if depth_m.ndim != 2:
-        raise ValueError(f"write_depth expects (H, W) metres. Received: {depth_m.shape}")
-    with atomic_output_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), depth_to_png_units(depth_m)):
-            raise OSError(f"could not write {path}")
-    return Path(path)

@@ -8,10 +8,12 @@ share this layout, so every later stage treats them alike. A downloaded archive'
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
 from paper_repro.errors import PaperReproError
+from paper_repro.tum.sequences import CAMERAS, get_sequence
 
 REQUIRED_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt")
 SYNTH_METADATA = "synth.json"  # what a synthetic sequence folder holds beside the TUM files (paper_repro.synth)
@@ -39,10 +41,6 @@ def sequence_dir(root: str | os.PathLike, name: str) -> Path:
 def sequence_camera(folder: str | os.PathLike, name: str):
     """The pinhole camera of a sequence folder: a synthetic sequence names it in ``synth.json``; a TUM
     sequence's camera comes from the registry."""
-    import json
-
-    from paper_repro.tum.sequences import CAMERAS, get_sequence
-
     meta = Path(folder) / SYNTH_METADATA
     if meta.is_file():
         camera = json.loads(meta.read_text()).get("camera")

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from paper_repro.errors import PaperReproError
 
 TUM_HOST = "https://vision.in.tum.de"
@@ -31,8 +33,6 @@ class Camera:
 
     @property
     def matrix(self):
-        import numpy as np
-
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
 
