@@ -17,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from paper_repro import geometry
+from paper_repro import data, geometry
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.paths import trajectory_dir
+from paper_repro.rgbd_odometry import OdometryError, RGBDOdometry
 from paper_repro.tum.files import Trajectory, write_trajectory
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
@@ -32,8 +33,6 @@ BASELINES = ("opencv", "zero")
 
 def _frames(cfg: ExperimentConfig, sequence: str, rate_hz: float):
     """Every frame of the sequence at ``rate_hz`` (at 10 Hz exactly the frames the networks estimate)."""
-    from paper_repro import data
-
     folder = sequence_dir(cfg.data.root, sequence)
     f = data.load_sequence_frames(folder, cfg, rate_hz=rate_hz, name=sequence, groundtruth_required=False)
     data.check_frame_size(f)  # the camera's intrinsics are for TUM's 640x480 frames
@@ -42,8 +41,6 @@ def _frames(cfg: ExperimentConfig, sequence: str, rate_hz: float):
 
 def opencv_trajectory(cfg: ExperimentConfig, sequence: str, rate_hz: float) -> tuple[Trajectory, int, int]:
     """(trajectory, pairs registered, pairs that failed) of OpenCV RGB-D odometry over the sequence."""
-    from paper_repro.rgbd_odometry import OdometryError, RGBDOdometry
-
     folder, stamps, rgb_files, depth_files, segments, _ = _frames(cfg, sequence, rate_hz)
     odometry = RGBDOdometry(sequence_camera(folder, sequence))
     rel = np.tile(np.eye(4), (len(stamps) - 1, 1, 1))

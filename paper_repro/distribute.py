@@ -12,6 +12,9 @@ from __future__ import annotations
 import json
 import os
 
+import tensorflow as tf
+from keras.src.backend.tensorflow import trainer as keras_tf_trainer
+
 from paper_repro.errors import PaperReproError
 
 STRATEGIES = ("default", "mirrored", "multi_worker")
@@ -22,8 +25,6 @@ def configure_devices(strategy: str, cpu_replicas: int) -> None:
 
     Must run before any TensorFlow op; afterwards TensorFlow refuses to change devices.
     """
-    import tensorflow as tf
-
     if strategy != "mirrored" or tf.config.list_physical_devices("GPU"):
         return
     cpus = tf.config.list_physical_devices("CPU")
@@ -41,8 +42,6 @@ def configure_devices(strategy: str, cpu_replicas: int) -> None:
 
 def make_strategy(strategy: str):
     """The tf.distribute strategy named by the config (``train.strategy``)."""
-    import tensorflow as tf
-
     if strategy not in STRATEGIES:
         raise PaperReproError(f"train.strategy must be one of {', '.join(STRATEGIES)}. Received: {strategy!r}")
     if strategy == "default":
@@ -74,12 +73,9 @@ def prepare_model_for_strategy(model, strategy, dataset) -> None:
 
     One local (inputs, targets) batch of ``dataset`` builds the model's metrics symbolically.
     """
-    import tensorflow as tf
-
     if not isinstance(strategy, tf.distribute.MultiWorkerMirroredStrategy):
         return
     sample_batch = next(iter(dataset.take(1)))
-    from keras.src.backend.tensorflow import trainer as keras_tf_trainer
 
     def symbolic_build(iterator=None, data_batch=None):
         with strategy.scope():

@@ -7,6 +7,8 @@ without the IMU.
 
 from __future__ import annotations
 
+from paper_repro.errors import PaperReproError
+
 MODALITIES: tuple[str, ...] = ("rgb", "depth", "imu", "rgbd", "fused")
 
 # Input names, which are also the keys of the input dictionary a model takes.
@@ -21,7 +23,5 @@ MODALITY_INPUTS: dict[str, tuple[str, ...]] = {
 
 def check_modality(modality: str) -> None:
     """Raise a clear error for a name that is not one of :data:`MODALITIES`."""
-    from paper_repro.errors import PaperReproError
-
     if modality not in MODALITIES:
         raise PaperReproError(f"unknown modality {modality!r}; expected one of: {', '.join(MODALITIES)}")

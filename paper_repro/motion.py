@@ -17,11 +17,13 @@ exactly what rendering and IMU synthesis read from a real ``groundtruth.txt``. E
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from paper_repro.errors import PaperReproError
-from paper_repro.tum.files import Trajectory
+from paper_repro.tum.files import Trajectory, write_trajectory
 
 MOTION_KINDS = ("handheld", "robot")
 _FREQUENCIES_HZ = (0.05, 0.6)  # hand-held motion energy lies below ~1 Hz; mocap-smooth at 100 Hz
@@ -124,8 +126,6 @@ MOTION_FIRST_STAMP_S = 2.0e9  # after every TUM recording (2011-2012 stamps are 
 
 
 def motion_path(synth_root, name: str):
-    from pathlib import Path
-
     return Path(synth_root) / "motions" / f"{name}-groundtruth.txt"
 
 
@@ -144,8 +144,6 @@ def motion_trajectory(motion) -> Trajectory:
 
 def write_motions(synth_config) -> list:
     """Write every ``synth.motions`` entry's ground truth (TUM format) under ``synth.root/motions/``."""
-    from paper_repro.tum.files import write_trajectory
-
     written = []
     for motion in synth_config.motions:
         path = motion_path(synth_config.root, motion.name)

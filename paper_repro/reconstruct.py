@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from paper_repro.atomic import atomic_output_path
 from paper_repro.geometry import transform_points
@@ -55,8 +56,6 @@ def voxel_downsample(points: np.ndarray, colours: np.ndarray, voxel_m: float) ->
 
 def write_ply(path: str | os.PathLike, points: np.ndarray, colours: np.ndarray) -> Path:
     """A coloured point cloud as a binary PLY (trimesh), written atomically."""
-    import trimesh
-
     cloud = trimesh.PointCloud(vertices=points, colors=np.hstack([colours, np.full((len(colours), 1), 255, np.uint8)]))
     with atomic_output_path(path) as tmp:
         cloud.export(str(tmp), file_type="ply")

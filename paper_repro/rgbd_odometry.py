@@ -11,6 +11,7 @@ the camera matrix.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from paper_repro.errors import PaperReproError
@@ -25,16 +26,12 @@ class RGBDOdometry:
     """OpenCV RGB-D odometry for one camera; :meth:`prepare` each frame once, then pair them."""
 
     def __init__(self, camera: Camera):
-        import cv2
-
         settings = cv2.OdometrySettings()
         settings.setCameraMatrix(camera.matrix.astype(np.float32))  # OpenCV insists on float32 here
         self._odometry = cv2.Odometry(cv2.OdometryType_RGB_DEPTH, settings, cv2.OdometryAlgoType_COMMON)
 
     def prepare(self, rgb: np.ndarray, depth_m: np.ndarray):
         """An OpenCV odometry frame from (H, W, 3) uint8 RGB and (H, W) depth in metres (0 = none)."""
-        import cv2
-
         if rgb.shape[:2] != depth_m.shape or rgb.ndim != 3:
             raise ValueError(f"expected (H, W, 3) RGB and (H, W) depth. Received: {rgb.shape}, {depth_m.shape}")
         gray = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)

@@ -17,6 +17,7 @@ from pathlib import Path
 from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
+from paper_repro.modalities import MODALITIES
 from paper_repro.paths import model_path, run_dir, shipped_run_dir, weights_dir
 
 MANIFEST = "MANIFEST.sha256"
@@ -34,8 +35,6 @@ def trained_model_path(cfg: ExperimentConfig, split: str, modality: str, seed: i
 
 def export_weights(cfg: ExperimentConfig) -> Path:
     """Copy every finished run of ``cfg`` into ``weights_dir(cfg)`` and write the manifest; returns its path."""
-    from paper_repro.modalities import MODALITIES
-
     out = weights_dir(cfg)
     copied = 0
     for split in cfg.splits:
