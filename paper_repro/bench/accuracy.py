@@ -58,7 +58,7 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
 
 def _reported_ate(cfg: ExperimentConfig, split: str, sequence: str, method: str, seed: int) -> float | None:
     from paper_repro.paths import results_dir
-    from paper_repro.report.metrics import read_metrics
+    from paper_repro.report.record import read_metrics
 
     path = results_dir(cfg) / "metrics.json"
     if not path.is_file():

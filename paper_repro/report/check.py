@@ -29,7 +29,8 @@ from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.paths import results_dir, shipped_run_dir, weights_dir
-from paper_repro.report.metrics import read_metrics, rows_between, rows_sha256
+from paper_repro.report.metrics import rows_between, rows_sha256
+from paper_repro.report.record import read_metrics
 from paper_repro.tum.files import Trajectory, read_data_lines, read_groundtruth, read_trajectory
 
 _logger = logging.getLogger(__name__)

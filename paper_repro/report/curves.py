@@ -9,11 +9,16 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import matplotlib
+
 from paper_repro.atomic import atomic_output_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITIES
 from paper_repro.paths import results_dir, run_dir, shipped_run_dir
+
+matplotlib.use("Agg")  # before pyplot: the figure is written to a file, never shown
+import matplotlib.pyplot as plt  # noqa: E402
 
 
 def history_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:
@@ -31,11 +36,6 @@ def read_history(path: Path) -> dict[str, list[float]]:
 
 
 def make_learning_curves(cfg: ExperimentConfig) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     splits = list(cfg.splits)
     fig, axes = plt.subplots(len(splits), len(MODALITIES), figsize=(3.2 * len(MODALITIES), 2.6 * len(splits)))
     axes = [[axes]] if len(splits) == 1 and len(MODALITIES) == 1 else axes

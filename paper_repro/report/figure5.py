@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 
 from paper_repro.atomic import atomic_output_path
@@ -20,10 +21,15 @@ from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.paths import method_name, results_dir, trajectory_dir
 from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
+from paper_repro.report.record import read_metrics
 from paper_repro.tum.associate import associate
 from paper_repro.tum.files import Trajectory, read_frame_list, read_groundtruth, read_trajectory
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
+
+matplotlib.use("Agg")  # before pyplot: the figure is written to files, never shown
+import matplotlib.pyplot as plt  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Line3DCollection  # noqa: E402
 
 _logger = logging.getLogger(__name__)
 
@@ -72,8 +78,6 @@ def _set_equal_3d(ax, xyz: np.ndarray, percentile: float = 0.0) -> None:
 def median_seed(cfg: ExperimentConfig, split: str, sequence: str, method: str) -> int:
     """The seed whose ATE is the median of ``method``'s seeds in metrics.json (the lower one of an even count), so
     the figure shows a typical run, not the best; the first configured seed when there is no metrics.json."""
-    from paper_repro.report.metrics import read_metrics
-
     path = results_dir(cfg) / "metrics.json"
     if not path.is_file():
         return cfg.train.seeds[0]
@@ -90,12 +94,6 @@ def median_seed(cfg: ExperimentConfig, split: str, sequence: str, method: str) -
 
 def make_figure5(cfg: ExperimentConfig) -> list[Path]:
     """Draw Figure 5 for the experiment's test sequences; returns the PNG, PDF and PLY paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
-
     fig_cfg = cfg.figure5
     rows = [(split, seq) for split, s in cfg.splits.items() for seq in s.test]
     out = results_dir(cfg)

@@ -3,7 +3,8 @@
 Trajectory files live at ``results/<experiment>/trajectories/<split>/<sequence>/<method>.txt``; a learned
 method is named ``<modality>-seed<k>``, a baseline by its name (``opencv``, ``zero``). Each entry records the
 data source (``tum`` or ``synthetic``), the trajectory file and its sha256, the ground truth used and its
-sha256, so every number can be traced to, and recomputed from, the files it came from.
+sha256, so every number can be traced to, and recomputed from, the files it came from. The record's version and
+reader are in :mod:`paper_repro.report.record`.
 """
 
 from __future__ import annotations
@@ -14,17 +15,16 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from paper_repro.atomic import sha256_file
+from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.paths import parse_method, results_dir, trajectory_dir
+from paper_repro.report.record import METRICS_VERSION
 from paper_repro.tum.files import read_data_lines, read_groundtruth, read_trajectory
 from paper_repro.tum.layout import SYNTH_METADATA, sequence_dir
 
 _logger = logging.getLogger(__name__)
-
-METRICS_VERSION = 1
 
 
 def rows_sha256(rows: list[str]) -> str:
@@ -110,18 +110,4 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
         "max_diff_s": cfg.evaluate.max_diff_s,
         "entries": entries,
     }
-    from paper_repro.atomic import atomic_write_text
-
     return atomic_write_text(out / "metrics.json", json.dumps(record, indent=2) + "\n")
-
-
-def read_metrics(path: Path) -> dict:
-    try:
-        record = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise PaperReproError(f"{path}: not found; run `paper-repro evaluate-all` (make evaluate-all) first") from None
-    except json.JSONDecodeError as e:
-        raise PaperReproError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
-    if record.get("version") != METRICS_VERSION or "entries" not in record:
-        raise PaperReproError(f"{path}: expected a metrics.json of version {METRICS_VERSION} with 'entries'")
-    return record

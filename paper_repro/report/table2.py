@@ -16,6 +16,8 @@ import pandas as pd
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
 from paper_repro.report.quoted import PAPER_ROWS, QUOTED_ATE_RMSE_M, QUOTED_MISMATCHES, QUOTED_SOURCES
+from paper_repro.report.record import read_metrics
+from paper_repro.tum.sequences import get_sequence
 
 # (metrics.json method, column title)
 MEASURED_COLUMNS = [
@@ -35,8 +37,6 @@ def _row_label(split: str, sequence: str, source: str, follows: str | None = Non
         if follows in PAPER_ROWS:
             return f"{sequence} (synthetic, along TUM {PAPER_ROWS[follows]}'s trajectory; split {split})"
         return f"{sequence} (synthetic, split {split})"
-    from paper_repro.tum.sequences import get_sequence
-
     try:
         short = get_sequence(sequence).short_name
     except PaperReproError:
@@ -245,8 +245,6 @@ def render_tex(record: dict, rows: list[dict]) -> str:
 
 def write_table2(metrics_path: Path, out_dir: Path) -> list[Path]:
     """Write table2.md, table2.csv and table2.tex next to metrics.json; returns their paths."""
-    from paper_repro.report.metrics import read_metrics
-
     record = read_metrics(metrics_path)
     rows = build_rows(record)
     if not rows:
