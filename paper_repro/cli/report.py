@@ -110,9 +110,14 @@ def add_check(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_check(args: argparse.Namespace) -> int:
-    from paper_repro.report.check import check_committed, check_experiment
-
     cfg = load_config(args)
-    (check_committed if args.committed else check_experiment)(cfg)
+    if args.committed:  # a fresh clone: no OpenCV or trimesh to load
+        from paper_repro.report.check import check_committed
+
+        check_committed(cfg)
+    else:
+        from paper_repro.report.check_outputs import check_experiment
+
+        check_experiment(cfg)
     print(f"reproduction check of {cfg.name!r} passed")
     return 0

@@ -1,7 +1,7 @@
 """The reproduction check: every artifact of an experiment exists and parses, every reported number is
 recomputable from the files it names, and the learned result beats the trivial one.
 
-``check_experiment`` (after a full run, e.g. the smoke profile in CI):
+``check_experiment`` (:mod:`paper_repro.report.check_outputs`; after a full run, e.g. the smoke profile in CI):
 
 1. metrics.json, table2.{md,csv,tex}, figure5.{png,pdf}, the point clouds, the resolved config and every
    trajectory exist and parse;
@@ -17,21 +17,24 @@ Each check prints one line; any failure raises :class:`CheckFailed`.
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from paper_repro.atomic import sha256_file
-from paper_repro.config import ExperimentConfig, load_experiment
+from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.motion import motion_path, motion_trajectory
 from paper_repro.paths import results_dir, shipped_run_dir, weights_dir
 from paper_repro.report.metrics import rows_between, rows_sha256
 from paper_repro.report.record import read_metrics
-from paper_repro.tum.files import Trajectory, read_data_lines, read_groundtruth, read_trajectory
+from paper_repro.report.table2 import build_rows, render_markdown
+from paper_repro.tum.files import TIMESTAMP_FORMAT, Trajectory, read_data_lines, read_groundtruth, read_trajectory
+from paper_repro.weights import verify_manifest
 
 _logger = logging.getLogger(__name__)
 
@@ -42,52 +45,22 @@ class CheckFailed(PaperReproError):
     """A reproduction check failed; the message says which artifact and what was expected."""
 
 
-def _require(condition: bool, message: str) -> None:
+def require(condition: bool, message: str) -> None:
     if not condition:
         raise CheckFailed(message)
 
 
-def _check_artifacts(out: Path, record: dict) -> None:
-    import cv2
-    import trimesh
-
-    for name in ("table2.md", "table2.csv", "table2.tex", "figure5.png", "figure5.pdf", "config.toml"):
-        _require((out / name).is_file(), f"{out / name}: missing")
-    _require("Table II" in (out / "table2.md").read_text(), f"{out / 'table2.md'}: no Table II heading")
-    with open(out / "table2.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    _require(len(rows) >= 1 and "fused_median_m" in rows[0], f"{out / 'table2.csv'}: expected rows with fused_median_m")
-    _require(r"\begin{tabular}" in (out / "table2.tex").read_text(), f"{out / 'table2.tex'}: no tabular")
-    image = cv2.imread(str(out / "figure5.png"))
-    _require(image is not None and min(image.shape[:2]) > 200, f"{out / 'figure5.png'}: not a readable figure")
-    _require((out / "figure5.pdf").read_bytes()[:5] == b"%PDF-", f"{out / 'figure5.pdf'}: not a PDF")
-    load_experiment(out / "config.toml")
-    clouds = sorted((out / "pointclouds").glob("*.ply"))
-    _require(len(clouds) >= 1, f"{out / 'pointclouds'}: no .ply point cloud")
-    for ply in clouds:
-        cloud = trimesh.load(ply)
-        if not isinstance(cloud, trimesh.PointCloud | trimesh.Trimesh):
-            raise CheckFailed(f"{ply}: not a point cloud (loads as {type(cloud).__name__})")
-        _require(len(cloud.vertices) > 100, f"{ply}: only {len(cloud.vertices)} points")
-    for entry in record["entries"]:
-        read_trajectory(entry["trajectory"])
-    _logger.info(
-        "ok: %s",
-        f"artifacts in {out} exist and parse ({len(record['entries'])} trajectories, {len(clouds)} point clouds)",
-    )
-
-
-def _recompute(entry: dict, gt: Trajectory) -> None:
+def recompute(entry: dict, gt: Trajectory) -> None:
     path = Path(entry["trajectory"])
-    _require(path.is_file(), f"{path}: the trajectory behind a metrics.json entry is missing")
-    _require(sha256_file(path) == entry["trajectory_sha256"], f"{path}: sha256 differs from metrics.json")
+    require(path.is_file(), f"{path}: the trajectory behind a metrics.json entry is missing")
+    require(sha256_file(path) == entry["trajectory_sha256"], f"{path}: sha256 differs from metrics.json")
     again = evaluate_trajectory(gt, read_trajectory(path), entry["max_diff_s"])
     for key in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg"):
-        _require(
+        require(
             abs(again[key] - entry[key]) <= RECOMPUTE_TOLERANCE_M,
             f"{path}: {key} recomputes to {again[key]!r}, metrics.json says {entry[key]!r}",
         )
-    _require(again["n_pairs"] == entry["n_pairs"], f"{path}: n_pairs recomputes to {again['n_pairs']}")
+    require(again["n_pairs"] == entry["n_pairs"], f"{path}: n_pairs recomputes to {again['n_pairs']}")
 
 
 def _median_ate(entries: list[dict], split: str, sequence: str, method: str) -> float | None:
@@ -95,7 +68,7 @@ def _median_ate(entries: list[dict], split: str, sequence: str, method: str) -> 
     return float(np.median(values)) if values else None
 
 
-def _check_claims(cfg: ExperimentConfig, record: dict) -> None:
+def check_claims(cfg: ExperimentConfig, record: dict) -> None:
     entries = record["entries"]
     keys = list(dict.fromkeys((e["split"], e["sequence"]) for e in entries))
     for split, sequence in keys:
@@ -105,12 +78,12 @@ def _check_claims(cfg: ExperimentConfig, record: dict) -> None:
         if fused is None or zero is None or opencv is None:
             raise CheckFailed(f"{split}/{sequence}: metrics.json lacks fused, zero or opencv")
         if record["data_source"] == "synthetic":
-            _require(
+            require(
                 fused < zero, f"{split}/{sequence}: fused ATE {fused:.4f} m is not below zero motion's {zero:.4f} m"
             )
             _logger.info("ok: %s", f"{split}/{sequence}: fused ATE {fused:.4f} m < zero motion {zero:.4f} m")
         bound = cfg.check.opencv_max_ate_m
-        _require(opencv < bound, f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m exceeds the bound {bound} m")
+        require(opencv < bound, f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m exceeds the bound {bound} m")
         _logger.info("ok: %s", f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m < bound {bound} m")
 
 
@@ -119,9 +92,6 @@ def _synthetic_rows(cfg: ExperimentConfig, name: str) -> set[str]:
     entry = next((s for s in cfg.synth.sequences if s.name == name), None)
     if entry is None:
         raise CheckFailed(f"sequence {name!r} of the splits is not in synth.sequences")
-    from paper_repro.motion import motion_path, motion_trajectory
-    from paper_repro.tum.files import TIMESTAMP_FORMAT
-
     generated = {motion_path(cfg.synth.root, m.name).resolve(): m for m in cfg.synth.motions}
     motion = generated.get(Path(entry.trajectory).resolve())
     if motion is not None:  # a generated motion: its rows are recomputed, the file need not be there (CI)
@@ -146,19 +116,19 @@ def check_splits(cfg: ExperimentConfig) -> None:
     """
     tests = {n for s in cfg.splits.values() for n in s.test}
     for split_name, split in cfg.splits.items():
-        _require(
+        require(
             not set(split.validation) & set(split.train),
             f"split {split_name}: {sorted(set(split.validation) & set(split.train))} both train and validate",
         )
     used = {n for s in cfg.splits.values() for n in (*s.train, *s.validation)}
-    _require(not tests & used, f"test sequence(s) {sorted(tests & used)} also train or validate a network")
+    require(not tests & used, f"test sequence(s) {sorted(tests & used)} also train or validate a network")
     if cfg.data.source == "synthetic":
         test_rows = {n: _synthetic_rows(cfg, n) for n in sorted(tests)}
         for other in sorted(used):
             rows = _synthetic_rows(cfg, other)
             for test, trows in test_rows.items():
                 shared = rows & trows
-                _require(
+                require(
                     not shared,
                     f"{other} (training or validation) is rendered along {len(shared)} ground-truth rows of test "
                     f"sequence {test}'s trajectory span: a test trajectory must never be trained or validated on",
@@ -171,31 +141,15 @@ def check_splits(cfg: ExperimentConfig) -> None:
     )
 
 
-def check_experiment(cfg: ExperimentConfig) -> None:
-    """Checks 1-4 of the module docstring on the experiment's outputs under results/."""
-    check_splits(cfg)
-    out = results_dir(cfg)
-    record = read_metrics(out / "metrics.json")
-    _check_artifacts(out, record)
-    groundtruths: dict[str, Trajectory] = {}  # one read per sequence, not per method
-    for entry in record["entries"]:
-        path = entry["groundtruth"]
-        if path not in groundtruths:
-            groundtruths[path] = read_groundtruth(path)
-        _recompute(entry, groundtruths[path])
-    _logger.info("ok: %s", f"all {len(record['entries'])} metrics.json entries recompute from their trajectory files")
-    _check_claims(cfg, record)
-
-
 def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:
     prov = entry["groundtruth_provenance"]
     source = Path(prov["source"])  # relative to the repository root, e.g. ../shared/tum/fr2_desk/groundtruth.txt
-    _require(source.is_file(), f"{source}: the ground truth behind a committed result is not available")
+    require(source.is_file(), f"{source}: the ground truth behind a committed result is not available")
     if "first_s" in prov:
         rows = rows_between(source, prov["first_s"], prov["last_s"])
     else:
         rows = read_data_lines(source)
-    _require(rows_sha256(rows) == prov["rows_sha256"], f"{source}: its rows differ from those the result was made with")
+    require(rows_sha256(rows) == prov["rows_sha256"], f"{source}: its rows differ from those the result was made with")
     scratch.write_text("\n".join(rows) + "\n")
     return read_groundtruth(scratch)
 
@@ -203,8 +157,6 @@ def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:
 def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
     """Shipped weights (if the experiment has them) match their manifest, and every learned trajectory names the
     sha256 of a shipped model of its split, modality and seed in its header: the trajectories came from them."""
-    from paper_repro.weights import verify_manifest
-
     folder = weights_dir(cfg)
     if not folder.is_dir():
         return
@@ -212,12 +164,12 @@ def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
     learned = [e for e in record["entries"] if e["seed"] is not None]
     for entry in learned:
         model = shipped_run_dir(cfg, entry["split"], entry["method"], entry["seed"]) / "model.keras"
-        _require(model.is_file(), f"{entry['trajectory']}: no shipped model {model}")
+        require(model.is_file(), f"{entry['trajectory']}: no shipped model {model}")
         digest = sha256_file(model)
         header = "".join(
             line for line in Path(entry["trajectory"]).read_text().splitlines()[:6] if line.startswith("#")
         )
-        _require(
+        require(
             digest in header, f"{entry['trajectory']}: its header does not name the shipped model's sha256 {digest}"
         )
     _logger.info(
@@ -228,10 +180,6 @@ def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
 
 def check_committed(cfg: ExperimentConfig) -> None:
     """The committed results of ``cfg`` recompute from committed trajectories and the ground truth they name."""
-    import tempfile
-
-    from paper_repro.report.table2 import build_rows, render_markdown
-
     check_splits(cfg)
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
@@ -241,14 +189,14 @@ def check_committed(cfg: ExperimentConfig) -> None:
             key = json.dumps(entry["groundtruth_provenance"], sort_keys=True)
             if key not in groundtruths:
                 groundtruths[key] = _groundtruth_from_provenance(entry, Path(tmp) / f"gt{len(groundtruths)}.txt")
-            _recompute(entry, groundtruths[key])
+            recompute(entry, groundtruths[key])
     _check_shipped_weights(cfg, record)
     table = (out / "table2.md").read_text()
     rebuilt = render_markdown(record, build_rows(record), str(out / "metrics.json"))
-    _require(table == rebuilt, f"{out / 'table2.md'}: differs from the table metrics.json gives (run make table2)")
+    require(table == rebuilt, f"{out / 'table2.md'}: differs from the table metrics.json gives (run make table2)")
     _logger.info(
         "ok: %s",
         f"committed {out / 'metrics.json'}: all {len(record['entries'])} entries recompute from the committed "
         "trajectories and the ground truth rows in ../shared; table2.md is exactly the table it gives",
     )
-    _check_claims(cfg, record)
+    check_claims(cfg, record)
