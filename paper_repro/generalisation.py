@@ -16,6 +16,8 @@ import dataclasses
 import numpy as np
 
 from paper_repro import geometry
+from paper_repro.predict import predict_relative, sequence_source
+from paper_repro.train import load_trained
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,8 +72,6 @@ def model_rpe(cfg, model, sequence: str, modality: str, sources: dict | None = N
     ``sources``: a dict kept across calls, so that the samples, frame cache and bridged IMU of a (sequence,
     modality) are built once for all the seeds measured on it, not once per model.
     """
-    from paper_repro.predict import predict_relative, sequence_source
-
     sources = {} if sources is None else sources
     if (sequence, modality) not in sources:
         sources[(sequence, modality)] = sequence_source(cfg, sequence, modality)
@@ -94,8 +94,6 @@ def generalisation_report(cfg, split: str, modality: str, seed: int, model=None,
 
     Returns ``{"split", "modality", "seed", "roles": {role: {sequence: PairRPE.as_dict()}}}``.
     """
-    from paper_repro.train import load_trained
-
     model = load_trained(cfg, split, modality, seed) if model is None else model
     roles = {
         role: {name: model_rpe(cfg, model, name, modality, sources).as_dict() for name in names}

@@ -14,9 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text
+from paper_repro.config import load_experiment
 from paper_repro.errors import PaperReproError
+from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.generalisation import generalisation_report
 from paper_repro.modalities import MODALITIES
 from paper_repro.paths import results_dir
+from paper_repro.predict import model_config_path, run_odometry
+from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
+from paper_repro.weights import trained_model_path
 
 _logger = logging.getLogger(__name__)
 
@@ -25,9 +31,6 @@ ROLES = ("train", "validation", "test")
 
 def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | None = None) -> tuple[Path, dict]:
     """Measure every trained (split, modality, seed) of ``cfg``; write the JSON and a markdown summary beside it."""
-    from paper_repro.generalisation import generalisation_report
-    from paper_repro.weights import trained_model_path
-
     reports = []
     for split in splits:
         for modality in modalities or MODALITIES:
@@ -119,11 +122,6 @@ def unseen_report(
     ``config_file``: the experiment the models were trained with (default: the ``config.toml`` beside each). An
     imu or fused network hands the pairs without IMU to the rgbd network of its run's split and seed, when shipped
     beside it (``<split>/rgbd/seed<k>/``), as ``predict`` does."""
-    from paper_repro.config import load_experiment
-    from paper_repro.evaluate import evaluate_trajectory
-    from paper_repro.predict import model_config_path, run_odometry
-    from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
-
     folder, out_dir = Path(folder), Path(out_dir)
     if not model_files:
         raise PaperReproError("no model given")
