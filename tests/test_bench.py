@@ -10,15 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from paper_repro.bench import (
-    POSE_TOLERANCE,
-    child,
-    format_table,
-    parse_onednn_verbose,
-    roofline,
-    run_bench,
-    training,
-)
+from paper_repro.bench import child, training
+from paper_repro.bench.inference import POSE_TOLERANCE
+from paper_repro.bench.roofline import parse_onednn_verbose, roofline
+from paper_repro.bench.run import run_bench
+from paper_repro.bench.table import format_table
 
 from .conftest import REPO
 

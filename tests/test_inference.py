@@ -136,7 +136,7 @@ def test_windowed_input_projection_is_one_matrix_product_per_layer(tiny, layout)
 
 
 def test_flops_match_the_bench_count(tiny):
-    from paper_repro.bench import model_macs_per_pair
+    from paper_repro.bench.roofline import model_macs_per_pair
 
     for modality in MODALITIES:
         model = _model(tiny, modality)

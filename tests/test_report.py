@@ -155,7 +155,7 @@ def test_backprojection_of_a_flat_wall_and_voxels(tmp_path):
 
 
 def test_multiply_accumulate_count_of_a_tiny_model():
-    from paper_repro.bench import model_macs_per_pair
+    from paper_repro.bench.roofline import model_macs_per_pair
     from paper_repro.config import ConvLayerConfig, load_experiment
     from paper_repro.models import build_model
 
@@ -176,7 +176,7 @@ def test_multiply_accumulate_count_of_a_tiny_model():
 
 
 def test_bench_table_shows_every_section():
-    from paper_repro.bench import format_table
+    from paper_repro.bench.table import format_table
 
     record = {
         "machine": {"cpu": "Test CPU", "cores": 2, "memory_gib": 23.0, "tensorflow": "2.x", "gpus": []},

@@ -35,49 +35,10 @@ and versions), :mod:`~paper_repro.bench.roofline` (FLOP counts, matmul peak, ban
 process :mod:`~paper_repro.bench.child`, :mod:`~paper_repro.bench.pipeline` (3, 6),
 :mod:`~paper_repro.bench.accuracy` (the bf16 ATE) and :mod:`~paper_repro.bench.table` (the printed table)
 measure and show them; :mod:`~paper_repro.bench.timing` has what they share.
+
+The package itself holds only :data:`SECTIONS`, so that ``paper-repro --help`` lists them without loading
+TensorFlow; import the module you need (the functions live where the paragraph above says).
 """
 
-from paper_repro.bench.accuracy import bench_bf16_ate
-from paper_repro.bench.inference import INFERENCE_MODES, POSE_TOLERANCE, bench_inference, bench_inference_modes
-from paper_repro.bench.machine import CPU_FLAGS, machine_info
-from paper_repro.bench.pipeline import bench_pipeline, bench_renderer
-from paper_repro.bench.roofline import (
-    matmul_peak_gflops,
-    memory_bandwidth_gbs,
-    model_macs_per_pair,
-    nominal_peak_gflops,
-    onednn_kernels,
-    parse_onednn_verbose,
-    roofline,
-)
-from paper_repro.bench.run import SECTIONS, run_bench
-from paper_repro.bench.table import format_table
-from paper_repro.bench.timing import POLICIES, timed
-from paper_repro.bench.training import bench_train_bf16, bench_training, training_step_figures
-
-__all__ = [
-    "CPU_FLAGS",
-    "INFERENCE_MODES",
-    "POLICIES",
-    "POSE_TOLERANCE",
-    "SECTIONS",
-    "bench_bf16_ate",
-    "bench_inference",
-    "bench_inference_modes",
-    "bench_pipeline",
-    "bench_renderer",
-    "bench_train_bf16",
-    "bench_training",
-    "format_table",
-    "machine_info",
-    "matmul_peak_gflops",
-    "memory_bandwidth_gbs",
-    "model_macs_per_pair",
-    "nominal_peak_gflops",
-    "onednn_kernels",
-    "parse_onednn_verbose",
-    "roofline",
-    "run_bench",
-    "timed",
-    "training_step_figures",
-]
+# The sections of bench.json, in the order run_bench measures them.
+SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16", "streaming", "windowed", "train_bf16")

@@ -5,21 +5,23 @@ from __future__ import annotations
 
 from typing import Any
 
+from paper_repro.atomic import sha256_file
 from paper_repro.bench.timing import log
 from paper_repro.config import ExperimentConfig
+from paper_repro.evaluate import absolute_trajectory_error
+from paper_repro.models import InferenceNetwork, with_dtype_policy
+from paper_repro.paths import results_dir
+from paper_repro.predict import predicted_trajectory, sequence_source
+from paper_repro.report.record import read_metrics
+from paper_repro.train import load_trained
+from paper_repro.tum.files import read_groundtruth
+from paper_repro.tum.layout import sequence_dir
+from paper_repro.weights import trained_model_path
 
 
 def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
     """ATE of the trained demo fused model's trajectory under mixed_bfloat16 and the cast-once bfloat16 path
     vs float32, same weights."""
-    from paper_repro.atomic import sha256_file
-    from paper_repro.evaluate import absolute_trajectory_error
-    from paper_repro.models import InferenceNetwork, with_dtype_policy
-    from paper_repro.predict import predicted_trajectory, sequence_source
-    from paper_repro.train import load_trained
-    from paper_repro.tum.files import read_groundtruth
-    from paper_repro.tum.layout import sequence_dir
-    from paper_repro.weights import trained_model_path
 
     split = next(iter(cfg.splits))
     seed = cfg.train.seeds[0]
@@ -57,8 +59,6 @@ def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:
 
 
 def _reported_ate(cfg: ExperimentConfig, split: str, sequence: str, method: str, seed: int) -> float | None:
-    from paper_repro.paths import results_dir
-    from paper_repro.report.record import read_metrics
 
     path = results_dir(cfg) / "metrics.json"
     if not path.is_file():

@@ -3,25 +3,25 @@
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Callable
 from typing import Any
 
+import keras
 import numpy as np
+import tensorflow as tf
 
 from paper_repro.bench.roofline import model_macs_per_pair, with_roofline
 from paper_repro.bench.timing import POLICIES, fetched, log, peak_dtype, random_inputs, timed
 from paper_repro.config import ExperimentConfig
+from paper_repro.models import InferenceNetwork
+from paper_repro.train import build_experiment_model
 
 # --------------------------------------------------------------------------------------------------------
 # Inference
 
 
 def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: dict) -> list[dict]:
-    import keras
-    import tensorflow as tf
-
-    from paper_repro.train import build_experiment_model
-
     rng = np.random.default_rng(0)
     rows = []
     for modality in modalities:
@@ -102,14 +102,6 @@ def bench_inference_modes(
     against the Keras model's own (``max_abs_diff_vs_keras``). The choice per mode is the fastest variant
     within :data:`POSE_TOLERANCE` of float32.
     """
-    import gc
-
-    import keras
-    import tensorflow as tf
-
-    from paper_repro.models import InferenceNetwork
-    from paper_repro.train import build_experiment_model
-
     keras.utils.set_random_seed(0)
     model = build_experiment_model(cfg, modality, dtype_policy="float32")
     rng = np.random.default_rng(0)

@@ -7,7 +7,9 @@ import platform
 import subprocess
 from pathlib import Path
 
+import keras
 import numpy as np
+import tensorflow as tf
 
 
 def cpuinfo() -> str:
@@ -41,9 +43,6 @@ def _lscpu_model_name() -> str | None:
 
 
 def machine_info() -> dict:
-    import keras
-    import tensorflow as tf
-
     lines = cpuinfo().splitlines()
     cpu = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown")
     flags = next((line for line in lines if line.startswith("flags")), "").split()

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import shutil
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from paper_repro import data
 from paper_repro.bench.timing import log, timed
 from paper_repro.config import ExperimentConfig
 from paper_repro.modalities import MODALITY_INPUTS
+from paper_repro.synth import load_texture_photos, render_benchmark
 
 # --------------------------------------------------------------------------------------------------------
 # Input pipeline
@@ -18,10 +22,6 @@ from paper_repro.modalities import MODALITY_INPUTS
 
 def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, batches: int) -> dict:
     """Samples/s from the tf.data pipeline at ``cfg``'s preprocessing, cold (cache built) and warm."""
-    import shutil
-
-    from paper_repro import data
-
     shutil.rmtree(cache_dir, ignore_errors=True)
     samples = data.load_split_samples(cfg, cfg.split(next(iter(cfg.splits))).train[:1])
     pre = data.Preprocessing.from_config(cfg)
@@ -62,16 +62,12 @@ def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, bat
 
 def with_data(paper_cfg: ExperimentConfig, demo_cfg: ExperimentConfig) -> ExperimentConfig:
     """The paper profile's preprocessing (640x448) on the demo's synthetic sequences (no TUM data here)."""
-    from dataclasses import replace
-
     data_cfg = replace(demo_cfg.data, image_height=paper_cfg.data.image_height, image_width=paper_cfg.data.image_width)
     return replace(demo_cfg, data=data_cfg, train=paper_cfg.train)
 
 
 def bench_renderer(cfg: ExperimentConfig, *, frames: int, repeats: int) -> dict:
     """Median frames/s of ``repeats`` renders of ``frames`` frames (after one short warm-up render)."""
-    from paper_repro.synth import load_texture_photos, render_benchmark
-
     entry = cfg.synth.sequences[0]
     photos = load_texture_photos(cfg.synth.textures)
 

@@ -7,10 +7,13 @@ import os
 import subprocess
 import sys
 
+import keras
 import numpy as np
+import tensorflow as tf
 
 from paper_repro.bench.machine import cpuinfo
 from paper_repro.bench.timing import fetched, timed
+from paper_repro.models import ConvEncoder, IMUEncoder
 
 # --------------------------------------------------------------------------------------------------------
 # FLOP counts
@@ -18,10 +21,6 @@ from paper_repro.bench.timing import fetched, timed
 
 def model_macs_per_pair(model) -> int:
     """Multiply-accumulates of one frame pair through ``model``: convolutions, LSTMs and the head."""
-    import keras
-
-    from paper_repro.models import ConvEncoder, IMUEncoder
-
     macs = 0
     for layer in model.layers:
         if isinstance(layer, ConvEncoder):
@@ -46,8 +45,6 @@ def model_macs_per_pair(model) -> int:
 
 def matmul_peak_gflops(dtype: str, *, sizes: tuple[int, ...], repeats: int) -> dict:
     """Measured GFLOP/s of n x n x n matmuls in ``dtype``; the best size is the machine's practical peak."""
-    import tensorflow as tf
-
     by_size = {}
     for n in sizes:
         a = tf.cast(tf.random.stateless_normal((n, n), seed=(1, 2)), dtype)
@@ -82,8 +79,6 @@ def memory_bandwidth_gbs(*, size_mib: int, repeats: int) -> dict:
     - ``matvec_<dtype>``: ``(1, n) @ (n, m)`` with a ``size_mib`` weight matrix in float32 and bfloat16, the
       product the streaming pose LSTM's input projection is (its weight bytes over the time).
     """
-    import tensorflow as tf
-
     probes: dict[str, float] = {}
     n_values = size_mib * 2**20 // 4
     x = tf.random.stateless_uniform((n_values,), seed=(5, 6))

@@ -6,6 +6,10 @@ import json
 import time
 from pathlib import Path
 
+import tensorflow as tf
+
+from paper_repro.atomic import atomic_write_text
+from paper_repro.bench import SECTIONS
 from paper_repro.bench.accuracy import bench_bf16_ate
 from paper_repro.bench.inference import INFERENCE_MODES, bench_inference, bench_inference_modes
 from paper_repro.bench.machine import machine_info
@@ -21,8 +25,6 @@ from paper_repro.bench.timing import log, peak_dtype
 from paper_repro.bench.training import bench_train_bf16, bench_training
 from paper_repro.config import load_experiment
 from paper_repro.modalities import MODALITIES
-
-SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16", "streaming", "windowed", "train_bf16")
 
 
 def run_bench(
@@ -43,10 +45,6 @@ def run_bench(
     apply to both profiles; ``small`` shrinks the probes and repeats (tests); ``window`` is the windowed
     section's T.
     """
-    import tensorflow as tf
-
-    from paper_repro.atomic import atomic_write_text
-
     repeats = 1 if small else 2 if quick else 5
     paper_cfg, demo_cfg = load_experiment(paper, overrides), load_experiment(demo, overrides)
     record: dict = json.loads(out.read_text()) if out.is_file() and set(sections) != set(SECTIONS) else {}

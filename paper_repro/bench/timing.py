@@ -12,6 +12,7 @@ import numpy as np
 
 from paper_repro.config import DTypePolicy, ExperimentConfig
 from paper_repro.modalities import MODALITY_INPUTS
+from paper_repro.models import imu_samples_per_step
 
 POLICIES: tuple[DTypePolicy, ...] = ("float32", "mixed_bfloat16")
 
@@ -38,8 +39,6 @@ def fetched(fn: Callable[..., Any], *args: Any) -> Callable[[], object]:
 
 
 def random_inputs(rng: np.random.Generator, modality: str, cfg: ExperimentConfig, batch: int, steps: int) -> dict:
-    from paper_repro.models import imu_samples_per_step
-
     h, w = cfg.data.image_height, cfg.data.image_width
     samples = imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz)
     out = {}

@@ -11,11 +11,14 @@ import sys
 import time
 from pathlib import Path
 
+import keras
 import numpy as np
+import tensorflow as tf
 
 from paper_repro.bench.roofline import model_macs_per_pair
 from paper_repro.bench.timing import POLICIES, log, random_inputs, timed
 from paper_repro.config import ExperimentConfig, load_experiment
+from paper_repro.train import build_experiment_model, pose_loss
 
 # --------------------------------------------------------------------------------------------------------
 # Training step under mixed_bfloat16 against float32
@@ -27,11 +30,6 @@ def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: i
     step left out), the training loss of every step, and the evaluation loss (no dropout) on the batches before
     and after the steps. A reported figure: equal validation loss needs whole trainings,
     so the profiles keep their policy."""
-    import keras
-    import tensorflow as tf
-
-    from paper_repro.train import build_experiment_model, pose_loss
-
     rng = np.random.default_rng(0)
     batch, window = cfg.train.batch_size, cfg.train.window
     data = []
@@ -96,11 +94,6 @@ CHILD_COMMAND = (sys.executable, "-m", "paper_repro.bench.child")
 def training_step_figures(experiment: Path, modality: str, repeats: int) -> dict:
     """One optimizer step at the experiment's profile: samples/s and this process's peak RSS (run it in a
     process of its own, :mod:`paper_repro.bench.child`: the peak is the process's)."""
-    import keras
-    import tensorflow as tf
-
-    from paper_repro.train import build_experiment_model, pose_loss
-
     cfg = load_experiment(experiment)
     model = build_experiment_model(cfg, modality)
     model.compile(optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=pose_loss(cfg.train.rotation_weight))

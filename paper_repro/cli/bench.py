@@ -33,7 +33,9 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
-    from paper_repro.bench import SECTIONS, format_table, run_bench
+    from paper_repro.bench import SECTIONS
+    from paper_repro.bench.run import run_bench
+    from paper_repro.bench.table import format_table
 
     record = run_bench(
         args.paper,
