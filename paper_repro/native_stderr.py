@@ -3,8 +3,8 @@
 TensorFlow 2.22 writes its oneDNN notice, absl's "log messages before absl::InitializeLog()" warning and the
 CPU-feature note straight to file descriptor 2 while it is imported before its logging
 honours ``TF_CPP_MIN_LOG_LEVEL`` (tensorflow/tensorflow#100442). They would stand before the kit's own progress
-and one-line errors. :func:`import_tensorflow_quietly` imports TensorFlow with
-descriptor 2 pointed at a temporary file, and writes what was held to stderr only if the import fails.
+and one-line errors. :func:`held_stderr` points descriptor 2 at a temporary file and writes what was held to
+stderr only if the block fails; the CLI imports TensorFlow inside it (``paper_repro.cli.import_tensorflow_quietly``).
 ``TF_CPP_MIN_LOG_LEVEL=0`` in the environment shows the notes. :func:`captured_stderr` does the same around one
 call and hands over what was written (libpng's "IDAT: CRC error" becomes part of the kit's one-line error).
 """
@@ -62,13 +62,3 @@ def held_stderr() -> Iterator[None]:
         if failed:
             sys.stderr.write(caught.text)
             sys.stderr.flush()
-
-
-def import_tensorflow_quietly() -> None:
-    """Import TensorFlow without its C++ notes (a no-op once imported)."""
-    if "tensorflow" in sys.modules or os.environ.get("TF_CPP_MIN_LOG_LEVEL") == "0":
-        return
-    # Import only: starting a device here would fix TensorFlow's device list before a "mirrored" training run
-    # splits the CPU into logical devices (paper_repro.distribute), which must come first.
-    with held_stderr():
-        import tensorflow  # noqa: F401

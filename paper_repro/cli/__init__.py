@@ -36,7 +36,7 @@ from paper_repro.cli.report import (
 from paper_repro.cli.train import add_model_summary, add_train
 from paper_repro.errors import PaperReproError
 from paper_repro.log import configure_logging
-from paper_repro.native_stderr import import_tensorflow_quietly
+from paper_repro.native_stderr import held_stderr
 
 __all__ = ["COMMANDS", "EXIT_USAGE", "TENSORFLOW_COMMANDS", "build_parser", "main"]
 
@@ -101,6 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
     for add in COMMANDS:
         add(sub)
     return parser
+
+
+def import_tensorflow_quietly() -> None:
+    """Import TensorFlow without its C++ notes (a no-op once imported)."""
+    if "tensorflow" in sys.modules or os.environ.get("TF_CPP_MIN_LOG_LEVEL") == "0":
+        return
+    # Import only: starting a device here would fix TensorFlow's device list before a "mirrored" training run
+    # splits the CPU into logical devices (paper_repro.distribute), which must come first.
+    with held_stderr():
+        import tensorflow  # noqa: F401
 
 
 # The commands that build or run a network: TensorFlow is imported (quietly) before they start.
