@@ -65,9 +65,8 @@ def test_the_allow_list_names_files_that_exist():
 
 
 def test_the_checker_finds_a_local_import():
-    tree = ast.parse(
-        "import os\n\ndef f():\n    import json\n    return json\n\nclass C:\n    def m(self):\n        from x import y\n"
-    )
+    source = "import os\n\ndef f():\n    import json\n    return json\n\nclass C:\n    def m(self):\n"
+    tree = ast.parse(source + "        from x import y\n")
     assert [line for line, _ in _function_local_imports(tree)] == [4, 9]
 
 
