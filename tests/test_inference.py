@@ -136,7 +136,7 @@ def test_windowed_input_projection_is_one_matrix_product_per_layer(tiny, layout)
 
 
 def test_flops_match_the_bench_count(tiny):
-    from paper_repro.bench import model_macs_per_pair
+    from paper_repro.bench.roofline import model_macs_per_pair
 
     for modality in MODALITIES:
         model = _model(tiny, modality)
@@ -321,7 +321,7 @@ def test_inference_model_per_policy(tiny):
 
 def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys):
     from paper_repro.cli import main
-    from paper_repro.tum import read_trajectory
+    from paper_repro.tum.files import read_trajectory
 
     model = _model(tiny, "rgbd")
     folder = tmp_path / "models"
