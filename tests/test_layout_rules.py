@@ -14,19 +14,7 @@ PACKAGE = REPO / "paper_repro"
 
 # Files that may still import inside a function, each with why. Everything else outside paper_repro/cli/ may not:
 # a function-local import hides a dependency (and an import cycle) from the module's head.
-LOCAL_IMPORTS_ALLOWED = {
-    # TODO: issue 16, being split
-    "config.py": "TODO: issue 16, being split",
-    "imu.py": "TODO: issue 16, being split",
-    "tum/download.py": "TODO: issue 16, being split",
-    "train.py": "TODO: issue 16, being split",
-    "predict.py": "TODO: issue 16, being split",
-    "models/": "TODO: issue 16, being split",
-    # TODO: issue 16: the tf.data edge imports TensorFlow in make_dataset, because paper_repro.data re-exports
-    # make_dataset and every samples reader imports that package; it can go to the top once train.py (and
-    # bench/pipeline.py) import paper_repro.data.dataset themselves and the package stops re-exporting it.
-    "data/dataset.py": "TODO: issue 16, make_dataset is re-exported by paper_repro.data",
-}
+LOCAL_IMPORTS_ALLOWED: dict[str, str] = {}  # none today
 
 
 def _allowed(relative: str) -> bool:
@@ -57,11 +45,6 @@ def test_no_function_local_imports_outside_the_cli():
             for line, text in _function_local_imports(ast.parse(path.read_text()))
         ]
     assert not offenders, "imports inside functions (move them to the module's head):\n" + "\n".join(offenders)
-
-
-def test_the_allow_list_names_files_that_exist():
-    for key in LOCAL_IMPORTS_ALLOWED:
-        assert (PACKAGE / key).exists(), key
 
 
 def test_the_checker_finds_a_local_import():

@@ -13,6 +13,7 @@ import numpy as np
 from paper_repro import data
 from paper_repro.bench.timing import log, timed
 from paper_repro.config import ExperimentConfig
+from paper_repro.data.pipeline import make_dataset
 from paper_repro.modalities import MODALITY_INPUTS
 from paper_repro.synth import load_texture_photos, render_benchmark
 
@@ -33,7 +34,7 @@ def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, bat
     source = data.WindowSource(samples, caches, cfg.train.window, MODALITY_INPUTS[modality])
     batch = cfg.train.batch_size
     order = np.resize(np.arange(len(windows)), batches * batch)
-    ds = data.make_dataset(source, windows, order, batch, cfg.train.prefetch)
+    ds = make_dataset(source, windows, order, batch, cfg.train.prefetch)
 
     def drain():
         for _ in ds:

@@ -5,11 +5,12 @@
 - :mod:`~paper_repro.data.windows`: pure window indexing (training windows, per-epoch orders);
 - :mod:`~paper_repro.data.frame_cache`: the on-disk cache of preprocessed frames;
 - :mod:`~paper_repro.data.augment`: augmentation of one training window;
-- :mod:`~paper_repro.data.dataset`: the tf.data edge (window tensors, batches, input statistics).
+- :mod:`~paper_repro.data.dataset`: window arrays and the input statistics;
+- :mod:`~paper_repro.data.pipeline`: the tf.data edge (batches in a fixed order; imported on its own, for TensorFlow).
 """
 
 from paper_repro.data.augment import augment_window
-from paper_repro.data.dataset import WindowSource, input_statistics, make_dataset
+from paper_repro.data.dataset import WindowSource, input_statistics
 from paper_repro.data.frame_cache import (
     CACHE_VERSION,
     TUM_FRAME_SIZE,
@@ -52,7 +53,6 @@ __all__ = [
     "load_sequence_frames",
     "load_sequence_samples",
     "load_split_samples",
-    "make_dataset",
     "png_size",
     "preprocess_depth_units",
     "preprocess_rgb",

@@ -1,13 +1,13 @@
-"""The tf.data edge: window tensors cut from samples and frame caches, batched in a fixed order.
+"""Window arrays cut from samples and frame caches, and the training-set statistics the model holds (numpy).
 
-TensorFlow is imported only when a pipeline is built, so loading samples and caches (the baselines,
-prediction's set-up, tests) does not start it.
+The tf.data pipeline over them is :mod:`paper_repro.data.pipeline`, kept apart so that loading samples and
+caches (the baselines, prediction's set-up, tests) does not start TensorFlow.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -56,59 +56,6 @@ class WindowSource:
         if "imu" in self.inputs:
             out["imu"] = s.pair_imu[start : start + t]
         return out
-
-
-def make_dataset(
-    source: WindowSource,
-    windows: np.ndarray,
-    order: np.ndarray,
-    batch_size: int,
-    prefetch: int,
-    *,
-    augment: Callable[[dict[str, np.ndarray], int], dict[str, np.ndarray]] | None = None,
-    keys: np.ndarray | None = None,
-):
-    """A tf.data pipeline of (inputs dict, pose target) batches in the given order.
-
-    The order is fixed up front (see :func:`epoch_orders`), so the pipeline itself draws nothing random;
-    frames are gathered from the memory-mapped cache by a parallel, order-preserving map. ``augment(arrays,
-    key)`` transforms each window, with ``keys[k]`` (default ``k``) the key of the k-th window of ``order``:
-    the caller derives its random draws from that key, so they do not depend on threads or on resuming.
-    """
-    import tensorflow as tf
-
-    t = source.window
-    probe = source.window_arrays(int(windows[0, 0]), int(windows[0, 1]))
-    names = [k for k in ("rgb", "depth", "imu") if k in source.inputs] + ["pose"]
-    dtypes = [tf.as_dtype(probe[k].dtype) for k in names]
-    shapes = [probe[k].shape for k in names]
-    keys = np.arange(len(order), dtype=np.int64) if keys is None else np.asarray(keys, np.int64)
-    if len(keys) != len(order):
-        raise ValueError(f"keys must have one entry per window of order. Received: {len(keys)} for {len(order)}")
-
-    def fetch(i, key):
-        seq, start = windows[int(i)]
-        arrays = source.window_arrays(int(seq), int(start), t)
-        if augment is not None:
-            arrays = augment(arrays, int(key))
-        return [arrays[k] for k in names]
-
-    def load(i, key):
-        values = tf.numpy_function(fetch, [i, key], dtypes, stateful=False)
-        for v, shape in zip(values, shapes, strict=True):
-            v.set_shape(shape)
-        features = {k: v for k, v in zip(names[:-1], values[:-1], strict=True)}
-        if "rgb" in features:
-            features["rgb"] = tf.cast(features["rgb"], tf.float32)
-        return features, values[-1]
-
-    ds = tf.data.Dataset.from_tensor_slices((order.astype(np.int64), keys))
-    ds = ds.map(load, num_parallel_calls=tf.data.AUTOTUNE, deterministic=True)
-    ds = ds.batch(batch_size, drop_remainder=True).prefetch(prefetch)
-    options = tf.data.Options()
-    options.experimental_distribute.auto_shard_policy = tf.data.experimental.AutoShardPolicy.DATA
-    options.deterministic = True
-    return ds.with_options(options)
 
 
 def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameCache]) -> dict[str, np.ndarray]:

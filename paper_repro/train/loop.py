@@ -18,6 +18,7 @@ import tensorflow as tf
 from paper_repro import data, distribute, models
 from paper_repro.atomic import atomic_output_path, atomic_write_text, output_lock, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
+from paper_repro.data.pipeline import make_dataset
 from paper_repro.errors import PaperReproError
 from paper_repro.keras_training import EpochSeeds, PoseLoss
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
@@ -72,7 +73,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
     steps = len(windows) // batch
     source = data.WindowSource(samples, caches, cfg.train.window, inputs)
     order = np.arange(steps * batch)
-    return data.make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
+    return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
 
 
 def window_stride(cfg: ExperimentConfig, split: str) -> int:
@@ -176,9 +177,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             rng = np.random.default_rng([seed, int(key)])
             return data.augment_window(arrays, rng, cfg.train.augment, cfg.train.rotation)
 
-    dataset = data.make_dataset(
-        source, windows, order, cfg.train.batch_size, cfg.train.prefetch, augment=augment, keys=keys
-    )
+    dataset = make_dataset(source, windows, order, cfg.train.batch_size, cfg.train.prefetch, augment=augment, keys=keys)
     distribute.prepare_model_for_strategy(model, strategy, dataset)
     _logger.info(
         f"training {modality} on {', '.join(split_cfg.train)}: {len(windows)} windows of {cfg.train.window} pairs, "
