@@ -33,6 +33,7 @@ from paper_repro.imu.synthesis import (
 from paper_repro.imu.windows import (
     IMUWindowError,
     imu_covers,
+    imu_samples_per_step,
     imu_window,
     imu_window_indices,
     imu_windows,
@@ -60,6 +61,7 @@ __all__ = [
     "imu_covers",
     "imu_window",
     "imu_window_indices",
+    "imu_samples_per_step",
     "imu_windows",
     "integrate_imu",
     "segment_sample_times",

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from paper_repro.errors import PaperReproError
+from paper_repro.errors import ModelError, PaperReproError
 from paper_repro.tum.files import IMUData
 
 
@@ -129,3 +129,18 @@ def integrate_imu(
         [np.zeros((1, 3)), np.cumsum(0.5 * (velocity[1:] + velocity[:-1]) * dt[:, None], axis=0)]
     )
     return rotations, velocity, position
+
+
+def imu_samples_per_step(imu_rate_hz: float, frame_rate_hz: float) -> int:
+    """IMU samples per frame interval, ``round(imu_rate_hz / frame_rate_hz)`` (the paper: 100 / 10 = 10).
+
+    Raises :class:`ModelError` unless the ratio is a positive whole number (within 1e-6).
+    """
+    ratio = imu_rate_hz / frame_rate_hz
+    samples = round(ratio)
+    if samples < 1 or abs(ratio - samples) > 1e-6:
+        raise ModelError(
+            "imu.rate_hz / data.frame_rate_hz must be a positive whole number of IMU samples per frame. "
+            f"Received: imu.rate_hz={imu_rate_hz}, data.frame_rate_hz={frame_rate_hz}"
+        )
+    return samples

@@ -34,6 +34,7 @@ import keras
 import numpy as np
 
 from paper_repro.errors import ModelError
+from paper_repro.imu.windows import imu_samples_per_step
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 from paper_repro.models.base import PaperModel, check_dtype_policy, check_positive_int
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
@@ -232,21 +233,6 @@ def with_dtype_policy(model: OdometryModel, dtype_policy: str) -> OdometryModel:
     clone = OdometryModel.from_config(config)
     clone.set_weights(model.get_weights())
     return clone
-
-
-def imu_samples_per_step(imu_rate_hz: float, frame_rate_hz: float) -> int:
-    """IMU samples per frame interval, ``round(imu_rate_hz / frame_rate_hz)`` (the paper: 100 / 10 = 10).
-
-    Raises :class:`ModelError` unless the ratio is a positive whole number (within 1e-6).
-    """
-    ratio = imu_rate_hz / frame_rate_hz
-    samples = round(ratio)
-    if samples < 1 or abs(ratio - samples) > 1e-6:
-        raise ModelError(
-            "imu.rate_hz / data.frame_rate_hz must be a positive whole number of IMU samples per frame. "
-            f"Received: imu.rate_hz={imu_rate_hz}, data.frame_rate_hz={frame_rate_hz}"
-        )
-    return samples
 
 
 def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samples: int, modality: str) -> keras.Model:
