@@ -16,7 +16,7 @@ MIRROR ?=
 .DEFAULT_GOAL := help
 .PHONY: help venv test test-fast lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
         fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
-        study study-report study-from-weights study-unseen generalisation curves export-weights rehearse
+        study study-report study-from-weights study-unseen generalisation curves budget export-weights rehearse
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -117,10 +117,13 @@ generalisation: $(STAMP)  ## per-frame RPE vs zero motion on train / validation 
 curves: $(STAMP)  ## learning curves (train and validation loss) -> results/$(EXP)/learning_curves.png
 	$(CLI) curves --experiment $(CONFIG)
 
+budget: $(STAMP)  ## the per-frame accuracy the ATE goals need ([budget]) -> results/$(EXP)/budget.{json,md,png}
+	$(CLI) budget --experiment $(CONFIG)
+
 export-weights: $(STAMP)  ## copy the trained networks into results/$(EXP)/weights/ with MANIFEST.sha256
 	$(CLI) export-weights --experiment $(CONFIG)
 
-study-report: predict baselines table2 figure5 generalisation curves  ## every report of a trained $(EXP)
+study-report: predict baselines table2 figure5 generalisation curves budget  ## every report of a trained $(EXP)
 	$(CLI) check --experiment $(CONFIG)
 
 study:  ## the study end to end (render, train 3 seeds x 5 networks x 3 splits, report, ship weights); resumable

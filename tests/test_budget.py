@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +22,12 @@ from paper_repro.budget import (
     with_rotations,
 )
 from paper_repro.config import load_experiment
-from paper_repro.evaluate import absolute_trajectory_error
+from paper_repro.errors import ConfigError, PaperReproError
+from paper_repro.evaluate import absolute_trajectory_error, evaluate_trajectory
 from paper_repro.geometry import integrate_relative, relative_poses
 from paper_repro.imu import ideal_imu
-from paper_repro.tum.files import Trajectory, read_groundtruth
+from paper_repro.report.budget import make_budget
+from paper_repro.tum.files import Trajectory, read_groundtruth, write_trajectory
 
 BASE = Path(__file__).resolve().parents[1] / "experiments" / "base.toml"
 
@@ -109,3 +112,73 @@ def test_decompose_true_zero_and_half_translation(fr1_desk2):
     np.testing.assert_allclose(parts.gains_per_axis, [0.5, 0.5, 0.5, 1.0, 1.0, 1.0])
     assert parts.ate_rotation_only_m < 1e-3  # its rotations are the true ones
     assert parts.ate_translation_only_m == pytest.approx(parts.ate_rmse_m, rel=1e-6)
+
+
+# --------------------------------------------------------------------------------------------------------
+# The report: make_budget over a metrics.json
+
+
+def _write_entry(folder: Path, gt_path: Path, sequence: str, method: str, seed, est: Trajectory) -> dict:
+    path = folder / f"{method}-seed{seed}.txt"
+    write_trajectory(path, est)
+    metrics = evaluate_trajectory(read_groundtruth(gt_path), est)
+    entry = {"sequence": sequence, "method": method, "seed": seed, "groundtruth": str(gt_path), "trajectory": str(path)}
+    return entry | {k: metrics[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")}
+
+
+def test_make_budget_writes_json_markdown_and_figure(tmp_path, fr1_desk2):
+    gt, reference = fr1_desk2
+    gt_path = tmp_path / "seq" / "groundtruth.txt"
+    gt_path.parent.mkdir()
+    write_trajectory(gt_path, gt)
+    zero = Trajectory.from_poses(reference.timestamps_s, np.tile(reference.poses[0], (len(reference), 1, 1)))
+    rel = relative_poses(reference.poses)
+    rel[:, :3, 3] *= 0.25  # a network that shrinks translation
+    shrunk = Trajectory.from_poses(reference.timestamps_s, integrate_relative(rel, reference.poses[0]))
+    entries = [_write_entry(tmp_path, gt_path, "seq", "zero", None, zero)]
+    entries += [_write_entry(tmp_path, gt_path, "seq", "rgb", seed, shrunk) for seed in (0, 1)]
+    cfg = load_experiment(
+        BASE,
+        [
+            f"predict.results_root={str(tmp_path / 'results')!r}",
+            f"data.root={str(tmp_path)!r}",
+            "budget.goal_ate_m={ seq = 0.05 }",
+            "budget.grid_points=4",
+            "budget.draws=2",
+        ],
+    )
+    out = tmp_path / "results" / cfg.name
+    out.mkdir(parents=True)
+    (out / "metrics.json").write_text(json.dumps({"version": 1, "data_source": "tum", "entries": entries}))
+    report = json.loads(make_budget(cfg).read_text())
+    rec = report["sequences"]["seq"]
+    assert rec["goal_ate_m"] == 0.05 and rec["frames"] == len(reference)
+    assert rec["methods"]["rgb"]["gain_translation"] == pytest.approx(0.25)
+    assert rec["methods"]["rgb"]["gain_rotation"] == pytest.approx(1.0)
+    assert rec["methods"]["rgb"]["seeds"] == [0, 1]
+    assert "gyro" not in rec  # no imu.txt beside the sequence
+    assert len(rec["curves"]["rotation_deg"]["rpe"]) == 4
+    assert (out / "budget.png").stat().st_size > 10_000
+    assert "| rgb | " in (out / "budget.md").read_text()
+
+    results_root = f"predict.results_root={str(tmp_path / 'results')!r}"
+    with pytest.raises(PaperReproError, match="goal_ate_m is empty"):
+        make_budget(load_experiment(BASE, [results_root]))
+    cfg_other = load_experiment(BASE, [results_root, "budget.goal_ate_m={ x = 1.0 }"])
+    with pytest.raises(PaperReproError, match="no entries for x"):
+        make_budget(cfg_other)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("budget.goal_ate_m={ seq = -0.1 }", "budget.goal_ate_m.seq"),
+        ("budget.rotation_rpe_deg=[5.0, 0.1]", "min <= max"),
+        ("budget.translation_rpe_m=[0.001]", r"\[min, max\] pair"),
+        ("budget.grid_points=1", "budget.grid_points"),
+        ("budget.draws=0", "budget.draws"),
+    ],
+)
+def test_bad_budget_config_is_refused_at_load(override, message):
+    with pytest.raises(ConfigError, match=message):
+        load_experiment(BASE, [override])

@@ -3,8 +3,9 @@
 One module per group of commands, each holding its commands' flags (``add_<command>``) and handlers:
 :mod:`~paper_repro.cli.data` (download, synth, prepare, imu, imu-check), :mod:`~paper_repro.cli.train` (train,
 model-summary), :mod:`~paper_repro.cli.predict` (predict, odometry, generalisation, unseen, baseline),
-:mod:`~paper_repro.cli.report` (evaluate, evaluate-all, table2, figure5, check, curves, export-weights) and
-:mod:`~paper_repro.cli.bench`; :mod:`~paper_repro.cli.common` has the flag types and the experiment flags.
+:mod:`~paper_repro.cli.report` (evaluate, evaluate-all, table2, figure5, check, curves, budget,
+export-weights) and :mod:`~paper_repro.cli.bench`; :mod:`~paper_repro.cli.common` has the flag types and the
+experiment flags.
 This module assembles the parser and runs a command (:func:`main`, the ``paper-repro`` entry point).
 
 Every :class:`~paper_repro.errors.PaperReproError` becomes one line on stderr and exit status 2.
@@ -25,6 +26,7 @@ from paper_repro.cli.common import EXIT_USAGE, Parser, add_experiment_args, load
 from paper_repro.cli.data import add_download, add_imu, add_imu_check, add_prepare, add_synth
 from paper_repro.cli.predict import add_baseline, add_generalisation, add_odometry, add_predict, add_unseen
 from paper_repro.cli.report import (
+    add_budget,
     add_check,
     add_curves,
     add_evaluate,
@@ -70,6 +72,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_generalisation,
     add_export_weights,
     add_curves,
+    add_budget,
     add_unseen,
     add_baseline,
     add_evaluate_all,

@@ -1,5 +1,5 @@
 """The report commands: ``evaluate`` (one trajectory), ``evaluate-all``, ``table2``, ``figure5``, ``check``,
-``curves`` and ``export-weights``."""
+``curves``, ``budget`` and ``export-weights``."""
 
 from __future__ import annotations
 
@@ -52,6 +52,11 @@ add_curves = experiment_command(
     "curves",
     "learning curves (train and validation loss per epoch) -> learning_curves.png",
     "paper_repro.report.curves:make_learning_curves",
+)
+add_budget = experiment_command(
+    "budget",
+    "the per-frame accuracy the [budget] ATE goals need, and where each method's ATE comes from -> budget.*",
+    "paper_repro.report.budget:make_budget",
 )
 
 
