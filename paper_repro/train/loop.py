@@ -20,7 +20,7 @@ from paper_repro.atomic import atomic_output_path, atomic_write_text, output_loc
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.data.pipeline import make_dataset
 from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import EpochSeeds, PoseLoss
+from paper_repro.keras_training import AtomicBackupAndRestore, AtomicModelCheckpoint, EpochSeeds, PoseLoss
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
 from paper_repro.paths import run_dir
 from paper_repro.train.networks import PRETRAINED_SOURCES, build_experiment_model, inference_model, load_trained
@@ -195,7 +195,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         else:
             history_path.unlink()
     callbacks = [
-        keras.callbacks.BackupAndRestore(str(backup), delete_checkpoint=True),
+        AtomicBackupAndRestore(str(backup), delete_checkpoint=True),
         EpochSeeds(seed),
         keras.callbacks.CSVLogger(str(history_path), append=True),
         keras.callbacks.TensorBoard(str(write_dir / "tensorboard"), write_graph=False, profile_batch=0),
@@ -203,15 +203,13 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     best_path = write_dir / "best.weights.h5"
     fit_kwargs = {}
     if validation is not None:
-        val_dataset, val_steps, val_windows = validation
-        fit_kwargs = {"validation_data": val_dataset, "validation_steps": val_steps}
+        fit_kwargs = {"validation_data": validation[0], "validation_steps": validation[1]}
         if cfg.train.checkpoint == "best_validation":
             callbacks.append(
-                keras.callbacks.ModelCheckpoint(
-                    str(best_path),
+                AtomicModelCheckpoint(
+                    best_path,
                     monitor="val_loss",
                     save_best_only=True,
-                    save_weights_only=True,
                     initial_value_threshold=best_so_far(history_path, initial) if best_path.is_file() else None,
                 )
             )
@@ -243,10 +241,18 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         best_val_loss = float(val[best_epoch - 1])
     if cfg.train.checkpoint == "best_validation":
         model.load_weights(str(best_path))
+    parameters = int(model.count_params())
+    validation_windows = int(validation[2]) if validation is not None else 0
+    network = inference_model(model)
+    # The training state (Adam's moments, the traced train step, the callbacks' references to the model) goes
+    # before the save, which holds the weights once more in memory: the paper profile's RGB-D run otherwise
+    # peaks above 23.5 GiB here (make rehearse on a 2-core, 23.5 GiB CPU machine; REPRODUCE.md section 1).
+    del model, history, callbacks, dataset, fit_kwargs, validation
+    gc.collect()
 
     with atomic_output_path(write_dir / "model.keras") as tmp:
         # The network alone, without the optimizer's moments (a third of the size); resuming uses backup/.
-        inference_model(model).save(tmp)
+        network.save(tmp)
     write_resolved(cfg, write_dir / "config.toml")
     summary = {
         "experiment": cfg.name,
@@ -261,13 +267,13 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         "resumed_from_epoch": initial,
         "final_loss": final_loss,
         "validation_sequences": list(split_cfg.validation),
-        "validation_windows": int(validation[2]) if validation is not None else 0,
+        "validation_windows": validation_windows,
         "checkpoint": cfg.train.checkpoint,
         "best_epoch": best_epoch,
         "best_val_loss": best_val_loss,
         "kept_epoch": best_epoch if cfg.train.checkpoint == "best_validation" else epochs,
         "seconds_this_process": round(seconds, 3),
-        "parameters": int(model.count_params()),
+        "parameters": parameters,
         "model_sha256": sha256_file(write_dir / "model.keras"),
         "strategy": cfg.train.strategy,
         "replicas": int(strategy.num_replicas_in_sync),

@@ -35,7 +35,10 @@ def pose_loss(rotation_weight: float):
 def inference_model(model):
     """An uncompiled copy of ``model`` with its weights (what is saved: no optimizer state)."""
     clone = type(model).from_config(model.get_config())
-    clone.set_weights(model.get_weights())
+    # Variable by variable: get_weights() would hold a numpy copy of every weight at once (2.4 GB for the paper
+    # profile's fused network) on top of the two models.
+    for target, source in zip(clone.weights, model.weights, strict=True):
+        target.assign(source)
     return clone
 
 

@@ -14,7 +14,16 @@ from paper_repro.errors import PaperReproError
 # What a run folder holds (see the paper_repro.train docstring); train --force deletes only folders holding
 # nothing else.
 RUN_ENTRIES = frozenset(
-    {"model.keras", "config.toml", "history.csv", "tensorboard", "summary.json", "backup", "best.weights.h5"}
+    {
+        "model.keras",
+        "config.toml",
+        "history.csv",
+        "tensorboard",
+        "summary.json",
+        "backup",
+        "best.weights.h5",
+        "best.partial.weights.h5",  # the next best, while it is written (keras_training.AtomicModelCheckpoint)
+    }
 )
 RUN_MARKERS = ("config.toml", "summary.json", "backup")  # one of them is there from the run's first moments
 
