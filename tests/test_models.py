@@ -228,7 +228,7 @@ def test_encoder_configs_round_trip(tiny):
     for encoder in (
         RGBEncoder(tiny.model.rgb_layers, image_height=32, image_width=48, batch_norm=False, name="rgb_encoder"),
         DepthEncoder(tiny.model.depth_layers, image_height=32, image_width=48, batch_norm=True),
-        IMUEncoder(units=4, num_layers=2, imu_samples=10, dtype_policy="mixed_float16"),
+        IMUEncoder(units=4, num_layers=2, imu_samples=10, dtype="mixed_float16"),
     ):
         config = encoder.get_config()
         clone = type(encoder).from_config(config)
@@ -327,7 +327,10 @@ def _layers(*specs):
             "divisible by 8, the product of the strides .* Received: image_height=32, image_width=44",
         ),
         ({"feature_reduction": "maxpool"}, "feature_reduction must be one of flatten, avgpool. Received:"),
-        ({"dtype_policy": "float16"}, "dtype_policy must be one of float32, mixed_bfloat16, mixed_float16. Received:"),
+        (
+            {"dtype": "float16"},
+            "dtype must be one of float32, mixed_bfloat16, mixed_float16. Received: dtype='float16'",
+        ),
         ({"dropout": 1.0}, r"dropout must be a number in \[0, 1\). Received: dropout=1.0"),
         ({"pose_lstm_units": 0}, "pose_lstm_units must be a positive integer. Received: pose_lstm_units=0"),
     ],
@@ -335,7 +338,8 @@ def _layers(*specs):
 def test_bad_arguments_are_clear_errors(tiny, changes, expected):
     kwargs = {
         "modality": "rgbd",
-        **{f.name: getattr(tiny.model, f.name) for f in dataclasses.fields(tiny.model)},
+        **{f.name: getattr(tiny.model, f.name) for f in dataclasses.fields(tiny.model) if f.name != "dtype_policy"},
+        "dtype": tiny.model.dtype_policy,
         "image_height": 32,
         "image_width": 48,
         "imu_samples": 10,
@@ -397,3 +401,13 @@ def test_pose_head_is_destandardised_by_the_training_statistics(tiny, rng):
     head.set_weights([np.zeros_like(head.get_weights()[0]), np.ones(6, np.float32)])
     out = np.asarray(model(_inputs(rng, "imu", 3), training=False))
     np.testing.assert_allclose(out, np.broadcast_to(mean + std, out.shape), atol=1e-7)
+
+
+def test_dtype_is_keras_standard_argument_and_old_configs_load(tiny):
+    model = _build(tiny, "imu", dtype_policy="mixed_bfloat16")
+    config = model.get_config()
+    assert config["dtype"] == "mixed_bfloat16" and "dtype_policy" not in config
+    legacy = {k: v for k, v in config.items() if k != "dtype"} | {"dtype_policy": "mixed_bfloat16"}  # saved before
+    assert OdometryModel.from_config(legacy).dtype_policy.name == "mixed_bfloat16"
+    as_policy = OdometryModel.from_config(config | {"dtype": keras.DTypePolicy("float32")})
+    assert as_policy.dtype_policy.name == "float32"

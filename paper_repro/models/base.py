@@ -3,7 +3,9 @@
 This is keras-hub's ``Backbone`` pattern. ``Functional.get_config`` describes the layer graph, which the
 constructors do not take, so :meth:`PaperModel.get_config` starts from the name and trainable flag and
 every subclass chains to it, adding its own arguments; ``from_config`` calls the constructor, which
-rebuilds the graph. ``keras.models.load_model`` then needs only the registered class names.
+rebuilds the graph. ``keras.models.load_model`` then needs only the registered class names. Like keras-hub's
+backbones, the constructors take Keras' standard ``dtype`` argument (a policy name or ``DTypePolicy``) and give
+it to every layer.
 """
 
 from __future__ import annotations
@@ -18,10 +20,13 @@ DTYPE_POLICIES: tuple[str, ...] = ("float32", "mixed_bfloat16", "mixed_float16")
 INFERENCE_POLICIES: tuple[str, ...] = ("bfloat16",)
 
 
-def check_dtype_policy(dtype_policy: str) -> str:
-    if dtype_policy not in DTYPE_POLICIES:
-        raise ModelError(f"dtype_policy must be one of {', '.join(DTYPE_POLICIES)}. Received: {dtype_policy!r}")
-    return dtype_policy
+def resolve_dtype(dtype: str | keras.DTypePolicy | None) -> str:
+    """The policy name of Keras' standard ``dtype`` argument (a name, a ``DTypePolicy``, or None for Keras' global
+    policy), checked against :data:`DTYPE_POLICIES`."""
+    name = keras.config.dtype_policy().name if dtype is None else getattr(dtype, "name", dtype)
+    if name not in DTYPE_POLICIES:
+        raise ModelError(f"dtype must be one of {', '.join(DTYPE_POLICIES)}. Received: dtype={name!r}")
+    return str(name)
 
 
 def check_positive_int(value: object, name: str) -> int:
@@ -39,4 +44,7 @@ class PaperModel(keras.Model):
 
     @classmethod
     def from_config(cls, config: dict):
+        config = dict(config)
+        if "dtype_policy" in config:  # models saved before the kit took Keras' standard dtype argument
+            config["dtype"] = config.pop("dtype_policy")
         return cls(**config)

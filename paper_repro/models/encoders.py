@@ -27,7 +27,7 @@ from typing import Any
 import keras
 
 from paper_repro.errors import ModelError
-from paper_repro.models.base import PaperModel, check_dtype_policy, check_positive_int
+from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
 
 _LAYER_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _SPEC_KEYS = ("name", "kernel", "stride", "channels")
@@ -83,7 +83,8 @@ class ConvEncoder(PaperModel):
         image_height, image_width: input size in pixels; both must be divisible by the product of the strides
             so that every feature size is exact (the paper: 640x448, "dividable by 64").
         batch_norm: batch normalisation after each convolution (the convolutions then have no bias).
-        dtype_policy: "float32", "mixed_bfloat16" or "mixed_float16", given to every layer.
+        dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
+            "mixed_float16"; None: Keras' global policy), given to every layer.
 
     Input ``(batch, image_height, image_width, input_channels)``, output
     ``(batch, image_height / s, image_width / s, last channels)`` in the policy's compute dtype.
@@ -100,14 +101,14 @@ class ConvEncoder(PaperModel):
         image_height: int,
         image_width: int,
         batch_norm: bool,
-        dtype_policy: str = "float32",
+        dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
     ):
         specs = conv_layer_specs(conv_layers, self.config_key)
         check_positive_int(image_height, "image_height")
         check_positive_int(image_width, "image_width")
-        check_dtype_policy(dtype_policy)
+        dtype_policy = resolve_dtype(dtype)
         if not isinstance(batch_norm, bool):
             raise ModelError(f"batch_norm must be true or false. Received: batch_norm={batch_norm!r}")
         stride = total_stride(specs)
@@ -143,7 +144,6 @@ class ConvEncoder(PaperModel):
         self.image_height = image_height
         self.image_width = image_width
         self.batch_norm = batch_norm
-        self.dtype_policy_name = dtype_policy
 
     @property
     def total_stride(self) -> int:
@@ -157,7 +157,7 @@ class ConvEncoder(PaperModel):
                 "image_height": self.image_height,
                 "image_width": self.image_width,
                 "batch_norm": self.batch_norm,
-                "dtype_policy": self.dtype_policy_name,
+                "dtype": resolve_dtype(self.dtype_policy),
             }
         )
         return config
@@ -189,7 +189,7 @@ class IMUEncoder(PaperModel):
         units: hidden units of every LSTM layer.
         num_layers: stacked LSTM layers (``lstm_1`` ... ``lstm_n``).
         imu_samples: samples per frame interval (the paper: 100 Hz IMU / 10 Hz frames = 10).
-        dtype_policy: as for the CNNs.
+        dtype: as for the CNNs.
 
     Input ``(batch, imu_samples, 6)`` standardised ``[ax ay az gx gy gz]``; output ``(batch, units)``, the last
     layer's hidden state after the last sample.
@@ -201,14 +201,14 @@ class IMUEncoder(PaperModel):
         units: int,
         num_layers: int,
         imu_samples: int,
-        dtype_policy: str = "float32",
+        dtype: str | keras.DTypePolicy | None = None,
         name: str = "imu_encoder",
         **kwargs,
     ):
         check_positive_int(units, "imu_lstm_units")
         check_positive_int(num_layers, "imu_lstm_layers")
         check_positive_int(imu_samples, "imu_samples")
-        check_dtype_policy(dtype_policy)
+        dtype_policy = resolve_dtype(dtype)
 
         inputs = keras.Input(shape=(imu_samples, 6), name="samples")
         x = inputs
@@ -223,7 +223,6 @@ class IMUEncoder(PaperModel):
         self.units = units
         self.num_layers = num_layers
         self.imu_samples = imu_samples
-        self.dtype_policy_name = dtype_policy
 
     def get_config(self) -> dict:
         config = super().get_config()
@@ -232,7 +231,7 @@ class IMUEncoder(PaperModel):
                 "units": self.units,
                 "num_layers": self.num_layers,
                 "imu_samples": self.imu_samples,
-                "dtype_policy": self.dtype_policy_name,
+                "dtype": resolve_dtype(self.dtype_policy),
             }
         )
         return config

@@ -36,7 +36,7 @@ import numpy as np
 from paper_repro.errors import ModelError
 from paper_repro.imu.windows import imu_samples_per_step
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
-from paper_repro.models.base import PaperModel, check_dtype_policy, check_positive_int
+from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
 from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 
@@ -81,8 +81,9 @@ class OdometryModel(PaperModel):
         dropout: rate on the features entering the pose LSTM and on its output, in [0, 1).
         image_height, image_width: frame size in pixels.
         imu_samples: IMU samples per step (the paper: 10).
-        dtype_policy: "float32", "mixed_bfloat16" or "mixed_float16" for every layer; the input statistics
-            and the pose head stay float32.
+        dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
+            "mixed_float16"; None: Keras' global policy) for every layer; the input statistics and the pose head
+            stay float32.
     """
 
     def __init__(
@@ -101,7 +102,7 @@ class OdometryModel(PaperModel):
         image_height: int,
         image_width: int,
         imu_samples: int,
-        dtype_policy: str = "float32",
+        dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
     ):
@@ -118,7 +119,7 @@ class OdometryModel(PaperModel):
         check_positive_int(imu_samples, "imu_samples")
         if isinstance(dropout, bool) or not isinstance(dropout, int | float) or not 0.0 <= dropout < 1.0:
             raise ModelError(f"dropout must be a number in [0, 1). Received: dropout={dropout!r}")
-        check_dtype_policy(dtype_policy)
+        dtype_policy = resolve_dtype(dtype)
         used = MODALITY_INPUTS[modality]
         name = name or f"{modality}_odometry"
 
@@ -138,7 +139,7 @@ class OdometryModel(PaperModel):
                 image_height=image_height,
                 image_width=image_width,
                 batch_norm=batch_norm,
-                dtype_policy=dtype_policy,
+                dtype=dtype_policy,
                 name=ENCODER_NAMES[key],
             )
             y = encoder(FoldTime(name=f"{key}_fold_time")(x))
@@ -154,7 +155,7 @@ class OdometryModel(PaperModel):
                 units=imu_lstm_units,
                 num_layers=imu_lstm_layers,
                 imu_samples=imu_samples,
-                dtype_policy=dtype_policy,
+                dtype=dtype_policy,
                 name=ENCODER_NAMES["imu"],
             )
             y = encoder(FoldTime(name="imu_fold_time")(x))
@@ -193,7 +194,6 @@ class OdometryModel(PaperModel):
         self.image_height = image_height
         self.image_width = image_width
         self.imu_samples = imu_samples
-        self.dtype_policy_name = dtype_policy
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -217,7 +217,7 @@ class OdometryModel(PaperModel):
                 "image_height": self.image_height,
                 "image_width": self.image_width,
                 "imu_samples": self.imu_samples,
-                "dtype_policy": self.dtype_policy_name,
+                "dtype": resolve_dtype(self.dtype_policy),
             }
         )
         return config
@@ -229,7 +229,7 @@ def with_dtype_policy(model: OdometryModel, dtype_policy: str) -> OdometryModel:
     Variables stay float32 under every policy, so the weights copy over exactly; only the computation changes.
     """
     config = model.get_config()
-    config["dtype_policy"] = dtype_policy
+    config["dtype"] = dtype_policy
     clone = OdometryModel.from_config(config)
     clone.set_weights(model.get_weights())
     return clone
@@ -257,7 +257,7 @@ def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samp
         image_height=image_height,
         image_width=image_width,
         imu_samples=imu_samples,
-        dtype_policy=model_cfg.dtype_policy,
+        dtype=model_cfg.dtype_policy,
     )
 
 
