@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import dataclasses
+import gc
 import os
 import sys
 from collections.abc import Sequence
@@ -71,6 +74,21 @@ def predict(
     return PredictResult(path, len(traj))
 
 
+def release_memory() -> None:
+    """Hand the memory of the networks just used back to the system before the next one is loaded.
+
+    The models are unreachable once :func:`predict` returns, but without this the process grew by ~1-2 GiB per
+    network of the paper profile (make rehearse: 7 -> 24 GiB over 7 networks, then an OOM kill on a 23.5 GiB
+    machine): Keras' global state is cleared, the garbage collected, and glibc's malloc arenas trimmed (TensorFlow's
+    many threads leave freed tensors in them).
+    """
+    keras.backend.clear_session()
+    gc.collect()
+    libc = ctypes.util.find_library("c")
+    if libc and sys.platform.startswith("linux"):
+        ctypes.CDLL(libc).malloc_trim(0)
+
+
 def predict_trained(
     cfg: ExperimentConfig,
     splits: Sequence[str],
@@ -94,6 +112,7 @@ def predict_trained(
                     if not modalities and not trained_model_path(cfg, split, modality, seed).is_file():
                         continue
                     results.append(predict(cfg, split, sequence, modality, seed=seed))
+                    release_memory()
     if not results:
         raise PaperReproError(f"no trained model found under {cfg.train.runs_root}/{cfg.name}/; train first")
     return results
