@@ -10,6 +10,8 @@ import pytest
 
 from paper_repro.errors import PaperReproError
 from paper_repro.keras_training import AtomicBackupAndRestore, AtomicModelCheckpoint, partial_path
+from paper_repro.memory import release_memory
+from paper_repro.train import loop
 
 
 def _model(seed: int = 0) -> keras.Model:
@@ -87,3 +89,19 @@ def test_best_checkpoint_is_renamed_into_place(tmp_path):
     restored.load_weights(str(best))
     for a, b in zip(_weights(restored), _weights(model), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_train_runs_releases_memory_after_each_network(monkeypatch):
+    calls = []
+    monkeypatch.setattr(loop, "train", lambda cfg, split, modality, seed, force: calls.append(("train", split, seed)))
+    monkeypatch.setattr(loop, "release_memory", lambda: calls.append(("release",)))
+    loop.train_runs(None, ["a", "b"], [0, 1], "imu")
+    assert calls == [c for s in ("a", "b") for seed in (0, 1) for c in (("train", s, seed), ("release",))]
+    with pytest.raises(PaperReproError, match="modality"):
+        loop.train_runs(None, ["a"], [0], "sonar")
+
+
+def test_release_memory_leaves_keras_usable():
+    release_memory()
+    model = _model()
+    assert model.predict(np.zeros((1, 3)), verbose=0).shape == (1, 2)

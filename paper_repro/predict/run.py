@@ -3,10 +3,7 @@
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import dataclasses
-import gc
 import os
 import sys
 from collections.abc import Sequence
@@ -18,6 +15,7 @@ from paper_repro import data
 from paper_repro.atomic import sha256_file
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
+from paper_repro.memory import release_memory
 from paper_repro.modalities import MODALITIES, check_modality
 from paper_repro.models import OdometryModel  # importing paper_repro.models registers its layers for load_model
 from paper_repro.paths import method_name, trajectory_dir
@@ -72,21 +70,6 @@ def predict(
     )
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
     return PredictResult(path, len(traj))
-
-
-def release_memory() -> None:
-    """Hand the memory of the networks just used back to the system before the next one is loaded.
-
-    The models are unreachable once :func:`predict` returns, but without this the process grew by ~1-2 GiB per
-    network of the paper profile (make rehearse: 7 -> 24 GiB over 7 networks, then an OOM kill on a 23.5 GiB
-    machine): Keras' global state is cleared, the garbage collected, and glibc's malloc arenas trimmed (TensorFlow's
-    many threads leave freed tensors in them).
-    """
-    keras.backend.clear_session()
-    gc.collect()
-    libc = ctypes.util.find_library("c")
-    if libc and sys.platform.startswith("linux"):
-        ctypes.CDLL(libc).malloc_trim(0)
 
 
 def predict_trained(

@@ -19,7 +19,7 @@ network for an experiment, loading a trained one), :mod:`~.run_folder` (what a r
 before resuming or skipping it, ``--force``'s removal).
 """
 
-from paper_repro.train.loop import AUGMENT_KEY_STRIDE, TrainResult, train, window_stride
+from paper_repro.train.loop import AUGMENT_KEY_STRIDE, TrainResult, train, train_runs, window_stride
 from paper_repro.train.networks import (
     PRETRAINED_SOURCES,
     build_experiment_model,
@@ -48,6 +48,7 @@ __all__ = [
     "pose_loss",
     "remove_run_folder",
     "train",
+    "train_runs",
     "training_settings",
     "window_stride",
 ]

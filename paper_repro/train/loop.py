@@ -9,6 +9,7 @@ import json
 import logging
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import keras
@@ -21,6 +22,7 @@ from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.data.pipeline import make_dataset
 from paper_repro.errors import PaperReproError
 from paper_repro.keras_training import AtomicBackupAndRestore, AtomicModelCheckpoint, EpochSeeds, PoseLoss
+from paper_repro.memory import release_memory
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
 from paper_repro.paths import run_dir
 from paper_repro.train.networks import PRETRAINED_SOURCES, build_experiment_model, inference_model, load_trained
@@ -104,6 +106,19 @@ def train(
     )
     with lock:
         return _train(cfg, split, modality, seed=seed, force=force, verbose=verbose)
+
+
+def train_runs(
+    cfg: ExperimentConfig, splits: Sequence[str], seeds: Sequence[int], modality: str, *, force: bool = False
+) -> list[TrainResult]:
+    """:func:`train` for every split and seed, in one process, each network's memory released before the next."""
+    check_modality(modality)
+    results = []
+    for split in splits:
+        for seed in seeds:
+            results.append(train(cfg, split, modality, seed=seed, force=force))
+            release_memory()
+    return results
 
 
 def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force: bool, verbose: int | None):
