@@ -159,7 +159,7 @@ REHEARSE_SECONDS ?= 15
 REHEARSE_RATE ?= 30
 REHEARSE_STRIDE ?= 60
 REHEARSE_ARGS ?=
-rehearse: $(STAMP)  ## the paper profile end to end at full size on a local TUM mirror -> results/rehearsal/ (~35 GB disk)
+rehearse: $(STAMP)  ## the paper profile end to end at full size on a local TUM mirror -> results/rehearsal/ (~28 GB disk, ~23 GiB RAM)
 	$(PY) tools/rehearse.py run --seconds $(REHEARSE_SECONDS) --rate $(REHEARSE_RATE) --stride $(REHEARSE_STRIDE) \
 	  $(REHEARSE_ARGS)
 
