@@ -63,6 +63,7 @@ def test_onednn_verbose_says_whether_bf16_runs_on_amx():
     assert not parse_onednn_verbose(text.replace("amx,", "avx2,").replace("_amx", "_avx2"))["bf16_uses_amx"]
 
 
+@pytest.mark.slow  # trains a tiny network in a child process and times three sections: ~22 s
 def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path):
     out = tmp_path / "bench.json"
     out.write_text(json.dumps({"renderer": {"frames_per_s": 1.0, "workers": 2}}))  # kept: other sections
