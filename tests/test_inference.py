@@ -290,6 +290,20 @@ def test_bad_arguments(tiny):
         InferenceNetwork(model.get_layer("imu_encoder"), "float32")
     with pytest.raises(ModelError, match="needs the inputs imu"):
         InferenceNetwork(model, "float32").windowed({"rgb": np.zeros((1, 1, 32, 48, 6), np.float32)})
+    with pytest.raises(ModelError, match="batch must be a positive integer"):
+        InferenceNetwork(model, "float32").step_function(0)
+
+
+def test_a_step_function_per_batch_size_with_static_shapes(tiny, rng):
+    network = InferenceNetwork(_model(tiny, "fused"), "float32")
+    x = _inputs(rng, "fused", 1, batch=2)
+    pair = {k: v[:, 0] for k, v in x.items()}
+    both, _ = network.step(pair, network.initial_state(2))
+    one, _ = network.step({k: v[:1] for k, v in pair.items()}, network.initial_state(1))
+    np.testing.assert_allclose(np.asarray(both)[:1], np.asarray(one), rtol=RTOL, atol=ATOL)
+    assert set(network._step_fns) == {1, 2}
+    spec = network.step_function(2).input_signature[0]["rgb"]
+    assert tuple(spec.shape) == (2, 32, 48, 6)  # every dimension static
 
 
 # --------------------------------------------------------------------------------------------------------

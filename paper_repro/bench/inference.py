@@ -127,7 +127,7 @@ def bench_inference_modes(
                 call: Callable[[], object]
                 try:
                     if mode == "streaming":
-                        step = network.step_function()
+                        step = network.step_function(1)
                         state = [network.initial_state(1)]
 
                         def call_streaming(step=step, state=state):

@@ -1,5 +1,6 @@
 """FLOP counts, the measured matmul peaks and memory bandwidth, oneDNN's kernels, and the roofline limit of a
-figure (``min(peak / FLOPs per pair, bandwidth / weight bytes per pair)``)."""
+figure (``min(peak / FLOPs per pair, bandwidth / weight bytes per pair)``, and the bound of the two phases run
+one after the other)."""
 
 from __future__ import annotations
 
@@ -156,6 +157,12 @@ def roofline(
 
     ``limit = min(peak / FLOPs per pair, bandwidth / weight bytes per pair)`` with weight bytes per pair =
     weight bytes per call / pairs per call (each call reads every weight once). Activations are not counted.
+
+    ``limit_phases_pairs_per_s`` is the bound when the two run one after the other,
+    ``1 / (FLOPs / peak + weight bytes / bandwidth)``: one call of the streaming mode, whose pose LSTM
+    (memory-bound, its input projection is a matrix-vector product) waits for the convolutions
+    (compute-bound). ``min`` assumes they overlap perfectly, which a single stream can only approach by
+    pipelining consecutive pairs.
     """
     compute = peak_gflops * 1e9 / flop_per_pair
     memory = bandwidth_gbs * 1e9 * pairs_per_call / weight_bytes_per_call if weight_bytes_per_call else float("inf")
@@ -163,6 +170,7 @@ def roofline(
         "limit_pairs_per_s": min(compute, memory),
         "limit_compute_pairs_per_s": compute,
         "limit_memory_pairs_per_s": memory,
+        "limit_phases_pairs_per_s": 1.0 / (1.0 / compute + 1.0 / memory),
         "bound": "compute" if compute <= memory else "memory",
     }
 
@@ -181,4 +189,5 @@ def with_roofline(row: dict, peaks: dict, bandwidth: dict | None) -> dict:
     )
     row.update(limit)
     row["fraction_of_limit"] = row["frame_pairs_per_s"] / limit["limit_pairs_per_s"]
+    row["fraction_of_phases_limit"] = row["frame_pairs_per_s"] / limit["limit_phases_pairs_per_s"]
     return row

@@ -128,13 +128,13 @@ class InferenceNetwork:
                 f"{model.name}: pose_lstm_1 takes {self._pose_lstm[0].inputs} features, the encoders give {n_features}"
             )
         self._windowed_fns: dict[int, Any] = {}
-        self._step_fn = None
+        self._step_fns: dict[int, Any] = {}
 
     def set_jit_compile(self, jit_compile: bool) -> None:
         """Trace the functions again, with XLA (``True``) or as plain graphs, on their next call."""
         self.jit_compile = bool(jit_compile)
         self._windowed_fns.clear()
-        self._step_fn = None
+        self._step_fns.clear()
 
     # ----------------------------------------------------------------------------------------------------
     # Weights (made by paper_repro.models.inference_weights.WeightStore) and state
@@ -267,8 +267,8 @@ class InferenceNetwork:
     # ----------------------------------------------------------------------------------------------------
     # The two modes
 
-    def _spec(self, key: str, *lead: int | None) -> tf.TensorSpec:
-        return tf.TensorSpec((None, *lead, *self._input_shape(key)), tf.float32, name=key)
+    def _spec(self, key: str, *lead: int | None, batch: int | None = None) -> tf.TensorSpec:
+        return tf.TensorSpec((batch, *lead, *self._input_shape(key)), tf.float32, name=key)
 
     def windowed_function(self, steps: int):
         """The traced windowed function for windows of ``steps`` pairs: ``{name: (B, steps, ...)} -> (B, steps, 6)``."""
@@ -285,20 +285,24 @@ class InferenceNetwork:
             self._windowed_fns[steps] = tf.function(windowed, input_signature=signature, jit_compile=self.jit_compile)
         return self._windowed_fns[steps]
 
-    def step_function(self):
-        """The traced streaming step: ``({name: (B, ...)}, state) -> (pose (B, 6), state)``."""
-        if self._step_fn is None:
+    def step_function(self, batch: int = 1):
+        """The traced streaming step for ``batch`` streams: ``({name: (batch, ...)}, state) -> (pose (batch, 6),
+        state)``. One traced function per batch size, with every shape static: on the 2-core AMX Xeon the
+        paper's fused network steps ~8 % faster than with the batch left open (REPRODUCE.md section 8)."""
+        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+            raise ModelError(f"batch must be a positive integer. Received: batch={batch!r}")
+        if batch not in self._step_fns:
             signature = [
-                {k: self._spec(k) for k in self.input_names},
-                tuple(tf.TensorSpec((None, u), tf.float32) for u in self.state_units for _ in range(2)),
+                {k: self._spec(k, batch=batch) for k in self.input_names},
+                tuple(tf.TensorSpec((batch, u), tf.float32) for u in self.state_units for _ in range(2)),
             ]
 
             def step(pair, state):
                 poses, new_state = self._forward({k: v[:, None] for k, v in pair.items()}, state)
                 return poses[:, 0], new_state
 
-            self._step_fn = tf.function(step, input_signature=signature, jit_compile=self.jit_compile)
-        return self._step_fn
+            self._step_fns[batch] = tf.function(step, input_signature=signature, jit_compile=self.jit_compile)
+        return self._step_fns[batch]
 
     def _as_inputs(self, inputs: Mapping[str, Any]) -> dict[str, tf.Tensor]:
         missing = [k for k in self.input_names if k not in inputs]
@@ -322,7 +326,8 @@ class InferenceNetwork:
 
     def step(self, pair: Mapping[str, Any], state: tuple[tf.Tensor, ...]) -> tuple[tf.Tensor, tuple]:
         """One frame pair ``{name: (B, ...)}`` and the state -> its pose ``(B, 6)`` and the next state."""
-        return self.step_function()(self._as_inputs(pair), tuple(state))
+        inputs = self._as_inputs(pair)
+        return self.step_function(int(inputs[self.input_names[0]].shape[0]))(inputs, tuple(state))
 
 
 class StreamingOdometry:

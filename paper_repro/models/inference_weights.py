@@ -72,20 +72,26 @@ class WeightStore:
     def keep(
         self, value: tf.Tensor, name: str, dtype: tf.DType = tf.float32, *, transpose: bool = False
     ) -> tf.Variable:
-        """A variable holding ``value`` cast to ``dtype`` (and transposed); a large weight is cast in row blocks
-        into the variable, so no second full-size copy is made while it is cast or transposed."""
+        """A variable holding ``value`` cast to ``dtype`` (and transposed); a large weight is cast in row blocks,
+        so no full-size float32 copy of it is made while it is cast or transposed."""
         value = tf.convert_to_tensor(value)
         large = value.shape.rank == 2 and value.shape.num_elements() > _CAST_BLOCK_ELEMENTS
         if large and (value.dtype != dtype or transpose):
             shape = value.shape[::-1] if transpose else value.shape
-            variable = tf.Variable(tf.zeros(shape, dtype), trainable=False, name=name)
+            filled = tf.Variable(tf.zeros(shape, dtype), trainable=False)
             rows = max(1, _CAST_BLOCK_ELEMENTS // int(value.shape[1]))
             for start in range(0, value.shape[0], rows):
                 block = tf.cast(value[start : start + rows], dtype)
                 if transpose:
-                    variable[:, start : start + rows].assign(tf.transpose(block))
+                    filled[:, start : start + rows].assign(tf.transpose(block))
                 else:
-                    variable[start : start + rows].assign(block)
+                    filled[start : start + rows].assign(block)
+            # Keep a fresh copy: a variable filled by slice assignments is read ~3.5x slower by the matrix-vector
+            # product (the paper's 574 M-weight kernel in bfloat16, "ba": 142 against 37 ms per call, 8 against
+            # 31 GB/s, on the 2-core AMX Xeon; REPRODUCE.md section 8). It costs one transient copy in the target
+            # dtype, never a float32 copy of a bfloat16 weight.
+            variable = tf.Variable(tf.identity(filled), trainable=False, name=name)
+            del filled
         else:
             value = tf.cast(value, dtype)
             variable = tf.Variable(tf.transpose(value) if transpose else value, trainable=False, name=name)
