@@ -109,7 +109,7 @@ def test_both_weight_layouts_compute_the_same_function(tiny, rng):
         assert network.weight_layout == layout
         np.testing.assert_allclose(network.windowed(x), expected, rtol=RTOL, atol=ATOL, err_msg=layout)
     assert InferenceNetwork(model, "bfloat16").weight_layout == "ba"  # "auto"
-    assert InferenceNetwork(model, "float32").weight_layout == "ab"
+    assert InferenceNetwork(model, "float32").weight_layout == "ba"  # "auto" too: faster in both (make bench)
     bf16 = {layout: InferenceNetwork(model, "bfloat16", weight_layout=layout).windowed(x) for layout in ("ab", "ba")}
     np.testing.assert_allclose(bf16["ab"], bf16["ba"], rtol=1e-2, atol=1e-4)
     with pytest.raises(ModelError, match="weight_layout must be one of auto, ab, ba"):

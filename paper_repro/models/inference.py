@@ -51,9 +51,10 @@ from paper_repro.models.odometry import ENCODER_NAMES, STATISTICS_NAMES, Odometr
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # How the LSTM weights are stored: "ab" (F, 4U) as Keras holds them, "ba" (4U, F) multiplied with transpose_b.
-# "auto": "ba" in bfloat16, "ab" in float32. On this kit's 2-core AMX Xeon (shared, so noisy), oneDNN's bf16
-# (1, F) @ (F, N) product read its weights at 4-7 GB/s in "ab" and 8-14 GB/s in "ba", and equally fast at
-# 7 rows; in float32 neither layout was consistently faster. The bench measures both (its choice says which).
+# "auto": "ba". On this kit's 2-core AMX Xeon (make bench, results/bench-xeon-amx.json), the (1, F) @ (F, N)
+# product of the paper's fused network read its weights at 31 GB/s in "ba" and 12 GB/s in "ab" in bfloat16,
+# 28 and 21 GB/s in float32; the fused network ran faster in "ba" in every dtype and mode (streaming bf16 12.2
+# against 6.3 pairs/s, windowed float32 4.85 against 4.29). The bench measures both (its choice says which).
 WEIGHT_LAYOUTS: tuple[str, ...] = ("auto", "ab", "ba")
 
 __all__ = ["INFERENCE_DTYPES", "WEIGHT_LAYOUTS", "InferenceNetwork", "StreamingOdometry"]
@@ -84,7 +85,7 @@ class InferenceNetwork:
                 f"weight_layout must be one of {', '.join(WEIGHT_LAYOUTS)}. Received: weight_layout={weight_layout!r}"
             )
         self.dtype = dtype
-        self.weight_layout = ("ba" if dtype == "bfloat16" else "ab") if weight_layout == "auto" else weight_layout
+        self.weight_layout = "ba" if weight_layout == "auto" else weight_layout
         self.compute_dtype = tf.as_dtype(dtype)
         self.jit_compile = bool(jit_compile)
         self.modality = model.modality
