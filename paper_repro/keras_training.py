@@ -30,24 +30,71 @@ def partial_path(path: str | os.PathLike) -> Path:
     return path.with_name(path.name[: -len(WEIGHTS_SUFFIX)] + ".partial" + WEIGHTS_SUFFIX)
 
 
+def rotvec_to_matrix(r):
+    """(..., 3) rotation vectors (rad) -> (..., 3, 3) rotation matrices (Rodrigues; its series near zero)."""
+    theta2 = ops.sum(r * r, axis=-1)[..., None, None]
+    theta = ops.sqrt(theta2 + 1e-12)
+    small = theta2 < 1e-6
+    a = ops.where(small, 1.0 - theta2 / 6.0, ops.sin(theta) / theta)
+    b = ops.where(small, 0.5 - theta2 / 24.0, (1.0 - ops.cos(theta)) / ops.maximum(theta2, 1e-12))
+    x, y, z = r[..., 0], r[..., 1], r[..., 2]
+    zero = ops.zeros_like(x)
+    k = ops.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1)
+    k = ops.reshape(k, (*ops.shape(r)[:-1], 3, 3))
+    eye = ops.eye(3, dtype=r.dtype)
+    return eye + a * k + b * ops.matmul(k, k)
+
+
+def composed_motions(poses):
+    """(B, T, 6) relative ``[t, rotvec]`` per pair -> the window's first camera's pose of every later one:
+    translations (B, T, 3) and rotations (B, T, 3, 3), chained ``R <- R R_k``, ``t <- t + R t_k``."""
+    rotations = rotvec_to_matrix(poses[..., 3:])
+    steps = poses.shape[1]
+    r_c = rotations[:, 0]
+    t_c = poses[:, 0, :3]
+    ts, rs = [t_c], [r_c]
+    for k in range(1, steps):
+        t_c = t_c + ops.squeeze(ops.matmul(r_c, poses[:, k, :3, None]), -1)
+        r_c = ops.matmul(r_c, rotations[:, k])
+        ts.append(t_c)
+        rs.append(r_c)
+    return ops.stack(ts, axis=1), ops.stack(rs, axis=1)
+
+
 @keras.saving.register_keras_serializable(package="paper_repro")
 class PoseLoss(keras.losses.Loss):
-    """MSE of the translation (m) plus ``rotation_weight`` times the MSE of the rotation (rad).
+    """MSE of the translation (m) plus ``rotation_weight`` times the MSE of the rotation (rad), per pair; plus
+    ``composed_weight`` times the same on the window's composed motion (each pose in the window's first camera,
+    :func:`composed_motions`; its rotation as the mean squared difference of the matrices).
 
-    y_true, y_pred: (batch, T, 6) ``[t, r]``. DeepVO's loss with its weight kappa.
+    y_true, y_pred: (batch, T, 6) ``[t, r]``, ``r`` a rotation vector when ``composed_weight > 0``. DeepVO's loss
+    with its weight kappa. The composed term penalises an error that repeats along the window (a bias, which
+    integrates into ATE linearly) more than one that does not (REPRODUCE.md section 11, the error budget).
     """
 
-    def __init__(self, rotation_weight: float, name: str = "pose_loss", **kwargs):
+    def __init__(self, rotation_weight: float, composed_weight: float = 0.0, name: str = "pose_loss", **kwargs):
         super().__init__(name=name, **kwargs)
         self.rotation_weight = float(rotation_weight)
+        self.composed_weight = float(composed_weight)
 
     def call(self, y_true, y_pred):
         y_pred = ops.cast(y_pred, y_true.dtype)
         err = ops.square(y_true - y_pred)
-        return ops.mean(err[..., :3], axis=-1) + self.rotation_weight * ops.mean(err[..., 3:], axis=-1)
+        loss = ops.mean(err[..., :3], axis=-1) + self.rotation_weight * ops.mean(err[..., 3:], axis=-1)
+        if self.composed_weight:
+            t_true, r_true = composed_motions(y_true)
+            t_pred, r_pred = composed_motions(y_pred)
+            t_err = ops.mean(ops.square(t_true - t_pred), axis=-1)
+            r_err = ops.mean(ops.square(r_true - r_pred), axis=(-2, -1))
+            loss = loss + self.composed_weight * (t_err + self.rotation_weight * r_err)
+        return loss
 
     def get_config(self):
-        return {**super().get_config(), "rotation_weight": self.rotation_weight}
+        return {
+            **super().get_config(),
+            "rotation_weight": self.rotation_weight,
+            "composed_weight": self.composed_weight,
+        }
 
 
 class EpochSeeds(keras.callbacks.Callback):

@@ -120,6 +120,7 @@ RULES: dict[str, Rule] = {
     "train.window": COUNT,
     "train.window_stride": COUNT,
     "train.rotation_weight": NON_NEGATIVE,
+    "train.composed_weight": NON_NEGATIVE,
     "train.seeds": NON_NEGATIVE,
     "train.cpu_replicas": COUNT,
     "train.prefetch": COUNT,
@@ -219,6 +220,12 @@ def check_experiment(config: ExperimentConfig, path: Path) -> ExperimentConfig:
                 path,
                 f"train.modality_epochs.{modality} is not a modality; expected keys among {', '.join(MODALITIES)}",
             )
+    if config.train.composed_weight > 0 and config.train.rotation != "rotvec":
+        raise ConfigError(
+            path,
+            'train.composed_weight > 0 composes rotation vectors; it needs train.rotation = "rotvec". '
+            f"Received: train.rotation = {config.train.rotation!r}",
+        )
     sensor = config.synth.sensor
     if sensor.depth_max_m <= sensor.depth_min_m:
         raise ConfigError(

@@ -206,6 +206,8 @@ class TrainConfig:
     prefetch: int  # batches prepared ahead by tf.data
     runs_root: str  # runs/<experiment>/<split>/<modality>/seed<k>/
     augment: AugmentConfig = dataclasses.field(default_factory=_no_augmentation)
+    # + composed_weight * the same on the window's composed motion (keras_training.PoseLoss); 0 in configs before it
+    composed_weight: float = 0.0
     # "last": keep the last epoch's weights; "best_validation": the epoch of least validation loss (needs the
     # split's validation sequences)
     checkpoint: Checkpoint = "last"

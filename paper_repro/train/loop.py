@@ -173,7 +173,8 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             del sources
             gc.collect()
         model.compile(
-            optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=PoseLoss(cfg.train.rotation_weight)
+            optimizer=keras.optimizers.Adam(cfg.train.learning_rate),
+            loss=PoseLoss(cfg.train.rotation_weight, cfg.train.composed_weight),
         )
 
     backup = write_dir / "backup"

@@ -1,0 +1,77 @@
+"""Score trained networks on one validation sequence: ATE, per-frame RPE and the error-budget decomposition.
+
+    python tools/validation_probe.py --sequence data/study/val_fr1_desk2 --out results/study/selection/composed \\
+        NAME=MODEL.keras [NAME=MODEL.keras ...]
+
+Each model runs through ``paper-repro odometry`` (its own saved config), and its trajectory is scored against the
+sequence's ground truth with :func:`paper_repro.evaluate.evaluate_trajectory` and
+:func:`paper_repro.budget.decompose`; zero motion is scored on the same frames. Writes ``validation.json`` and, beside
+it, each model's run files (``config.toml``, ``history.csv``, ``summary.json``) under ``<out>/<NAME>/``. For choices
+made on validation sequences only (issue 13); never point it at a test sequence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro.atomic import atomic_write_text
+from paper_repro.budget import decompose
+from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sequence", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("models", nargs="+", help="NAME=path/to/model.keras")
+    args = parser.parse_args(argv)
+    gt = read_groundtruth(args.sequence / "groundtruth.txt")
+    records = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        est = None
+        for spec in args.models:
+            name, model = spec.split("=", 1)
+            path = Path(tmp) / f"{name}.txt"
+            cli = [sys.executable, "-m", "paper_repro", "--quiet", "odometry", "--model", model]
+            subprocess.run([*cli, "--sequence", str(args.sequence), "--out", str(path)], check=True)
+            est = read_trajectory(path)
+            metrics = evaluate_trajectory(gt, est)
+            parts = dataclasses.asdict(decompose(gt, est))
+            records[name] = {"model": model, **{k: metrics[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")}}
+            records[name].update({k: v for k, v in parts.items() if k != "ate_rmse_m"})
+            folder = args.out / name
+            folder.mkdir(parents=True, exist_ok=True)
+            for item in ("config.toml", "history.csv", "summary.json"):
+                if (Path(model).parent / item).is_file():
+                    shutil.copy2(Path(model).parent / item, folder / item)
+        assert est is not None
+        zero = Trajectory.from_poses(est.timestamps_s, np.tile(est.poses[0], (len(est), 1, 1)))
+        records["zero motion"] = {
+            k: evaluate_trajectory(gt, zero)[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
+        }
+    report = {"sequence": str(args.sequence), "data_source": "synthetic", "models": records}
+    atomic_write_text(args.out / "validation.json", json.dumps(report, indent=1) + "\n")
+    for name, r in records.items():
+        extra = (
+            f" | rot only {r['ate_rotation_only_m']:.3f} trans only {r['ate_translation_only_m']:.3f} "
+            f"gain t {r['gain_translation']:.2f} r {r['gain_rotation']:.2f}"
+            if "gain_rotation" in r
+            else ""
+        )
+        rpe = f"RPE {r['rpe_trans_m'] * 1e3:.1f} mm / {r['rpe_rot_deg']:.2f} deg"
+        print(f"{name:24s} ATE {r['ate_rmse_m']:.3f} m, {rpe}{extra}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
