@@ -26,15 +26,8 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from paper_repro.evaluate import absolute_trajectory_error
-from paper_repro.geometry import (
-    integrate_relative,
-    interpolate_poses,
-    invert,
-    pose_to_vector,
-    relative_poses,
-    rotation_angle_rad,
-)
+from paper_repro.evaluate import absolute_trajectory_error, relative_pose_error
+from paper_repro.geometry import integrate_relative, interpolate_poses, pose_to_vector, relative_poses
 from paper_repro.imu import imu_window_indices
 from paper_repro.tum.files import IMUData, Trajectory
 
@@ -46,17 +39,6 @@ def groundtruth_at(gt: Trajectory, timestamps_s: np.ndarray) -> Trajectory:
     stamps = np.asarray(timestamps_s, dtype=np.float64)
     stamps = stamps[(stamps >= gt.timestamps_s[0]) & (stamps <= gt.timestamps_s[-1])]
     return Trajectory.from_poses(stamps, interpolate_poses(stamps, gt.timestamps_s, gt.poses))
-
-
-def pair_errors(est: Trajectory, reference: Trajectory) -> tuple[float, float]:
-    """Per-frame RPE of ``est`` against ``reference`` at the same stamps: (translation rms m, rotation rms deg).
-
-    Pair by pair, without association (the two share their stamps), so it is the error that was put in.
-    """
-    err = invert(relative_poses(reference.poses)) @ relative_poses(est.poses)
-    trans = np.linalg.norm(err[:, :3, 3], axis=1)
-    rot = np.degrees(rotation_angle_rad(err))
-    return float(np.sqrt(np.mean(trans**2))), float(np.sqrt(np.mean(rot**2)))
 
 
 def perturbed_trajectory(
@@ -104,8 +86,9 @@ def ate_curve(
         for _ in range(draws):
             est = perturbed_trajectory(reference, rot_sigma, trans_sigma, rng)
             ates.append(absolute_trajectory_error(gt, est).ate_rmse_m)
-            trans_rms_m, rot_rms_deg = pair_errors(est, reference)
-            rpes.append(rot_rms_deg if kind == "rotation" else trans_rms_m)
+            # Against the reference at the same stamps, so the association is exact: the error that was put in.
+            measured = relative_pose_error(reference, est)
+            rpes.append(measured.rot_rmse_deg if kind == "rotation" else measured.trans_rmse_m)
         rpe.append(float(np.median(rpes)))
         median.append(float(np.median(ates)))
         low.append(float(np.percentile(ates, 10)))

@@ -138,7 +138,7 @@ class AtomicBackupAndRestore(keras.callbacks.BackupAndRestore):
     def on_train_begin(self, logs=None):
         try:
             super().on_train_begin(logs)
-        except (OSError, ValueError) as e:
+        except OSError as e:  # h5py's error for a truncated or corrupt file
             raise PaperReproError(
                 f"{self._weights_path}: the backup of an interrupted run cannot be read ({e}); delete "
                 f"{self.backup_dir} to start the run over (or train with --force)"

@@ -16,14 +16,13 @@ from paper_repro.budget import (
     decompose,
     groundtruth_at,
     gyro_relative_rotations,
-    pair_errors,
     perturbed_trajectory,
     required_rpe,
     with_rotations,
 )
 from paper_repro.config import load_experiment
 from paper_repro.errors import ConfigError, PaperReproError
-from paper_repro.evaluate import absolute_trajectory_error, evaluate_trajectory
+from paper_repro.evaluate import absolute_trajectory_error, evaluate_trajectory, relative_pose_error
 from paper_repro.geometry import integrate_relative, relative_poses
 from paper_repro.imu import ideal_imu
 from paper_repro.report.budget import make_budget
@@ -47,14 +46,16 @@ def test_no_error_gives_the_ground_truth(fr1_desk2, rng):
     est = perturbed_trajectory(reference, 0.0, 0.0, rng)
     np.testing.assert_allclose(est.positions_xyz_m, reference.positions_xyz_m, atol=1e-9)
     assert absolute_trajectory_error(gt, est).ate_rmse_m < 1e-3  # only the 10 Hz interpolation against the mocap rows
-    assert pair_errors(est, reference) == pytest.approx((0.0, 0.0), abs=1e-6)
+    same = relative_pose_error(reference, est)
+    assert (same.trans_rmse_m, same.rot_rmse_deg) == pytest.approx((0.0, 0.0), abs=1e-6)
 
 
-def test_pair_errors_measure_the_error_put_in(fr1_desk2, rng):
+def test_rpe_against_the_reference_measures_the_error_put_in(fr1_desk2, rng):
     _, reference = fr1_desk2
     sigma_deg, sigma_m = 0.4, 0.004
     est = perturbed_trajectory(reference, np.radians(sigma_deg), sigma_m, rng)
-    trans_m, rot_deg = pair_errors(est, reference)
+    measured = relative_pose_error(reference, est)
+    trans_m, rot_deg = measured.trans_rmse_m, measured.rot_rmse_deg
     assert trans_m == pytest.approx(sigma_m * np.sqrt(3), rel=0.1)
     assert rot_deg == pytest.approx(sigma_deg * np.sqrt(3), rel=0.1)
 

@@ -24,11 +24,9 @@ def add_train(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_train(args: argparse.Namespace) -> int:
-    from paper_repro.modalities import check_modality
     from paper_repro.train import train_runs
 
     cfg = load_config(args)
-    check_modality(args.modality)
     splits, seeds = splits_and_seeds(cfg, args)
     train_runs(cfg, splits, seeds, args.modality, force=args.force)
     return 0

@@ -33,13 +33,12 @@ from paper_repro.budget import (
     decompose,
     groundtruth_at,
     gyro_relative_rotations,
-    pair_errors,
     required_rpe,
     with_rotations,
 )
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import absolute_trajectory_error
+from paper_repro.evaluate import absolute_trajectory_error, relative_pose_error
 from paper_repro.imu import IMU_FILE, imu_samples_per_step
 from paper_repro.paths import results_dir
 from paper_repro.report.record import read_metrics
@@ -107,7 +106,7 @@ def sequence_budget(cfg: ExperimentConfig, entries: list[dict], sequence: str, g
         samples = imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz)
         rotations, pairs = gyro_relative_rotations(read_imu(imu_path), reference.timestamps_s, samples)
         with_gyro = with_rotations(reference, rotations, pairs)
-        _, gyro_rot_deg = pair_errors(with_gyro, reference)
+        gyro_rot_deg = relative_pose_error(reference, with_gyro).rot_rmse_deg
         record["gyro"] = {
             "imu": str(imu_path),
             "pairs": len(pairs),
