@@ -86,8 +86,16 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
         "matvec_float32",
         "matvec_bfloat16",
     }
+    for dtype, peak in record["matmul_peak"].items():  # the better of the peaks before and after the timing
+        assert peak["gflops"] == max(peak["gflops_before"], peak["gflops_after"]) > 0, dtype
+    bw = record["memory_bandwidth"]
+    assert bw["gbs"] == max(bw["gbs_before"], bw["gbs_after"]) > 0
     for mode, pairs in (("streaming", 1), ("windowed", 3)):
         section = record[mode]
+        for row in section["rows"]:
+            if "error" not in row:  # every limit is against the record's (best) peak
+                peak = record["matmul_peak"][row["peak_dtype"]]["gflops"]
+                assert row["limit_compute_pairs_per_s"] == pytest.approx(peak * 1e9 / row["flop_per_pair"])
         assert (section["modality"], section["image"], section["pairs_per_call"]) == ("fused", [48, 32], pairs)
         assert {(r["dtype"], r["layout"], r["variant"]) for r in section["rows"]} == {
             (d, lay, v) for d in ("float32", "bfloat16") for lay in ("ab", "ba") for v in ("graph", "xla")

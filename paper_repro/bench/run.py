@@ -64,10 +64,10 @@ def run_bench(
         record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90, repeats=1 if quick else 3)
     inference_sections = {"inference", *INFERENCE_MODES} & set(sections)
     measure_peak = "training" in sections or bool(inference_sections) or "matmul_peak" not in record
-    if measure_peak:  # the denominator of every fraction_of_peak
+    peak_sizes = (128, 256) if small else (1024, 2048, 4096)
+    if measure_peak:  # the denominator of every fraction_of_peak; measured again after the timed sections
         record["matmul_peak"] = {
-            dtype: matmul_peak_gflops(dtype, sizes=(128, 256) if small else (1024, 2048, 4096), repeats=repeats)
-            for dtype in ("float32", "bfloat16")
+            dtype: matmul_peak_gflops(dtype, sizes=peak_sizes, repeats=repeats) for dtype in ("float32", "bfloat16")
         }
     record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
     for dtype, r in record["matmul_peak"].items():
@@ -89,7 +89,6 @@ def run_bench(
                 cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
             )
         ]
-    _set_fractions_of_peak(record)
     modes = tuple(m for m in INFERENCE_MODES if m in sections)
     if modes:
         result = bench_inference_modes(
@@ -98,6 +97,26 @@ def run_bench(
         for mode in modes:
             common = {k: v for k, v in result.items() if k not in INFERENCE_MODES}
             record[mode] = {"profile": "paper", **common, **result[mode]}
+    if measure_peak:
+        # A shared host's speed drifts (up to 2x here): the limit is the better of the peaks measured before and
+        # after the timed sections, so no figure is judged against a moment when the host was slow.
+        for dtype, first in record["matmul_peak"].items():
+            last = matmul_peak_gflops(dtype, sizes=peak_sizes, repeats=repeats)
+            best = max(first, last, key=lambda r: r["gflops"])
+            record["matmul_peak"][dtype] = {
+                **best,
+                "gflops_before": first["gflops"],
+                "gflops_after": last["gflops"],
+            }
+            log(f"  matmul peak {dtype} after the timing: {last['gflops']:.1f}; limit {best['gflops']:.1f} GFLOP/s")
+    if measure_bandwidth and inference_sections:  # the same for the roofline's other denominator
+        first = record["memory_bandwidth"]
+        last = memory_bandwidth_gbs(size_mib=16 if small else 1024, repeats=repeats)
+        best = max(first, last, key=lambda r: r["gbs"])
+        record["memory_bandwidth"] = {**best, "gbs_before": first["gbs"], "gbs_after": last["gbs"]}
+        log(f"  memory bandwidth after the timed sections: {last['gbs']:.1f} GB/s; limit {best['gbs']:.1f}")
+    if measure_peak:
+        _set_fractions_of_peak(record, {"inference", "training", *modes} & set(sections))
     if "pipeline" in sections:
         record["input_pipeline"] = {
             "paper_profile": bench_pipeline(
@@ -129,14 +148,18 @@ def run_bench(
     return record
 
 
-def _set_fractions_of_peak(record: dict) -> None:
-    """Every model figure as a fraction of the record's matmul peak (bf16 rows against the bf16 peak), and each
-    inference figure's roofline where the record has the memory bandwidth."""
+def _set_fractions_of_peak(record: dict, sections: set[str]) -> None:
+    """The figures of ``sections`` (measured in this run) as fractions of the record's matmul peak (bf16 rows
+    against the bf16 peak), and each inference figure's roofline where the record has the memory bandwidth.
+    Sections kept from an earlier run keep the fractions of the peak measured with them."""
     peaks = {dtype: r["gflops"] for dtype, r in record["matmul_peak"].items()}
-    for row in record.get("inference", []):
+    for row in record.get("inference", []) if "inference" in sections else []:
         if "achieved_gflops" in row:
             row["fraction_of_peak"] = row["achieved_gflops"] / peaks[peak_dtype(row["policy"])]
         with_roofline(row, record["matmul_peak"], record.get("memory_bandwidth"))
-    for row in record.get("training", []):
+    for row in record.get("training", []) if "training" in sections else []:
         if "gflop_per_step" in row:
             row["fraction_of_peak"] = row["gflop_per_step"] / row["median_s"] / peaks["float32"]
+    for mode in sorted(set(INFERENCE_MODES) & sections):
+        for row in record[mode]["rows"]:
+            with_roofline(row, record["matmul_peak"], record.get("memory_bandwidth"))
