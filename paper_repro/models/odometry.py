@@ -38,9 +38,10 @@ from paper_repro.imu.windows import imu_samples_per_step
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
-from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
+from paper_repro.models.layers import ChannelNormalization, FoldTime, PairDifference, UnfoldTime
 
 FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
+PAIR_INPUTS: tuple[str, ...] = ("stacked", "difference")
 POSE_SIZE = 6  # [tx ty tz r1 r2 r3]
 IMU_CHANNELS = 6  # [ax ay az gx gy gz]
 
@@ -81,6 +82,9 @@ class OdometryModel(PaperModel):
         dropout: rate on the features entering the pose LSTM and on its output, in [0, 1).
         image_height, image_width: frame size in pixels.
         imu_samples: IMU samples per step (the paper: 10).
+        pair_input: "stacked" (the paper: frames t and t+1 on channels) or "difference" (frame t, then
+            gain x (frame t+1 - frame t), :class:`PairDifference`; depth's change is 0 where either has no depth).
+        rgb_difference_gain, depth_difference_gain: the gains of "difference" (RGB after the mean subtraction).
         dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
             "mixed_float16"; None: Keras' global policy) for every layer; the input statistics and the pose head
             stay float32.
@@ -102,11 +106,20 @@ class OdometryModel(PaperModel):
         image_height: int,
         image_width: int,
         imu_samples: int,
+        pair_input: str = "stacked",
+        rgb_difference_gain: float = 1.0,
+        depth_difference_gain: float = 1.0,
         dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
     ):
         _check_modality(modality)
+        if pair_input not in PAIR_INPUTS:
+            raise ModelError(f"pair_input must be one of {', '.join(PAIR_INPUTS)}. Received: pair_input={pair_input!r}")
+        gains = {"rgb_difference_gain": rgb_difference_gain, "depth_difference_gain": depth_difference_gain}
+        for key, gain in gains.items():
+            if isinstance(gain, bool) or not isinstance(gain, int | float) or not gain > 0:
+                raise ModelError(f"{key} must be a positive number. Received: {key}={gain!r}")
         rgb_layers = conv_layer_specs(rgb_layers, "model.rgb_layers")
         depth_layers = conv_layer_specs(depth_layers, "model.depth_layers")
         if feature_reduction not in FEATURE_REDUCTIONS:
@@ -134,6 +147,9 @@ class OdometryModel(PaperModel):
             x = inputs[key] = keras.Input(shape=(None, image_height, image_width, channels), name=key)
             if key == "rgb":  # the paper: "subtracting the mean RGB values of the training set"
                 x = ChannelNormalization(3, groups=2, standardize=False, name=STATISTICS_NAMES["rgb"])(x)
+            if pair_input == "difference":
+                gain = rgb_difference_gain if key == "rgb" else depth_difference_gain
+                x = PairDifference(channels // 2, gain, masked=key == "depth", name=f"{key}_pair_difference")(x)
             encoder = encoder_cls(
                 layers,
                 image_height=image_height,
@@ -194,6 +210,9 @@ class OdometryModel(PaperModel):
         self.image_height = image_height
         self.image_width = image_width
         self.imu_samples = imu_samples
+        self.pair_input = pair_input
+        self.rgb_difference_gain = float(rgb_difference_gain)
+        self.depth_difference_gain = float(depth_difference_gain)
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -217,6 +236,9 @@ class OdometryModel(PaperModel):
                 "image_height": self.image_height,
                 "image_width": self.image_width,
                 "imu_samples": self.imu_samples,
+                "pair_input": self.pair_input,
+                "rgb_difference_gain": self.rgb_difference_gain,
+                "depth_difference_gain": self.depth_difference_gain,
                 "dtype": resolve_dtype(self.dtype_policy),
             }
         )
@@ -257,6 +279,9 @@ def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samp
         image_height=image_height,
         image_width=image_width,
         imu_samples=imu_samples,
+        pair_input=model_cfg.pair_input,
+        rgb_difference_gain=model_cfg.rgb_difference_gain,
+        depth_difference_gain=model_cfg.depth_difference_gain,
         dtype=model_cfg.dtype_policy,
     )
 
