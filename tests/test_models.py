@@ -28,6 +28,7 @@ from paper_repro.models import (
     set_input_statistics,
 )
 from paper_repro.models.summary import encoder_table, parameter_counts
+from paper_repro.train import pretrained_sources
 
 from .conftest import REPO, TINY, TINY_HW
 
@@ -336,6 +337,8 @@ def _layers(*specs):
         ({"pose_lstm_units": 0}, "pose_lstm_units must be a positive integer. Received: pose_lstm_units=0"),
         ({"pair_input": "flow"}, "pair_input must be one of stacked, difference. Received: pair_input='flow'"),
         ({"depth_difference_gain": 0.0}, "depth_difference_gain must be a positive number. Received: .*=0.0"),
+        ({"rgbd_fusion": "mid"}, "rgbd_fusion must be one of late, early. Received: rgbd_fusion='mid'"),
+        ({"early_depth_scale": -1.0}, "early_depth_scale must be a positive number"),
     ],
 )
 def test_bad_arguments_are_clear_errors(tiny, changes, expected):
@@ -453,3 +456,55 @@ def test_difference_input_is_another_function_that_saves_and_loads(tiny, rng, tm
     loaded = keras.models.load_model(tmp_path / "model.keras")
     assert (loaded.pair_input, loaded.rgb_difference_gain, loaded.depth_difference_gain) == ("difference", 8.0, 20.0)
     np.testing.assert_array_equal(keras.ops.convert_to_numpy(loaded(x, training=False)), expected)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Early RGB-D fusion (a deviation): one CNN on RGB and depth stacked
+
+
+def test_early_fusion_is_one_cnn_on_eight_channels_that_initialises_the_fused_network(tiny, rng, tmp_path):
+    early = {"rgbd_fusion": "early", "early_depth_scale": 100.0}
+    rgbd = _build(tiny, "rgbd", **early)
+    names = [layer.name for layer in rgbd.layers]
+    assert "rgbd_encoder" in names and "rgb_encoder" not in names and "depth_encoder" not in names
+    assert rgbd.get_layer("rgbd_encoder").inputs[0].shape[-1] == 8
+    _randomise(rgbd, rng)
+    x = _inputs(rng, "rgbd", 2)
+    # depth enters as metres x early_depth_scale: the same network with depth / 2 and the scale x 2 is unchanged
+    twice = OdometryModel.from_config({**rgbd.get_config(), "early_depth_scale": 200.0})
+    twice.set_weights(rgbd.get_weights())
+    half = {**x, "depth": x["depth"] / 2}
+    np.testing.assert_allclose(
+        keras.ops.convert_to_numpy(twice(half, training=False)),
+        keras.ops.convert_to_numpy(rgbd(x, training=False)),
+        rtol=1e-4,
+        atol=1e-5,
+    )
+    imu = _build(tiny, "imu", **early)
+    _randomise(imu, rng)
+    fused = _build(tiny, "fused", **early)
+    copied = initialize_from_pretrained(fused, {"rgbd": rgbd, "imu": imu})
+    assert any(p.startswith("rgbd_encoder/") for p in copied) and any("rgb_normalization" in p for p in copied)
+    for v in fused.get_layer("rgbd_encoder").weights:
+        source = next(w for w in rgbd.get_layer("rgbd_encoder").weights if w.path == v.path)
+        np.testing.assert_array_equal(v.numpy(), source.numpy())
+    with pytest.raises(ModelError, match=r"needs exactly one pretrained model .* \(rgbd, imu\)"):
+        initialize_from_pretrained(fused, {"rgb": rgbd, "depth": rgbd, "imu": imu})
+    fused.save(tmp_path / "fused.keras")
+    loaded = keras.models.load_model(tmp_path / "fused.keras")
+    assert (loaded.rgbd_fusion, loaded.early_depth_scale) == ("early", 100.0)
+    xf = _inputs(rng, "fused", 2)
+    np.testing.assert_array_equal(
+        keras.ops.convert_to_numpy(loaded(xf, training=False)), keras.ops.convert_to_numpy(fused(xf, training=False))
+    )
+    # single-modality networks are the same under either setting
+    assert [w.path for w in _build(tiny, "rgb", **early).weights] == [w.path for w in _build(tiny, "rgb").weights]
+
+
+def test_pretrained_sources_follow_the_fusion_setting(tiny):
+    assert pretrained_sources(tiny, "fused") == ("rgb", "depth", "imu")
+    assert pretrained_sources(tiny, "rgbd") == ("rgb", "depth")
+    assert pretrained_sources(tiny, "rgb") == ()
+    early = dataclasses.replace(tiny, model=dataclasses.replace(tiny.model, rgbd_fusion="early"))
+    assert pretrained_sources(early, "fused") == ("rgbd", "imu")
+    assert pretrained_sources(early, "rgbd") == ()

@@ -24,6 +24,7 @@ Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distrib
 Checkpoint = Literal["last", "best_validation"]
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 PairInput = Literal["stacked", "difference"]  # paper_repro.models.odometry
+RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry
 DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
 InferencePolicy = Literal["bfloat16"]  # paper_repro.models.base: predict only, weights cast once
 PredictDTypePolicy = Literal["trained", DTypePolicy, InferencePolicy]  # "trained": the policy it was trained under
@@ -296,6 +297,11 @@ class ModelConfig:
     pair_input: PairInput = "stacked"
     rgb_difference_gain: float = 1.0
     depth_difference_gain: float = 1.0
+    # Where the rgbd and fused networks join RGB and depth: "late" (the paper: two CNNs, features joined after
+    # conv6) or "early" (a deviation: one CNN, rgb_layers, on both stacked; its rgbd network trains from scratch and
+    # initialises the fused one). early_depth_scale: depth in metres x this beside the mean-subtracted RGB levels.
+    rgbd_fusion: RGBDFusion = "late"
+    early_depth_scale: float = 1.0
 
 
 @dataclasses.dataclass(frozen=True)

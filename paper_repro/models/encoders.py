@@ -182,6 +182,17 @@ class DepthEncoder(ConvEncoder):
 
 
 @keras.saving.register_keras_serializable(package="paper_repro")
+class RGBDEncoder(ConvEncoder):
+    """Early RGB-D fusion (a deviation, ``model.rgbd_fusion = "early"``): one CNN of Table I's pattern on the
+    two RGB frames and the two depth maps stacked on channels, ``(H, W, 8)``, so that its first layers can pair
+    each pixel's image motion with its depth. The paper fuses the RGB and depth CNNs only after conv6."""
+
+    input_channels = 8
+    config_key = "model.rgb_layers"
+    default_name = "rgbd_encoder"
+
+
+@keras.saving.register_keras_serializable(package="paper_repro")
 class IMUEncoder(PaperModel):
     """A stacked LSTM over the IMU samples of one frame interval.
 

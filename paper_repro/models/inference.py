@@ -107,10 +107,13 @@ class InferenceNetwork:
         self._rgb_mean = None
         if "rgb" in self.input_names:
             self._rgb_mean = weights.keep(float32_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
-        self._convs: dict[str, list[ConvWeights]] = {}
-        for key in ("rgb", "depth"):
-            if key in self.input_names:
-                self._convs[key] = weights.conv_stack(model.get_layer(ENCODER_NAMES[key]), key)
+        self._convs: dict[str, list[ConvWeights]] = {}  # per encoder: "rgb", "depth", or "rgbd" (early fusion)
+        images: list[str] = [key for key in ("rgb", "depth") if key in self.input_names]
+        self._early_depth_scale = None
+        if model.rgbd_fusion == "early" and len(images) == 2:
+            images, self._early_depth_scale = ["rgbd"], model.early_depth_scale
+        for key in images:
+            self._convs[key] = weights.conv_stack(model.get_layer(ENCODER_NAMES[key]), key)
         self._imu_lstm: list[LSTMWeights] = []
         if "imu" in self.input_names:
             stats = model.get_layer(STATISTICS_NAMES["imu"])
@@ -213,13 +216,20 @@ class InferenceNetwork:
         """``(N, ...)`` per-pair inputs -> ``(N, F)`` features in the compute dtype (the pose LSTM's input)."""
         cdt = self.compute_dtype
         parts = []
-        for key, convs in self._convs.items():
+        frames: dict[str, tf.Tensor] = {}
+        for key in ("rgb", "depth"):
+            if key not in self.input_names:
+                continue
             x = inputs[key]
             if key == "rgb":
                 x = x - tf.tile(self._rgb_mean, (2,))
             if key in self._pair_gains:
                 x = pair_difference(x, x.shape[-1] // 2, self._pair_gains[key], masked=key == "depth")
-            x = tf.cast(x, cdt)
+            frames[key] = x
+        if self._early_depth_scale is not None:
+            frames = {"rgbd": tf.concat([frames["rgb"], frames["depth"] * self._early_depth_scale], axis=-1)}
+        for key, convs in self._convs.items():
+            x = tf.cast(frames[key], cdt)
             for conv in convs:
                 x = tf.nn.conv2d(x, conv.kernel, strides=conv.stride, padding="SAME")
                 x = tf.nn.bias_add(x, conv.bias)

@@ -37,16 +37,22 @@ from paper_repro.errors import ModelError
 from paper_repro.imu.windows import imu_samples_per_step
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
-from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
+from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBDEncoder, RGBEncoder, conv_layer_specs
 from paper_repro.models.layers import ChannelNormalization, FoldTime, PairDifference, UnfoldTime
 
 FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
 PAIR_INPUTS: tuple[str, ...] = ("stacked", "difference")
+RGBD_FUSIONS: tuple[str, ...] = ("late", "early")
 POSE_SIZE = 6  # [tx ty tz r1 r2 r3]
 IMU_CHANNELS = 6  # [ax ay az gx gy gz]
 
 # Layer names in the odometry model, used by set_input_statistics and initialize_from_pretrained.
-ENCODER_NAMES: dict[str, str] = {"rgb": "rgb_encoder", "depth": "depth_encoder", "imu": "imu_encoder"}
+ENCODER_NAMES: dict[str, str] = {
+    "rgb": "rgb_encoder",
+    "depth": "depth_encoder",
+    "rgbd": "rgbd_encoder",  # model.rgbd_fusion = "early": one CNN on RGB and depth together
+    "imu": "imu_encoder",
+}
 STATISTICS_NAMES: dict[str, str] = {"rgb": "rgb_normalization", "imu": "imu_normalization", "pose": "pose"}
 
 __all__ = [
@@ -85,6 +91,10 @@ class OdometryModel(PaperModel):
         pair_input: "stacked" (the paper: frames t and t+1 on channels) or "difference" (frame t, then
             gain x (frame t+1 - frame t), :class:`PairDifference`; depth's change is 0 where either has no depth).
         rgb_difference_gain, depth_difference_gain: the gains of "difference" (RGB after the mean subtraction).
+        rgbd_fusion: where a model with RGB and depth joins them: "late" (the paper: an RGB CNN and a depth CNN,
+            their conv6 features concatenated) or "early" (a deviation: one :class:`RGBDEncoder` over the RGB
+            frames and the depth maps stacked on channels, with ``rgb_layers``).
+        early_depth_scale: "early" only: depth enters beside the mean-subtracted RGB levels as metres x this.
         dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
             "mixed_float16"; None: Keras' global policy) for every layer; the input statistics and the pose head
             stay float32.
@@ -109,6 +119,8 @@ class OdometryModel(PaperModel):
         pair_input: str = "stacked",
         rgb_difference_gain: float = 1.0,
         depth_difference_gain: float = 1.0,
+        rgbd_fusion: str = "late",
+        early_depth_scale: float = 1.0,
         dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
@@ -116,7 +128,15 @@ class OdometryModel(PaperModel):
         _check_modality(modality)
         if pair_input not in PAIR_INPUTS:
             raise ModelError(f"pair_input must be one of {', '.join(PAIR_INPUTS)}. Received: pair_input={pair_input!r}")
-        gains = {"rgb_difference_gain": rgb_difference_gain, "depth_difference_gain": depth_difference_gain}
+        if rgbd_fusion not in RGBD_FUSIONS:
+            raise ModelError(
+                f"rgbd_fusion must be one of {', '.join(RGBD_FUSIONS)}. Received: rgbd_fusion={rgbd_fusion!r}"
+            )
+        gains = {
+            "rgb_difference_gain": rgb_difference_gain,
+            "depth_difference_gain": depth_difference_gain,
+            "early_depth_scale": early_depth_scale,
+        }
         for key, gain in gains.items():
             if isinstance(gain, bool) or not isinstance(gain, int | float) or not gain > 0:
                 raise ModelError(f"{key} must be a positive number. Received: {key}={gain!r}")
@@ -137,11 +157,8 @@ class OdometryModel(PaperModel):
         name = name or f"{modality}_odometry"
 
         inputs: dict[str, keras.KerasTensor] = {}
-        features = []
-        for key, encoder_cls, layers, channels in (
-            ("rgb", RGBEncoder, rgb_layers, 6),
-            ("depth", DepthEncoder, depth_layers, 2),
-        ):
+        frames: dict[str, keras.KerasTensor] = {}  # each image input, prepared for its CNN
+        for key, channels in (("rgb", 6), ("depth", 2)):
             if key not in used:
                 continue
             x = inputs[key] = keras.Input(shape=(None, image_height, image_width, channels), name=key)
@@ -150,8 +167,16 @@ class OdometryModel(PaperModel):
             if pair_input == "difference":
                 gain = rgb_difference_gain if key == "rgb" else depth_difference_gain
                 x = PairDifference(channels // 2, gain, masked=key == "depth", name=f"{key}_pair_difference")(x)
-            encoder = encoder_cls(
-                layers,
+            frames[key] = x
+        early = rgbd_fusion == "early" and len(frames) == 2
+        if early:
+            depth = keras.layers.Rescaling(early_depth_scale, name="depth_scale", dtype="float32")(frames["depth"])
+            frames = {"rgbd": keras.layers.Concatenate(name="rgbd_stack", dtype="float32")([frames["rgb"], depth])}
+        encoder_classes = {"rgb": RGBEncoder, "depth": DepthEncoder, "rgbd": RGBDEncoder}
+        features = []
+        for key, x in frames.items():
+            encoder = encoder_classes[key](
+                depth_layers if key == "depth" else rgb_layers,
                 image_height=image_height,
                 image_width=image_width,
                 batch_norm=batch_norm,
@@ -163,7 +188,8 @@ class OdometryModel(PaperModel):
                 y = keras.layers.Flatten(name=f"{key}_flatten", dtype=dtype_policy)(y)
             else:
                 y = keras.layers.GlobalAveragePooling2D(name=f"{key}_avgpool", dtype=dtype_policy)(y)
-            features.append(UnfoldTime(name=f"{key}_unfold_time")([y, inputs[key]]))
+            reference = inputs["rgb" if key == "rgbd" else key]  # for the batch and time sizes
+            features.append(UnfoldTime(name=f"{key}_unfold_time")([y, reference]))
         if "imu" in used:
             x = inputs["imu"] = keras.Input(shape=(None, imu_samples, IMU_CHANNELS), name="imu")
             x = ChannelNormalization(IMU_CHANNELS, name=STATISTICS_NAMES["imu"])(x)
@@ -213,6 +239,8 @@ class OdometryModel(PaperModel):
         self.pair_input = pair_input
         self.rgb_difference_gain = float(rgb_difference_gain)
         self.depth_difference_gain = float(depth_difference_gain)
+        self.rgbd_fusion = rgbd_fusion
+        self.early_depth_scale = float(early_depth_scale)
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -239,6 +267,8 @@ class OdometryModel(PaperModel):
                 "pair_input": self.pair_input,
                 "rgb_difference_gain": self.rgb_difference_gain,
                 "depth_difference_gain": self.depth_difference_gain,
+                "rgbd_fusion": self.rgbd_fusion,
+                "early_depth_scale": self.early_depth_scale,
                 "dtype": resolve_dtype(self.dtype_policy),
             }
         )
@@ -282,6 +312,8 @@ def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samp
         pair_input=model_cfg.pair_input,
         rgb_difference_gain=model_cfg.rgb_difference_gain,
         depth_difference_gain=model_cfg.depth_difference_gain,
+        rgbd_fusion=model_cfg.rgbd_fusion,
+        early_depth_scale=model_cfg.early_depth_scale,
         dtype=model_cfg.dtype_policy,
     )
 
@@ -402,12 +434,14 @@ def initialize_from_pretrained(model: keras.Model, sources: Mapping[str, keras.M
                 f"the pretrained model given for {key!r} ({source.name}) has no layer {ENCODER_NAMES[key]!r}"
             )
         copied += _copy_weights(model.get_layer(ENCODER_NAMES[key]), source_encoder, key)
-        if key in STATISTICS_NAMES:
-            target_stats = model.get_layer(STATISTICS_NAMES[key])
-            source_stats = _layer_or_none(source, STATISTICS_NAMES[key])
+        stats_key = "rgb" if key == "rgbd" else key  # the early RGB-D encoder reads the mean-subtracted RGB
+        if stats_key in STATISTICS_NAMES:
+            target_stats = model.get_layer(STATISTICS_NAMES[stats_key])
+            source_stats = _layer_or_none(source, STATISTICS_NAMES[stats_key])
             if source_stats is None:
                 raise ModelError(
-                    f"the pretrained model given for {key!r} ({source.name}) has no layer {STATISTICS_NAMES[key]!r}"
+                    f"the pretrained model given for {key!r} ({source.name}) has no layer "
+                    f"{STATISTICS_NAMES[stats_key]!r}"
                 )
             copied += _copy_weights(target_stats, source_stats, key)
     return tuple(copied)

@@ -205,7 +205,8 @@ def format_summary(summary: dict) -> str:
             f"Parameters per model at {inp['image_width']} x {inp['image_height']}, {inp['imu_samples']} IMU samples "
             f"per step, feature reduction {summary['feature_reduction']!r}:"
         )
-        encoders = [e for e in ("rgb_encoder", "depth_encoder", "imu_encoder") if any(e in c for c in models.values())]
+        names = ("rgb_encoder", "depth_encoder", "rgbd_encoder", "imu_encoder")
+        encoders = [e for e in names if any(e in c for c in models.values())]
         table = [
             (
                 "model",

@@ -26,6 +26,7 @@ from paper_repro.train.networks import (
     inference_model,
     load_trained,
     pose_loss,
+    pretrained_sources,
 )
 from paper_repro.train.run_folder import (
     RUN_ENTRIES,
@@ -38,6 +39,7 @@ from paper_repro.train.run_folder import (
 __all__ = [
     "AUGMENT_KEY_STRIDE",
     "PRETRAINED_SOURCES",
+    "pretrained_sources",
     "RUN_ENTRIES",
     "RUN_MARKERS",
     "TrainResult",

@@ -25,7 +25,7 @@ from paper_repro.keras_training import AtomicBackupAndRestore, AtomicModelCheckp
 from paper_repro.memory import release_memory
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
 from paper_repro.paths import run_dir
-from paper_repro.train.networks import PRETRAINED_SOURCES, build_experiment_model, inference_model, load_trained
+from paper_repro.train.networks import build_experiment_model, inference_model, load_trained, pretrained_sources
 from paper_repro.train.run_folder import (
     best_so_far,
     check_same_training,
@@ -164,8 +164,8 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     with strategy.scope():
         model = build_experiment_model(cfg, modality)
         models.set_input_statistics(model, **stats)
-        if modality in PRETRAINED_SOURCES:
-            sources = {m: load_trained(cfg, split, m, seed) for m in PRETRAINED_SOURCES[modality]}
+        if pretrained_sources(cfg, modality):
+            sources = {m: load_trained(cfg, split, m, seed) for m in pretrained_sources(cfg, modality)}
             models.initialize_from_pretrained(model, sources)
             _logger.info(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
             # The source networks are copied; holding them through training would keep their weights in memory

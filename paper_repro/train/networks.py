@@ -12,7 +12,16 @@ from paper_repro.errors import PaperReproError
 from paper_repro.keras_training import PoseLoss
 from paper_repro.weights import trained_model_path
 
+# The paper's procedure: the single-modality networks first, their encoders the fusion networks' start.
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
+# model.rgbd_fusion = "early": the rgbd network's one RGB-D encoder trains from scratch and starts the fused one.
+EARLY_FUSION_SOURCES = {"rgbd": (), "fused": ("rgbd", "imu")}
+
+
+def pretrained_sources(cfg: ExperimentConfig, modality: str) -> tuple[str, ...]:
+    """The trained networks whose encoders initialise ``modality``'s (none for a network trained from scratch)."""
+    table = EARLY_FUSION_SOURCES if cfg.model.rgbd_fusion == "early" else PRETRAINED_SOURCES
+    return table.get(modality, ())
 
 
 def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: DTypePolicy | None = None):
