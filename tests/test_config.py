@@ -54,6 +54,9 @@ def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
         ("", ["train.nope=1"], "unknown key train.'nope'"),
         ("[data\n", [], "not valid TOML"),
         ("", ["splits.fr1.window_stride=-1"], "splits.fr1.window_stride must be >= 0"),
+        ("", ["train.augment.frame_steps=[1, 0]"], "train.augment.frame_steps[1] must be >= 1"),
+        ("", ["train.augment.frame_steps=[]"], "train.augment.frame_steps must not be empty"),
+        ("", ["model.early_depth_scale=0"], "model.early_depth_scale must be > 0"),
     ],
 )
 def test_bad_configs_name_the_file_and_key(tmp_path, text, overrides, expected):
@@ -95,6 +98,8 @@ def test_split_errors_name_the_file_the_config_came_from(tmp_path):
         ("model.feature_reduction=max", "model.feature_reduction must be one of 'flatten', 'avgpool'"),
         ("predict.dtype_policy=float64", "predict.dtype_policy must be one of 'trained', 'float32', "),
         ("train.checkpoint=1", "train.checkpoint must be a string. Received: 1"),
+        ("model.rgbd_fusion=mid", "model.rgbd_fusion must be one of 'late', 'early'. Received: 'mid'"),
+        ("model.pair_input=flow", "model.pair_input must be one of 'stacked', 'difference'. Received: 'flow'"),
     ],
 )
 def test_choices_are_checked_at_load(override, message):

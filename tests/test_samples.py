@@ -360,3 +360,29 @@ def test_statistics_come_from_the_training_sequences_only(tum, tmp_path, monkeyp
     for key, value in expected.items():
         np.testing.assert_allclose(moved[key], value, rtol=1e-4, atol=1e-6, err_msg=key)
         assert not np.allclose(moved[key], held[key], rtol=1e-3), key
+
+
+@pytest.mark.parametrize("rotation", ["rotvec", "euler"])
+def test_a_frame_step_pairs_frames_i_and_i_plus_step_with_their_motion(desk, tmp_path, rotation):
+    cfg = _cfg(tmp_path, "data.image_height=480", "data.image_width=640", f'train.rotation="{rotation}"')
+    s = data.load_sequence_samples(desk, cfg)
+    cache = data.build_frame_cache(s, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
+    rgb = [_raw_rgb(desk / f) for f in s.rgb_files]
+    units = [_raw_depth_units(desk / f) for f in s.depth_files]
+    source = data.WindowSource([s], [cache], 1, ("rgb", "depth"), rotation)
+    expected = _motion_vectors(s.frame_poses[[0, 2]], np.arange(1), rotation)  # frame 0 to frame 2
+    for start in (0, 1):
+        assert source.can_step(0, start, 1, 2)
+        w = source.window_arrays(0, start, 1, step=2)
+        np.testing.assert_array_equal(w["rgb"][0, ..., :3], rgb[start])
+        np.testing.assert_array_equal(w["rgb"][0, ..., 3:], rgb[start + 2])
+        np.testing.assert_allclose(w["depth"][0, ..., 1], units[start + 2] / 5000.0, rtol=1e-6, atol=0)
+        if start == 0:
+            np.testing.assert_allclose(w["pose"][0], expected[0], atol=1e-5)
+    # step 1 is the plain window; no room past the last pair; the IMU has no samples for a longer step
+    np.testing.assert_array_equal(source.window_arrays(0, 1, 1, step=1)["rgb"], source.window_arrays(0, 1, 1)["rgb"])
+    assert not source.can_step(0, 2, 1, 2) and not source.can_step(0, 0, 2, 2)
+    with pytest.raises(ValueError, match="no 2 consecutive pairs"):
+        source.window_arrays(0, 2, 1, step=2)
+    with pytest.raises(ValueError, match="only step 1"):
+        data.WindowSource([s], [cache], 1, ("rgb", "imu")).window_arrays(0, 0, 1, step=2)

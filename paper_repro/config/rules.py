@@ -131,6 +131,7 @@ RULES: dict[str, Rule] = {
     "train.augment.contrast": PROBABILITY,
     "train.augment.color": PROBABILITY,
     "train.augment.noise_sigma": NON_NEGATIVE,
+    "train.augment.frame_steps": COUNT,
     "predict.batch_size": COUNT,
     "evaluate.max_diff_s": POSITIVE,
     "baseline.opencv_rate_hz": POSITIVE,
@@ -177,7 +178,7 @@ PAIRS = (
     "budget.translation_rpe_m",
 )
 VECTORS = ("imu.bias_acc", "imu.bias_gyro", "imu.gravity_world")
-NON_EMPTY = ("train.seeds", "splits.*.train", "splits.*.test")
+NON_EMPTY = ("train.seeds", "train.augment.frame_steps", "splits.*.train", "splits.*.test")
 
 
 def _rule_key(key: str) -> str:

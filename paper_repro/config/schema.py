@@ -185,6 +185,9 @@ class AugmentConfig:
     contrast: float = 0.0  # contrast about the window's mean drawn from [1 - c, 1 + c]
     color: float = 0.0  # per-channel gain drawn from [1 - c, 1 + c]
     noise_sigma: float = 0.0  # Gaussian noise per pixel, 8-bit levels
+    # Pairs of frames this many 10 Hz frames apart, drawn uniformly per window (1: consecutive, the paper; the
+    # target is the motion between the two frames). Networks without the IMU only: its samples are per 10 Hz step.
+    frame_steps: tuple[int, ...] = (1,)
 
 
 def _no_augmentation() -> AugmentConfig:

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from paper_repro import geometry
 from paper_repro.data.frame_cache import FrameCache
 from paper_repro.data.samples import SequenceSamples
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
@@ -27,6 +28,7 @@ class WindowSource:
     caches: Sequence[FrameCache | None]  # None for a sequence whose inputs read no frames (IMU only)
     window: int
     inputs: tuple[str, ...]
+    rotation: str = "rotvec"  # the targets' rotation parameterisation (train.rotation), to compose frame steps
 
     def _cache(self, seq: int) -> FrameCache:
         cache = self.caches[seq]
@@ -34,28 +36,58 @@ class WindowSource:
             raise ValueError(f"sequence {seq}: the inputs {self.inputs} read frames, but it has no frame cache")
         return cache
 
-    def window_arrays(self, seq: int, start: int, length: int | None = None) -> dict[str, np.ndarray]:
+    def window_arrays(self, seq: int, start: int, length: int | None = None, step: int = 1) -> dict[str, np.ndarray]:
         """Inputs and target of ``length`` (default ``window``) pairs from pair ``start`` of sequence ``seq``.
 
-        rgb: (T, H, W, 6) uint8, frames i and i+1 stacked on channels; depth: (T, H, W, 2) float32 metres;
-        imu: (T, S, 6) float32; pose: (T, 6) float32 target.
+        rgb: (T, H, W, 6) uint8, frames i and i+step stacked on channels; depth: (T, H, W, 2) float32 metres;
+        imu: (T, S, 6) float32; pose: (T, 6) float32 target. With ``step`` > 1 (``train.augment.frame_steps``)
+        each pair spans ``step`` consecutive pairs (:meth:`can_step` says where), its target their composed motion;
+        inputs without the IMU only.
         """
         t = self.window if length is None else length
         s = self.samples[seq]
-        first = s.pair_first[start : start + t]
-        out: dict[str, np.ndarray] = {"pose": s.pair_targets[start : start + t].astype(np.float32)}
+        if step != 1:
+            if "imu" in self.inputs:
+                raise ValueError(f"frame step {step}: the IMU samples are per 10 Hz step; only step 1 has them")
+            if not self.can_step(seq, start, t, step):
+                raise ValueError(f"sequence {seq}: no {t * step} consecutive pairs with targets from pair {start}")
+        spans = start + step * np.arange(t)  # the first of the consecutive pairs each of the window's pairs spans
+        first = s.pair_first[spans]
+        rotation = self.rotation
+        if step == 1:
+            pose = s.pair_targets[start : start + t]
+        else:
+            steps = geometry.vector_to_pose(s.pair_targets[start : start + t * step], rotation).reshape(t, step, 4, 4)
+            composed = steps[:, 0]
+            for k in range(1, step):
+                composed = composed @ steps[:, k]
+            pose = geometry.pose_to_vector(composed, rotation)
+        out: dict[str, np.ndarray] = {"pose": pose.astype(np.float32)}
         if "rgb" in self.inputs:
-            frames = np.asarray(self._cache(seq).rgb[first[0] : first[-1] + 2])
+            frames = np.asarray(self._cache(seq).rgb[first[0] : first[-1] + step + 1])
             local = first - first[0]
-            out["rgb"] = np.concatenate([frames[local], frames[local + 1]], axis=-1)
+            out["rgb"] = np.concatenate([frames[local], frames[local + step]], axis=-1)
         if "depth" in self.inputs:
-            frames = np.asarray(self._cache(seq).depth_units[first[0] : first[-1] + 2]).astype(np.float32)
+            frames = np.asarray(self._cache(seq).depth_units[first[0] : first[-1] + step + 1]).astype(np.float32)
             frames *= np.float32(1.0 / DEPTH_UNITS_PER_M)
             local = first - first[0]
-            out["depth"] = np.stack([frames[local], frames[local + 1]], axis=-1)
+            out["depth"] = np.stack([frames[local], frames[local + step]], axis=-1)
         if "imu" in self.inputs:
             out["imu"] = s.pair_imu[start : start + t]
         return out
+
+    def can_step(self, seq: int, start: int, length: int, step: int) -> bool:
+        """Whether the ``length * step`` pairs from ``start`` are consecutive, in one segment, all with targets."""
+        s = self.samples[seq]
+        n = length * step
+        if start + n > s.n_pairs:
+            return False
+        pairs = slice(start, start + n)
+        return bool(
+            s.pair_segment[start] == s.pair_segment[start + n - 1]
+            and s.pair_first[start + n - 1] - s.pair_first[start] == n - 1
+            and s.pair_has_target[pairs].all()
+        )
 
 
 def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameCache]) -> dict[str, np.ndarray]:

@@ -23,6 +23,7 @@ def make_dataset(
     *,
     augment: Callable[[dict[str, np.ndarray], int], dict[str, np.ndarray]] | None = None,
     keys: np.ndarray | None = None,
+    frame_step: Callable[[int], int] | None = None,
 ):
     """A tf.data pipeline of (inputs dict, pose target) batches in the given order.
 
@@ -30,6 +31,8 @@ def make_dataset(
     frames are gathered from the memory-mapped cache by a parallel, order-preserving map. ``augment(arrays,
     key)`` transforms each window, with ``keys[k]`` (default ``k``) the key of the k-th window of ``order``:
     the caller derives its random draws from that key, so they do not depend on threads or on resuming.
+    ``frame_step(key)`` likewise picks the window's frame step (``WindowSource.window_arrays``); a window without
+    room for it takes step 1.
     """
     t = source.window
     probe = source.window_arrays(int(windows[0, 0]), int(windows[0, 1]))
@@ -42,7 +45,10 @@ def make_dataset(
 
     def fetch(i, key):
         seq, start = windows[int(i)]
-        arrays = source.window_arrays(int(seq), int(start), t)
+        step = 1 if frame_step is None else frame_step(int(key))
+        if step != 1 and not source.can_step(int(seq), int(start), t, step):
+            step = 1
+        arrays = source.window_arrays(int(seq), int(start), t, step)
         if augment is not None:
             arrays = augment(arrays, int(key))
         return [arrays[k] for k in names]

@@ -54,8 +54,12 @@ class TrainResult:
 AUGMENT_KEY_STRIDE = 1 << 32  # keys of epoch e: e * stride + slot (an epoch has far fewer than 2^32 windows)
 
 
+FRAME_STEP_STREAM = 1  # frame steps draw from rng([seed, key, FRAME_STEP_STREAM]), not augment's rng([seed, key])
+
+
 def _augments(aug) -> bool:
-    return any(getattr(aug, f.name) for f in dataclasses.fields(aug))
+    """Whether any per-window transform is on (frame steps other than consecutive frames are drawn separately)."""
+    return any(getattr(aug, f.name) for f in dataclasses.fields(aug) if f.name != "frame_steps")
 
 
 def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
@@ -73,7 +77,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
     steps = len(windows) // batch
-    source = data.WindowSource(samples, caches, cfg.train.window, inputs)
+    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
     order = np.arange(steps * batch)
     return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
 
@@ -153,7 +157,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
-    source = data.WindowSource(samples, caches, cfg.train.window, inputs)
+    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
     validation = _validation_data(cfg, split_cfg, inputs, pre)
     if cfg.train.checkpoint == "best_validation" and validation is None:
         raise PaperReproError(
@@ -193,7 +197,23 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             rng = np.random.default_rng([seed, int(key)])
             return data.augment_window(arrays, rng, cfg.train.augment, cfg.train.rotation)
 
-    dataset = make_dataset(source, windows, order, cfg.train.batch_size, cfg.train.prefetch, augment=augment, keys=keys)
+    frame_step = None
+    steps_drawn = cfg.train.augment.frame_steps
+    if steps_drawn != (1,) and "imu" not in inputs:
+
+        def frame_step(key):  # its own stream of the window's key, apart from augment's draws
+            return int(np.random.default_rng([seed, int(key), FRAME_STEP_STREAM]).choice(steps_drawn))
+
+    dataset = make_dataset(
+        source,
+        windows,
+        order,
+        cfg.train.batch_size,
+        cfg.train.prefetch,
+        augment=augment,
+        keys=keys,
+        frame_step=frame_step,
+    )
     distribute.prepare_model_for_strategy(model, strategy, dataset)
     _logger.info(
         f"training {modality} on {', '.join(split_cfg.train)}: {len(windows)} windows of {cfg.train.window} pairs, "
