@@ -1,0 +1,127 @@
+"""Does a frame pair at the networks' input size hold the motion? OpenCV's odometry on the networks' own frames.
+
+    python tools/opencv_at_network_size.py --experiment experiments/study.toml \\
+        --out results/study/selection/opencv_64x96 val_fr2_coke val_fr1_desk2
+
+Each sequence's 10 Hz frames are resized exactly as the networks get them (``data.preprocess_rgb`` /
+``data.preprocess_depth_units``, ``data.image_height`` x ``data.image_width``), the camera matrix is scaled to
+that size, and ``cv2.Odometry`` registers each consecutive pair (RGB_DEPTH: photometric + ICP; DEPTH: ICP alone;
+RGB: photometric alone, with the first frame's depth). The chained trajectory is scored like a network's
+(:func:`paper_repro.evaluate.evaluate_trajectory`, :func:`paper_repro.budget.decompose`), with zero motion beside
+it. ``--size HxW`` runs another size. Writes ``opencv.json``. A diagnostic for choices made on validation sequences
+(issue 13); never point it at a test sequence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from paper_repro import data, geometry
+from paper_repro.atomic import atomic_write_text
+from paper_repro.budget import decompose
+from paper_repro.config import load_experiment
+from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
+from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.tum.files import Trajectory, read_groundtruth
+from paper_repro.tum.images import load_depth, load_rgb
+from paper_repro.tum.layout import sequence_camera, sequence_dir
+
+MODES = ("RGB_DEPTH", "DEPTH", "RGB")
+KEYS = ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
+
+
+def scaled_matrix(camera, height: int, width: int) -> np.ndarray:
+    """The camera matrix of ``camera`` (640x480) for frames resized to ``height`` x ``width`` (pixel centres kept)."""
+    sx, sy = width / camera.width, height / camera.height
+    return np.array(
+        [
+            [camera.fx * sx, 0.0, (camera.cx + 0.5) * sx - 0.5],
+            [0.0, camera.fy * sy, (camera.cy + 0.5) * sy - 0.5],
+            [0, 0, 1],
+        ],
+        np.float32,
+    )
+
+
+def run_sequence(cfg, name: str, height: int, width: int) -> dict:
+    folder = sequence_dir(cfg.data.root, name)
+    frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name)
+    pre = data.Preprocessing(height, width, cfg.data.depth_clip_m)
+    images = []
+    for rgb_file, depth_file in zip(frames.rgb_files, frames.depth_files, strict=True):
+        rgb = data.preprocess_rgb(load_rgb(folder / rgb_file), pre)
+        depth_m = (
+            data.preprocess_depth_units(load_depth(folder / depth_file), pre).astype(np.float32) / DEPTH_UNITS_PER_M
+        )
+        images.append((cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), np.ascontiguousarray(depth_m)))
+    gt = read_groundtruth(folder / "groundtruth.txt")
+    stamps = frames.frame_stamps_s
+    out: dict = {"frames": len(stamps), "size": [height, width]}
+    for mode in MODES:
+        settings = cv2.OdometrySettings()
+        settings.setCameraMatrix(scaled_matrix(sequence_camera(folder, name), height, width))
+        odometry = cv2.Odometry(getattr(cv2, f"OdometryType_{mode}"), settings, cv2.OdometryAlgoType_COMMON)
+        prepared = []
+        for gray, depth_m in images:
+            frame = cv2.OdometryFrame(depth_m, gray)
+            odometry.prepareFrame(frame)
+            prepared.append(frame)
+        relative = np.tile(np.eye(4), (len(stamps) - 1, 1, 1))
+        failed = 0
+        for k in range(1, len(stamps)):
+            if frames.frame_segment[k] != frames.frame_segment[k - 1]:
+                continue
+            ok, rt = odometry.compute(prepared[k - 1], prepared[k])
+            if ok:
+                relative[k - 1] = np.linalg.inv(np.asarray(rt, np.float64))  # the kit's T_0^-1 T_1 (rgbd_odometry)
+            else:
+                failed += 1
+        est = Trajectory.from_poses(stamps, geometry.integrate_relative(relative))
+        metrics = evaluate_trajectory(gt, est)
+        parts = dataclasses.asdict(decompose(gt, est))
+        out[mode] = {
+            **{k: metrics[k] for k in KEYS},
+            **{k: v for k, v in parts.items() if k != "ate_rmse_m"},
+            "failed_pairs": failed,
+        }
+    zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
+    out["zero motion"] = {k: evaluate_trajectory(gt, zero)[k] for k in KEYS}
+    return out
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--experiment", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--size", default=None, help="HxW (default: the experiment's data.image_height x image_width)")
+    parser.add_argument("sequences", nargs="+")
+    args = parser.parse_args(argv)
+    cfg = load_experiment(args.experiment)
+    height, width = (cfg.data.image_height, cfg.data.image_width)
+    if args.size:
+        height, width = (int(v) for v in args.size.lower().split("x"))
+    report = {"experiment": str(args.experiment), "data_source": cfg.data.source, "sequences": {}}
+    for name in args.sequences:
+        r = report["sequences"][name] = run_sequence(cfg, name, height, width)
+        zero = r["zero motion"]
+        for mode in (*MODES, "zero motion"):
+            m = r[mode]
+            gain = f", translation gain {m['gain_translation']:.2f}" if "gain_translation" in m else ""
+            print(
+                f"{name} {height}x{width} {mode:11s}: ATE {m['ate_rmse_m']:.3f} m, RPE {m['rpe_trans_m'] * 1e3:.1f} mm "
+                f"/ {m['rpe_rot_deg']:.2f} deg{gain} (zero motion {zero['rpe_trans_m'] * 1e3:.1f} mm)"
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "opencv.json", json.dumps(report, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
