@@ -45,16 +45,18 @@ def model_macs_per_pair(model) -> int:
 
 
 def matmul_peak_gflops(dtype: str, *, sizes: tuple[int, ...], repeats: int) -> dict:
-    """Measured GFLOP/s of n x n x n matmuls in ``dtype``; the best size is the machine's practical peak."""
-    by_size = {}
+    """Measured GFLOP/s of n x n x n matmuls in ``dtype``; the best size's fastest run is the machine's practical
+    peak (a limit: what the hardware showed it can do; the median run is kept beside it)."""
+    by_size, median_by_size = {}, {}
     for n in sizes:
         a = tf.cast(tf.random.stateless_normal((n, n), seed=(1, 2)), dtype)
         b = tf.cast(tf.random.stateless_normal((n, n), seed=(3, 4)), dtype)
         step = tf.function(lambda a=a, b=b: tf.matmul(a, b)[0, 0])
         t = timed(fetched(step), warmup=2, repeats=repeats)
-        by_size[str(n)] = 2 * n**3 / t["median_s"] / 1e9
+        by_size[str(n)] = 2 * n**3 / t["min_s"] / 1e9
+        median_by_size[str(n)] = 2 * n**3 / t["median_s"] / 1e9
     best = max(by_size, key=by_size.__getitem__)
-    return {"gflops": by_size[best], "n": int(best), "gflops_by_size": by_size}
+    return {"gflops": by_size[best], "n": int(best), "gflops_by_size": by_size, "median_gflops_by_size": median_by_size}
 
 
 def nominal_peak_gflops() -> float | None:
@@ -85,7 +87,7 @@ def memory_bandwidth_gbs(*, size_mib: int, repeats: int) -> dict:
     x = tf.random.stateless_uniform((n_values,), seed=(5, 6))
     reduce = tf.function(lambda x=x: tf.reduce_sum(x))
     t = timed(lambda: reduce().numpy(), warmup=2, repeats=repeats)
-    probes["reduce_sum_float32"] = n_values * 4 / t["median_s"] / 1e9
+    probes["reduce_sum_float32"] = n_values * 4 / t["min_s"] / 1e9  # the fastest run: a limit
     del x
     for dtype in ("float32", "bfloat16"):
         itemsize = tf.as_dtype(dtype).size
@@ -95,7 +97,7 @@ def memory_bandwidth_gbs(*, size_mib: int, repeats: int) -> dict:
         v = tf.cast(tf.random.stateless_uniform((1, rows), seed=(9, 10)), dtype)
         matvec = tf.function(lambda w=w, v=v: tf.matmul(v, w)[0, 0])
         t = timed(fetched(matvec), warmup=2, repeats=repeats)
-        probes[f"matvec_{dtype}"] = rows * cols * itemsize / t["median_s"] / 1e9
+        probes[f"matvec_{dtype}"] = rows * cols * itemsize / t["min_s"] / 1e9
         del w
     best = max(probes, key=probes.__getitem__)
     return {"gbs": probes[best], "probe": best, "gbs_by_probe": probes, "size_mib": size_mib}
