@@ -57,7 +57,7 @@ BUGS = [
         "2",
         "data.py window_arrays: RGB pair = frame t twice",
         "paper_repro/data/dataset.py",
-        'out["rgb"] = np.concatenate([frames[local], frames[local + 1]], axis=-1)',
+        'out["rgb"] = np.concatenate([frames[local], frames[local + step]], axis=-1)',
         'out["rgb"] = np.concatenate([frames[local], frames[local]], axis=-1)',
         ["tests/test_samples.py"],
     ),
