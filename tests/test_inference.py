@@ -92,9 +92,7 @@ def test_windowed_float32_is_the_keras_model(tiny, rng, modality):
     [
         {"feature_reduction": "avgpool", "pose_lstm_layers": 1},
         {"batch_norm": False, "imu_lstm_layers": 1, "pose_lstm_layers": 3},
-        {"pair_input": "difference", "rgb_difference_gain": 8.0, "depth_difference_gain": 20.0},
         {"rgbd_fusion": "early", "early_depth_scale": 100.0},
-        {"rgbd_fusion": "early", "early_depth_scale": 50.0, "pair_input": "difference", "depth_difference_gain": 4.0},
     ],
 )
 def test_windowed_float32_other_architectures(tiny, rng, changes):

@@ -20,7 +20,6 @@ from paper_repro.models import (
     DepthEncoder,
     IMUEncoder,
     OdometryModel,
-    PairDifference,
     RGBEncoder,
     build_model,
     imu_samples_per_step,
@@ -335,8 +334,6 @@ def _layers(*specs):
         ),
         ({"dropout": 1.0}, r"dropout must be a number in \[0, 1\). Received: dropout=1.0"),
         ({"pose_lstm_units": 0}, "pose_lstm_units must be a positive integer. Received: pose_lstm_units=0"),
-        ({"pair_input": "flow"}, "pair_input must be one of stacked, difference. Received: pair_input='flow'"),
-        ({"depth_difference_gain": 0.0}, "depth_difference_gain must be a positive number. Received: .*=0.0"),
         ({"rgbd_fusion": "mid"}, "rgbd_fusion must be one of late, early. Received: rgbd_fusion='mid'"),
         ({"early_depth_scale": -1.0}, "early_depth_scale must be a positive number"),
     ],
@@ -417,45 +414,6 @@ def test_dtype_is_keras_standard_argument_and_old_configs_load(tiny):
     assert OdometryModel.from_config(legacy).dtype_policy.name == "mixed_bfloat16"
     as_policy = OdometryModel.from_config(config | {"dtype": keras.DTypePolicy("float32")})
     assert as_policy.dtype_policy.name == "float32"
-
-
-# --------------------------------------------------------------------------------------------------------
-# The pair input: stacked (the paper) or frame and change
-
-
-def test_pair_difference_is_frame_and_scaled_change_and_invertible(rng):
-    a = rng.uniform(0, 255, (2, 4, 5, 3)).astype(np.float32)
-    b = rng.uniform(0, 255, (2, 4, 5, 3)).astype(np.float32)
-    out = keras.ops.convert_to_numpy(PairDifference(3, 8.0)(np.concatenate([a, b], -1)))
-    np.testing.assert_array_equal(out[..., :3], a)
-    np.testing.assert_allclose(out[..., 3:], 8.0 * (b - a), rtol=1e-6, atol=1e-4)
-    np.testing.assert_allclose(out[..., :3] + out[..., 3:] / 8.0, b, rtol=1e-6, atol=1e-4)  # b recovered: same span
-
-
-def test_pair_difference_masks_depth_without_measurement():
-    d = np.array([[[[1.0, 1.5], [0.0, 2.0], [2.0, 0.0], [3.0, 2.9]]]], np.float32)  # (1, 1, 4, 2): [d_t, d_t+1]
-    out = keras.ops.convert_to_numpy(PairDifference(1, 10.0, masked=True)(d))
-    np.testing.assert_array_equal(out[..., 0], d[..., 0])
-    np.testing.assert_allclose(out[0, 0, :, 1], [5.0, 0.0, 0.0, -1.0], atol=1e-5)
-    with pytest.raises(ValueError, match="expects 2 x 3 = 6 channels"):
-        PairDifference(3, 1.0)(d)
-    with pytest.raises(ValueError, match="gain must be a positive number"):
-        PairDifference(1, -1.0)
-
-
-def test_difference_input_is_another_function_that_saves_and_loads(tiny, rng, tmp_path):
-    stacked = _build(tiny, "rgbd")
-    _randomise(stacked, rng)
-    diff = _build(tiny, "rgbd", pair_input="difference", rgb_difference_gain=8.0, depth_difference_gain=20.0)
-    assert [w.path for w in diff.weights] == [w.path for w in stacked.weights]  # no weights of its own
-    diff.set_weights(stacked.get_weights())
-    x = _inputs(rng, "rgbd", 2)
-    expected = keras.ops.convert_to_numpy(diff(x, training=False))
-    assert not np.allclose(expected, keras.ops.convert_to_numpy(stacked(x, training=False)))
-    diff.save(tmp_path / "model.keras")
-    loaded = keras.models.load_model(tmp_path / "model.keras")
-    assert (loaded.pair_input, loaded.rgb_difference_gain, loaded.depth_difference_gain) == ("difference", 8.0, 20.0)
-    np.testing.assert_array_equal(keras.ops.convert_to_numpy(loaded(x, training=False)), expected)
 
 
 # --------------------------------------------------------------------------------------------------------

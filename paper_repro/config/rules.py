@@ -162,8 +162,6 @@ RULES: dict[str, Rule] = {
     "model.pose_lstm_units": COUNT,
     "model.pose_lstm_layers": COUNT,
     "model.dropout": _between(0, 1, open_hi=True),
-    "model.rgb_difference_gain": POSITIVE,
-    "model.depth_difference_gain": POSITIVE,
     "model.early_depth_scale": POSITIVE,
 }
 # Arrays of a fixed length: [min, max] ranges (min <= max) and 3-vectors

@@ -23,7 +23,6 @@ Rotation = Literal["rotvec", "euler"]  # paper_repro.geometry.ROTATION_PARAMETER
 Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distribute
 Checkpoint = Literal["last", "best_validation"]
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
-PairInput = Literal["stacked", "difference"]  # paper_repro.models.odometry
 RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry
 DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
 InferencePolicy = Literal["bfloat16"]  # paper_repro.models.base: predict only, weights cast once
@@ -294,12 +293,6 @@ class ModelConfig:
     pose_lstm_layers: int
     dropout: float  # rate on the features entering the pose LSTM and on its output
     dtype_policy: DTypePolicy  # the pose output stays float32
-    # How a frame pair enters its CNN: "stacked" (the paper: frame t, frame t+1) or "difference" (frame t, then
-    # gain x (frame t+1 - frame t)): the same function class, a fixed invertible map of the stacked pair. Resolved
-    # configs written before these keys existed load as the paper's stacked frames.
-    pair_input: PairInput = "stacked"
-    rgb_difference_gain: float = 1.0
-    depth_difference_gain: float = 1.0
     # Where the rgbd and fused networks join RGB and depth: "late" (the paper: two CNNs, features joined after
     # conv6) or "early" (a deviation: one CNN, rgb_layers, on both stacked; its rgbd network trains from scratch and
     # initialises the fused one). early_depth_scale: depth in metres x this beside the mean-subtracted RGB levels.

@@ -8,7 +8,7 @@ from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 from paper_repro.models.base import DTYPE_POLICIES, INFERENCE_POLICIES, PaperModel
 from paper_repro.models.encoders import ConvEncoder, DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
 from paper_repro.models.inference import INFERENCE_DTYPES, InferenceNetwork, StreamingOdometry
-from paper_repro.models.layers import ChannelNormalization, FoldTime, PairDifference, UnfoldTime
+from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 from paper_repro.models.odometry import (
     ENCODER_NAMES,
     FEATURE_REDUCTIONS,
@@ -29,7 +29,6 @@ __all__ = [
     "MODALITIES",
     "MODALITY_INPUTS",
     "ChannelNormalization",
-    "PairDifference",
     "ConvEncoder",
     "DepthEncoder",
     "FoldTime",

@@ -47,7 +47,6 @@ import tensorflow as tf
 
 from paper_repro.errors import ModelError
 from paper_repro.models.inference_weights import ConvWeights, LSTMWeights, WeightStore, float32_value
-from paper_repro.models.layers import pair_difference
 from paper_repro.models.odometry import ENCODER_NAMES, STATISTICS_NAMES, OdometryModel
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
@@ -94,12 +93,6 @@ class InferenceNetwork:
         self.image_height, self.image_width = model.image_height, model.image_width
         self.imu_samples = model.imu_samples
         self.feature_reduction = model.feature_reduction
-        # "difference": the pair enters each CNN as [frame t, gain x change] (models.layers.PairDifference)
-        self._pair_gains = (
-            {"rgb": model.rgb_difference_gain, "depth": model.depth_difference_gain}
-            if model.pair_input == "difference"
-            else {}
-        )
         self.source_name = model.name
         weights = WeightStore(self.compute_dtype, self.weight_layout)
         self._variables = weights.variables  # the store appends to this list
@@ -223,8 +216,6 @@ class InferenceNetwork:
             x = inputs[key]
             if key == "rgb":
                 x = x - tf.tile(self._rgb_mean, (2,))
-            if key in self._pair_gains:
-                x = pair_difference(x, x.shape[-1] // 2, self._pair_gains[key], masked=key == "depth")
             frames[key] = x
         if self._early_depth_scale is not None:
             frames = {"rgbd": tf.concat([frames["rgb"], frames["depth"] * self._early_depth_scale], axis=-1)}

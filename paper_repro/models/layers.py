@@ -1,4 +1,4 @@
-"""Small layers the odometry models are assembled from: folding time into the batch, input statistics, pair input.
+"""Small layers the odometry models are assembled from: folding time into the batch, input statistics.
 
 The encoders run once per time step. Rather than ``keras.layers.TimeDistributed`` (a Python loop over a
 static time axis, or ``vectorized_map`` over a dynamic one, with batch-normalisation statistics taken per
@@ -104,56 +104,3 @@ class ChannelNormalization(keras.layers.Layer):
             {"channels": self.channels, "groups": self.groups, "standardize": self.standardize, "inverse": self.inverse}
         )
         return config
-
-
-@keras.saving.register_keras_serializable(package="paper_repro")
-class PairDifference(keras.layers.Layer):
-    """Two stacked frames ``[a, b]`` -> ``[a, gain * (b - a)]``: the pair as its first frame and its change.
-
-    The last axis holds the two frames' ``channels`` values each (RGB: 3 + 3, depth: 1 + 1). The map is linear
-    and invertible, so a convolution over its output spans the same functions as one over the stacked pair (the
-    paper's input); what changes is where training starts. A 1-3 cm step moves a 64x96 image by about a pixel,
-    so ``b - a`` is small beside the frames themselves, and the gain sets the change's scale against the frame's.
-
-    With ``masked=True`` (depth, where 0 is "no measurement") the change is 0 wherever either frame has none.
-    Computes in float32 whatever the model's policy.
-    """
-
-    def __init__(self, channels: int, gain: float, masked: bool = False, **kwargs):
-        kwargs["dtype"] = "float32"
-        super().__init__(**kwargs)
-        if not isinstance(channels, int) or channels < 1:
-            raise ValueError(f"channels must be a positive integer. Received: channels={channels!r}")
-        if isinstance(gain, bool) or not isinstance(gain, int | float) or not gain > 0:
-            raise ValueError(f"gain must be a positive number. Received: gain={gain!r}")
-        self.channels = channels
-        self.gain = float(gain)
-        self.masked = bool(masked)
-
-    def build(self, input_shape):
-        if input_shape[-1] != 2 * self.channels:
-            raise ValueError(
-                f"{self.name} expects 2 x {self.channels} = {2 * self.channels} channels on the last axis. "
-                f"Received: input_shape={tuple(input_shape)}"
-            )
-
-    def call(self, inputs):
-        return pair_difference(inputs, self.channels, self.gain, self.masked)
-
-    def compute_output_shape(self, input_shape):
-        return input_shape
-
-    def get_config(self):
-        config = super().get_config()
-        config.pop("dtype", None)  # always float32, set by the constructor
-        config.update({"channels": self.channels, "gain": self.gain, "masked": self.masked})
-        return config
-
-
-def pair_difference(x, channels: int, gain: float, masked: bool):
-    """``[a, b]`` on the last axis -> ``[a, gain * (b - a)]`` (0 where ``masked`` and either is 0); keras.ops."""
-    a, b = x[..., :channels], x[..., channels:]
-    change = (b - a) * gain
-    if masked:
-        change = change * ops.cast(ops.logical_and(a > 0, b > 0), change.dtype)
-    return ops.concatenate([a, change], axis=-1)

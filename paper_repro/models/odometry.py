@@ -38,10 +38,9 @@ from paper_repro.imu.windows import imu_samples_per_step
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBDEncoder, RGBEncoder, conv_layer_specs
-from paper_repro.models.layers import ChannelNormalization, FoldTime, PairDifference, UnfoldTime
+from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 
 FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
-PAIR_INPUTS: tuple[str, ...] = ("stacked", "difference")
 RGBD_FUSIONS: tuple[str, ...] = ("late", "early")
 POSE_SIZE = 6  # [tx ty tz r1 r2 r3]
 IMU_CHANNELS = 6  # [ax ay az gx gy gz]
@@ -88,9 +87,6 @@ class OdometryModel(PaperModel):
         dropout: rate on the features entering the pose LSTM and on its output, in [0, 1).
         image_height, image_width: frame size in pixels.
         imu_samples: IMU samples per step (the paper: 10).
-        pair_input: "stacked" (the paper: frames t and t+1 on channels) or "difference" (frame t, then
-            gain x (frame t+1 - frame t), :class:`PairDifference`; depth's change is 0 where either has no depth).
-        rgb_difference_gain, depth_difference_gain: the gains of "difference" (RGB after the mean subtraction).
         rgbd_fusion: where a model with RGB and depth joins them: "late" (the paper: an RGB CNN and a depth CNN,
             their conv6 features concatenated) or "early" (a deviation: one :class:`RGBDEncoder` over the RGB
             frames and the depth maps stacked on channels, with ``rgb_layers``).
@@ -116,9 +112,6 @@ class OdometryModel(PaperModel):
         image_height: int,
         image_width: int,
         imu_samples: int,
-        pair_input: str = "stacked",
-        rgb_difference_gain: float = 1.0,
-        depth_difference_gain: float = 1.0,
         rgbd_fusion: str = "late",
         early_depth_scale: float = 1.0,
         dtype: str | keras.DTypePolicy | None = None,
@@ -126,20 +119,18 @@ class OdometryModel(PaperModel):
         **kwargs,
     ):
         _check_modality(modality)
-        if pair_input not in PAIR_INPUTS:
-            raise ModelError(f"pair_input must be one of {', '.join(PAIR_INPUTS)}. Received: pair_input={pair_input!r}")
         if rgbd_fusion not in RGBD_FUSIONS:
             raise ModelError(
                 f"rgbd_fusion must be one of {', '.join(RGBD_FUSIONS)}. Received: rgbd_fusion={rgbd_fusion!r}"
             )
-        gains = {
-            "rgb_difference_gain": rgb_difference_gain,
-            "depth_difference_gain": depth_difference_gain,
-            "early_depth_scale": early_depth_scale,
-        }
-        for key, gain in gains.items():
-            if isinstance(gain, bool) or not isinstance(gain, int | float) or not gain > 0:
-                raise ModelError(f"{key} must be a positive number. Received: {key}={gain!r}")
+        if (
+            isinstance(early_depth_scale, bool)
+            or not isinstance(early_depth_scale, int | float)
+            or early_depth_scale <= 0
+        ):
+            raise ModelError(
+                f"early_depth_scale must be a positive number. Received: early_depth_scale={early_depth_scale!r}"
+            )
         rgb_layers = conv_layer_specs(rgb_layers, "model.rgb_layers")
         depth_layers = conv_layer_specs(depth_layers, "model.depth_layers")
         if feature_reduction not in FEATURE_REDUCTIONS:
@@ -164,9 +155,6 @@ class OdometryModel(PaperModel):
             x = inputs[key] = keras.Input(shape=(None, image_height, image_width, channels), name=key)
             if key == "rgb":  # the paper: "subtracting the mean RGB values of the training set"
                 x = ChannelNormalization(3, groups=2, standardize=False, name=STATISTICS_NAMES["rgb"])(x)
-            if pair_input == "difference":
-                gain = rgb_difference_gain if key == "rgb" else depth_difference_gain
-                x = PairDifference(channels // 2, gain, masked=key == "depth", name=f"{key}_pair_difference")(x)
             frames[key] = x
         early = rgbd_fusion == "early" and len(frames) == 2
         if early:
@@ -236,9 +224,6 @@ class OdometryModel(PaperModel):
         self.image_height = image_height
         self.image_width = image_width
         self.imu_samples = imu_samples
-        self.pair_input = pair_input
-        self.rgb_difference_gain = float(rgb_difference_gain)
-        self.depth_difference_gain = float(depth_difference_gain)
         self.rgbd_fusion = rgbd_fusion
         self.early_depth_scale = float(early_depth_scale)
 
@@ -264,9 +249,6 @@ class OdometryModel(PaperModel):
                 "image_height": self.image_height,
                 "image_width": self.image_width,
                 "imu_samples": self.imu_samples,
-                "pair_input": self.pair_input,
-                "rgb_difference_gain": self.rgb_difference_gain,
-                "depth_difference_gain": self.depth_difference_gain,
                 "rgbd_fusion": self.rgbd_fusion,
                 "early_depth_scale": self.early_depth_scale,
                 "dtype": resolve_dtype(self.dtype_policy),
@@ -309,9 +291,6 @@ def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samp
         image_height=image_height,
         image_width=image_width,
         imu_samples=imu_samples,
-        pair_input=model_cfg.pair_input,
-        rgb_difference_gain=model_cfg.rgb_difference_gain,
-        depth_difference_gain=model_cfg.depth_difference_gain,
         rgbd_fusion=model_cfg.rgbd_fusion,
         early_depth_scale=model_cfg.early_depth_scale,
         dtype=model_cfg.dtype_policy,
