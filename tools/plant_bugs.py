@@ -136,10 +136,10 @@ BUGS = [
     # extra plausible bugs of the same kinds and in the newer code
     (
         "x1",
-        "data.py _pair_targets: T_{i+1}^-1 T_i (order reversed)",
+        "data.py pair_targets: T_{i+1}^-1 T_i (order reversed)",
         "paper_repro/data/samples.py",
-        "rel = geometry.invert(poses[first[ok]]) @ poses[first[ok] + 1]",
-        "rel = geometry.invert(poses[first[ok] + 1]) @ poses[first[ok]]",
+        "rel = geometry.invert(poses[first[ok]]) @ poses[first[ok] + step]",
+        "rel = geometry.invert(poses[first[ok] + step]) @ poses[first[ok]]",
         ["tests/test_samples.py"],
     ),
     (

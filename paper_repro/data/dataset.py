@@ -11,9 +11,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from paper_repro import geometry
 from paper_repro.data.frame_cache import FrameCache
-from paper_repro.data.samples import SequenceSamples
+from paper_repro.data.samples import SequenceSamples, pair_targets
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
 
 # --------------------------------------------------------------------------------------------------------
@@ -28,7 +27,7 @@ class WindowSource:
     caches: Sequence[FrameCache | None]  # None for a sequence whose inputs read no frames (IMU only)
     window: int
     inputs: tuple[str, ...]
-    rotation: str = "rotvec"  # the targets' rotation parameterisation (train.rotation), to compose frame steps
+    rotation: str = "rotvec"  # the targets' rotation parameterisation (train.rotation), for frame steps' targets
 
     def _cache(self, seq: int) -> FrameCache:
         cache = self.caches[seq]
@@ -41,7 +40,8 @@ class WindowSource:
 
         rgb: (T, H, W, 6) uint8, frames i and i+step stacked on channels; depth: (T, H, W, 2) float32 metres;
         imu: (T, S, 6) float32; pose: (T, 6) float32 target. With ``step`` > 1 (``train.augment.frame_steps``)
-        each pair spans ``step`` consecutive pairs (:meth:`can_step` says where), its target their composed motion;
+        each pair spans ``step`` consecutive pairs (:meth:`can_step` says where), its target the motion between its
+        two frames;
         inputs without the IMU only.
         """
         t = self.window if length is None else length
@@ -51,17 +51,8 @@ class WindowSource:
                 raise ValueError(f"frame step {step}: the IMU samples are per 10 Hz step; only step 1 has them")
             if not self.can_step(seq, start, t, step):
                 raise ValueError(f"sequence {seq}: no {t * step} consecutive pairs with targets from pair {start}")
-        spans = start + step * np.arange(t)  # the first of the consecutive pairs each of the window's pairs spans
-        first = s.pair_first[spans]
-        rotation = self.rotation
-        if step == 1:
-            pose = s.pair_targets[start : start + t]
-        else:
-            steps = geometry.vector_to_pose(s.pair_targets[start : start + t * step], rotation).reshape(t, step, 4, 4)
-            composed = steps[:, 0]
-            for k in range(1, step):
-                composed = composed @ steps[:, k]
-            pose = geometry.pose_to_vector(composed, rotation)
+        first = s.pair_first[start + step * np.arange(t)]  # each pair's earlier frame
+        pose = s.pair_targets[start : start + t] if step == 1 else pair_targets(s, first, self.rotation, step)
         out: dict[str, np.ndarray] = {"pose": pose.astype(np.float32)}
         if "rgb" in self.inputs:
             frames = np.asarray(self._cache(seq).rgb[first[0] : first[-1] + step + 1])

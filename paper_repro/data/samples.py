@@ -230,13 +230,14 @@ def load_sequence_frames(
     )
 
 
-def _pair_targets(frames: SequenceFrames, first: np.ndarray, rotation: str) -> np.ndarray:
-    """(P, 6) targets of the pairs ``(first, first + 1)``; NaN where either frame lacks ground truth."""
+def pair_targets(frames: SequenceFrames, first: np.ndarray, rotation: str, step: int = 1) -> np.ndarray:
+    """(P, 6) targets of the pairs ``(first, first + step)``, the motion ``T_i^-1 T_{i+step}`` between the two
+    frames' ground-truth poses; NaN where either frame lacks ground truth."""
     targets = np.full((len(first), 6), np.nan)
-    ok = frames.frame_has_groundtruth[first] & frames.frame_has_groundtruth[first + 1]
+    ok = frames.frame_has_groundtruth[first] & frames.frame_has_groundtruth[first + step]
     if ok.any():
         poses = frames.frame_poses
-        rel = geometry.invert(poses[first[ok]]) @ poses[first[ok] + 1]
+        rel = geometry.invert(poses[first[ok]]) @ poses[first[ok] + step]
         targets[ok] = geometry.pose_to_vector(rel, rotation)
     return targets
 
@@ -271,7 +272,7 @@ def load_sequence_samples(
     return SequenceSamples(
         **{f.name: getattr(frames, f.name) for f in dataclasses.fields(SequenceFrames)},
         pair_first=first.astype(np.int64),
-        pair_targets=_pair_targets(frames, first, cfg.train.rotation),
+        pair_targets=pair_targets(frames, first, cfg.train.rotation),
         pair_imu=pair_imu,
         pair_segment=segments[first],
     )
@@ -329,7 +330,7 @@ def load_prediction_samples(
     return PredictionSamples(
         **{f.name: getattr(frames, f.name) for f in dataclasses.fields(SequenceFrames)},
         pair_first=first.astype(np.int64),
-        pair_targets=_pair_targets(frames, first, cfg.train.rotation),
+        pair_targets=pair_targets(frames, first, cfg.train.rotation),
         pair_imu=pair_imu,
         pair_segment=segments[first],
         pair_has_imu=has_imu,
