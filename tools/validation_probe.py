@@ -6,8 +6,9 @@
 Each model runs through ``paper-repro odometry`` (its own saved config), and its trajectory is scored against the
 sequence's ground truth with :func:`paper_repro.evaluate.evaluate_trajectory` and
 :func:`paper_repro.budget.decompose`; zero motion is scored on the same frames. Writes ``validation.json`` and, beside
-it, each model's run files (``config.toml``, ``history.csv``, ``summary.json``) under ``<out>/<NAME>/``. For choices
-made on validation sequences only (issue 13); never point it at a test sequence.
+it, each model's run files (``config.toml``, ``history.csv``, ``summary.json``) under ``<out>/<NAME>/`` unless the
+model is under ``results/`` already. For choices made on validation sequences only (issue 13); never point it at
+a test sequence.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from paper_repro.atomic import atomic_write_text
 from paper_repro.budget import decompose
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
+
+RESULTS = (Path(__file__).resolve().parent.parent / "results").resolve()
 
 
 def main(argv: list[str]) -> int:
@@ -49,6 +52,8 @@ def main(argv: list[str]) -> int:
             parts = dataclasses.asdict(decompose(gt, est))
             records[name] = {"model": model, **{k: metrics[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")}}
             records[name].update({k: v for k, v in parts.items() if k != "ate_rmse_m"})
+            if Path(model).resolve().is_relative_to(RESULTS):  # committed already: its path in the JSON traces it
+                continue
             folder = args.out / name
             folder.mkdir(parents=True, exist_ok=True)
             for item in ("config.toml", "history.csv", "summary.json"):
