@@ -22,13 +22,22 @@ class OdometryError(PaperReproError):
     """OpenCV's odometry did not converge for a frame pair."""
 
 
-class RGBDOdometry:
-    """OpenCV RGB-D odometry for one camera; :meth:`prepare` each frame once, then pair them."""
+ODOMETRY_TYPES = ("RGB_DEPTH", "DEPTH", "RGB")  # photometric + ICP (the baseline), ICP alone, photometric alone
 
-    def __init__(self, camera: Camera):
+
+class RGBDOdometry:
+    """OpenCV RGB-D odometry for one camera; :meth:`prepare` each frame once, then pair them.
+
+    ``kind`` is OpenCV's odometry type (:data:`ODOMETRY_TYPES`); the baseline uses ``"RGB_DEPTH"``.
+    """
+
+    def __init__(self, camera: Camera, kind: str = "RGB_DEPTH"):
+        if kind not in ODOMETRY_TYPES:
+            raise ValueError(f"kind must be one of {', '.join(ODOMETRY_TYPES)}. Received: kind={kind!r}")
         settings = cv2.OdometrySettings()
         settings.setCameraMatrix(camera.matrix.astype(np.float32))  # OpenCV insists on float32 here
-        self._odometry = cv2.Odometry(cv2.OdometryType_RGB_DEPTH, settings, cv2.OdometryAlgoType_COMMON)
+        odometry_type = getattr(cv2, f"OdometryType_{kind}")
+        self._odometry = cv2.Odometry(odometry_type, settings, cv2.OdometryAlgoType_COMMON)
 
     def prepare(self, rgb: np.ndarray, depth_m: np.ndarray):
         """An OpenCV odometry frame from (H, W, 3) uint8 RGB and (H, W) depth in metres (0 = none)."""

@@ -9,6 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
+from paper_repro.rgbd_odometry import RGBDOdometry
 from paper_repro.tum.sequences import CAMERAS
 
 from .conftest import REPO
@@ -23,15 +24,16 @@ def _tool():
     return module
 
 
-def test_scaled_camera_matrix_keeps_pixel_centres():
-    k = _tool().scaled_matrix(CAMERAS["fr1"], 64, 96)
-    assert k[0, 0] == pytest.approx(CAMERAS["fr1"].fx * 96 / 640) and k[1, 1] == pytest.approx(
-        CAMERAS["fr1"].fy * 64 / 480
-    )
+def test_a_resized_camera_keeps_pixel_centres():
+    fr1 = CAMERAS["fr1"]
+    small = fr1.resized(64, 96)
+    assert (small.width, small.height) == (96, 64)
+    assert small.fx == pytest.approx(fr1.fx * 96 / 640) and small.fy == pytest.approx(fr1.fy * 64 / 480)
     # the image centre (319.5, 239.5) of 640x480 maps to the centre (47.5, 31.5) of 96x64
-    assert (k[0, 2] - 47.5) / (96 / 640) == pytest.approx(CAMERAS["fr1"].cx - 319.5, abs=1e-4)
-    assert (k[1, 2] - 31.5) / (64 / 480) == pytest.approx(CAMERAS["fr1"].cy - 239.5, abs=1e-4)
-    np.testing.assert_allclose(_tool().scaled_matrix(CAMERAS["fr2"], 480, 640), CAMERAS["fr2"].matrix, rtol=1e-6)
+    assert (small.cx - 47.5) / (96 / 640) == pytest.approx(fr1.cx - 319.5, abs=1e-9)
+    assert (small.cy - 31.5) / (64 / 480) == pytest.approx(fr1.cy - 239.5, abs=1e-9)
+    assert CAMERAS["fr2"].resized(480, 640) == CAMERAS["fr2"]
+    np.testing.assert_allclose(small.resized(480, 640).matrix, fr1.matrix, rtol=1e-12)
 
 
 def test_real_fr1_desk_frames_at_network_size(tum, tmp_path, capsys):
@@ -50,3 +52,8 @@ def test_real_fr1_desk_frames_at_network_size(tum, tmp_path, capsys):
         assert np.isfinite(r[mode]["ate_rmse_m"])
     assert r["zero motion"]["rpe_trans_m"] > 0.02  # fr1/desk moves centimetres per 10 Hz pair
     assert "RGB_DEPTH" in capsys.readouterr().out
+
+
+def test_odometry_kind_is_checked():
+    with pytest.raises(ValueError, match="kind must be one of RGB_DEPTH, DEPTH, RGB. Received: kind='ICP'"):
+        RGBDOdometry(CAMERAS["fr1"], "ICP")

@@ -4,12 +4,13 @@
         --out results/study/selection/opencv_64x96 val_fr2_coke val_fr1_desk2
 
 Each sequence's 10 Hz frames are resized exactly as the networks get them (``data.preprocess_rgb`` /
-``data.preprocess_depth_units``, ``data.image_height`` x ``data.image_width``), the camera matrix is scaled to
-that size, and ``cv2.Odometry`` registers each consecutive pair (RGB_DEPTH: photometric + ICP; DEPTH: ICP alone;
-RGB: photometric alone, with the first frame's depth). The chained trajectory is scored like a network's
-(:func:`paper_repro.evaluate.evaluate_trajectory`, :func:`paper_repro.budget.decompose`), with zero motion beside
-it. ``--size HxW`` runs another size. Writes ``opencv.json``. A diagnostic for choices made on validation sequences
-(issue 13); never point it at a test sequence.
+``data.preprocess_depth_units``, ``data.image_height`` x ``data.image_width``), the camera is scaled to that
+size (``Camera.resized``), and the kit's ``RGBDOdometry`` registers each consecutive pair (RGB_DEPTH: photometric +
+ICP, the baseline's; DEPTH: ICP alone; RGB: photometric alone, with the first frame's depth). The chained
+trajectory is scored like a network's (:func:`paper_repro.evaluate.evaluate_trajectory`,
+:func:`paper_repro.budget.decompose`), with zero motion beside it. ``--size HxW`` runs another size. Writes
+``opencv.json``. A diagnostic for choices made on validation sequences (issue 13); never point it at a test
+sequence.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import json
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from paper_repro import data, geometry
@@ -29,25 +29,12 @@ from paper_repro.budget import decompose
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
 from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.rgbd_odometry import ODOMETRY_TYPES, OdometryError, RGBDOdometry
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 
-MODES = ("RGB_DEPTH", "DEPTH", "RGB")
 KEYS = ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
-
-
-def scaled_matrix(camera, height: int, width: int) -> np.ndarray:
-    """The camera matrix of ``camera`` (640x480) for frames resized to ``height`` x ``width`` (pixel centres kept)."""
-    sx, sy = width / camera.width, height / camera.height
-    return np.array(
-        [
-            [camera.fx * sx, 0.0, (camera.cx + 0.5) * sx - 0.5],
-            [0.0, camera.fy * sy, (camera.cy + 0.5) * sy - 0.5],
-            [0, 0, 1],
-        ],
-        np.float32,
-    )
 
 
 def run_sequence(cfg, name: str, height: int, width: int) -> dict:
@@ -60,28 +47,22 @@ def run_sequence(cfg, name: str, height: int, width: int) -> dict:
         depth_m = (
             data.preprocess_depth_units(load_depth(folder / depth_file), pre).astype(np.float32) / DEPTH_UNITS_PER_M
         )
-        images.append((cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY), np.ascontiguousarray(depth_m)))
+        images.append((rgb, depth_m))
     gt = read_groundtruth(folder / "groundtruth.txt")
     stamps = frames.frame_stamps_s
     out: dict = {"frames": len(stamps), "size": [height, width]}
-    for mode in MODES:
-        settings = cv2.OdometrySettings()
-        settings.setCameraMatrix(scaled_matrix(sequence_camera(folder, name), height, width))
-        odometry = cv2.Odometry(getattr(cv2, f"OdometryType_{mode}"), settings, cv2.OdometryAlgoType_COMMON)
-        prepared = []
-        for gray, depth_m in images:
-            frame = cv2.OdometryFrame(depth_m, gray)
-            odometry.prepareFrame(frame)
-            prepared.append(frame)
+    camera = sequence_camera(folder, name).resized(height, width)
+    for mode in ODOMETRY_TYPES:
+        odometry = RGBDOdometry(camera, mode)
+        prepared = [odometry.prepare(rgb, depth_m) for rgb, depth_m in images]
         relative = np.tile(np.eye(4), (len(stamps) - 1, 1, 1))
         failed = 0
         for k in range(1, len(stamps)):
             if frames.frame_segment[k] != frames.frame_segment[k - 1]:
                 continue
-            ok, rt = odometry.compute(prepared[k - 1], prepared[k])
-            if ok:
-                relative[k - 1] = np.linalg.inv(np.asarray(rt, np.float64))  # the kit's T_0^-1 T_1 (rgbd_odometry)
-            else:
+            try:
+                relative[k - 1] = odometry.relative_pose(prepared[k - 1], prepared[k])
+            except OdometryError:
                 failed += 1
         est = Trajectory.from_poses(stamps, geometry.integrate_relative(relative))
         metrics = evaluate_trajectory(gt, est)
@@ -111,7 +92,7 @@ def main(argv: list[str]) -> int:
     for name in args.sequences:
         r = report["sequences"][name] = run_sequence(cfg, name, height, width)
         zero = r["zero motion"]
-        for mode in (*MODES, "zero motion"):
+        for mode in (*ODOMETRY_TYPES, "zero motion"):
             m = r[mode]
             gain = f", translation gain {m['gain_translation']:.2f}" if "gain_translation" in m else ""
             print(

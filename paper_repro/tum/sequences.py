@@ -35,6 +35,19 @@ class Camera:
     def matrix(self):
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
+    def resized(self, height: int, width: int) -> Camera:
+        """The same camera for its images resized to ``height`` x ``width`` (pixel centres kept in place)."""
+        sx, sy = width / self.width, height / self.height
+        return dataclasses.replace(
+            self,
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=(self.cx + 0.5) * sx - 0.5,
+            cy=(self.cy + 0.5) * sy - 0.5,
+            width=width,
+            height=height,
+        )
+
 
 CAMERAS: dict[str, Camera] = {
     "fr1": Camera(
