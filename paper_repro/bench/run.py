@@ -65,6 +65,7 @@ def run_bench(
     inference_sections = {"inference", *INFERENCE_MODES} & set(sections)
     measure_peak = "training" in sections or bool(inference_sections) or "matmul_peak" not in record
     peak_sizes = (128, 256) if small else (1024, 2048, 4096)
+    bandwidth_mib = 16 if small else 1024
     if measure_peak:  # the denominator of every fraction_of_peak; measured again after the timed sections
         record["matmul_peak"] = {
             dtype: matmul_peak_gflops(dtype, sizes=peak_sizes, repeats=repeats) for dtype in ("float32", "bfloat16")
@@ -74,7 +75,7 @@ def run_bench(
         log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s (n = {r['n']})")
     measure_bandwidth = bool(inference_sections) or "memory_bandwidth" not in record
     if measure_bandwidth:  # the roofline's other denominator
-        record["memory_bandwidth"] = memory_bandwidth_gbs(size_mib=16 if small else 1024, repeats=repeats)
+        record["memory_bandwidth"] = memory_bandwidth_gbs(size_mib=bandwidth_mib, repeats=repeats)
         if not small:
             record["onednn"] = onednn_kernels()
     bw = record["memory_bandwidth"]
@@ -97,24 +98,15 @@ def run_bench(
         for mode in modes:
             common = {k: v for k, v in result.items() if k not in INFERENCE_MODES}
             record[mode] = {"profile": "paper", **common, **result[mode]}
+    # A shared host's speed drifts (up to 2x here): each limit is the better of its measurements before and after
+    # the timed sections, so no figure is judged against a moment when the host was slow.
     if measure_peak:
-        # A shared host's speed drifts (up to 2x here): the limit is the better of the peaks measured before and
-        # after the timed sections, so no figure is judged against a moment when the host was slow.
         for dtype, first in record["matmul_peak"].items():
             last = matmul_peak_gflops(dtype, sizes=peak_sizes, repeats=repeats)
-            best = max(first, last, key=lambda r: r["gflops"])
-            record["matmul_peak"][dtype] = {
-                **best,
-                "gflops_before": first["gflops"],
-                "gflops_after": last["gflops"],
-            }
-            log(f"  matmul peak {dtype} after the timing: {last['gflops']:.1f}; limit {best['gflops']:.1f} GFLOP/s")
-    if measure_bandwidth and inference_sections:  # the same for the roofline's other denominator
-        first = record["memory_bandwidth"]
-        last = memory_bandwidth_gbs(size_mib=16 if small else 1024, repeats=repeats)
-        best = max(first, last, key=lambda r: r["gbs"])
-        record["memory_bandwidth"] = {**best, "gbs_before": first["gbs"], "gbs_after": last["gbs"]}
-        log(f"  memory bandwidth after the timed sections: {last['gbs']:.1f} GB/s; limit {best['gbs']:.1f}")
+            record["matmul_peak"][dtype] = _better(first, last, "gflops", f"matmul peak {dtype}")
+    if measure_bandwidth and inference_sections:
+        last = memory_bandwidth_gbs(size_mib=bandwidth_mib, repeats=repeats)
+        record["memory_bandwidth"] = _better(record["memory_bandwidth"], last, "gbs", "memory bandwidth")
     if measure_peak:
         _set_fractions_of_peak(record, {"inference", "training", *modes} & set(sections))
     if "pipeline" in sections:
@@ -146,6 +138,13 @@ def run_bench(
     measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in names})
     atomic_write_text(out, json.dumps(record, indent=2) + "\n")
     return record
+
+
+def _better(first: dict, last: dict, key: str, what: str) -> dict:
+    """The better of two measurements of a limit (``key`` its figure), with both figures kept beside it."""
+    best = max(first, last, key=lambda r: r[key])
+    log(f"  {what} after the timed sections: {last[key]:.1f}; limit {best[key]:.1f}")
+    return {**best, f"{key}_before": first[key], f"{key}_after": last[key]}
 
 
 def _set_fractions_of_peak(record: dict, sections: set[str]) -> None:

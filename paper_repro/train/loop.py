@@ -168,8 +168,8 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     with strategy.scope():
         model = build_experiment_model(cfg, modality)
         models.set_input_statistics(model, **stats)
-        if pretrained_sources(cfg, modality):
-            sources = {m: load_trained(cfg, split, m, seed) for m in pretrained_sources(cfg, modality)}
+        if sources_of := pretrained_sources(cfg, modality):
+            sources = {m: load_trained(cfg, split, m, seed) for m in sources_of}
             models.initialize_from_pretrained(model, sources)
             _logger.info(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
             # The source networks are copied; holding them through training would keep their weights in memory
@@ -199,7 +199,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
 
     frame_step = None
     steps_drawn = cfg.train.augment.frame_steps
-    if steps_drawn != (1,) and "imu" not in inputs:
+    if set(steps_drawn) != {1} and "imu" not in inputs:
 
         def frame_step(key):  # its own stream of the window's key, apart from augment's draws
             return int(np.random.default_rng([seed, int(key), FRAME_STEP_STREAM]).choice(steps_drawn))
