@@ -77,7 +77,7 @@ train-imu: $(STAMP)  ## train the IMU network of every split
 train-rgbd: train-rgb train-depth  ## the RGB-D ablation, initialised from the RGB and depth networks
 	$(CLI) train --experiment $(CONFIG) --modality rgbd
 
-fuse: train-rgb train-depth train-imu  ## the paper's fused network, initialised from the three single-modality ones
+fuse: train-rgb train-depth train-imu train-rgbd  ## the fused network, initialised from the trained ones (train.fused_init)
 	$(CLI) train --experiment $(CONFIG) --modality fused
 
 train: train-rgb train-depth train-imu train-rgbd fuse  ## every network of the experiment

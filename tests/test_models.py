@@ -24,10 +24,11 @@ from paper_repro.models import (
     build_model,
     imu_samples_per_step,
     initialize_from_pretrained,
+    initialize_pose_from,
     set_input_statistics,
 )
 from paper_repro.models.summary import encoder_table, parameter_counts
-from paper_repro.train import pretrained_sources
+from paper_repro.train import encoder_sources, pretrained_sources
 
 from .conftest import REPO, TINY, TINY_HW
 
@@ -466,3 +467,43 @@ def test_pretrained_sources_follow_the_fusion_setting(tiny):
     early = dataclasses.replace(tiny, model=dataclasses.replace(tiny.model, rgbd_fusion="early"))
     assert pretrained_sources(early, "fused") == ("rgbd", "imu")
     assert pretrained_sources(early, "rgbd") == ()
+    assert encoder_sources(tiny, "fused") == {"rgb": "rgb", "depth": "depth", "imu": "imu"}
+    from_rgbd = dataclasses.replace(tiny, train=dataclasses.replace(tiny.train, fused_init="rgbd"))
+    assert pretrained_sources(from_rgbd, "fused") == ("rgbd", "imu")
+    assert encoder_sources(from_rgbd, "fused") == {"rgb": "rgbd", "depth": "rgbd", "imu": "imu"}
+    assert pretrained_sources(from_rgbd, "rgbd") == ("rgb", "depth")  # the rgbd network starts as before
+    both = dataclasses.replace(from_rgbd, model=early.model)
+    assert encoder_sources(both, "fused") == {"rgbd": "rgbd", "imu": "imu"}
+
+
+@pytest.mark.parametrize("fusion", ["late", "early"])
+def test_a_fused_network_started_from_the_rgbd_one_computes_what_it_computes(tiny, rng, fusion):
+    """train.fused_init = "rgbd": encoders, pose LSTM and head copied, the IMU's pose-LSTM inputs at zero."""
+    changes = {"rgbd_fusion": fusion, "early_depth_scale": 100.0}
+    rgbd, imu, fused = (_build(tiny, m, **changes) for m in ("rgbd", "imu", "fused"))
+    _randomise(rgbd, rng)
+    _randomise(imu, rng)
+    keys = ("rgbd",) if fusion == "early" else ("rgb", "depth")
+    initialize_from_pretrained(fused, {**{k: rgbd for k in keys}, "imu": imu})
+    copied = initialize_pose_from(fused, rgbd)
+    expected_paths = {"pose_head/kernel", "pose/mean", "pose_lstm_1/lstm_cell/kernel", "pose_lstm_2/lstm_cell/bias"}
+    assert expected_paths <= set(copied)
+    x = _inputs(rng, "fused", 3)
+    expected = keras.ops.convert_to_numpy(rgbd({k: x[k] for k in MODALITY_INPUTS["rgbd"]}, training=False))
+    for scale in (1.0, 50.0):  # whatever the IMU holds
+        out = keras.ops.convert_to_numpy(fused({**x, "imu": x["imu"] * scale}, training=False))
+        np.testing.assert_allclose(out, expected, rtol=1e-4, atol=1e-5)
+    kernel = fused.get_layer("pose_lstm_1").get_weights()[0]
+    features = rgbd.get_layer("pose_lstm_1").get_weights()[0].shape[0]
+    assert kernel.shape[0] == features + tiny.model.imu_lstm_units and not kernel[features:].any()
+    # the IMU's input weights learn: their gradient is not zero
+    import tensorflow as tf
+
+    with tf.GradientTape() as tape:
+        loss = keras.ops.sum(fused(x, training=False) ** 2)
+    grad = tape.gradient(loss, fused.get_layer("pose_lstm_1").trainable_weights[0])
+    assert np.abs(grad.numpy()[features:]).max() > 0
+    with pytest.raises(ModelError, match="must be some of"):
+        initialize_pose_from(rgbd, fused)
+    with pytest.raises(ModelError, match="pose LSTM layers differ"):
+        initialize_pose_from(fused, _build(tiny, "rgbd", pose_lstm_layers=tiny.model.pose_lstm_layers + 1, **changes))

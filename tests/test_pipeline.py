@@ -83,7 +83,7 @@ def _weights(path: Path) -> list[np.ndarray]:
     return [np.asarray(w) for w in keras.models.load_model(path, compile=False).get_weights()]
 
 
-def test_train_and_predict_every_modality(smoke_root):
+def test_train_and_predict_every_modality(smoke_root, monkeypatch):
     from paper_repro.modalities import MODALITIES
     from paper_repro.predict import predict
     from paper_repro.train import train
@@ -128,6 +128,26 @@ def test_train_and_predict_every_modality(smoke_root):
     assert 0 < np.abs(cast.positions_xyz_m - f32.positions_xyz_m).max() < 0.1 * extent
     with pytest.raises(PaperReproError, match="predict.dtype_policy"):
         predict(_cfg(smoke_root, **{"predict.dtype_policy": '"float64"'}), "smoke", "smoke_fr2_desk", "imu")
+    # train.fused_init = "rgbd": the fused network starts as the trained rgbd run, the IMU's inputs at zero
+    import shutil
+
+    import paper_repro.models
+
+    runs = smoke_root / "runs-fused-init"
+    for source in ("rgbd", "imu"):
+        shutil.copytree(smoke_root / "runs" / "smoke" / "smoke" / source, runs / "smoke" / "smoke" / source)
+    started = []
+    original = paper_repro.models.initialize_pose_from
+
+    def recording(model, source):
+        started.append((model.name, source.name))
+        return original(model, source)
+
+    init_cfg = _cfg(smoke_root, **{"train.fused_init": '"rgbd"', "train.runs_root": f'"{runs}"'})
+    monkeypatch.setattr(paper_repro.models, "initialize_pose_from", recording)
+    result = train(init_cfg, "smoke", "fused", verbose=0)
+    assert started == [("fused_odometry", "rgbd_odometry")]
+    assert len(_history(result.run_dir)) == cfg.train.epochs
 
 
 def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):

@@ -7,6 +7,7 @@ And the statistics a network holds (RGB mean, IMU and pose mean / std) come from
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -379,10 +380,31 @@ def test_a_frame_step_pairs_frames_i_and_i_plus_step_with_their_motion(desk, tmp
         np.testing.assert_allclose(w["depth"][0, ..., 1], units[start + 2] / 5000.0, rtol=1e-6, atol=0)
         if start == 0:
             np.testing.assert_allclose(w["pose"][0], expected[0], atol=1e-5)
-    # step 1 is the plain window; no room past the last pair; the IMU has no samples for a longer step
+    # step 1 is the plain window; no room past the last pair
     np.testing.assert_array_equal(source.window_arrays(0, 1, 1, step=1)["rgb"], source.window_arrays(0, 1, 1)["rgb"])
     assert not source.can_step(0, 2, 1, 2) and not source.can_step(0, 0, 2, 2)
     with pytest.raises(ValueError, match="no 2 consecutive pairs"):
         source.window_arrays(0, 2, 1, step=2)
-    with pytest.raises(ValueError, match="only step 1"):
-        data.WindowSource([s], [cache], 1, ("rgb", "imu")).window_arrays(0, 0, 1, step=2)
+
+
+def test_a_frame_steps_imu_is_its_spans_samples_condensed(desk, tmp_path):
+    cfg = _cfg(tmp_path, "data.image_height=480", "data.image_width=640")
+    s = data.load_sequence_samples(desk, cfg)
+    source = data.WindowSource([s], [None], 1, ("imu",))
+    n = s.pair_imu.shape[1]
+    w = source.window_arrays(0, 0, 1, step=2)["imu"]
+    span = np.concatenate([s.pair_imu[0], s.pair_imu[1]])  # frame 0 to frame 2, in time order
+    assert w.shape == (1, n, 6) and w.dtype == np.float32
+    np.testing.assert_allclose(w[0, :, :3], 0.5 * (span[0::2, :3] + span[1::2, :3]), rtol=1e-6)
+    np.testing.assert_allclose(w[0, :, 3:], span[0::2, 3:] + span[1::2, 3:], rtol=1e-6)
+    # the summed rate x sample period is the span's rotation, as the step-1 samples' is each step's
+    np.testing.assert_allclose(w[0, :, 3:].sum(axis=0), s.pair_imu[:2, :, 3:].sum(axis=(0, 1)), rtol=1e-5)
+    # gravity keeps its size: the condensed accelerometer's mean is the span's
+    np.testing.assert_allclose(w[0, :, :3].mean(axis=0), span[:, :3].mean(axis=0), rtol=1e-5)
+    np.testing.assert_array_equal(source.window_arrays(0, 0, 1, step=1)["imu"], s.pair_imu[:1])
+    # a pair without its IMU samples is no place for a step
+    holed = s.pair_imu.copy()
+    holed[1, 0, 0] = np.nan
+    s = dataclasses.replace(s, pair_imu=holed)
+    assert not data.WindowSource([s], [None], 1, ("imu",)).can_step(0, 0, 1, 2)
+    assert data.WindowSource([s], [None], 1, ("rgb",)).can_step(0, 0, 1, 2)

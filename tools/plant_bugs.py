@@ -81,8 +81,8 @@ BUGS = [
         "4a",
         "data.py window_arrays: IMU window one pair late",
         "paper_repro/data/dataset.py",
-        'out["imu"] = s.pair_imu[start : start + t]',
-        'out["imu"] = s.pair_imu[start + 1 : start + t + 1]',
+        "imu = s.pair_imu[start : start + t * step]",
+        "imu = s.pair_imu[start + 1 : start + t * step + 1]",
         ["tests/test_samples.py"],
     ),
     (

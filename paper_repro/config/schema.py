@@ -22,6 +22,7 @@ Source = Literal["tum", "synthetic"]
 Rotation = Literal["rotvec", "euler"]  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
 Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distribute
 Checkpoint = Literal["last", "best_validation"]
+FusedInit = Literal["encoders", "rgbd"]  # paper_repro.train.networks
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry
 DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
@@ -35,6 +36,7 @@ SOURCES: tuple[str, ...] = typing.get_args(Source)
 ROTATIONS: tuple[str, ...] = typing.get_args(Rotation)
 STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
 CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
+FUSED_INITS: tuple[str, ...] = typing.get_args(FusedInit)
 FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
 DTYPE_POLICIES: tuple[str, ...] = typing.get_args(DTypePolicy)
 INFERENCE_POLICIES: tuple[str, ...] = typing.get_args(InferencePolicy)
@@ -185,7 +187,8 @@ class AugmentConfig:
     color: float = 0.0  # per-channel gain drawn from [1 - c, 1 + c]
     noise_sigma: float = 0.0  # Gaussian noise per pixel, 8-bit levels
     # Pairs of frames this many 10 Hz frames apart, drawn uniformly per window (1: consecutive, the paper; the
-    # target is the motion between the two frames). Networks without the IMU only: its samples are per 10 Hz step.
+    # target is the motion between the two frames; the IMU input of a k-step pair is its span's samples condensed
+    # to the usual count, data.dataset.condense_imu).
     frame_steps: tuple[int, ...] = (1,)
 
 
@@ -218,6 +221,10 @@ class TrainConfig:
     # Epochs of one modality where it differs from ``epochs`` (e.g. the fused network, which starts from trained
     # encoders); empty: every modality trains ``epochs``
     modality_epochs: dict[str, int] = dataclasses.field(default_factory=dict)
+    # Where the fused network starts. "encoders" (the paper): every encoder from its trained single-modality
+    # network, the pose LSTM and head fresh. "rgbd" (a deviation): as the trained rgbd network, its encoders,
+    # pose LSTM and head, the IMU's inputs to the pose LSTM at zero, plus the trained IMU encoder
+    fused_init: FusedInit = "encoders"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -41,14 +41,11 @@ class WindowSource:
         rgb: (T, H, W, 6) uint8, frames i and i+step stacked on channels; depth: (T, H, W, 2) float32 metres;
         imu: (T, S, 6) float32; pose: (T, 6) float32 target. With ``step`` > 1 (``train.augment.frame_steps``)
         each pair spans ``step`` consecutive pairs (:meth:`can_step` says where), its target the motion between its
-        two frames;
-        inputs without the IMU only.
+        two frames, and its IMU the span's ``step * S`` samples condensed to ``S`` (:func:`condense_imu`).
         """
         t = self.window if length is None else length
         s = self.samples[seq]
         if step != 1:
-            if "imu" in self.inputs:
-                raise ValueError(f"frame step {step}: the IMU samples are per 10 Hz step; only step 1 has them")
             if not self.can_step(seq, start, t, step):
                 raise ValueError(f"sequence {seq}: no {t * step} consecutive pairs with targets from pair {start}")
         first = s.pair_first[start + step * np.arange(t)]  # each pair's earlier frame
@@ -64,7 +61,8 @@ class WindowSource:
             local = first - first[0]
             out["depth"] = np.stack([frames[local], frames[local + step]], axis=-1)
         if "imu" in self.inputs:
-            out["imu"] = s.pair_imu[start : start + t]
+            imu = s.pair_imu[start : start + t * step]
+            out["imu"] = imu if step == 1 else condense_imu(imu.reshape(t, step, *imu.shape[1:]))
         return out
 
     def can_step(self, seq: int, start: int, length: int, step: int) -> bool:
@@ -78,7 +76,21 @@ class WindowSource:
             s.pair_segment[start] == s.pair_segment[start + n - 1]
             and s.pair_first[start + n - 1] - s.pair_first[start] == n - 1
             and s.pair_has_target[pairs].all()
+            and ("imu" not in self.inputs or np.isfinite(s.pair_imu[pairs]).all())
         )
+
+
+def condense_imu(imu: np.ndarray) -> np.ndarray:
+    """The IMU input of a pair that spans ``k`` consecutive pairs: (T, k, S, 6) -> (T, S, 6) float32.
+
+    The span's ``k * S`` samples, in time order, fall into ``S`` groups of ``k``. Each group gives the mean of its
+    accelerometer samples (gravity keeps its size, m/s^2) and the sum of its gyroscope samples: the IMU encoder's
+    map from samples to rotation (sum x sample period) then holds for every ``k``, with the summed noise a real
+    k-times-longer span has. ``k = 1`` returns the samples unchanged.
+    """
+    t, k, s, c = imu.shape
+    groups = imu.reshape(t, k * s, c).reshape(t, s, k, c)
+    return np.concatenate([groups[..., :3].mean(axis=2), groups[..., 3:].sum(axis=2)], axis=-1).astype(np.float32)
 
 
 def input_statistics(samples: Sequence[SequenceSamples], caches: Sequence[FrameCache]) -> dict[str, np.ndarray]:

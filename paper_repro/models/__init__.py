@@ -16,6 +16,7 @@ from paper_repro.models.odometry import (
     build_model,
     imu_samples_per_step,
     initialize_from_pretrained,
+    initialize_pose_from,
     set_input_statistics,
     with_dtype_policy,
 )
@@ -44,5 +45,6 @@ __all__ = [
     "imu_samples_per_step",
     "with_dtype_policy",
     "initialize_from_pretrained",
+    "initialize_pose_from",
     "set_input_statistics",
 ]

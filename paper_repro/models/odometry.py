@@ -424,3 +424,39 @@ def initialize_from_pretrained(model: keras.Model, sources: Mapping[str, keras.M
                 )
             copied += _copy_weights(target_stats, source_stats, key)
     return tuple(copied)
+
+
+def initialize_pose_from(model: keras.Model, source: keras.Model) -> tuple[str, ...]:
+    """Start ``model``'s pose LSTM and head as ``source``'s (``train.fused_init = "rgbd"``).
+
+    ``source`` is a network whose inputs ``model`` has too and whose features come first in ``model``'s
+    concatenation (the rgbd network for the fused one). Every pose LSTM layer, the head and the pose statistics are
+    copied; the first layer's input weights of the features ``source`` lacks (the IMU's) start at zero. With its
+    encoders copied from ``source`` as well (:func:`initialize_from_pretrained`), ``model`` then computes exactly
+    what ``source`` computes, whatever the other inputs hold, and training adds them from there. Raises
+    :class:`ModelError` if the inputs or the pose LSTM differ. Returns the weight paths copied.
+    """
+    source_inputs, model_inputs = [t.name for t in source.inputs], [t.name for t in model.inputs]
+    if not set(source_inputs) < set(model_inputs):
+        raise ModelError(
+            f"cannot start {model.name}'s pose LSTM from {source.name}: its inputs ({', '.join(source_inputs)}) "
+            f"must be some of {model.name}'s ({', '.join(model_inputs)}), not all"
+        )
+    names = [layer.name for layer in model.layers if layer.name.startswith("pose_lstm_")]
+    if names != [layer.name for layer in source.layers if layer.name.startswith("pose_lstm_")]:
+        raise ModelError(f"cannot start {model.name}'s pose LSTM from {source.name}: the pose LSTM layers differ")
+    copied: list[str] = []
+    for name in names[1:] + ["pose_head", STATISTICS_NAMES["pose"]]:
+        copied += _copy_weights(model.get_layer(name), source.get_layer(name), source.name)
+    target, first = model.get_layer(names[0]), source.get_layer(names[0])
+    (kernel, recurrent, _), (src_kernel, src_recurrent, src_bias) = target.get_weights(), first.get_weights()
+    if recurrent.shape != src_recurrent.shape or kernel.shape[0] <= src_kernel.shape[0]:
+        raise ModelError(
+            f"cannot start {target.name} from {source.name}'s: input weights {kernel.shape} against "
+            f"{src_kernel.shape}, recurrent {recurrent.shape} against {src_recurrent.shape}; expected the same units "
+            "and more input features in the target"
+        )
+    kernel = np.zeros_like(kernel)
+    kernel[: src_kernel.shape[0]] = src_kernel  # the source's features come first in feature_concat
+    target.set_weights([kernel, src_recurrent, src_bias])
+    return tuple(copied + [v.path for v in target.weights])

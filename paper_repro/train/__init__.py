@@ -23,6 +23,7 @@ from paper_repro.train.loop import AUGMENT_KEY_STRIDE, TrainResult, train, train
 from paper_repro.train.networks import (
     PRETRAINED_SOURCES,
     build_experiment_model,
+    encoder_sources,
     inference_model,
     load_trained,
     pose_loss,
@@ -40,6 +41,7 @@ __all__ = [
     "AUGMENT_KEY_STRIDE",
     "PRETRAINED_SOURCES",
     "pretrained_sources",
+    "encoder_sources",
     "RUN_ENTRIES",
     "RUN_MARKERS",
     "TrainResult",

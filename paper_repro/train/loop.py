@@ -25,7 +25,13 @@ from paper_repro.keras_training import AtomicBackupAndRestore, AtomicModelCheckp
 from paper_repro.memory import release_memory
 from paper_repro.modalities import MODALITY_INPUTS, check_modality
 from paper_repro.paths import run_dir
-from paper_repro.train.networks import build_experiment_model, inference_model, load_trained, pretrained_sources
+from paper_repro.train.networks import (
+    build_experiment_model,
+    encoder_sources,
+    inference_model,
+    load_trained,
+    pretrained_sources,
+)
 from paper_repro.train.run_folder import (
     best_so_far,
     check_same_training,
@@ -169,12 +175,16 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         model = build_experiment_model(cfg, modality)
         models.set_input_statistics(model, **stats)
         if sources_of := pretrained_sources(cfg, modality):
-            sources = {m: load_trained(cfg, split, m, seed) for m in sources_of}
+            trained = {m: load_trained(cfg, split, m, seed) for m in sources_of}
+            sources = {encoder: trained[m] for encoder, m in encoder_sources(cfg, modality).items()}
             models.initialize_from_pretrained(model, sources)
-            _logger.info(f"initialised {modality} encoders from {', '.join(sources)} runs of seed {seed}")
+            _logger.info(f"initialised {modality} encoders from {', '.join(trained)} runs of seed {seed}")
+            if modality == "fused" and cfg.train.fused_init == "rgbd":
+                models.initialize_pose_from(model, trained["rgbd"])
+                _logger.info("started fused's pose LSTM and head as the rgbd run's (train.fused_init = \"rgbd\")")
             # The source networks are copied; holding them through training would keep their weights in memory
             # (about 2.4 GiB for the paper profile's fused network).
-            del sources
+            del sources, trained
             gc.collect()
         model.compile(
             optimizer=keras.optimizers.Adam(cfg.train.learning_rate),
@@ -199,7 +209,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
 
     frame_step = None
     steps_drawn = cfg.train.augment.frame_steps
-    if set(steps_drawn) != {1} and "imu" not in inputs:
+    if set(steps_drawn) != {1}:
 
         def frame_step(key):  # its own stream of the window's key, apart from augment's draws
             return int(np.random.default_rng([seed, int(key), FRAME_STEP_STREAM]).choice(steps_drawn))

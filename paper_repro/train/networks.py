@@ -21,7 +21,18 @@ EARLY_FUSION_SOURCES = {"rgbd": (), "fused": ("rgbd", "imu")}
 def pretrained_sources(cfg: ExperimentConfig, modality: str) -> tuple[str, ...]:
     """The trained networks whose encoders initialise ``modality``'s (none for a network trained from scratch)."""
     table = EARLY_FUSION_SOURCES if cfg.model.rgbd_fusion == "early" else PRETRAINED_SOURCES
+    if modality == "fused" and cfg.train.fused_init == "rgbd":
+        return ("rgbd", "imu")
     return table.get(modality, ())
+
+
+def encoder_sources(cfg: ExperimentConfig, modality: str) -> dict[str, str]:
+    """Each encoder of ``modality``'s network -> the trained network it is copied from (``pretrained_sources``):
+    with ``train.fused_init = "rgbd"`` and late fusion, the rgbd network holds the RGB and depth encoders."""
+    sources = pretrained_sources(cfg, modality)
+    if "rgbd" in sources and cfg.model.rgbd_fusion == "late":
+        return {"rgb": "rgbd", "depth": "rgbd", **{m: m for m in sources if m != "rgbd"}}
+    return {m: m for m in sources}
 
 
 def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: DTypePolicy | None = None):
