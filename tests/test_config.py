@@ -99,6 +99,7 @@ def test_split_errors_name_the_file_the_config_came_from(tmp_path):
         ("predict.dtype_policy=float64", "predict.dtype_policy must be one of 'trained', 'float32', "),
         ("train.checkpoint=1", "train.checkpoint must be a string. Received: 1"),
         ("model.rgbd_fusion=mid", "model.rgbd_fusion must be one of 'late', 'early'. Received: 'mid'"),
+        ("train.fused_init=rgb", "train.fused_init must be one of 'encoders', 'rgbd'. Received: 'rgb'"),
     ],
 )
 def test_choices_are_checked_at_load(override, message):
