@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -129,8 +130,6 @@ def test_train_and_predict_every_modality(smoke_root, monkeypatch):
     with pytest.raises(PaperReproError, match="predict.dtype_policy"):
         predict(_cfg(smoke_root, **{"predict.dtype_policy": '"float64"'}), "smoke", "smoke_fr2_desk", "imu")
     # train.fused_init = "rgbd": the fused network starts as the trained rgbd run, the IMU's inputs at zero
-    import shutil
-
     import paper_repro.models
 
     runs = smoke_root / "runs-fused-init"

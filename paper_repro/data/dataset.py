@@ -89,7 +89,7 @@ def condense_imu(imu: np.ndarray) -> np.ndarray:
     k-times-longer span has. ``k = 1`` returns the samples unchanged.
     """
     t, k, s, c = imu.shape
-    groups = imu.reshape(t, k * s, c).reshape(t, s, k, c)
+    groups = imu.reshape(t, s, k, c)  # the k*S samples in time order, in S groups of k
     return np.concatenate([groups[..., :3].mean(axis=2), groups[..., 3:].sum(axis=2)], axis=-1).astype(np.float32)
 
 

@@ -16,23 +16,26 @@ from paper_repro.weights import trained_model_path
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
 # model.rgbd_fusion = "early": the rgbd network's one RGB-D encoder trains from scratch and starts the fused one.
 EARLY_FUSION_SOURCES = {"rgbd": (), "fused": ("rgbd", "imu")}
-
-
-def pretrained_sources(cfg: ExperimentConfig, modality: str) -> tuple[str, ...]:
-    """The trained networks whose encoders initialise ``modality``'s (none for a network trained from scratch)."""
-    table = EARLY_FUSION_SOURCES if cfg.model.rgbd_fusion == "early" else PRETRAINED_SOURCES
-    if modality == "fused" and cfg.train.fused_init == "rgbd":
-        return ("rgbd", "imu")
-    return table.get(modality, ())
+# train.fused_init = "rgbd": each fused encoder from the trained rgbd network (the IMU's from the imu one), by fusion.
+FUSED_FROM_RGBD = {
+    "late": {"rgb": "rgbd", "depth": "rgbd", "imu": "imu"},
+    "early": {"rgbd": "rgbd", "imu": "imu"},
+}
 
 
 def encoder_sources(cfg: ExperimentConfig, modality: str) -> dict[str, str]:
-    """Each encoder of ``modality``'s network -> the trained network it is copied from (``pretrained_sources``):
-    with ``train.fused_init = "rgbd"`` and late fusion, the rgbd network holds the RGB and depth encoders."""
-    sources = pretrained_sources(cfg, modality)
-    if "rgbd" in sources and cfg.model.rgbd_fusion == "late":
-        return {"rgb": "rgbd", "depth": "rgbd", **{m: m for m in sources if m != "rgbd"}}
-    return {m: m for m in sources}
+    """Each encoder of ``modality``'s network -> the trained network it is copied from (empty for a network trained
+    from scratch). With ``train.fused_init = "rgbd"`` and late fusion, the rgbd network holds the RGB and depth
+    encoders."""
+    if modality == "fused" and cfg.train.fused_init == "rgbd":
+        return dict(FUSED_FROM_RGBD[cfg.model.rgbd_fusion])
+    table = EARLY_FUSION_SOURCES if cfg.model.rgbd_fusion == "early" else PRETRAINED_SOURCES
+    return {m: m for m in table.get(modality, ())}
+
+
+def pretrained_sources(cfg: ExperimentConfig, modality: str) -> tuple[str, ...]:
+    """The trained networks whose encoders initialise ``modality``'s (:func:`encoder_sources`' values, in order)."""
+    return tuple(dict.fromkeys(encoder_sources(cfg, modality).values()))
 
 
 def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy: DTypePolicy | None = None):
