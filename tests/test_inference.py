@@ -35,13 +35,14 @@ def tiny():
     return load_experiment(PAPER, TINY)
 
 
-def _model(cfg, modality, seed=0, **changes):
+def _model(cfg, modality, seed=0, rgb_input="frames", **changes):
     model = build_model(
         dataclasses.replace(cfg.model, **changes),
         image_height=cfg.data.image_height,
         image_width=cfg.data.image_width,
         imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
         modality=modality,
+        rgb_input=rgb_input,
     )
     rng = np.random.default_rng(seed)
     for v in model.weights:  # trained-looking weights: batch-norm statistics and input / output statistics set
@@ -99,6 +100,16 @@ def test_windowed_float32_other_architectures(tiny, rng, changes):
     model = _model(tiny, "fused", **changes)
     x = _inputs(rng, "fused", 4)
     np.testing.assert_allclose(InferenceNetwork(model, "float32").windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("fusion", ["late", "early"])
+def test_windowed_float32_on_flow_is_the_keras_model(tiny, rng, fusion):
+    """data.rgb_input = "flow": the RGB branch reads 2 channels of flow, with no mean subtracted."""
+    model = _model(tiny, "fused", rgb_input="flow", rgbd_fusion=fusion, early_depth_scale=100.0)
+    x = _inputs(rng, "fused", 3)
+    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
+    network = InferenceNetwork(model, "float32")
+    np.testing.assert_allclose(network.windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
 
 
 def test_both_weight_layouts_compute_the_same_function(tiny, rng):

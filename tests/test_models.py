@@ -460,6 +460,43 @@ def test_early_fusion_is_one_cnn_on_eight_channels_that_initialises_the_fused_ne
     assert [w.path for w in _build(tiny, "rgb", **early).weights] == [w.path for w in _build(tiny, "rgb").weights]
 
 
+@pytest.mark.parametrize("fusion", ["late", "early"])
+def test_a_flow_network_reads_two_channels_unnormalised_and_saves_the_setting(tiny, rng, tmp_path, fusion):
+    """data.rgb_input = "flow" (a deviation): the RGB branch takes the (u, v) flow of each pair as it is."""
+    changes = {"rgbd_fusion": fusion, "early_depth_scale": 100.0}
+    model_cfg = dataclasses.replace(tiny.model, **changes)
+    size = {"image_height": TINY_HW[0], "image_width": TINY_HW[1], "imu_samples": 10}
+    rgb, imu, fused = (build_model(model_cfg, **size, modality=m, rgb_input="flow") for m in ("rgb", "imu", "fused"))
+    assert rgb.get_layer("rgb_encoder").inputs[0].shape[-1] == 2
+    names = [layer.name for layer in fused.layers]
+    assert "rgb_normalization" not in names and fused.rgb_input == "flow"
+    encoder = "rgbd_encoder" if fusion == "early" else "rgb_encoder"
+    assert fused.get_layer(encoder).inputs[0].shape[-1] == (4 if fusion == "early" else 2)
+    x = _inputs(rng, "fused", 2)
+    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
+    _randomise(fused, rng)
+    fused.save(tmp_path / "fused.keras")
+    loaded = keras.models.load_model(tmp_path / "fused.keras")
+    assert (
+        loaded.rgb_input == "flow"
+        and loaded.get_layer(encoder).input_channels == fused.get_layer(encoder).input_channels
+    )
+    np.testing.assert_array_equal(
+        keras.ops.convert_to_numpy(loaded(x, training=False)), keras.ops.convert_to_numpy(fused(x, training=False))
+    )
+    # Its encoders start only networks that read flow too.
+    frames_fused = build_model(model_cfg, **size, modality="fused")
+    keys = ("rgbd",) if fusion == "early" else ("rgb", "depth")
+    sources = {**{k: build_model(model_cfg, **size, modality="rgbd", rgb_input="flow") for k in keys}, "imu": imu}
+    if fusion == "late":
+        sources = {"rgb": rgb, "depth": build_model(model_cfg, **size, modality="depth"), "imu": imu}
+    initialize_from_pretrained(fused, sources)
+    with pytest.raises(ModelError, match="reads rgb_input='flow'; fused_odometry reads rgb_input='frames'"):
+        initialize_from_pretrained(frames_fused, sources)
+    with pytest.raises(ModelError, match="rgb_input must be one of frames, flow. Received: rgb_input='sift'"):
+        build_model(model_cfg, **size, modality="rgb", rgb_input="sift")
+
+
 def test_pretrained_sources_follow_the_fusion_setting(tiny):
     assert pretrained_sources(tiny, "fused") == ("rgb", "depth", "imu")
     assert pretrained_sources(tiny, "rgbd") == ("rgb", "depth")

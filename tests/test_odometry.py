@@ -141,3 +141,36 @@ def test_predict_uses_the_splits_runs_with_the_same_result(setup):
     )
     _assert_trajectory(result.trajectory_path, setup["frames"], [MOTION_RGBD, MOTION_RGBD, MOTION_IMU])
     _assert_trajectory(predict(cfg, "smoke", "desk", "rgb").trajectory_path, setup["frames"], [MOTION_RGB] * 3)
+
+
+def test_odometry_runs_a_flow_network_on_the_flow_of_its_frames_and_refuses_a_mismatched_config(
+    setup, tmp_path, capsys
+):
+    """data.rgb_input = "flow": the config beside the model makes the cache hold the frames' flow; a config that
+    feeds frames to a network built for flow is a one-line error, and nothing is written."""
+    import dataclasses
+
+    from paper_repro.models import set_input_statistics
+    from paper_repro.train import build_experiment_model
+
+    frames_cfg = setup["cfg"]
+    cfg = dataclasses.replace(frames_cfg, data=dataclasses.replace(frames_cfg.data, rgb_input="flow"))
+    model = build_experiment_model(cfg, "rgb")
+    assert model.rgb_input == "flow"
+    set_input_statistics(model, pose_mean=MOTION_RGB, pose_std=np.full(6, 1e-7))
+    run = tmp_path / "run"
+    run.mkdir()
+    model.save(run / "model.keras")
+    write_resolved(cfg, run / "config.toml")
+    out = tmp_path / "flow.txt"
+    args = ["odometry", "--model", str(run / "model.keras"), "--sequence", str(setup["folder"]), "--out", str(out)]
+    assert main(args) == 0
+    _assert_trajectory(out, setup["frames"], [MOTION_RGB] * 3)
+    assert list((setup["root"] / "cache").glob("desk-*/flow_reverse.npy"))  # the flow cache was built
+    write_resolved(frames_cfg, tmp_path / "frames.toml")
+    bad = tmp_path / "bad.txt"
+    capsys.readouterr()
+    assert main([*args[:-1], str(bad), "--experiment", str(tmp_path / "frames.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "its RGB branch reads rgb_input = 'flow'" in err and "data.rgb_input = 'frames'" in err
+    assert not bad.exists()

@@ -350,6 +350,33 @@ def test_validation_loss_is_logged_and_the_best_epoch_kept(smoke_root, tmp_path)
     assert (result.run_dir / "best.weights.h5").is_file()
 
 
+def test_an_rgb_network_on_optical_flow_trains_and_predicts(smoke_root, tmp_path):
+    """data.rgb_input = "flow" (a deviation): the cache holds each pair's flow, mirrored and reversed with the
+    window; the network learns from it and estimates every frame."""
+    import keras
+
+    from paper_repro.predict import predict
+    from paper_repro.train import train
+    from paper_repro.tum.files import read_trajectory
+
+    flow = {
+        "data.rgb_input": '"flow"',
+        "train.augment.flip_prob": "0.5",
+        "train.augment.reverse_prob": "0.5",
+        "train.runs_root": f'"{tmp_path / "runs"}"',
+        "predict.results_root": f'"{tmp_path / "results"}"',
+    }
+    cfg = _cfg(smoke_root, **flow)
+    result = train(cfg, "smoke", "rgb", verbose=0)
+    losses = _history(result.run_dir)
+    assert len(losses) == cfg.train.epochs and losses[-1] < losses[0], losses
+    assert keras.models.load_model(result.model_path, compile=False).rgb_input == "flow"
+    assert 'rgb_input = "flow"' in (result.run_dir / "config.toml").read_text()
+    out = predict(cfg, "smoke", "smoke_fr2_desk", "rgb")
+    traj = read_trajectory(out.trajectory_path)
+    assert len(traj) == out.n_frames > 30 and np.all(np.isfinite(traj.positions_xyz_m))
+
+
 def test_a_run_started_with_other_settings_is_refused(smoke_root, tmp_path):
     from paper_repro.train import train
 

@@ -228,6 +228,12 @@ def check_experiment(config: ExperimentConfig, path: Path) -> ExperimentConfig:
             'train.composed_weight > 0 composes rotation vectors; it needs train.rotation = "rotvec". '
             f"Received: train.rotation = {config.train.rotation!r}",
         )
+    if config.data.rgb_input == "flow" and config.train.augment.frame_steps != (1,):
+        raise ConfigError(
+            path,
+            'data.rgb_input = "flow" caches the flow of consecutive frames only; it needs train.augment.frame_steps '
+            f"= [1]. Received: {list(config.train.augment.frame_steps)}",
+        )
     sensor = config.synth.sensor
     if sensor.depth_max_m <= sensor.depth_min_m:
         raise ConfigError(

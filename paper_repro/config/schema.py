@@ -25,6 +25,8 @@ Checkpoint = Literal["last", "best_validation"]
 FusedInit = Literal["encoders", "rgbd"]  # paper_repro.train.networks
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry
+RGBInput = Literal["frames", "flow"]  # paper_repro.models.odometry.RGB_INPUTS
+FlowPreset = Literal["ultrafast", "fast", "medium"]  # OpenCV's DIS optical flow presets (paper_repro.data.flow)
 DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
 InferencePolicy = Literal["bfloat16"]  # paper_repro.models.base: predict only, weights cast once
 PredictDTypePolicy = Literal["trained", DTypePolicy, InferencePolicy]  # "trained": the policy it was trained under
@@ -38,6 +40,8 @@ STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
 CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
 FUSED_INITS: tuple[str, ...] = typing.get_args(FusedInit)
 FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
+RGB_INPUTS: tuple[str, ...] = typing.get_args(RGBInput)
+FLOW_PRESETS: tuple[str, ...] = typing.get_args(FlowPreset)
 DTYPE_POLICIES: tuple[str, ...] = typing.get_args(DTypePolicy)
 INFERENCE_POLICIES: tuple[str, ...] = typing.get_args(InferencePolicy)
 MOTION_KINDS: tuple[str, ...] = typing.get_args(MotionKind)
@@ -60,6 +64,13 @@ class DataConfig:
     image_width: int
     depth_clip_m: float  # depth in metres clipped to [0, depth_clip_m]
     cache_dir: str  # on-disk cache of preprocessed frames
+    # What the RGB branch sees: "frames", the two frames stacked (the paper), or "flow", the DIS optical flow
+    # (OpenCV) from the first frame to the second, computed on the full 640x480 frames and resized to the
+    # network's size (a deviation for small inputs: at 64x96 a 10 Hz step moves the image about one pixel, and
+    # the full-resolution flow keeps the motion the resized frames lose; REPRODUCE.md section 7). Resolved
+    # configs written before the keys existed load with the paper's frames.
+    rgb_input: RGBInput = "frames"
+    flow_preset: FlowPreset = "medium"  # DIS preset of rgb_input = "flow"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,6 +6,8 @@ import numpy as np
 
 from paper_repro import geometry
 from paper_repro.config import AugmentConfig
+from paper_repro.data.dataset import REVERSE_FLOW
+from paper_repro.data.flow import flip_flow
 
 # --------------------------------------------------------------------------------------------------------
 # Augmentation
@@ -18,7 +20,11 @@ _FLIP_IMU_SIGNS = np.array([-1, 1, 1, 1, -1, -1], np.float32)
 
 
 def augment_window(
-    arrays: dict[str, np.ndarray], rng: np.random.Generator, aug: AugmentConfig, rotation: str
+    arrays: dict[str, np.ndarray],
+    rng: np.random.Generator,
+    aug: AugmentConfig,
+    rotation: str,
+    rgb_input: str = "frames",
 ) -> dict[str, np.ndarray]:
     """One training window (:meth:`WindowSource.window_arrays`) augmented; ``aug`` is a ``train.augment`` config.
 
@@ -28,7 +34,10 @@ def augment_window(
     - flip (``aug.flip_prob``): mirrored left-right, with the target and IMU mirrored to match (exact for a
       principal point at the image centre; TUM's are within 7 px of it at 640x480);
     - photometric (RGB only): per-window gain, per-channel gain and contrast, per-pixel noise; uint8 out.
-    Depth keeps its values (a metric measurement). Returns new arrays; the input is not modified.
+    Depth keeps its values (a metric measurement). With ``rgb_input = "flow"`` the RGB branch's flow is mirrored
+    with the frames (:func:`~paper_repro.data.flow.flip_flow`), and reversing swaps in the flow computed from
+    each second frame back to its first (``"rgb_reverse"``); the photometric changes do not apply to it (it was
+    computed from the frames before). Returns new arrays; the input is not modified.
     """
     out = dict(arrays)
     if aug.reverse_prob > 0 and rng.random() < aug.reverse_prob:
@@ -36,7 +45,10 @@ def augment_window(
         out["pose"] = geometry.pose_to_vector(motion, rotation).astype(np.float32)
         if "rgb" in out:
             rgb = out["rgb"][::-1]
-            out["rgb"] = np.concatenate([rgb[..., 3:], rgb[..., :3]], axis=-1)
+            if rgb_input == "flow":
+                out["rgb"], out[REVERSE_FLOW] = out[REVERSE_FLOW][::-1], rgb
+            else:
+                out["rgb"] = np.concatenate([rgb[..., 3:], rgb[..., :3]], axis=-1)
         if "depth" in out:
             out["depth"] = out["depth"][::-1, ..., ::-1]
         if "imu" in out:
@@ -45,12 +57,12 @@ def augment_window(
             out["imu"] = imu
     if aug.flip_prob > 0 and rng.random() < aug.flip_prob:
         out["pose"] = out["pose"] * _FLIP_POSE_SIGNS
-        for key in ("rgb", "depth"):
+        for key in ("rgb", REVERSE_FLOW, "depth"):
             if key in out:
-                out[key] = out[key][:, :, ::-1]
+                out[key] = flip_flow(out[key]) if key != "depth" and rgb_input == "flow" else out[key][:, :, ::-1]
         if "imu" in out:
             out["imu"] = out["imu"] * _FLIP_IMU_SIGNS
-    if "rgb" in out and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
+    if "rgb" in out and rgb_input != "flow" and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
         rgb = out["rgb"].astype(np.float32)
         mean = rgb.mean()
         contrast = 1.0 + rng.uniform(-aug.contrast, aug.contrast)
@@ -60,7 +72,7 @@ def augment_window(
         if aug.noise_sigma:
             rgb += rng.normal(0.0, aug.noise_sigma, rgb.shape).astype(np.float32)
         out["rgb"] = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
-    for key in ("rgb", "depth", "imu", "pose"):
+    for key in ("rgb", REVERSE_FLOW, "depth", "imu", "pose"):
         if key in out:
             out[key] = np.ascontiguousarray(out[key])
     return out

@@ -19,6 +19,7 @@ import numpy as np
 
 from paper_repro.atomic import atomic_output_path, atomic_write_text
 from paper_repro.config import ExperimentConfig
+from paper_repro.data.flow import FlowComputer
 from paper_repro.data.samples import SequenceFrames, SequenceSamples
 from paper_repro.errors import PaperReproError, TUMFormatError
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
@@ -37,10 +38,21 @@ class Preprocessing:
     image_height: int
     image_width: int
     depth_clip_m: float
+    rgb_input: str = "frames"  # "flow": the cache also holds the flow of consecutive frames (data.flow)
+    flow_preset: str = "medium"
 
     @classmethod
     def from_config(cls, cfg: ExperimentConfig) -> Preprocessing:
-        return cls(cfg.data.image_height, cfg.data.image_width, cfg.data.depth_clip_m)
+        d = cfg.data
+        return cls(d.image_height, d.image_width, d.depth_clip_m, d.rgb_input, d.flow_preset)
+
+    def key_fields(self) -> dict:
+        """The settings the cache key covers: the flow's only where the cache holds flow, so caches of frames keep
+        the keys they had before flow existed."""
+        fields = dataclasses.asdict(self)
+        if self.rgb_input != "flow":
+            del fields["rgb_input"], fields["flow_preset"]
+        return fields
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -98,7 +110,7 @@ def _cache_key(samples: SequenceSamples, pre: Preprocessing) -> str:
     """A digest of the preprocessing and of every input: the frame lists and each kept frame file's name, size
     and modification time, so that a frame replaced in place (same name) gives a new key."""
     h = hashlib.sha256()
-    h.update(json.dumps([CACHE_VERSION, dataclasses.asdict(pre), str(samples.folder.resolve())]).encode())
+    h.update(json.dumps([CACHE_VERSION, pre.key_fields(), str(samples.folder.resolve())]).encode())
     for rel in ("rgb.txt", "depth.txt", *samples.rgb_files, *samples.depth_files):
         path = samples.folder / rel
         try:
@@ -113,12 +125,17 @@ def _cache_key(samples: SequenceSamples, pre: Preprocessing) -> str:
 class FrameCache:
     """Preprocessed frames of one sequence, memory-mapped from the cache.
 
-    rgb: (F, H, W, 3) uint8. depth_units: (F, H, W) uint16, 5000 per metre.
+    rgb: (F, H, W, 3) uint8. depth_units: (F, H, W) uint16, 5000 per metre. flow: (F - 1, H, W, 2) float16, the
+    optical flow from frame k to frame k + 1 in pixels of the (H, W) frame (:mod:`paper_repro.data.flow`), and
+    flow_reverse the same from frame k + 1 back to frame k (for the time-reversal augmentation); both None unless
+    ``data.rgb_input = "flow"``.
     """
 
     rgb: np.ndarray
     depth_units: np.ndarray
     folder: Path
+    flow: np.ndarray | None = None
+    flow_reverse: np.ndarray | None = None
 
 
 def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: str | os.PathLike) -> FrameCache:
@@ -128,25 +145,50 @@ def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: s
     check_frame_size(samples)
     folder = Path(cache_dir) / f"{samples.name}-{_cache_key(samples, pre)}"
     rgb_path, depth_path = folder / "rgb.npy", folder / "depth.npy"
-    if not (rgb_path.is_file() and depth_path.is_file()):
+    flow_path, reverse_path = folder / "flow.npy", folder / "flow_reverse.npy"
+    with_flow = pre.rgb_input == "flow"
+    flow_ready = not with_flow or (flow_path.is_file() and reverse_path.is_file())
+    if not (rgb_path.is_file() and depth_path.is_file() and flow_ready):
         folder.mkdir(parents=True, exist_ok=True)
         n = len(samples.frame_stamps_s)
         rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
         depth = np.empty((n, pre.image_height, pre.image_width), np.uint16)
+        flow_shape = (max(n - 1, 0), pre.image_height, pre.image_width, 2)
+        flow = np.zeros(flow_shape, np.float16) if with_flow else None
+        reverse = np.zeros(flow_shape, np.float16) if with_flow else None
+        computer = FlowComputer(pre.flow_preset, pre.image_height, pre.image_width) if with_flow else None
+        previous_gray = None
         start = time.monotonic()
         for k, (rf, df) in enumerate(zip(samples.rgb_files, samples.depth_files, strict=True)):
-            rgb[k] = preprocess_rgb(load_rgb(samples.folder / rf), pre)
+            full = load_rgb(samples.folder / rf)
+            rgb[k] = preprocess_rgb(full, pre)
             depth[k] = preprocess_depth_units(load_depth(samples.folder / df), pre)
+            if computer is not None and flow is not None and reverse is not None:
+                gray = computer.gray(full)
+                if previous_gray is not None:
+                    flow[k - 1] = computer.from_gray(previous_gray, gray)
+                    reverse[k - 1] = computer.from_gray(gray, previous_gray)
+                previous_gray = gray
             if (k + 1) % 200 == 0 or k + 1 == n:
                 _logger.info(
                     f"  cache {samples.name}: {k + 1}/{n} frames ({(k + 1) / (time.monotonic() - start):.0f}/s)"
+                    + (", with their optical flow" if with_flow else "")
                 )
-        outputs: tuple[tuple[Path, np.ndarray], ...] = ((depth_path, depth), (rgb_path, rgb))
+        outputs: list[tuple[Path, np.ndarray]] = [(depth_path, depth)]
+        if flow is not None and reverse is not None:
+            outputs += [(flow_path, flow), (reverse_path, reverse)]
+        outputs.append((rgb_path, rgb))
         for path, array in outputs:  # rgb last: its presence marks completion
             with atomic_output_path(path) as tmp:
                 np.save(tmp, array)
         atomic_write_text(
             folder / "meta.json",
-            json.dumps({"sequence": str(samples.folder), "frames": n, **dataclasses.asdict(pre)}, indent=2),
+            json.dumps({"sequence": str(samples.folder), "frames": n, **pre.key_fields()}, indent=2),
         )
-    return FrameCache(np.load(rgb_path, mmap_mode="r"), np.load(depth_path, mmap_mode="r"), folder)
+    return FrameCache(
+        np.load(rgb_path, mmap_mode="r"),
+        np.load(depth_path, mmap_mode="r"),
+        folder,
+        np.load(flow_path, mmap_mode="r") if with_flow else None,
+        np.load(reverse_path, mmap_mode="r") if with_flow else None,
+    )

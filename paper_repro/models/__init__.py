@@ -12,6 +12,7 @@ from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 from paper_repro.models.odometry import (
     ENCODER_NAMES,
     FEATURE_REDUCTIONS,
+    RGB_INPUTS,
     OdometryModel,
     build_model,
     imu_samples_per_step,
@@ -27,6 +28,7 @@ __all__ = [
     "INFERENCE_DTYPES",
     "INFERENCE_POLICIES",
     "FEATURE_REDUCTIONS",
+    "RGB_INPUTS",
     "MODALITIES",
     "MODALITY_INPUTS",
     "ChannelNormalization",

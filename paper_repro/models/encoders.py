@@ -83,6 +83,8 @@ class ConvEncoder(PaperModel):
         image_height, image_width: input size in pixels; both must be divisible by the product of the strides
             so that every feature size is exact (the paper: 640x448, "dividable by 64").
         batch_norm: batch normalisation after each convolution (the convolutions then have no bias).
+        input_channels: channels of the input; None: the class's (6 stacked RGB frames, 2 depth maps, 8 both).
+            The RGB branch on optical flow (``data.rgb_input = "flow"``) takes 2, and 4 with the depth maps.
         dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
             "mixed_float16"; None: Keras' global policy), given to every layer.
 
@@ -101,11 +103,14 @@ class ConvEncoder(PaperModel):
         image_height: int,
         image_width: int,
         batch_norm: bool,
+        input_channels: int | None = None,
         dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
     ):
         specs = conv_layer_specs(conv_layers, self.config_key)
+        channels = type(self).input_channels if input_channels is None else input_channels
+        check_positive_int(channels, "input_channels")
         check_positive_int(image_height, "image_height")
         check_positive_int(image_width, "image_width")
         dtype_policy = resolve_dtype(dtype)
@@ -120,7 +125,7 @@ class ConvEncoder(PaperModel):
             )
         name = name or self.default_name
 
-        inputs = keras.Input(shape=(image_height, image_width, self.input_channels), name="frames")
+        inputs = keras.Input(shape=(image_height, image_width, channels), name="frames")
         x = inputs
         with keras.name_scope(name):
             for i, spec in enumerate(specs):
@@ -141,6 +146,7 @@ class ConvEncoder(PaperModel):
         self.dtype_policy = dtype_policy  # Functional.__init__ ignores dtype=
 
         self.conv_layers = specs
+        self.input_channels = channels
         self.image_height = image_height
         self.image_width = image_width
         self.batch_norm = batch_norm
@@ -157,6 +163,7 @@ class ConvEncoder(PaperModel):
                 "image_height": self.image_height,
                 "image_width": self.image_width,
                 "batch_norm": self.batch_norm,
+                "input_channels": self.input_channels,
                 "dtype": resolve_dtype(self.dtype_policy),
             }
         )

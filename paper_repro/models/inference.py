@@ -47,7 +47,7 @@ import tensorflow as tf
 
 from paper_repro.errors import ModelError
 from paper_repro.models.inference_weights import ConvWeights, LSTMWeights, WeightStore, float32_value
-from paper_repro.models.odometry import ENCODER_NAMES, STATISTICS_NAMES, OdometryModel
+from paper_repro.models.odometry import ENCODER_NAMES, RGB_INPUT_CHANNELS, STATISTICS_NAMES, OdometryModel
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # How the LSTM weights are stored: "ab" (F, 4U) as Keras holds them, "ba" (4U, F) multiplied with transpose_b.
@@ -98,7 +98,8 @@ class InferenceNetwork:
         self._variables = weights.variables  # the store appends to this list
 
         self._rgb_mean = None
-        if "rgb" in self.input_names:
+        self.rgb_input = getattr(model, "rgb_input", "frames")
+        if "rgb" in self.input_names and self.rgb_input == "frames":
             self._rgb_mean = weights.keep(float32_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
         self._convs: dict[str, list[ConvWeights]] = {}  # per encoder: "rgb", "depth", or "rgbd" (early fusion)
         images: list[str] = [key for key in ("rgb", "depth") if key in self.input_names]
@@ -203,7 +204,7 @@ class InferenceNetwork:
     def _input_shape(self, key: str) -> tuple[int, ...]:
         if key == "imu":
             return (self.imu_samples, 6)
-        return (self.image_height, self.image_width, 6 if key == "rgb" else 2)
+        return (self.image_height, self.image_width, RGB_INPUT_CHANNELS[self.rgb_input] if key == "rgb" else 2)
 
     def _features(self, inputs: Mapping[str, tf.Tensor]) -> tf.Tensor:
         """``(N, ...)`` per-pair inputs -> ``(N, F)`` features in the compute dtype (the pose LSTM's input)."""
@@ -214,7 +215,7 @@ class InferenceNetwork:
             if key not in self.input_names:
                 continue
             x = inputs[key]
-            if key == "rgb":
+            if key == "rgb" and self._rgb_mean is not None:
                 x = x - tf.tile(self._rgb_mean, (2,))
             frames[key] = x
         if self._early_depth_scale is not None:

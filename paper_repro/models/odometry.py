@@ -42,6 +42,8 @@ from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 
 FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
 RGBD_FUSIONS: tuple[str, ...] = ("late", "early")
+RGB_INPUTS: tuple[str, ...] = ("frames", "flow")  # data.rgb_input
+RGB_INPUT_CHANNELS = {"frames": 6, "flow": 2}  # two RGB frames stacked; the flow (u, v) between them
 POSE_SIZE = 6  # [tx ty tz r1 r2 r3]
 IMU_CHANNELS = 6  # [ax ay az gx gy gz]
 
@@ -91,6 +93,9 @@ class OdometryModel(PaperModel):
             their conv6 features concatenated) or "early" (a deviation: one :class:`RGBDEncoder` over the RGB
             frames and the depth maps stacked on channels, with ``rgb_layers``).
         early_depth_scale: "early" only: depth enters beside the mean-subtracted RGB levels as metres x this.
+        rgb_input: what the ``"rgb"`` input holds: "frames" (the paper: two frames, 0..255, mean-subtracted in the
+            model) or "flow" (a deviation, ``data.rgb_input``: the optical flow between them, ``(..., 2)`` pixels,
+            fed as it is).
         dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
             "mixed_float16"; None: Keras' global policy) for every layer; the input statistics and the pose head
             stay float32.
@@ -114,11 +119,14 @@ class OdometryModel(PaperModel):
         imu_samples: int,
         rgbd_fusion: str = "late",
         early_depth_scale: float = 1.0,
+        rgb_input: str = "frames",
         dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
     ):
         _check_modality(modality)
+        if rgb_input not in RGB_INPUTS:
+            raise ModelError(f"rgb_input must be one of {', '.join(RGB_INPUTS)}. Received: rgb_input={rgb_input!r}")
         if rgbd_fusion not in RGBD_FUSIONS:
             raise ModelError(
                 f"rgbd_fusion must be one of {', '.join(RGBD_FUSIONS)}. Received: rgbd_fusion={rgbd_fusion!r}"
@@ -149,11 +157,14 @@ class OdometryModel(PaperModel):
 
         inputs: dict[str, keras.KerasTensor] = {}
         frames: dict[str, keras.KerasTensor] = {}  # each image input, prepared for its CNN
-        for key, channels in (("rgb", 6), ("depth", 2)):
+        channels_of = {"rgb": RGB_INPUT_CHANNELS[rgb_input], "depth": 2}
+        for key, channels in channels_of.items():
             if key not in used:
                 continue
             x = inputs[key] = keras.Input(shape=(None, image_height, image_width, channels), name=key)
-            if key == "rgb":  # the paper: "subtracting the mean RGB values of the training set"
+            if (
+                key == "rgb" and rgb_input == "frames"
+            ):  # the paper: "subtracting the mean RGB values of the training set"
                 x = ChannelNormalization(3, groups=2, standardize=False, name=STATISTICS_NAMES["rgb"])(x)
             frames[key] = x
         early = rgbd_fusion == "early" and len(frames) == 2
@@ -161,6 +172,7 @@ class OdometryModel(PaperModel):
             depth = keras.layers.Rescaling(early_depth_scale, name="depth_scale", dtype="float32")(frames["depth"])
             frames = {"rgbd": keras.layers.Concatenate(name="rgbd_stack", dtype="float32")([frames["rgb"], depth])}
         encoder_classes = {"rgb": RGBEncoder, "depth": DepthEncoder, "rgbd": RGBDEncoder}
+        encoder_channels = {"rgb": channels_of["rgb"], "depth": 2, "rgbd": channels_of["rgb"] + 2}
         features = []
         for key, x in frames.items():
             encoder = encoder_classes[key](
@@ -168,6 +180,7 @@ class OdometryModel(PaperModel):
                 image_height=image_height,
                 image_width=image_width,
                 batch_norm=batch_norm,
+                input_channels=encoder_channels[key],
                 dtype=dtype_policy,
                 name=ENCODER_NAMES[key],
             )
@@ -226,6 +239,7 @@ class OdometryModel(PaperModel):
         self.imu_samples = imu_samples
         self.rgbd_fusion = rgbd_fusion
         self.early_depth_scale = float(early_depth_scale)
+        self.rgb_input = rgb_input
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -251,6 +265,7 @@ class OdometryModel(PaperModel):
                 "imu_samples": self.imu_samples,
                 "rgbd_fusion": self.rgbd_fusion,
                 "early_depth_scale": self.early_depth_scale,
+                "rgb_input": self.rgb_input,
                 "dtype": resolve_dtype(self.dtype_policy),
             }
         )
@@ -269,11 +284,19 @@ def with_dtype_policy(model: OdometryModel, dtype_policy: str) -> OdometryModel:
     return clone
 
 
-def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samples: int, modality: str) -> keras.Model:
+def build_model(
+    model_cfg: Any,
+    *,
+    image_height: int,
+    image_width: int,
+    imu_samples: int,
+    modality: str,
+    rgb_input: str = "frames",
+) -> keras.Model:
     """The :class:`OdometryModel` of ``modality`` from the ``[model]`` config section.
 
-    ``model_cfg`` is a :class:`paper_repro.config.ModelConfig`; the image size comes from ``[data]`` and
-    ``imu_samples`` from :func:`imu_samples_per_step`. Raises :class:`ModelError` with a "Received: ..."
+    ``model_cfg`` is a :class:`paper_repro.config.ModelConfig`; the image size and ``rgb_input`` come from
+    ``[data]`` and ``imu_samples`` from :func:`imu_samples_per_step`. Raises :class:`ModelError` with a "Received: ..."
     message on an unknown modality or an inconsistent config.
     """
     _check_modality(modality)
@@ -293,6 +316,7 @@ def build_model(model_cfg: Any, *, image_height: int, image_width: int, imu_samp
         imu_samples=imu_samples,
         rgbd_fusion=model_cfg.rgbd_fusion,
         early_depth_scale=model_cfg.early_depth_scale,
+        rgb_input=rgb_input,
         dtype=model_cfg.dtype_policy,
     )
 
@@ -412,10 +436,16 @@ def initialize_from_pretrained(model: keras.Model, sources: Mapping[str, keras.M
             raise ModelError(
                 f"the pretrained model given for {key!r} ({source.name}) has no layer {ENCODER_NAMES[key]!r}"
             )
+        reads = (getattr(model, "rgb_input", "frames"), getattr(source, "rgb_input", "frames"))
+        if key in ("rgb", "rgbd") and reads[0] != reads[1]:
+            raise ModelError(
+                f"the pretrained model given for {key!r} ({source.name}) reads rgb_input={reads[1]!r}; "
+                f"{model.name} reads rgb_input={reads[0]!r}"
+            )
         copied += _copy_weights(model.get_layer(ENCODER_NAMES[key]), source_encoder, key)
         stats_key = "rgb" if key == "rgbd" else key  # the early RGB-D encoder reads the mean-subtracted RGB
-        if stats_key in STATISTICS_NAMES:
-            target_stats = model.get_layer(STATISTICS_NAMES[stats_key])
+        target_stats = _layer_or_none(model, STATISTICS_NAMES[stats_key]) if stats_key in STATISTICS_NAMES else None
+        if target_stats is not None:
             source_stats = _layer_or_none(source, STATISTICS_NAMES[stats_key])
             if source_stats is None:
                 raise ModelError(

@@ -159,6 +159,12 @@ def run_odometry(
                 f"{f}: built for {m.image_width}x{m.image_height} frames, but {config_file} preprocesses "
                 f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
             )
+    for m, f in ((model, model_file), (fallback, fallback_model_file)):
+        if m is not None and getattr(m, "rgb_input", "frames") != cfg.data.rgb_input and "rgb" in m.input_names:
+            raise PaperReproError(
+                f"{f}: its RGB branch reads rgb_input = {m.rgb_input!r}, but {config_file} sets data.rgb_input = "
+                f"{cfg.data.rgb_input!r}; use the config the model was trained with"
+            )
     if fallback is not None and fallback.modality != "rgbd":
         raise PaperReproError(
             f"{fallback_model_file}: a {fallback.modality} network; expected an rgbd network as the fallback"
@@ -175,7 +181,9 @@ def run_odometry(
     needs_frames = {"rgb", "depth"} & set(model.input_names)
     if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
         cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
-    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
+    source = data.WindowSource(
+        [samples], [cache if needs_frames else None], cfg.train.window, model.input_names, rgb_input=cfg.data.rgb_input
+    )
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     if fallback is not None and policy != fallback.dtype_policy.name:

@@ -1,0 +1,55 @@
+"""Optical flow as the RGB branch's input (``data.rgb_input = "flow"``): OpenCV's DIS flow (pure numpy + cv2).
+
+The flow from a frame to the next is computed on the full 640x480 frames and resized to the network's size, its
+components scaled with the image (pixels of the network's frame). At the study's 64x96 a 10 Hz step moves the
+image about one pixel, so the resized frames lose most of the motion; the flow computed before resizing keeps it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+FLOW_PRESET_IDS = {
+    "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+    "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+    "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+}
+
+
+class FlowComputer:
+    """DIS optical flow between consecutive full-size RGB frames, resized to ``(height, width)``.
+
+    ``__call__(rgb0, rgb1)`` takes two (H0, W0, 3) uint8 frames and returns (height, width, 2) float32: the flow
+    ``(u, v)`` from ``rgb0`` to ``rgb1`` in pixels of the resized frame (a point at ``p`` in the first frame is
+    at ``p + flow(p)`` in the second).
+    """
+
+    def __init__(self, preset: str, height: int, width: int):
+        if preset not in FLOW_PRESET_IDS:
+            raise ValueError(f"flow preset must be one of {', '.join(FLOW_PRESET_IDS)}. Received: {preset!r}")
+        self._dis = cv2.DISOpticalFlow_create(FLOW_PRESET_IDS[preset])  # type: ignore[attr-defined]
+        self.height, self.width = height, width
+
+    def gray(self, rgb: np.ndarray) -> np.ndarray:
+        return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+
+    def from_gray(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+        if gray0.shape != gray1.shape:
+            raise ValueError(f"frames of different sizes: {gray0.shape} and {gray1.shape}")
+        full = self._dis.calc(gray0, gray1, None)
+        scale = np.array([self.width / gray0.shape[1], self.height / gray0.shape[0]], np.float32)
+        if full.shape[:2] == (self.height, self.width):
+            return full.astype(np.float32)
+        small = cv2.resize(full, (self.width, self.height), interpolation=cv2.INTER_AREA)
+        return (small * scale).astype(np.float32)
+
+    def __call__(self, rgb0: np.ndarray, rgb1: np.ndarray) -> np.ndarray:
+        return self.from_gray(self.gray(rgb0), self.gray(rgb1))
+
+
+def flip_flow(flow: np.ndarray) -> np.ndarray:
+    """Flow of the left-right mirrored frames: (..., H, W, 2) mirrored on W, the horizontal component negated."""
+    out = flow[..., ::-1, :].copy()
+    out[..., 0] *= -1.0
+    return out

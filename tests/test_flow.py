@@ -1,0 +1,143 @@
+"""Optical flow as the RGB branch's input (``data.rgb_input = "flow"``), on real TUM frames (fr1/desk's first nine).
+
+Expected values come from OpenCV directly (a known shift of a real frame, DIS on the raw PNGs), not from the kit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from paper_repro import data
+from paper_repro.config import AugmentConfig, load_experiment
+from paper_repro.data.dataset import REVERSE_FLOW
+from paper_repro.data.flow import FlowComputer, flip_flow
+from paper_repro.errors import ConfigError
+from paper_repro.imu import write_sequence_imu
+
+from .conftest import REPO
+
+BASE = REPO / "experiments" / "base.toml"
+DESK = "fr1_desk_first9"
+H, W = 64, 96
+
+
+def _rgb(path: Path) -> np.ndarray:
+    return np.ascontiguousarray(cv2.imread(str(path), cv2.IMREAD_COLOR)[:, :, ::-1])
+
+
+@pytest.fixture(scope="module")
+def desk(tmp_path_factory, tum) -> Path:
+    folder = tmp_path_factory.mktemp("flow") / "desk"
+    shutil.copytree(tum / DESK, folder)
+    write_sequence_imu(folder, load_experiment(BASE).imu)
+    return folder
+
+
+def _cfg(tmp: Path, *extra: str):
+    return load_experiment(
+        BASE,
+        [
+            f'data.root="{tmp}"',
+            f'data.cache_dir="{tmp / "cache"}"',
+            f"data.image_height={H}",
+            f"data.image_width={W}",
+            'data.rgb_input="flow"',
+            *extra,
+        ],
+    )
+
+
+def test_flow_of_a_shifted_frame_is_the_shift_in_network_pixels(desk):
+    frame = _rgb(sorted((desk / "rgb").iterdir())[0])
+    dx, dy = 6.0, -4.0  # pixels of the 640x480 frame
+    shifted = cv2.warpAffine(frame, np.float32([[1, 0, dx], [0, 1, dy]]), (640, 480), borderMode=cv2.BORDER_REFLECT)
+    flow = FlowComputer("medium", H, W)(frame, shifted)
+    assert flow.shape == (H, W, 2) and flow.dtype == np.float32
+    inner = flow[8:-8, 8:-8].reshape(-1, 2)
+    np.testing.assert_allclose(np.median(inner, axis=0), [dx * W / 640, dy * H / 480], atol=0.02)
+    # A frame to itself: no flow.
+    assert np.abs(FlowComputer("medium", H, W)(frame, frame)).max() < 0.05
+
+
+def test_mirrored_frames_have_the_mirrored_flow(desk):
+    files = sorted((desk / "rgb").iterdir())
+    a, b = _rgb(files[0]), _rgb(files[3])  # two 10 Hz frames of fr1/desk: a few pixels of motion
+    computer = FlowComputer("medium", H, W)
+    flow = computer(a, b)
+    mirrored = computer(np.ascontiguousarray(a[:, ::-1]), np.ascontiguousarray(b[:, ::-1]))
+    assert np.abs(flow).mean() > 1.0  # the frames move, so a wrong sign or side cannot pass
+    assert np.abs(mirrored - flip_flow(flow)).mean() < 0.1 * np.abs(flow).mean()
+    assert np.abs(mirrored - flow).mean() > 0.5 * np.abs(flow).mean()
+
+
+def test_unknown_preset_is_refused():
+    with pytest.raises(ValueError, match="flow preset must be one of ultrafast, fast, medium"):
+        FlowComputer("slow", H, W)
+
+
+def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(desk, tmp_path):
+    cfg = _cfg(tmp_path)
+    s = data.load_sequence_samples(desk, cfg, name="desk")
+    pre = data.Preprocessing.from_config(cfg)
+    cache = data.build_frame_cache(s, pre, cfg.data.cache_dir)
+    n = len(s.frame_stamps_s)
+    assert cache.flow is not None and cache.flow_reverse is not None
+    assert cache.flow.shape == cache.flow_reverse.shape == (n - 1, H, W, 2) and cache.flow.dtype == np.float16
+    computer = FlowComputer(cfg.data.flow_preset, H, W)
+    frames = [_rgb(desk / f) for f in s.rgb_files]
+    for k in range(n - 1):
+        np.testing.assert_allclose(cache.flow[k], computer(frames[k], frames[k + 1]), atol=2e-3, rtol=1e-3)
+        np.testing.assert_allclose(cache.flow_reverse[k], computer(frames[k + 1], frames[k]), atol=2e-3, rtol=1e-3)
+    # A cache of frames has the key it had before flow existed, and another folder than the flow cache.
+    frames_pre = dataclasses.replace(pre, rgb_input="frames")
+    assert "rgb_input" not in frames_pre.key_fields() and pre.key_fields()["rgb_input"] == "flow"
+    frames_cache = data.build_frame_cache(s, frames_pre, cfg.data.cache_dir)
+    assert frames_cache.flow is None and frames_cache.folder != cache.folder
+    # Windows: the RGB branch's input is each pair's flow, float32, and the flow back beside it.
+    source = data.WindowSource([s], [cache], 2, ("rgb", "depth"), rgb_input="flow")
+    for start in (0, 1):
+        w = source.window_arrays(0, start)
+        assert w["rgb"].shape == (2, H, W, 2) and w["rgb"].dtype == np.float32
+        first = s.pair_first[start : start + 2]
+        np.testing.assert_array_equal(w["rgb"], np.asarray(cache.flow)[first].astype(np.float32))
+        np.testing.assert_array_equal(w[REVERSE_FLOW], np.asarray(cache.flow_reverse)[first].astype(np.float32))
+    with pytest.raises(ValueError, match="frame step 1"):
+        source.window_arrays(0, 0, 1, step=2)
+
+
+def _flow_window(rng) -> dict[str, np.ndarray]:
+    return {
+        "rgb": rng.normal(0, 2, (3, H, W, 2)).astype(np.float32),
+        REVERSE_FLOW: rng.normal(0, 2, (3, H, W, 2)).astype(np.float32),
+        "depth": rng.uniform(0.5, 4, (3, H, W, 2)).astype(np.float32),
+        "pose": rng.normal(0, 0.02, (3, 6)).astype(np.float32),
+    }
+
+
+def test_augmenting_a_flow_window_mirrors_and_reverses_the_flow(rng):
+    w = _flow_window(rng)
+    flip = data.augment_window(w, np.random.default_rng(0), AugmentConfig(flip_prob=1.0), "rotvec", "flow")
+    np.testing.assert_array_equal(flip["rgb"], flip_flow(w["rgb"]))
+    np.testing.assert_array_equal(flip[REVERSE_FLOW], flip_flow(w[REVERSE_FLOW]))
+    np.testing.assert_array_equal(flip["depth"], w["depth"][:, :, ::-1])
+    rev = data.augment_window(w, np.random.default_rng(0), AugmentConfig(reverse_prob=1.0), "rotvec", "flow")
+    np.testing.assert_array_equal(rev["rgb"], w[REVERSE_FLOW][::-1])  # pair j of the reversed window: (b, a)
+    np.testing.assert_array_equal(rev[REVERSE_FLOW], w["rgb"][::-1])
+    np.testing.assert_array_equal(rev["depth"], w["depth"][::-1, ..., ::-1])
+    # Photometric changes are for frames: the flow passes unchanged.
+    photo = AugmentConfig(brightness=0.5, contrast=0.5, color=0.5, noise_sigma=5.0)
+    same = data.augment_window(w, np.random.default_rng(0), photo, "rotvec", "flow")
+    np.testing.assert_array_equal(same["rgb"], w["rgb"])
+
+
+def test_flow_with_frame_steps_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="it needs train.augment.frame_steps"):
+        _cfg(tmp_path, "train.augment.frame_steps=[1, 2]")
+    with pytest.raises(ConfigError, match="data.rgb_input must be one of 'frames', 'flow'"):
+        _cfg(tmp_path, 'data.rgb_input="sift"')
