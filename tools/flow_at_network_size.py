@@ -1,0 +1,132 @@
+"""What the flow input holds: the motion solved from each pair's optical flow and depth at the networks' size.
+
+    python tools/flow_at_network_size.py --experiment experiments/study.toml \\
+        --out results/study/selection/flow_input val_fr2_coke val_fr1_desk2
+
+For each 10 Hz pair, the flow the RGB branch sees under ``data.rgb_input = "flow"`` (DIS on the full 640x480
+frames, resized: :class:`paper_repro.data.flow.FlowComputer`) and, for comparison, DIS on the resized frames
+themselves, are turned into a motion with no learning: the first-order (small-motion) flow of a rigid scene is
+linear in the motion given each pixel's depth (the first frame's, resized as the networks get it), so a
+least-squares fit over every pixel with depth, reweighted against outliers, gives the pair's motion. The chained
+trajectory is scored like a network's (:func:`paper_repro.evaluate.evaluate_trajectory`,
+:func:`paper_repro.budget.decompose`), with zero motion beside it. Writes ``flow_least_squares.json``. A diagnostic
+for choices made on validation sequences (issue 13); never point it at a test sequence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from paper_repro import data, geometry
+from paper_repro.atomic import atomic_write_text
+from paper_repro.budget import decompose
+from paper_repro.config import load_experiment
+from paper_repro.data.flow import FlowComputer
+from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
+from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.tum.files import Trajectory, read_groundtruth
+from paper_repro.tum.images import load_depth, load_rgb
+from paper_repro.tum.layout import sequence_camera, sequence_dir
+
+KEYS = ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
+MIN_DEPTH_M = 0.1  # pixels with less depth (holes) are left out
+BORDER_PX = 3  # pixels this close to the image edge are left out (flow there is extrapolated)
+REWEIGHTS = 3  # iterations of the robust (L1-like) reweighting
+RESIDUAL_FLOOR_PX = 0.3  # residuals below this weigh alike
+
+
+def motion_from_flow(flow: np.ndarray, depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """The motion ``[t (m), rotation vector (rad)]`` of the second camera in the first's frame (``T_1^-1 T_2``, the
+    networks' target) from the flow ``(H, W, 2)`` from frame 1 to frame 2 and frame 1's depth ``(H, W)``.
+
+    A point ``P`` of frame 1 is at ``R^T (P - t) ~ P - t + P x w`` in frame 2 (first order in the motion); its pixel
+    moves by the projection's Jacobian times that change, which is linear in ``(t, w)``.
+    """
+    h, w = depth_m.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    ok = (depth_m > MIN_DEPTH_M) & (u >= BORDER_PX) & (u < w - BORDER_PX) & (v >= BORDER_PX) & (v < h - BORDER_PX)
+    z = depth_m[ok].astype(np.float64)
+    x, y = (u[ok] - cx) / fx, (v[ok] - cy) / fy
+    p = np.stack([x * z, y * z, z], axis=-1)
+    n = len(z)
+    jac = np.zeros((n, 3, 6))  # d(point in frame 2) / d(t, w): -I for t, [P]x for w
+    jac[:, 0, 0] = jac[:, 1, 1] = jac[:, 2, 2] = -1.0
+    jac[:, 0, 4], jac[:, 0, 5] = -p[:, 2], p[:, 1]
+    jac[:, 1, 3], jac[:, 1, 5] = p[:, 2], -p[:, 0]
+    jac[:, 2, 3], jac[:, 2, 4] = -p[:, 1], p[:, 0]
+    rows_u = fx / z[:, None] * (jac[:, 0] - x[:, None] * jac[:, 2])
+    rows_v = fy / z[:, None] * (jac[:, 1] - y[:, None] * jac[:, 2])
+    a = np.concatenate([rows_u, rows_v])
+    b = np.concatenate([flow[..., 0][ok], flow[..., 1][ok]]).astype(np.float64)
+    theta = np.linalg.lstsq(a, b, rcond=None)[0]
+    for _ in range(REWEIGHTS):
+        weight = 1.0 / np.maximum(np.abs(a @ theta - b), RESIDUAL_FLOOR_PX)
+        theta = np.linalg.lstsq(a * weight[:, None], b * weight, rcond=None)[0]
+    return theta
+
+
+def run_sequence(cfg, name: str) -> dict:
+    folder = sequence_dir(cfg.data.root, name)
+    frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name)
+    h, w = cfg.data.image_height, cfg.data.image_width
+    pre = data.Preprocessing.from_config(cfg)
+    camera = sequence_camera(folder, name).resized(h, w)
+    computer = FlowComputer(cfg.data.flow_preset, h, w)
+    full = [computer.gray(load_rgb(folder / f)) for f in frames.rgb_files]
+    small = [cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA) for g in full]
+    depth = [
+        data.preprocess_depth_units(load_depth(folder / f), pre).astype(np.float32) / DEPTH_UNITS_PER_M
+        for f in frames.depth_files
+    ]
+    gt = read_groundtruth(folder / "groundtruth.txt")
+    stamps = frames.frame_stamps_s
+    out: dict = {"frames": len(stamps), "size": [h, w], "flow_preset": cfg.data.flow_preset}
+    for label, grays in (("flow of the full frames (the flow input)", full), ("flow of the resized frames", small)):
+        relative = np.tile(np.eye(4), (len(stamps) - 1, 1, 1))
+        for k in range(1, len(stamps)):
+            if frames.frame_segment[k] != frames.frame_segment[k - 1]:
+                continue
+            flow = computer.from_gray(grays[k - 1], grays[k])
+            motion = motion_from_flow(flow, depth[k - 1], camera.fx, camera.fy, camera.cx, camera.cy)
+            relative[k - 1] = geometry.vector_to_pose(motion[None], "rotvec")[0]
+        est = Trajectory.from_poses(stamps, geometry.integrate_relative(relative))
+        metrics = evaluate_trajectory(gt, est)
+        parts = dataclasses.asdict(decompose(gt, est))
+        out[label] = {**{k: metrics[k] for k in KEYS}, **{k: v for k, v in parts.items() if k != "ate_rmse_m"}}
+    zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
+    out["zero motion"] = {k: evaluate_trajectory(gt, zero)[k] for k in KEYS}
+    return out
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--experiment", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("sequences", nargs="+")
+    args = parser.parse_args(argv)
+    cfg = load_experiment(args.experiment)
+    report = {"experiment": str(args.experiment), "data_source": cfg.data.source, "sequences": {}}
+    for name in args.sequences:
+        r = report["sequences"][name] = run_sequence(cfg, name)
+        for label, m in r.items():
+            if not isinstance(m, dict):
+                continue
+            gain = f", translation gain {m['gain_translation']:.2f}" if "gain_translation" in m else ""
+            print(
+                f"{name} {label:42s}: ATE {m['ate_rmse_m']:.3f} m, RPE {m['rpe_trans_m'] * 1e3:.1f} mm "
+                f"/ {m['rpe_rot_deg']:.2f} deg{gain}"
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "flow_least_squares.json", json.dumps(report, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
