@@ -381,6 +381,14 @@ def test_model_summary_command(tmp_path, capsys):
     assert main(["model-summary", "--experiment", str(PAPER), *sets, "--modality", "imu"]) == 0
     text = capsys.readouterr().out
     assert "imu_encoder: input 10 samples x 6 channels" in text and "rgb_encoder" not in text
+    # On flow (data.rgb_input = "flow") the RGB encoder reads 2 channels in place of 6: conv1 has fewer weights.
+    flow_out = tmp_path / "flow.json"
+    flow_sets = [*sets, "--set", 'data.rgb_input="flow"', "--json", str(flow_out)]
+    assert main(["model-summary", "--experiment", str(PAPER), *flow_sets]) == 0
+    flow = json.loads(flow_out.read_text())
+    assert flow["encoders"]["rgb_encoder"]["input"][-1] == 2 and summary["encoders"]["rgb_encoder"]["input"][-1] == 6
+    frames_conv1, flow_conv1 = (s["encoders"]["rgb_encoder"]["rows"][0]["params"] for s in (summary, flow))
+    assert frames_conv1 - flow_conv1 == 5 * 5 * (6 - 2) * 4  # TINY's conv1: 5x5 kernel, 4 channels
 
 
 def test_model_summary_bad_config_is_one_line(capsys):
