@@ -26,7 +26,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from paper_repro.evaluate import absolute_trajectory_error, relative_pose_error
+from paper_repro.evaluate import absolute_trajectory_error, evaluate_trajectory, relative_pose_error
 from paper_repro.geometry import integrate_relative, interpolate_poses, pose_to_vector, relative_poses
 from paper_repro.imu import imu_window_indices
 from paper_repro.tum.files import IMUData, Trajectory
@@ -191,3 +191,16 @@ def decompose(gt: Trajectory, est: Trajectory) -> MotionDecomposition:
         gain_rotation=gain(slice(3, 6)),
         gains_per_axis=tuple(gain(slice(i, i + 1)) for i in range(6)),
     )
+
+
+SCORE_KEYS = ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
+
+
+def trajectory_scores(gt: Trajectory, est: Trajectory, *, decomposed: bool = True) -> dict:
+    """ATE and per-frame RPE of ``est`` on ``gt`` (:func:`paper_repro.evaluate.evaluate_trajectory`), with the
+    :func:`decompose` figures beside them unless ``decomposed`` is false: one record of the validation tools."""
+    metrics = evaluate_trajectory(gt, est)
+    out = {k: metrics[k] for k in SCORE_KEYS}
+    if decomposed:
+        out.update({k: v for k, v in dataclasses.asdict(decompose(gt, est)).items() if k != "ate_rmse_m"})
+    return out

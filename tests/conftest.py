@@ -42,6 +42,20 @@ def tum() -> Path:
     return TUM
 
 
+@pytest.fixture(scope="module")
+def desk(tmp_path_factory, tum) -> Path:
+    """A copy of the real fr1_desk_first9 folder with imu.txt synthesised from its (full) ground truth."""
+    import shutil
+
+    from paper_repro.config import load_experiment
+    from paper_repro.imu import write_sequence_imu
+
+    folder = tmp_path_factory.mktemp("desk") / "desk"
+    shutil.copytree(tum / "fr1_desk_first9", folder)
+    write_sequence_imu(folder, load_experiment(REPO / "experiments" / "base.toml").imu)
+    return folder
+
+
 @pytest.fixture
 def rng():
     import numpy as np

@@ -6,7 +6,6 @@ Expected values come from OpenCV directly (a known shift of a real frame, DIS on
 from __future__ import annotations
 
 import dataclasses
-import shutil
 from pathlib import Path
 
 import cv2
@@ -18,25 +17,15 @@ from paper_repro.config import AugmentConfig, load_experiment
 from paper_repro.data.dataset import REVERSE_FLOW
 from paper_repro.data.flow import FlowComputer, flip_flow
 from paper_repro.errors import ConfigError
-from paper_repro.imu import write_sequence_imu
 
 from .conftest import REPO
 
 BASE = REPO / "experiments" / "base.toml"
-DESK = "fr1_desk_first9"
 H, W = 64, 96
 
 
 def _rgb(path: Path) -> np.ndarray:
     return np.ascontiguousarray(cv2.imread(str(path), cv2.IMREAD_COLOR)[:, :, ::-1])
-
-
-@pytest.fixture(scope="module")
-def desk(tmp_path_factory, tum) -> Path:
-    folder = tmp_path_factory.mktemp("flow") / "desk"
-    shutil.copytree(tum / DESK, folder)
-    write_sequence_imu(folder, load_experiment(BASE).imu)
-    return folder
 
 
 def _cfg(tmp: Path, *extra: str):
@@ -100,14 +89,14 @@ def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(
     frames_cache = data.build_frame_cache(s, frames_pre, cfg.data.cache_dir)
     assert frames_cache.flow is None and frames_cache.folder != cache.folder
     # Windows: the RGB branch's input is each pair's flow, float32, and the flow back beside it.
-    source = data.WindowSource([s], [cache], 2, ("rgb", "depth"), rgb_input="flow")
+    source = data.WindowSource([s], [cache], 2, ("rgb", "depth"))
     for start in (0, 1):
         w = source.window_arrays(0, start)
         assert w["rgb"].shape == (2, H, W, 2) and w["rgb"].dtype == np.float32
         first = s.pair_first[start : start + 2]
         np.testing.assert_array_equal(w["rgb"], np.asarray(cache.flow)[first].astype(np.float32))
         np.testing.assert_array_equal(w[REVERSE_FLOW], np.asarray(cache.flow_reverse)[first].astype(np.float32))
-    with pytest.raises(ValueError, match="frame step 1"):
+    with pytest.raises(ValueError, match="the cache holds the flow of consecutive frames; step 2"):
         source.window_arrays(0, 0, 1, step=2)
 
 
@@ -122,17 +111,17 @@ def _flow_window(rng) -> dict[str, np.ndarray]:
 
 def test_augmenting_a_flow_window_mirrors_and_reverses_the_flow(rng):
     w = _flow_window(rng)
-    flip = data.augment_window(w, np.random.default_rng(0), AugmentConfig(flip_prob=1.0), "rotvec", "flow")
+    flip = data.augment_window(w, np.random.default_rng(0), AugmentConfig(flip_prob=1.0), "rotvec")
     np.testing.assert_array_equal(flip["rgb"], flip_flow(w["rgb"]))
     np.testing.assert_array_equal(flip[REVERSE_FLOW], flip_flow(w[REVERSE_FLOW]))
     np.testing.assert_array_equal(flip["depth"], w["depth"][:, :, ::-1])
-    rev = data.augment_window(w, np.random.default_rng(0), AugmentConfig(reverse_prob=1.0), "rotvec", "flow")
+    rev = data.augment_window(w, np.random.default_rng(0), AugmentConfig(reverse_prob=1.0), "rotvec")
     np.testing.assert_array_equal(rev["rgb"], w[REVERSE_FLOW][::-1])  # pair j of the reversed window: (b, a)
     np.testing.assert_array_equal(rev[REVERSE_FLOW], w["rgb"][::-1])
     np.testing.assert_array_equal(rev["depth"], w["depth"][::-1, ..., ::-1])
     # Photometric changes are for frames: the flow passes unchanged.
     photo = AugmentConfig(brightness=0.5, contrast=0.5, color=0.5, noise_sigma=5.0)
-    same = data.augment_window(w, np.random.default_rng(0), photo, "rotvec", "flow")
+    same = data.augment_window(w, np.random.default_rng(0), photo, "rotvec")
     np.testing.assert_array_equal(same["rgb"], w["rgb"])
 
 

@@ -71,15 +71,6 @@ def _cfg(tmp: Path, *extra: str, base: Path = BASE):
     return load_experiment(base, [f'data.root="{tmp}"', f'data.cache_dir="{tmp / "cache"}"', *extra])
 
 
-@pytest.fixture(scope="module")
-def desk(tmp_path_factory, tum) -> Path:
-    """A copy of the real fr1_desk_first9 folder with imu.txt synthesised from its (full) ground truth."""
-    folder = tmp_path_factory.mktemp("samples") / "desk"
-    shutil.copytree(tum / DESK, folder)
-    write_sequence_imu(folder, load_experiment(BASE).imu)
-    return folder
-
-
 # --------------------------------------------------------------------------------------------------------
 # Sample construction
 

@@ -16,7 +16,6 @@ for choices made on validation sequences (issue 13); never point it at a test se
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -26,16 +25,14 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import decompose
+from paper_repro.budget import trajectory_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.flow import FlowComputer
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
-from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 
-KEYS = ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
 MIN_DEPTH_M = 0.1  # pixels with less depth (holes) are left out
 BORDER_PX = 3  # pixels this close to the image edge are left out (flow there is extrapolated)
 REWEIGHTS = 3  # iterations of the robust (L1-like) reweighting
@@ -96,12 +93,9 @@ def run_sequence(cfg, name: str) -> dict:
             flow = computer.from_gray(grays[k - 1], grays[k])
             motion = motion_from_flow(flow, depth[k - 1], camera.fx, camera.fy, camera.cx, camera.cy)
             relative[k - 1] = geometry.vector_to_pose(motion[None], "rotvec")[0]
-        est = Trajectory.from_poses(stamps, geometry.integrate_relative(relative))
-        metrics = evaluate_trajectory(gt, est)
-        parts = dataclasses.asdict(decompose(gt, est))
-        out[label] = {**{k: metrics[k] for k in KEYS}, **{k: v for k, v in parts.items() if k != "ate_rmse_m"}}
+        out[label] = trajectory_scores(gt, Trajectory.from_poses(stamps, geometry.integrate_relative(relative)))
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
-    out["zero motion"] = {k: evaluate_trajectory(gt, zero)[k] for k in KEYS}
+    out["zero motion"] = trajectory_scores(gt, zero, decomposed=False)
     return out
 
 

@@ -16,7 +16,6 @@ sequence.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -25,16 +24,13 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import decompose
+from paper_repro.budget import trajectory_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
-from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.rgbd_odometry import ODOMETRY_TYPES, OdometryError, RGBDOdometry
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
-
-KEYS = ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
 
 
 def run_sequence(cfg, name: str, height: int, width: int) -> dict:
@@ -65,15 +61,9 @@ def run_sequence(cfg, name: str, height: int, width: int) -> dict:
             except OdometryError:
                 failed += 1
         est = Trajectory.from_poses(stamps, geometry.integrate_relative(relative))
-        metrics = evaluate_trajectory(gt, est)
-        parts = dataclasses.asdict(decompose(gt, est))
-        out[mode] = {
-            **{k: metrics[k] for k in KEYS},
-            **{k: v for k, v in parts.items() if k != "ate_rmse_m"},
-            "failed_pairs": failed,
-        }
+        out[mode] = {**trajectory_scores(gt, est), "failed_pairs": failed}
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
-    out["zero motion"] = {k: evaluate_trajectory(gt, zero)[k] for k in KEYS}
+    out["zero motion"] = trajectory_scores(gt, zero, decomposed=False)
     return out
 
 

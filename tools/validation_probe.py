@@ -14,7 +14,6 @@ a test sequence.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import shutil
 import subprocess
@@ -25,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import decompose
-from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.budget import trajectory_scores
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 
 RESULTS = (Path(__file__).resolve().parent.parent / "results").resolve()
@@ -48,10 +46,7 @@ def main(argv: list[str]) -> int:
             cli = [sys.executable, "-m", "paper_repro", "--quiet", "odometry", "--model", model]
             subprocess.run([*cli, "--sequence", str(args.sequence), "--out", str(path)], check=True)
             est = read_trajectory(path)
-            metrics = evaluate_trajectory(gt, est)
-            parts = dataclasses.asdict(decompose(gt, est))
-            records[name] = {"model": model, **{k: metrics[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")}}
-            records[name].update({k: v for k, v in parts.items() if k != "ate_rmse_m"})
+            records[name] = {"model": model, **trajectory_scores(gt, est)}
             if Path(model).resolve().is_relative_to(RESULTS):  # committed already: its path in the JSON traces it
                 continue
             folder = args.out / name
@@ -61,9 +56,7 @@ def main(argv: list[str]) -> int:
                     shutil.copy2(Path(model).parent / item, folder / item)
         assert est is not None
         zero = Trajectory.from_poses(est.timestamps_s, np.tile(est.poses[0], (len(est), 1, 1)))
-        records["zero motion"] = {
-            k: evaluate_trajectory(gt, zero)[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
-        }
+        records["zero motion"] = trajectory_scores(gt, zero, decomposed=False)
     report = {"sequence": str(args.sequence), "data_source": "synthetic", "models": records}
     atomic_write_text(args.out / "validation.json", json.dumps(report, indent=1) + "\n")
     for name, r in records.items():

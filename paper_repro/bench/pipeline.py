@@ -31,9 +31,7 @@ def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, bat
     cold_frames = sum(len(s.frame_stamps_s) for s in samples)
     cold_s = time.perf_counter() - start
     windows = data.training_windows(samples, cfg.train.window, 1)
-    source = data.WindowSource(
-        samples, caches, cfg.train.window, MODALITY_INPUTS[modality], rgb_input=cfg.data.rgb_input
-    )
+    source = data.WindowSource(samples, caches, cfg.train.window, MODALITY_INPUTS[modality])
     batch = cfg.train.batch_size
     order = np.resize(np.arange(len(windows)), batches * batch)
     ds = make_dataset(source, windows, order, batch, cfg.train.prefetch)

@@ -24,7 +24,6 @@ def augment_window(
     rng: np.random.Generator,
     aug: AugmentConfig,
     rotation: str,
-    rgb_input: str = "frames",
 ) -> dict[str, np.ndarray]:
     """One training window (:meth:`WindowSource.window_arrays`) augmented; ``aug`` is a ``train.augment`` config.
 
@@ -34,18 +33,20 @@ def augment_window(
     - flip (``aug.flip_prob``): mirrored left-right, with the target and IMU mirrored to match (exact for a
       principal point at the image centre; TUM's are within 7 px of it at 640x480);
     - photometric (RGB only): per-window gain, per-channel gain and contrast, per-pixel noise; uint8 out.
-    Depth keeps its values (a metric measurement). With ``rgb_input = "flow"`` the RGB branch's flow is mirrored
+    Depth keeps its values (a metric measurement). A window of flow (``data.rgb_input = "flow"``, told by its
+    ``"rgb_reverse"``) has the RGB branch's flow mirrored
     with the frames (:func:`~paper_repro.data.flow.flip_flow`), and reversing swaps in the flow computed from
     each second frame back to its first (``"rgb_reverse"``); the photometric changes do not apply to it (it was
     computed from the frames before). Returns new arrays; the input is not modified.
     """
     out = dict(arrays)
+    flow = REVERSE_FLOW in out
     if aug.reverse_prob > 0 and rng.random() < aug.reverse_prob:
         motion = geometry.invert(geometry.vector_to_pose(out["pose"][::-1].astype(np.float64), rotation))
         out["pose"] = geometry.pose_to_vector(motion, rotation).astype(np.float32)
         if "rgb" in out:
             rgb = out["rgb"][::-1]
-            if rgb_input == "flow":
+            if flow:
                 out["rgb"], out[REVERSE_FLOW] = out[REVERSE_FLOW][::-1], rgb
             else:
                 out["rgb"] = np.concatenate([rgb[..., 3:], rgb[..., :3]], axis=-1)
@@ -59,10 +60,10 @@ def augment_window(
         out["pose"] = out["pose"] * _FLIP_POSE_SIGNS
         for key in ("rgb", REVERSE_FLOW, "depth"):
             if key in out:
-                out[key] = flip_flow(out[key]) if key != "depth" and rgb_input == "flow" else out[key][:, :, ::-1]
+                out[key] = flip_flow(out[key]) if key != "depth" and flow else out[key][:, :, ::-1]
         if "imu" in out:
             out["imu"] = out["imu"] * _FLIP_IMU_SIGNS
-    if "rgb" in out and rgb_input != "flow" and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
+    if "rgb" in out and not flow and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
         rgb = out["rgb"].astype(np.float32)
         mean = rgb.mean()
         contrast = 1.0 + rng.uniform(-aug.contrast, aug.contrast)

@@ -30,7 +30,6 @@ class WindowSource:
     window: int
     inputs: tuple[str, ...]
     rotation: str = "rotvec"  # the targets' rotation parameterisation (train.rotation), for frame steps' targets
-    rgb_input: str = "frames"  # data.rgb_input: "flow" gives the RGB branch the cached flow of each pair
 
     def _cache(self, seq: int) -> FrameCache:
         cache = self.caches[seq]
@@ -41,9 +40,10 @@ class WindowSource:
     def window_arrays(self, seq: int, start: int, length: int | None = None, step: int = 1) -> dict[str, np.ndarray]:
         """Inputs and target of ``length`` (default ``window``) pairs from pair ``start`` of sequence ``seq``.
 
-        rgb: (T, H, W, 6) uint8, frames i and i+step stacked on channels (with ``rgb_input = "flow"``: (T, H, W, 2)
-        float32, the optical flow from frame i to i+1, :attr:`FrameCache.flow`, and under ``"rgb_reverse"`` the flow
-        back from i+1 to i, which the time-reversal augmentation swaps in); depth: (T, H, W, 2) float32 metres;
+        rgb: (T, H, W, 6) uint8, frames i and i+step stacked on channels (from a cache that holds flow,
+        ``data.rgb_input = "flow"``: (T, H, W, 2) float32, the optical flow from frame i to i+1,
+        :attr:`FrameCache.flow`, and under ``"rgb_reverse"`` the flow back from i+1 to i, which the time-reversal
+        augmentation swaps in); depth: (T, H, W, 2) float32 metres;
         imu: (T, S, 6) float32; pose: (T, 6) float32 target. With ``step`` > 1 (``train.augment.frame_steps``)
         each pair spans ``step`` consecutive pairs (:meth:`can_step` says where), its target the motion between its
         two frames, and its IMU the span's ``step * S`` samples condensed to ``S`` (:func:`condense_imu`).
@@ -56,21 +56,21 @@ class WindowSource:
         first = s.pair_first[start + step * np.arange(t)]  # each pair's earlier frame
         pose = s.pair_targets[start : start + t] if step == 1 else pair_targets(s, first, self.rotation, step)
         out: dict[str, np.ndarray] = {"pose": pose.astype(np.float32)}
-        if "rgb" in self.inputs and self.rgb_input == "flow":
+        local = first - first[0]
+        if "rgb" in self.inputs:
             cache = self._cache(seq)
-            if cache.flow is None or cache.flow_reverse is None or step != 1:
-                raise ValueError(f"sequence {seq}: rgb_input = 'flow' needs a cache with flow and frame step 1")
-            span, local = slice(first[0], first[-1] + 1), first - first[0]
-            out["rgb"] = np.asarray(cache.flow[span], dtype=np.float32)[local]
-            out[REVERSE_FLOW] = np.asarray(cache.flow_reverse[span], dtype=np.float32)[local]
-        elif "rgb" in self.inputs:
-            frames = np.asarray(self._cache(seq).rgb[first[0] : first[-1] + step + 1])
-            local = first - first[0]
-            out["rgb"] = np.concatenate([frames[local], frames[local + step]], axis=-1)
+            if cache.flow is not None and cache.flow_reverse is not None:  # data.rgb_input = "flow"
+                if step != 1:
+                    raise ValueError(f"sequence {seq}: the cache holds the flow of consecutive frames; step {step}")
+                span = slice(first[0], first[-1] + 1)
+                out["rgb"] = np.asarray(cache.flow[span], dtype=np.float32)[local]
+                out[REVERSE_FLOW] = np.asarray(cache.flow_reverse[span], dtype=np.float32)[local]
+            else:
+                frames = np.asarray(cache.rgb[first[0] : first[-1] + step + 1])
+                out["rgb"] = np.concatenate([frames[local], frames[local + step]], axis=-1)
         if "depth" in self.inputs:
             frames = np.asarray(self._cache(seq).depth_units[first[0] : first[-1] + step + 1]).astype(np.float32)
             frames *= np.float32(1.0 / DEPTH_UNITS_PER_M)
-            local = first - first[0]
             out["depth"] = np.stack([frames[local], frames[local + step]], axis=-1)
         if "imu" in self.inputs:
             imu = s.pair_imu[start : start + t * step]

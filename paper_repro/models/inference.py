@@ -98,7 +98,7 @@ class InferenceNetwork:
         self._variables = weights.variables  # the store appends to this list
 
         self._rgb_mean = None
-        self.rgb_input = getattr(model, "rgb_input", "frames")
+        self.rgb_input = model.rgb_input
         if "rgb" in self.input_names and self.rgb_input == "frames":
             self._rgb_mean = weights.keep(float32_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
         self._convs: dict[str, list[ConvWeights]] = {}  # per encoder: "rgb", "depth", or "rgbd" (early fusion)

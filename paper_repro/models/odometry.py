@@ -42,8 +42,8 @@ from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 
 FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
 RGBD_FUSIONS: tuple[str, ...] = ("late", "early")
-RGB_INPUTS: tuple[str, ...] = ("frames", "flow")  # data.rgb_input
-RGB_INPUT_CHANNELS = {"frames": 6, "flow": 2}  # two RGB frames stacked; the flow (u, v) between them
+RGB_INPUT_CHANNELS = {"frames": 6, "flow": 2}  # data.rgb_input: two RGB frames stacked; the flow (u, v) between them
+RGB_INPUTS: tuple[str, ...] = tuple(RGB_INPUT_CHANNELS)
 POSE_SIZE = 6  # [tx ty tz r1 r2 r3]
 IMU_CHANNELS = 6  # [ax ay az gx gy gz]
 
@@ -162,9 +162,8 @@ class OdometryModel(PaperModel):
             if key not in used:
                 continue
             x = inputs[key] = keras.Input(shape=(None, image_height, image_width, channels), name=key)
-            if (
-                key == "rgb" and rgb_input == "frames"
-            ):  # the paper: "subtracting the mean RGB values of the training set"
+            # the paper: "subtracting the mean RGB values of the training set" (flow is fed as it is)
+            if key == "rgb" and rgb_input == "frames":
                 x = ChannelNormalization(3, groups=2, standardize=False, name=STATISTICS_NAMES["rgb"])(x)
             frames[key] = x
         early = rgbd_fusion == "early" and len(frames) == 2
@@ -172,7 +171,7 @@ class OdometryModel(PaperModel):
             depth = keras.layers.Rescaling(early_depth_scale, name="depth_scale", dtype="float32")(frames["depth"])
             frames = {"rgbd": keras.layers.Concatenate(name="rgbd_stack", dtype="float32")([frames["rgb"], depth])}
         encoder_classes = {"rgb": RGBEncoder, "depth": DepthEncoder, "rgbd": RGBDEncoder}
-        encoder_channels = {"rgb": channels_of["rgb"], "depth": 2, "rgbd": channels_of["rgb"] + 2}
+        encoder_channels = {**channels_of, "rgbd": channels_of["rgb"] + channels_of["depth"]}
         features = []
         for key, x in frames.items():
             encoder = encoder_classes[key](
@@ -436,11 +435,10 @@ def initialize_from_pretrained(model: keras.Model, sources: Mapping[str, keras.M
             raise ModelError(
                 f"the pretrained model given for {key!r} ({source.name}) has no layer {ENCODER_NAMES[key]!r}"
             )
-        reads = (getattr(model, "rgb_input", "frames"), getattr(source, "rgb_input", "frames"))
-        if key in ("rgb", "rgbd") and reads[0] != reads[1]:
+        if key in ("rgb", "rgbd") and source.rgb_input != model.rgb_input:
             raise ModelError(
-                f"the pretrained model given for {key!r} ({source.name}) reads rgb_input={reads[1]!r}; "
-                f"{model.name} reads rgb_input={reads[0]!r}"
+                f"the pretrained model given for {key!r} ({source.name}) reads rgb_input={source.rgb_input!r}; "
+                f"{model.name} reads rgb_input={model.rgb_input!r}"
             )
         copied += _copy_weights(model.get_layer(ENCODER_NAMES[key]), source_encoder, key)
         stats_key = "rgb" if key == "rgbd" else key  # the early RGB-D encoder reads the mean-subtracted RGB

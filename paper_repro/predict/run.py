@@ -159,8 +159,7 @@ def run_odometry(
                 f"{f}: built for {m.image_width}x{m.image_height} frames, but {config_file} preprocesses "
                 f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
             )
-    for m, f in ((model, model_file), (fallback, fallback_model_file)):
-        if m is not None and getattr(m, "rgb_input", "frames") != cfg.data.rgb_input and "rgb" in m.input_names:
+        if m is not None and "rgb" in m.input_names and m.rgb_input != cfg.data.rgb_input:
             raise PaperReproError(
                 f"{f}: its RGB branch reads rgb_input = {m.rgb_input!r}, but {config_file} sets data.rgb_input = "
                 f"{cfg.data.rgb_input!r}; use the config the model was trained with"
@@ -181,9 +180,7 @@ def run_odometry(
     needs_frames = {"rgb", "depth"} & set(model.input_names)
     if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
         cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
-    source = data.WindowSource(
-        [samples], [cache if needs_frames else None], cfg.train.window, model.input_names, rgb_input=cfg.data.rgb_input
-    )
+    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     if fallback is not None and policy != fallback.dtype_policy.name:

@@ -31,7 +31,7 @@ def prediction_source(cfg: ExperimentConfig, folder: Path, inputs: tuple[str, ..
     samples = data.load_prediction_samples(folder, cfg, name=name, with_imu="imu" in inputs)
     pre = data.Preprocessing.from_config(cfg)
     cache = data.build_frame_cache(samples, pre, cfg.data.cache_dir) if {"rgb", "depth"} & set(inputs) else None
-    return data.WindowSource([samples], [cache], cfg.train.window, tuple(inputs), rgb_input=cfg.data.rgb_input)
+    return data.WindowSource([samples], [cache], cfg.train.window, tuple(inputs))
 
 
 def pairs_without_imu(source) -> np.ndarray:
@@ -102,7 +102,7 @@ def predict_sequence(
         cache = source.caches[0]
         if cache is None:
             cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
-        fb_source = data.WindowSource([samples], [cache], cfg.train.window, inputs, rgb_input=cfg.data.rgb_input)
+        fb_source = data.WindowSource([samples], [cache], cfg.train.window, inputs)
         rel[missing] = predict_relative(fallback_model, fb_source, 0, cfg.train.window, cfg.predict.batch_size)[missing]
     traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
     stamps, first = samples.frame_stamps_s, samples.pair_first

@@ -83,7 +83,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
     steps = len(windows) // batch
-    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation, cfg.data.rgb_input)
+    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
     order = np.arange(steps * batch)
     return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
 
@@ -163,7 +163,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
-    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation, cfg.data.rgb_input)
+    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
     validation = _validation_data(cfg, split_cfg, inputs, pre)
     if cfg.train.checkpoint == "best_validation" and validation is None:
         raise PaperReproError(
@@ -205,7 +205,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
 
         def augment(arrays, key):
             rng = np.random.default_rng([seed, int(key)])
-            return data.augment_window(arrays, rng, cfg.train.augment, cfg.train.rotation, cfg.data.rgb_input)
+            return data.augment_window(arrays, rng, cfg.train.augment, cfg.train.rotation)
 
     frame_step = None
     steps_drawn = cfg.train.augment.frame_steps
