@@ -386,6 +386,11 @@ def test_a_run_started_with_other_settings_is_refused(smoke_root, tmp_path):
         train(_cfg(smoke_root, **runs, **{"train.learning_rate": "0.01"}), "smoke", "imu", verbose=0)
     # The seed list and where results go are not training settings.
     assert train(_cfg(smoke_root, **runs, **{"train.seeds": "[0, 5]"}), "smoke", "imu", verbose=0).skipped
+    # Nor, for the IMU network, what only other networks read: the RGB input, fused_init, others' epochs.
+    unread = {"data.rgb_input": '"flow"', "train.fused_init": '"rgbd"', "train.modality_epochs": "{ fused = 9 }"}
+    assert train(_cfg(smoke_root, **runs, **unread), "smoke", "imu", verbose=0).skipped
+    with pytest.raises(PaperReproError, match=r"other settings \(train.epochs differ"):
+        train(_cfg(smoke_root, **runs, **{"train.modality_epochs": "{ imu = 9 }"}), "smoke", "imu", verbose=0)
 
 
 def test_odometry_runs_a_model_file_on_any_folder(smoke_root, tmp_path):

@@ -320,3 +320,23 @@ def test_ranking_notes_claim_only_separated_ranges():
     assert "every seed of every learned network beats zero motion" in note
     row["depth"] = _summary([0.3, 0.6, 0.7])
     assert "some seed of Depth only does not beat zero motion" in ranking_notes([row])[0]
+
+
+def test_a_run_is_checked_only_on_the_settings_its_network_reads():
+    from paper_repro.train import training_settings
+
+    base = load_experiment(REPO / "experiments" / "smoke.toml")
+    flow = dataclasses.replace(
+        base,
+        data=dataclasses.replace(base.data, rgb_input="flow"),
+        train=dataclasses.replace(base.train, fused_init="rgbd", modality_epochs={"fused": base.train.epochs + 3}),
+    )
+    split = next(iter(base.splits))
+    for modality in ("depth", "imu"):
+        assert training_settings(flow, split, modality) == training_settings(base, split, modality)
+    assert training_settings(flow, split, "rgb")["data"] != training_settings(base, split, "rgb")["data"]
+    fused_now, fused_before = training_settings(flow, split, "fused"), training_settings(base, split, "fused")
+    assert fused_now["train"]["epochs"] == base.train.epochs + 3 != fused_before["train"]["epochs"]
+    assert fused_now["train"]["fused_init"] == "rgbd"
+    # Without a modality, every setting counts.
+    assert training_settings(flow, split) != training_settings(base, split)

@@ -136,7 +136,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     out = run_dir(cfg, split, modality, seed)
     summary_path = out / "summary.json"
     if (summary_path.is_file() or (out / "backup").is_dir()) and not force:
-        check_same_training(cfg, split, out)
+        check_same_training(cfg, split, out, modality)
     if summary_path.is_file() and not force:
         summary = json.loads(summary_path.read_text())
         _logger.info(f"{out}: already trained ({summary['epochs']} epochs); use --force to train again")

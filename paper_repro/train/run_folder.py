@@ -35,20 +35,40 @@ def initial_epoch(backup: Path) -> int:
     return int(json.loads(meta.read_text())["epoch"])
 
 
-def training_settings(cfg: ExperimentConfig, split: str) -> dict:
-    """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences."""
+# Settings that only some networks read: the RGB input (data.rgb_input, data.flow_preset) only those with an RGB
+# encoder, train.fused_init only the fused one. A depth run stays valid when the RGB input changes.
+RGB_MODALITIES = frozenset({"rgb", "rgbd", "fused"})
+RGB_INPUT_KEYS = ("rgb_input", "flow_preset")
+
+
+def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = None) -> dict:
+    """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences.
+
+    With ``modality``, only what that network's training reads: its own epochs in place of ``epochs`` and
+    ``modality_epochs``, the RGB input only for a network with an RGB encoder, ``fused_init`` only for fused.
+    """
     d = config_to_dict(cfg)
     train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
     imu_cfg = {k: v for k, v in d["imu"].items() if k != "bridge_max_gap_s"}  # prediction only
-    return {"data": d["data"], "imu": imu_cfg, "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
+    data_cfg = dict(d["data"])
+    if modality is not None:
+        train_cfg["epochs"] = train_cfg.pop("modality_epochs").get(modality, train_cfg["epochs"])
+        if modality != "fused":
+            train_cfg.pop("fused_init")
+        if modality not in RGB_MODALITIES:
+            for key in RGB_INPUT_KEYS:
+                data_cfg.pop(key)
+    return {"data": data_cfg, "imu": imu_cfg, "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
 
 
-def check_same_training(cfg: ExperimentConfig, split: str, out: Path) -> None:
-    """Refuse to resume or skip a run that was started with other training settings (its config.toml says)."""
+def check_same_training(cfg: ExperimentConfig, split: str, out: Path, modality: str | None = None) -> None:
+    """Refuse to resume or skip a run that was started with other training settings (its config.toml says);
+    with ``modality``, only the settings that network's training reads (:func:`training_settings`)."""
     saved_path = out / "config.toml"
     if not saved_path.is_file():
         return
-    saved, now = training_settings(load_experiment(saved_path), split), training_settings(cfg, split)
+    saved = training_settings(load_experiment(saved_path), split, modality)
+    now = training_settings(cfg, split, modality)
     if saved != now:
         diff = sorted(
             f"{section}.{key}"
