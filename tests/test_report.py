@@ -236,3 +236,27 @@ def test_table2_of_the_committed_results_regenerates_byte_for_byte(tmp_path, mon
     monkeypatch.chdir(REPO)  # the committed tables name metrics.json by its path relative to the repository
     for path in write_table2(Path("results") / experiment / "metrics.json", tmp_path):
         assert path.read_bytes() == (results / path.name).read_bytes(), path.name
+
+
+def test_table2_names_the_experiments_deviations_from_the_paper():
+    import dataclasses
+
+    from paper_repro.config import load_experiment, method_deviations
+
+    paper = load_experiment(REPO / "experiments" / "paper.toml")
+    assert method_deviations(paper) == []
+    flow = dataclasses.replace(
+        paper,
+        data=dataclasses.replace(paper.data, rgb_input="flow"),
+        train=dataclasses.replace(paper.train, fused_init="rgbd"),
+    )
+    deviations = method_deviations(flow)
+    assert [d.split(" = ")[0] for d in deviations] == ["data.rgb_input", "train.fused_init"]
+    assert deviations[0].startswith('data.rgb_input = "flow": ') and "optical flow" in deviations[0]
+    entries = [_entry("s", "synth_fr2_desk", "fused", 0, 0.2, "synthetic")]
+    rows = build_rows(_record(entries))
+    plain = render_markdown(_record(entries), rows, "m.json")
+    assert "Deviations" not in plain  # a record written before the key existed, or an experiment without any
+    md = render_markdown({**_record(entries), "deviations": deviations}, rows, "m.json")
+    assert '- `data.rgb_input = "flow"`: the RGB network sees the optical flow' in md
+    assert md.index("Deviations") < md.index("| Sequence")

@@ -15,6 +15,7 @@ for the Make targets).
 Loading a config imports neither TensorFlow nor scipy.
 """
 
+from paper_repro.config.deviations import method_deviations
 from paper_repro.config.dump import (
     config_to_dict,
     dump_experiment,
@@ -87,6 +88,7 @@ from paper_repro.config.schema import (
 )
 
 __all__ = [
+    "method_deviations",
     "Source",
     "Rotation",
     "Strategy",

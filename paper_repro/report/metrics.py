@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.config import ExperimentConfig, write_resolved
+from paper_repro.config import ExperimentConfig, method_deviations, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.paths import parse_method, results_dir, trajectory_dir
@@ -108,6 +108,7 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
         "data_source": cfg.data.source,
         "config": str(out / "config.toml"),
         "max_diff_s": cfg.evaluate.max_diff_s,
+        "deviations": method_deviations(cfg),
         "entries": entries,
     }
     return atomic_write_text(out / "metrics.json", json.dumps(record, indent=2) + "\n")

@@ -104,6 +104,15 @@ def _footnotes(rows: list[dict]) -> list[str]:
     return notes
 
 
+def _deviation_lines(record: dict) -> list[str]:
+    """The paper's method choices the experiment departs from (metrics.json's ``deviations``), if any."""
+    deviations = record.get("deviations") or []  # absent from records written before the key existed
+    if not deviations:
+        return []
+    head = "Deviations from the paper's method in every learned column (REPRODUCE.md section 7):"
+    return ["", head, ""] + [f"- `{d.split(': ', 1)[0]}`: {d.split(': ', 1)[1]}" for d in deviations]
+
+
 def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
     source = rows[0]["data_source"]
     seeds = max((r[m]["n"] for r in rows for m, _ in MEASURED_COLUMNS[:5] if r[m]), default=0)
@@ -127,6 +136,7 @@ def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
             if seeds > 1
             else "Learned methods: one seed each."
         ),
+        *_deviation_lines(record),
         "",
         "| " + " | ".join(head) + " |",
         "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|",

@@ -1,0 +1,42 @@
+"""The paper's method choices an experiment departs from, in words, for the reports (Table II's header).
+
+Each selectable deviation (REPRODUCE.md section 7) is a config choice whose schema default is the paper's:
+the RGB input, where fusion happens, where the fused network starts, and pairs of frames further apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from paper_repro.config.schema import AugmentConfig, DataConfig, ExperimentConfig, ModelConfig, TrainConfig
+
+# (section, field) -> what the deviation does, told to a reader of Table II
+_DESCRIPTIONS = {
+    ("data", "rgb_input"): "the RGB network sees the optical flow of each frame pair, not the two frames",
+    ("model", "rgbd_fusion"): "RGB and depth are stacked into one CNN, not joined after two",
+    ("train", "fused_init"): "the fused network starts as the trained RGB-D network, not from the single encoders",
+    ("augment", "frame_steps"): "training pairs also span frames further apart than consecutive",
+}
+_SCHEMAS = {"data": DataConfig, "model": ModelConfig, "train": TrainConfig, "augment": AugmentConfig}
+
+
+def _paper_value(section: str, name: str):
+    field = next(f for f in dataclasses.fields(_SCHEMAS[section]) if f.name == name)
+    return field.default
+
+
+def _value(cfg: ExperimentConfig, section: str, name: str):
+    holder = cfg.train.augment if section == "augment" else getattr(cfg, section)
+    return getattr(holder, name)
+
+
+def method_deviations(cfg: ExperimentConfig) -> list[str]:
+    """One line per paper method choice ``cfg`` departs from: the setting, its value, and what it does."""
+    lines = []
+    for (section, name), text in _DESCRIPTIONS.items():
+        value, paper = _value(cfg, section, name), _paper_value(section, name)
+        if value != paper:
+            key = f"train.augment.{name}" if section == "augment" else f"{section}.{name}"
+            shown = f'"{value}"' if isinstance(value, str) else str(list(value))
+            lines.append(f"{key} = {shown}: {text}")
+    return lines
