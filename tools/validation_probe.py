@@ -25,9 +25,21 @@ import numpy as np
 
 from paper_repro.atomic import atomic_write_text
 from paper_repro.budget import trajectory_scores
+from paper_repro.config import ExperimentConfig, load_experiment
+from paper_repro.errors import PaperReproError
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 
 RESULTS = (Path(__file__).resolve().parent.parent / "results").resolve()
+
+
+def refuse_test_sequence(sequence: Path, cfg: ExperimentConfig, model: str) -> None:
+    """Refuse a sequence that some split of the model's experiment tests on: choices are made on validation."""
+    for name, split in cfg.splits.items():
+        if sequence.name in split.test:
+            raise PaperReproError(
+                f"{sequence}: a test sequence of split {name!r} of {model}'s experiment; "
+                "score validation sequences only (choices made on test sequences would be tuned on them)"
+            )
 
 
 def main(argv: list[str]) -> int:
@@ -36,6 +48,11 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("models", nargs="+", help="NAME=path/to/model.keras")
     args = parser.parse_args(argv)
+    for spec in args.models:
+        model = spec.split("=", 1)[-1]
+        saved = Path(model).parent / "config.toml"
+        if saved.is_file():
+            refuse_test_sequence(args.sequence, load_experiment(saved), model)
     gt = read_groundtruth(args.sequence / "groundtruth.txt")
     records = {}
     with tempfile.TemporaryDirectory() as tmp:
