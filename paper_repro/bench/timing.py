@@ -13,6 +13,7 @@ import numpy as np
 from paper_repro.config import DTypePolicy, ExperimentConfig
 from paper_repro.modalities import MODALITY_INPUTS
 from paper_repro.models import imu_samples_per_step
+from paper_repro.models.odometry import RGB_INPUT_CHANNELS
 
 POLICIES: tuple[DTypePolicy, ...] = ("float32", "mixed_bfloat16")
 
@@ -43,7 +44,11 @@ def random_inputs(rng: np.random.Generator, modality: str, cfg: ExperimentConfig
     samples = imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz)
     out = {}
     if "rgb" in MODALITY_INPUTS[modality]:
-        out["rgb"] = rng.uniform(0, 255, (batch, steps, h, w, 6)).astype(np.float32)
+        channels = RGB_INPUT_CHANNELS[cfg.data.rgb_input]  # two frames' levels, or their flow in pixels
+        if cfg.data.rgb_input == "flow":
+            out["rgb"] = rng.normal(0.0, 1.0, (batch, steps, h, w, channels)).astype(np.float32)
+        else:
+            out["rgb"] = rng.uniform(0, 255, (batch, steps, h, w, channels)).astype(np.float32)
     if "depth" in MODALITY_INPUTS[modality]:
         out["depth"] = rng.uniform(0.5, 5.0, (batch, steps, h, w, 2)).astype(np.float32)
     if "imu" in MODALITY_INPUTS[modality]:
