@@ -204,3 +204,12 @@ def trajectory_scores(gt: Trajectory, est: Trajectory, *, decomposed: bool = Tru
     if decomposed:
         out.update({k: v for k, v in dataclasses.asdict(decompose(gt, est)).items() if k != "ate_rmse_m"})
     return out
+
+
+def score_line(scores: dict) -> str:
+    """One line of a :func:`trajectory_scores` record: ATE, per-frame RPE, and the translation gain if it has one."""
+    gain = f", translation gain {scores['gain_translation']:.2f}" if "gain_translation" in scores else ""
+    return (
+        f"ATE {scores['ate_rmse_m']:.3f} m, RPE {scores['rpe_trans_m'] * 1e3:.1f} mm "
+        f"/ {scores['rpe_rot_deg']:.2f} deg{gain}"
+    )

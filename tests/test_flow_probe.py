@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .conftest import REPO
+from .conftest import load_tool
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("flow_at_network_size", REPO / "tools" / "flow_at_network_size.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("flow_at_network_size")
 
 
 def test_motion_from_the_exact_flow_of_a_known_motion(rng):

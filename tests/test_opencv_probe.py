@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 
@@ -12,16 +11,11 @@ import pytest
 from paper_repro.rgbd_odometry import RGBDOdometry
 from paper_repro.tum.sequences import CAMERAS
 
-from .conftest import REPO
+from .conftest import REPO, load_tool
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location(
-        "opencv_at_network_size", REPO / "tools" / "opencv_at_network_size.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("opencv_at_network_size")
 
 
 def test_a_resized_camera_keeps_pixel_centres():

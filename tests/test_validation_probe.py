@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import pytest
 
 from paper_repro.config import load_experiment, write_resolved
 from paper_repro.errors import PaperReproError
 
-from .conftest import REPO
+from .conftest import REPO, load_tool
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("validation_probe", REPO / "tools" / "validation_probe.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_tool("validation_probe")
 
 
 def test_a_test_sequence_of_the_models_experiment_is_refused_before_anything_runs(tmp_path):

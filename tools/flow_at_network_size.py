@@ -25,7 +25,7 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import trajectory_scores
+from paper_repro.budget import score_line, trajectory_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.flow import FlowComputer
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
@@ -112,11 +112,7 @@ def main(argv: list[str]) -> int:
         for label, m in r.items():
             if not isinstance(m, dict):
                 continue
-            gain = f", translation gain {m['gain_translation']:.2f}" if "gain_translation" in m else ""
-            print(
-                f"{name} {label:42s}: ATE {m['ate_rmse_m']:.3f} m, RPE {m['rpe_trans_m'] * 1e3:.1f} mm "
-                f"/ {m['rpe_rot_deg']:.2f} deg{gain}"
-            )
+            print(f"{name} {label:42s}: {score_line(m)}")
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / "flow_least_squares.json", json.dumps(report, indent=1) + "\n")
     return 0

@@ -24,7 +24,7 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import trajectory_scores
+from paper_repro.budget import score_line, trajectory_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
 from paper_repro.rgbd_odometry import ODOMETRY_TYPES, OdometryError, RGBDOdometry
@@ -84,10 +84,8 @@ def main(argv: list[str]) -> int:
         zero = r["zero motion"]
         for mode in (*ODOMETRY_TYPES, "zero motion"):
             m = r[mode]
-            gain = f", translation gain {m['gain_translation']:.2f}" if "gain_translation" in m else ""
             print(
-                f"{name} {height}x{width} {mode:11s}: ATE {m['ate_rmse_m']:.3f} m, RPE {m['rpe_trans_m'] * 1e3:.1f} mm "
-                f"/ {m['rpe_rot_deg']:.2f} deg{gain} (zero motion {zero['rpe_trans_m'] * 1e3:.1f} mm)"
+                f"{name} {height}x{width} {mode:11s}: {score_line(m)} (zero motion {zero['rpe_trans_m'] * 1e3:.1f} mm)"
             )
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(args.out / "opencv.json", json.dumps(report, indent=1) + "\n")
