@@ -6,6 +6,7 @@ Expected values come from OpenCV directly (a known shift of a real frame, DIS on
 from __future__ import annotations
 
 import dataclasses
+import shutil
 from pathlib import Path
 
 import cv2
@@ -98,6 +99,67 @@ def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(
         np.testing.assert_array_equal(w[REVERSE_FLOW], np.asarray(cache.flow_reverse)[first].astype(np.float32))
     with pytest.raises(ValueError, match="the cache holds the flow of consecutive frames; step 2"):
         source.window_arrays(0, 0, 1, step=2)
+
+
+def _groundtruth_without(src: Path, dst: Path, lo: float, hi: float) -> None:
+    """``src``'s ground truth less its poses stamped between ``lo`` and ``hi`` seconds."""
+    lines = src.read_text().splitlines()
+    keep = [x for x in lines if x.startswith("#") or not x.strip() or not lo < float(x.split()[0]) < hi]
+    dst.write_text("\n".join(keep) + "\n")
+
+
+def test_training_frames_read_the_cache_of_every_frame_where_they_are_a_run_of_them(desk, tmp_path):
+    # Every 30 Hz frame; the ground truth of the first two cut, so training keeps frames 2-8 and prediction 0-8.
+    folder = tmp_path / "late"
+    shutil.copytree(desk, folder)
+    stamps = np.array([float(x.split()[0]) for x in (desk / "rgb.txt").read_text().splitlines() if x[:1].isdigit()])
+    _groundtruth_without(desk / "groundtruth.txt", folder / "groundtruth.txt", 0.0, stamps[2] - 0.005)
+    cfg = _cfg(tmp_path, "data.frame_rate_hz=30.0")
+    train = data.load_sequence_samples(folder, cfg)
+    every = data.load_prediction_samples(folder, cfg)
+    assert len(every.rgb_files) == 9 and train.rgb_files == every.rgb_files[2:]
+    assert data.frames_offset(train, every) == 2 and data.frames_offset(every, train) is None
+    shared = data.sequence_frame_cache(train, cfg)
+    pre = data.Preprocessing.from_config(cfg)
+    assert shared.folder == data.build_frame_cache(every, pre, cfg.data.cache_dir).folder
+    assert len(list(Path(cfg.data.cache_dir).iterdir())) == 1  # one cache, one flow computation per frame pair
+    own = data.build_frame_cache(train, pre, tmp_path / "own")  # what training read before the caches were shared
+    assert shared.flow is not None and own.flow is not None and shared.flow_reverse is not None
+    assert shared.rgb.shape[0] == 7 and shared.flow.shape[0] == 6
+    for name in ("rgb", "depth_units", "flow", "flow_reverse"):
+        np.testing.assert_array_equal(getattr(shared, name), getattr(own, name), err_msg=name)
+    # A ground-truth gap that drops frames 3-5 from training: not a run of the frames, so a cache of its own, whose
+    # flow steps from frame 2 straight to frame 6.
+    gapped = tmp_path / "gapped"
+    shutil.copytree(desk, gapped)
+    _groundtruth_without(desk / "groundtruth.txt", gapped / "groundtruth.txt", stamps[4] - 0.055, stamps[4] + 0.055)
+    train = data.load_sequence_samples(gapped, cfg)
+    assert len(train.rgb_files) == 6 and data.frames_offset(train, data.load_prediction_samples(gapped, cfg)) is None
+    alone = data.sequence_frame_cache(train, cfg)
+    assert alone.folder == data.build_frame_cache(train, pre, cfg.data.cache_dir).folder
+    assert alone.flow is not None and alone.flow.shape[0] == 5
+    computer = FlowComputer(cfg.data.flow_preset, H, W)
+    jump = computer(_rgb(gapped / train.rgb_files[2]), _rgb(gapped / train.rgb_files[3]))
+    np.testing.assert_allclose(alone.flow[2], jump, atol=2e-3, rtol=1e-3)
+
+
+def test_cache_workers_build_the_same_cache_as_one_process(desk, tmp_path, monkeypatch):
+    # Runs of two frames: four forked workers' runs meet inside the sequence, each redoing its first pair's flow.
+    monkeypatch.setattr("paper_repro.data.frame_cache.CACHE_RUN_FRAMES", 2)
+    cfg = _cfg(tmp_path, "data.frame_rate_hz=30.0")
+    s = data.load_prediction_samples(desk, cfg)
+    pre = data.Preprocessing.from_config(cfg)
+    one = data.build_frame_cache(s, pre, tmp_path / "one", 1)
+    four = data.build_frame_cache(s, pre, tmp_path / "four", 4)
+    assert one.flow is not None and one.flow.shape[0] == len(s.rgb_files) - 1 == 8
+    assert (np.abs(np.asarray(four.flow, np.float32)).max(axis=(1, 2, 3)) > 0.1).all()  # every pair written (it moves)
+    for name in ("rgb", "depth_units", "flow", "flow_reverse"):
+        np.testing.assert_array_equal(getattr(four, name), getattr(one, name), err_msg=name)
+    computer = FlowComputer(cfg.data.flow_preset, H, W)
+    for k in (1, 2, 3):  # pairs across the runs' seams (frames 1|2 and 3|4) and inside one
+        np.testing.assert_allclose(
+            four.flow[k], computer(_rgb(desk / s.rgb_files[k]), _rgb(desk / s.rgb_files[k + 1])), atol=2e-3, rtol=1e-3
+        )
 
 
 def _flow_window(rng) -> dict[str, np.ndarray]:

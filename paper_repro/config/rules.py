@@ -61,6 +61,7 @@ RULES: dict[str, Rule] = {
     "data.image_height": COUNT,
     "data.image_width": COUNT,
     "data.depth_clip_m": POSITIVE,
+    "data.cache_workers": COUNT,
     "imu.rate_hz": POSITIVE,
     "imu.sigma_acc": NON_NEGATIVE,
     "imu.sigma_gyro": NON_NEGATIVE,

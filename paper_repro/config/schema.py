@@ -71,6 +71,7 @@ class DataConfig:
     # configs written before the keys existed load with the paper's frames.
     rgb_input: RGBInput = "frames"
     flow_preset: FlowPreset = "medium"  # DIS preset of rgb_input = "flow"
+    cache_workers: int = 1  # processes building a sequence's frame cache (the values do not depend on it)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,9 +18,11 @@ from paper_repro.data.frame_cache import (
     Preprocessing,
     build_frame_cache,
     check_frame_size,
+    frames_offset,
     png_size,
     preprocess_depth_units,
     preprocess_rgb,
+    sequence_frame_cache,
 )
 from paper_repro.data.samples import (
     PredictionSamples,
@@ -48,6 +50,7 @@ __all__ = [
     "build_frame_cache",
     "check_frame_size",
     "epoch_orders",
+    "frames_offset",
     "input_statistics",
     "load_prediction_samples",
     "load_sequence_frames",
@@ -58,5 +61,6 @@ __all__ = [
     "preprocess_rgb",
     "read_sequence_imu",
     "select_frames",
+    "sequence_frame_cache",
     "training_windows",
 ]

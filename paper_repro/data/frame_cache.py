@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ import numpy as np
 from paper_repro.atomic import atomic_output_path, atomic_write_text
 from paper_repro.config import ExperimentConfig
 from paper_repro.data.flow import FlowComputer
-from paper_repro.data.samples import SequenceFrames, SequenceSamples
+from paper_repro.data.samples import SequenceFrames, load_sequence_frames
 from paper_repro.errors import PaperReproError, TUMFormatError
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
 from paper_repro.tum.images import load_depth, load_rgb
@@ -29,6 +30,7 @@ _logger = logging.getLogger(__name__)
 
 # Bump when the cache's content or key changes: older caches are then rebuilt. 2: the key covers every frame file.
 CACHE_VERSION = 2
+CACHE_RUN_FRAMES = 50  # frames per task of the cache's workers (each decodes one frame more, for its first pair)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,7 +108,7 @@ def check_frame_size(frames: SequenceFrames) -> None:
                 )
 
 
-def _cache_key(samples: SequenceSamples, pre: Preprocessing) -> str:
+def _cache_key(samples: SequenceFrames, pre: Preprocessing) -> str:
     """A digest of the preprocessing and of every input: the frame lists and each kept frame file's name, size
     and modification time, so that a frame replaced in place (same name) gives a new key."""
     h = hashlib.sha256()
@@ -137,9 +139,93 @@ class FrameCache:
     flow: np.ndarray | None = None
     flow_reverse: np.ndarray | None = None
 
+    def span(self, start: int, stop: int) -> FrameCache:
+        """Frames ``start .. stop - 1`` and the flow between them, still memory-mapped (slices, not copies)."""
+        pairs = slice(start, max(stop - 1, start))
+        return FrameCache(
+            self.rgb[start:stop],
+            self.depth_units[start:stop],
+            self.folder,
+            None if self.flow is None else self.flow[pairs],
+            None if self.flow_reverse is None else self.flow_reverse[pairs],
+        )
 
-def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: str | os.PathLike) -> FrameCache:
-    """Decode and resize every kept frame once; reuse the cache when its key matches.
+
+@dataclasses.dataclass(frozen=True)
+class _CacheJob:
+    """What a worker needs to preprocess a run of frames (inherited through fork, not pickled)."""
+
+    folder: Path
+    rgb_files: tuple[str, ...]
+    depth_files: tuple[str, ...]
+    pre: Preprocessing
+
+
+_WORKER_JOB: _CacheJob | None = None
+
+
+def _init_worker(job: _CacheJob) -> None:
+    global _WORKER_JOB
+    _WORKER_JOB = job
+
+
+def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Frames ``start .. stop - 1`` resized (rgb, depth units) and, where the cache holds flow, the flow of the
+    pairs that end in them (``k - 1 -> k`` and back, for ``k`` in ``max(start, 1) .. stop - 1``; frame
+    ``start - 1`` is decoded again for the first). Arrays of zero pairs without flow."""
+    pre = job.pre
+    n = stop - start
+    rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
+    depth = np.empty((n, pre.image_height, pre.image_width), np.uint16)
+    with_flow = pre.rgb_input == "flow"
+    first_pair = max(start, 1)
+    n_pairs = stop - first_pair if with_flow else 0
+    flow = np.zeros((n_pairs, pre.image_height, pre.image_width, 2), np.float16)
+    reverse = np.zeros_like(flow)
+    computer = FlowComputer(pre.flow_preset, pre.image_height, pre.image_width) if with_flow else None
+    previous_gray = computer.gray(load_rgb(job.folder / job.rgb_files[start - 1])) if computer and start > 0 else None
+    for k in range(start, stop):
+        full = load_rgb(job.folder / job.rgb_files[k])
+        rgb[k - start] = preprocess_rgb(full, pre)
+        depth[k - start] = preprocess_depth_units(load_depth(job.folder / job.depth_files[k]), pre)
+        if computer is not None:
+            gray = computer.gray(full)
+            if previous_gray is not None:
+                flow[k - first_pair] = computer.from_gray(previous_gray, gray)
+                reverse[k - first_pair] = computer.from_gray(gray, previous_gray)
+            previous_gray = gray
+    return rgb, depth, flow, reverse
+
+
+def _worker_run(run: tuple[int, int]) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    assert _WORKER_JOB is not None
+    return run[0], _preprocess_run(_WORKER_JOB, *run)
+
+
+def _preprocessed_runs(job: _CacheJob, n: int, workers: int, run_frames: int):
+    """Yield ``(start, arrays)`` for consecutive runs of ``run_frames`` frames covering ``0 .. n - 1``, in order;
+    with ``workers`` > 1 computed by that many forked processes (the values do not depend on it: DIS flow is
+    deterministic whatever OpenCV's thread count). OpenCV's thread pool does not survive a fork, so it is shut
+    down (one thread) while the workers run, then restored, as in :func:`paper_repro.synth.frames.render_frames`."""
+    runs = [(a, min(a + run_frames, n)) for a in range(0, n, run_frames)]
+    if workers <= 1 or len(runs) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        for run in runs:
+            yield run[0], _preprocess_run(job, *run)
+        return
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(min(workers, len(runs)), initializer=_init_worker, initargs=(job,)) as pool:
+            yield from pool.imap(_worker_run, runs)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def build_frame_cache(
+    samples: SequenceFrames, pre: Preprocessing, cache_dir: str | os.PathLike, workers: int = 1
+) -> FrameCache:
+    """Decode and resize every kept frame once (with ``workers`` processes); reuse the cache when its key matches.
 
     Every frame must be TUM's 640x480 (:func:`check_frame_size`): another size would be stretched silently."""
     check_frame_size(samples)
@@ -156,22 +242,21 @@ def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: s
         flow_shape = (max(n - 1, 0), pre.image_height, pre.image_width, 2)
         flow = np.zeros(flow_shape, np.float16) if with_flow else None
         reverse = np.zeros(flow_shape, np.float16) if with_flow else None
-        computer = FlowComputer(pre.flow_preset, pre.image_height, pre.image_width) if with_flow else None
-        previous_gray = None
-        start = time.monotonic()
-        for k, (rf, df) in enumerate(zip(samples.rgb_files, samples.depth_files, strict=True)):
-            full = load_rgb(samples.folder / rf)
-            rgb[k] = preprocess_rgb(full, pre)
-            depth[k] = preprocess_depth_units(load_depth(samples.folder / df), pre)
-            if computer is not None and flow is not None and reverse is not None:
-                gray = computer.gray(full)
-                if previous_gray is not None:
-                    flow[k - 1] = computer.from_gray(previous_gray, gray)
-                    reverse[k - 1] = computer.from_gray(gray, previous_gray)
-                previous_gray = gray
-            if (k + 1) % 200 == 0 or k + 1 == n:
+        job = _CacheJob(samples.folder, tuple(samples.rgb_files), tuple(samples.depth_files), pre)
+        start, done, logged = time.monotonic(), 0, 0
+        for a, (rgb_run, depth_run, flow_run, reverse_run) in _preprocessed_runs(job, n, workers, CACHE_RUN_FRAMES):
+            rgb[a : a + len(rgb_run)], depth[a : a + len(rgb_run)] = rgb_run, depth_run
+            if flow is not None and reverse is not None and len(flow_run):
+                first_pair = max(a, 1) - 1
+                flow[first_pair : first_pair + len(flow_run)] = flow_run
+                reverse[first_pair : first_pair + len(flow_run)] = reverse_run
+            done += len(rgb_run)
+            if done - logged >= 200 or done == n:
+                logged = done
                 _logger.info(
-                    f"  cache {samples.name}: {k + 1}/{n} frames ({(k + 1) / (time.monotonic() - start):.0f}/s)"
+                    f"  cache {samples.name}: {done}/{n} frames ({done / (time.monotonic() - start):.0f}/s"
+                    + (f", {workers} processes" if workers > 1 else "")
+                    + ")"
                     + (", with their optical flow" if with_flow else "")
                 )
         outputs: list[tuple[Path, np.ndarray]] = [(depth_path, depth)]
@@ -192,3 +277,40 @@ def build_frame_cache(samples: SequenceSamples, pre: Preprocessing, cache_dir: s
         np.load(flow_path, mmap_mode="r") if with_flow else None,
         np.load(reverse_path, mmap_mode="r") if with_flow else None,
     )
+
+
+def frames_offset(frames: SequenceFrames, within: SequenceFrames) -> int | None:
+    """The index in ``within`` where ``frames``' frame list starts, if it is a run of consecutive frames of
+    ``within`` (the same colour and depth files, in order); None otherwise."""
+    n = len(frames.rgb_files)
+    if n == 0 or frames.rgb_files[0] not in within.rgb_files:
+        return None
+    start = within.rgb_files.index(frames.rgb_files[0])
+    stop = start + n
+    if within.rgb_files[start:stop] != frames.rgb_files or within.depth_files[start:stop] != frames.depth_files:
+        return None
+    return start
+
+
+def sequence_frame_cache(frames: SequenceFrames, cfg: ExperimentConfig) -> FrameCache:
+    """The cache of ``frames``, cut from the cache of every 10 Hz frame of its sequence where it is a run of them.
+
+    Training keeps only the frames the ground truth and the IMU cover (:func:`~paper_repro.data.
+    load_sequence_samples`); prediction keeps every 10 Hz frame (:func:`~paper_repro.data.load_prediction_samples`).
+    Where the training frames are a run of consecutive prediction frames (no hole in the ground truth or the IMU
+    that moves the 10 Hz picks), both read one cache, so each frame is decoded, and each flow computed, once per
+    sequence. The flow of a pair depends only on its two frames, so the cut holds the same values a cache of
+    ``frames`` alone would. Otherwise ``frames`` get a cache of their own.
+    """
+    pre = Preprocessing.from_config(cfg)
+    try:
+        every = load_sequence_frames(
+            frames.folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=frames.name, groundtruth_required=False
+        )
+    except PaperReproError:  # the frame lists are read again; a failure here is reported by the own cache below
+        every = None
+    start = None if every is None else frames_offset(frames, every)
+    if every is None or start is None or len(every.rgb_files) == len(frames.rgb_files):
+        return build_frame_cache(frames, pre, cfg.data.cache_dir, cfg.data.cache_workers)
+    cache = build_frame_cache(every, pre, cfg.data.cache_dir, cfg.data.cache_workers)
+    return cache.span(start, start + len(frames.rgb_files))

@@ -68,7 +68,7 @@ def _augments(aug) -> bool:
     return any(getattr(aug, f.name) for f in dataclasses.fields(aug) if f.name != "frame_steps")
 
 
-def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
+def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     """(dataset, steps, windows) over the split's validation sequences, in order, no augmentation; or None.
 
     Windows do not overlap (stride = window): each validation pair counts once per epoch.
@@ -78,7 +78,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs, pre):
     samples = data.load_split_samples(cfg, split_cfg.validation)
     needs_images = "rgb" in inputs or "depth" in inputs
     caches: list[data.FrameCache | None] = (
-        [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else [None] * len(samples)
+        [data.sequence_frame_cache(s, cfg) for s in samples] if needs_images else [None] * len(samples)
     )
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
@@ -157,14 +157,13 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     epochs = cfg.train.modality_epochs.get(modality, cfg.train.epochs)
     inputs = MODALITY_INPUTS[modality]
     samples = data.load_split_samples(cfg, split_cfg.train)
-    pre = data.Preprocessing.from_config(cfg)
     needs_images = "rgb" in inputs or "depth" in inputs
-    image_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in samples] if needs_images else []
+    image_caches = [data.sequence_frame_cache(s, cfg) for s in samples] if needs_images else []
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
     source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
-    validation = _validation_data(cfg, split_cfg, inputs, pre)
+    validation = _validation_data(cfg, split_cfg, inputs)
     if cfg.train.checkpoint == "best_validation" and validation is None:
         raise PaperReproError(
             f'train.checkpoint = "best_validation" needs validation sequences; split {split!r} lists none '

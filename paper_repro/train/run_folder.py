@@ -50,7 +50,7 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
     d = config_to_dict(cfg)
     train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
     imu_cfg = {k: v for k, v in d["imu"].items() if k != "bridge_max_gap_s"}  # prediction only
-    data_cfg = dict(d["data"])
+    data_cfg = {k: v for k, v in d["data"].items() if k != "cache_workers"}  # the cache's values do not depend on it
     if modality is not None:
         train_cfg["epochs"] = train_cfg.pop("modality_epochs").get(modality, train_cfg["epochs"])
         if modality != "fused":
