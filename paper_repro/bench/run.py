@@ -85,7 +85,7 @@ def run_bench(
     if "inference" in sections:
         record["inference"] = [
             {"profile": name, **row}
-            for name, cfg in (("paper", paper_cfg), ("demo", demo_cfg))
+            for name, cfg in (("paper", paper_cfg), (demo_cfg.name, demo_cfg))
             for row in bench_inference(
                 cfg, ("rgb", "depth", "imu", "fused"), repeats=repeats, peaks=record["matmul_peak"]
             )
@@ -124,7 +124,7 @@ def run_bench(
         pipe["training_consumes_samples_per_s"] = fused["samples_per_s"]
         pipe["warm_over_consumption"] = pipe["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
     if "train_bf16" in sections:
-        record["train_bf16"] = {"profile": "demo", **bench_train_bf16(demo_cfg, steps=3 if small else 10)}
+        record["train_bf16"] = {"profile": demo_cfg.name, **bench_train_bf16(demo_cfg, steps=3 if small else 10)}
     if "bf16" in sections:
         record["bf16_ate"] = bench_bf16_ate(demo_cfg)
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
