@@ -193,6 +193,26 @@ def decompose(gt: Trajectory, est: Trajectory) -> MotionDecomposition:
     )
 
 
+def with_translation_scale(est: Trajectory, scale: float) -> Trajectory:
+    """``est`` with every per-pair translation multiplied by ``scale`` and its rotations kept, integrated again from
+    its first pose: what a constant correction of a shrunk translation would give."""
+    rel = relative_poses(est.poses)
+    rel[:, :3, 3] *= scale
+    return Trajectory.from_poses(est.timestamps_s, integrate_relative(rel, est.poses[0]))
+
+
+def fitted_translation_scale(gt: Trajectory, est: Trajectory) -> float:
+    """The least-squares scale of ``est``'s per-pair translations onto the true ones at its stamps inside the ground
+    truth: ``sum(est . true) / sum(est . est)``, the ``s`` minimising ``sum |s est - true|^2``. 1 for the true motion,
+    2 for the true motion halved; unlike :attr:`MotionDecomposition.gain_translation` (the regression of the estimate
+    on the truth), it is the correction an estimate needs."""
+    inside = (est.timestamps_s >= gt.timestamps_s[0]) & (est.timestamps_s <= gt.timestamps_s[-1])
+    est = est.slice(inside)
+    est_t = relative_poses(est.poses)[:, :3, 3]
+    true_t = relative_poses(groundtruth_at(gt, est.timestamps_s).poses)[:, :3, 3]
+    return float(np.sum(est_t * true_t) / np.sum(est_t**2))
+
+
 SCORE_KEYS = ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")
 
 

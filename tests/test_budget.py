@@ -14,11 +14,13 @@ from paper_repro.budget import (
     ATECurve,
     ate_curve,
     decompose,
+    fitted_translation_scale,
     groundtruth_at,
     gyro_relative_rotations,
     perturbed_trajectory,
     required_rpe,
     with_rotations,
+    with_translation_scale,
 )
 from paper_repro.config import load_experiment
 from paper_repro.errors import ConfigError, PaperReproError
@@ -113,6 +115,25 @@ def test_decompose_true_zero_and_half_translation(fr1_desk2):
     np.testing.assert_allclose(parts.gains_per_axis, [0.5, 0.5, 0.5, 1.0, 1.0, 1.0])
     assert parts.ate_rotation_only_m < 1e-3  # its rotations are the true ones
     assert parts.ate_translation_only_m == pytest.approx(parts.ate_rmse_m, rel=1e-6)
+
+
+def test_a_fitted_translation_scale_undoes_a_shrinkage_and_leaves_noise(fr1_desk2, rng):
+    gt, reference = fr1_desk2
+    assert fitted_translation_scale(gt, reference) == pytest.approx(1.0)
+    half = with_translation_scale(reference, 0.5)
+    np.testing.assert_allclose(relative_poses(half.poses)[:, :3, 3], 0.5 * relative_poses(reference.poses)[:, :3, 3])
+    np.testing.assert_allclose(relative_poses(half.poses)[:, :3, :3], relative_poses(reference.poses)[:, :3, :3])
+    assert fitted_translation_scale(gt, half) == pytest.approx(2.0)
+    restored = with_translation_scale(half, fitted_translation_scale(gt, half))
+    assert absolute_trajectory_error(gt, half).ate_rmse_m > 0.05
+    exact_ate = absolute_trajectory_error(gt, reference).ate_rmse_m  # under 1 mm: association with the mocap stamps
+    assert absolute_trajectory_error(gt, restored).ate_rmse_m == pytest.approx(exact_ate, abs=1e-9)
+    # Translation noise as large as the motion: the least-squares scale falls below 1 (it shrinks toward zero motion).
+    rel = relative_poses(reference.poses)
+    step = np.linalg.norm(rel[:, :3, 3], axis=1).mean()
+    rel[:, :3, 3] += rng.normal(0.0, step, rel[:, :3, 3].shape)
+    noisy = Trajectory.from_poses(reference.timestamps_s, integrate_relative(rel, reference.poses[0]))
+    assert 0.1 < fitted_translation_scale(gt, noisy) < 0.8
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -5,10 +5,13 @@
 
 Each model runs through ``paper-repro odometry`` (its own saved config), and its trajectory is scored against the
 sequence's ground truth with :func:`paper_repro.evaluate.evaluate_trajectory` and
-:func:`paper_repro.budget.decompose`; zero motion is scored on the same frames. Writes ``validation.json`` and, beside
-it, each model's run files (``config.toml``, ``history.csv``, ``summary.json``) under ``<out>/<NAME>/`` unless the
-model is under ``results/`` already. For choices made on validation sequences only (issue 13); never point it at
-a test sequence.
+:func:`paper_repro.budget.decompose`; zero motion is scored on the same frames. Each record also holds the
+least-squares scale of the estimate's translations on this sequence
+(:func:`paper_repro.budget.fitted_translation_scale`) and the ATE with the translations so scaled (fitted and scored
+on the same sequence: an optimistic figure), and with ``--translation-scales`` the ATE at each scale given (say, one
+fitted on another sequence). Writes ``validation.json`` and, beside it, each model's run files (``config.toml``,
+``history.csv``, ``summary.json``) under ``<out>/<NAME>/`` unless the model is under ``results/`` already. For
+choices made on validation sequences only (issue 13); never point it at a test sequence.
 """
 
 from __future__ import annotations
@@ -24,9 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import trajectory_scores
+from paper_repro.budget import fitted_translation_scale, trajectory_scores, with_translation_scale
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
+from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 
 RESULTS = (Path(__file__).resolve().parent.parent / "results").resolve()
@@ -46,6 +50,12 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sequence", type=Path, required=True)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--translation-scales",
+        type=lambda s: [float(x) for x in s.split(",")],
+        default=[],
+        help="comma-separated scales: the ATE with each model's translations multiplied by each",
+    )
     parser.add_argument("models", nargs="+", help="NAME=path/to/model.keras")
     args = parser.parse_args(argv)
     for spec in args.models:
@@ -63,7 +73,17 @@ def main(argv: list[str]) -> int:
             cli = [sys.executable, "-m", "paper_repro", "--quiet", "odometry", "--model", model]
             subprocess.run([*cli, "--sequence", str(args.sequence), "--out", str(path)], check=True)
             est = read_trajectory(path)
-            records[name] = {"model": model, **trajectory_scores(gt, est)}
+            scale = fitted_translation_scale(gt, est)
+            records[name] = {
+                "model": model,
+                **trajectory_scores(gt, est),
+                "translation_scale_fitted": scale,
+                "ate_at_fitted_scale_m": absolute_trajectory_error(gt, with_translation_scale(est, scale)).ate_rmse_m,
+                "ate_at_scale_m": {
+                    f"{s:g}": absolute_trajectory_error(gt, with_translation_scale(est, s)).ate_rmse_m
+                    for s in args.translation_scales
+                },
+            }
             if Path(model).resolve().is_relative_to(RESULTS):  # committed already: its path in the JSON traces it
                 continue
             folder = args.out / name
@@ -84,6 +104,9 @@ def main(argv: list[str]) -> int:
             else ""
         )
         rpe = f"RPE {r['rpe_trans_m'] * 1e3:.1f} mm / {r['rpe_rot_deg']:.2f} deg"
+        if "translation_scale_fitted" in r:
+            scaled = "".join(f", x{s}: {a:.3f}" for s, a in r["ate_at_scale_m"].items())
+            extra += f" | scale fit {r['translation_scale_fitted']:.2f}: ATE {r['ate_at_fitted_scale_m']:.3f}{scaled}"
         print(f"{name:24s} ATE {r['ate_rmse_m']:.3f} m, {rpe}{extra}")
     return 0
 
