@@ -35,6 +35,16 @@ TUM_MISSING = (
 )
 
 
+def cut_groundtruth(src: Path, dst: Path, lo: float, hi: float) -> None:
+    """Write ``src``'s ground truth to ``dst`` less its poses stamped strictly between ``lo`` and ``hi`` seconds."""
+    lines = [
+        line
+        for line in src.read_text().splitlines()
+        if line.startswith("#") or not line.strip() or not lo < float(line.split()[0]) < hi
+    ]
+    dst.write_text("\n".join(lines) + "\n")
+
+
 @pytest.fixture(scope="session")
 def tum() -> Path:
     """The real TUM files; a test that needs them (directly or through a fixture) is skipped without them."""

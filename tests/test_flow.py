@@ -18,8 +18,9 @@ from paper_repro.config import AugmentConfig, load_experiment
 from paper_repro.data.dataset import REVERSE_FLOW
 from paper_repro.data.flow import FlowComputer, flip_flow
 from paper_repro.errors import ConfigError
+from paper_repro.tum.files import read_frame_list
 
-from .conftest import REPO
+from .conftest import REPO, cut_groundtruth
 
 BASE = REPO / "experiments" / "base.toml"
 H, W = 64, 96
@@ -101,25 +102,18 @@ def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(
         source.window_arrays(0, 0, 1, step=2)
 
 
-def _groundtruth_without(src: Path, dst: Path, lo: float, hi: float) -> None:
-    """``src``'s ground truth less its poses stamped between ``lo`` and ``hi`` seconds."""
-    lines = src.read_text().splitlines()
-    keep = [x for x in lines if x.startswith("#") or not x.strip() or not lo < float(x.split()[0]) < hi]
-    dst.write_text("\n".join(keep) + "\n")
-
-
 def test_training_frames_read_the_cache_of_every_frame_where_they_are_a_run_of_them(desk, tmp_path):
     # Every 30 Hz frame; the ground truth of the first two cut, so training keeps frames 2-8 and prediction 0-8.
     folder = tmp_path / "late"
     shutil.copytree(desk, folder)
-    stamps = np.array([float(x.split()[0]) for x in (desk / "rgb.txt").read_text().splitlines() if x[:1].isdigit()])
-    _groundtruth_without(desk / "groundtruth.txt", folder / "groundtruth.txt", 0.0, stamps[2] - 0.005)
+    stamps = read_frame_list(desk / "rgb.txt").timestamps_s
+    cut_groundtruth(desk / "groundtruth.txt", folder / "groundtruth.txt", 0.0, stamps[2] - 0.005)
     cfg = _cfg(tmp_path, "data.frame_rate_hz=30.0")
     train = data.load_sequence_samples(folder, cfg)
     every = data.load_prediction_samples(folder, cfg)
     assert len(every.rgb_files) == 9 and train.rgb_files == every.rgb_files[2:]
     assert data.frames_offset(train, every) == 2 and data.frames_offset(every, train) is None
-    shared = data.sequence_frame_cache(train, cfg)
+    shared = data.training_frame_cache(train, cfg)
     pre = data.Preprocessing.from_config(cfg)
     assert shared.folder == data.build_frame_cache(every, pre, cfg.data.cache_dir).folder
     assert len(list(Path(cfg.data.cache_dir).iterdir())) == 1  # one cache, one flow computation per frame pair
@@ -132,10 +126,10 @@ def test_training_frames_read_the_cache_of_every_frame_where_they_are_a_run_of_t
     # flow steps from frame 2 straight to frame 6.
     gapped = tmp_path / "gapped"
     shutil.copytree(desk, gapped)
-    _groundtruth_without(desk / "groundtruth.txt", gapped / "groundtruth.txt", stamps[4] - 0.055, stamps[4] + 0.055)
+    cut_groundtruth(desk / "groundtruth.txt", gapped / "groundtruth.txt", stamps[4] - 0.055, stamps[4] + 0.055)
     train = data.load_sequence_samples(gapped, cfg)
     assert len(train.rgb_files) == 6 and data.frames_offset(train, data.load_prediction_samples(gapped, cfg)) is None
-    alone = data.sequence_frame_cache(train, cfg)
+    alone = data.training_frame_cache(train, cfg)
     assert alone.folder == data.build_frame_cache(train, pre, cfg.data.cache_dir).folder
     assert alone.flow is not None and alone.flow.shape[0] == 5
     computer = FlowComputer(cfg.data.flow_preset, H, W)

@@ -21,7 +21,7 @@ from paper_repro.config import load_experiment
 from paper_repro.imu import imu_window, write_sequence_imu
 from paper_repro.tum.files import read_imu
 
-from .conftest import REPO
+from .conftest import REPO, cut_groundtruth
 
 BASE = REPO / "experiments" / "base.toml"
 SMOKE = REPO / "experiments" / "smoke.toml"
@@ -157,22 +157,13 @@ def test_resized_cache_keeps_the_depth_scale_and_colour(desk, tmp_path):
     )
 
 
-def _cut_groundtruth(src: Path, dst: Path, lo: float, hi: float) -> None:
-    lines = [
-        line
-        for line in src.read_text().splitlines()
-        if line.startswith("#") or not line.strip() or not lo < float(line.split()[0]) < hi
-    ]
-    dst.write_text("\n".join(lines) + "\n")
-
-
 def test_windows_respect_segments_of_a_groundtruth_gap(desk, tmp_path):
     # Every 30 Hz frame, with 0.11 s of ground truth cut around frame 4: frames 3-5 lie in a gap over max_gap_s
     # (0.1 s), so the chain breaks into frames 0-2 and 6-8 and no pair nor window spans the gap.
     folder = tmp_path / "gapped"
     shutil.copytree(desk, folder)
     stamps, files = _frame_list(folder / "rgb.txt")
-    _cut_groundtruth(desk / "groundtruth.txt", folder / "groundtruth.txt", stamps[4] - 0.055, stamps[4] + 0.055)
+    cut_groundtruth(desk / "groundtruth.txt", folder / "groundtruth.txt", stamps[4] - 0.055, stamps[4] + 0.055)
     cfg = _cfg(tmp_path, "data.frame_rate_hz=30.0")
     s = data.load_sequence_samples(folder, cfg)
     kept = [0, 1, 2, 6, 7, 8]

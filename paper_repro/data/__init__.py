@@ -18,11 +18,12 @@ from paper_repro.data.frame_cache import (
     Preprocessing,
     build_frame_cache,
     check_frame_size,
+    frame_cache_of,
     frames_offset,
     png_size,
     preprocess_depth_units,
     preprocess_rgb,
-    sequence_frame_cache,
+    training_frame_cache,
 )
 from paper_repro.data.samples import (
     PredictionSamples,
@@ -50,6 +51,7 @@ __all__ = [
     "build_frame_cache",
     "check_frame_size",
     "epoch_orders",
+    "frame_cache_of",
     "frames_offset",
     "input_statistics",
     "load_prediction_samples",
@@ -61,6 +63,6 @@ __all__ = [
     "preprocess_rgb",
     "read_sequence_imu",
     "select_frames",
-    "sequence_frame_cache",
+    "training_frame_cache",
     "training_windows",
 ]

@@ -292,7 +292,13 @@ def frames_offset(frames: SequenceFrames, within: SequenceFrames) -> int | None:
     return start
 
 
-def sequence_frame_cache(frames: SequenceFrames, cfg: ExperimentConfig) -> FrameCache:
+def frame_cache_of(frames: SequenceFrames, cfg: ExperimentConfig) -> FrameCache:
+    """The cache of exactly ``frames``, with ``cfg``'s preprocessing, cache folder and ``data.cache_workers``
+    (prediction's frames are every 10 Hz frame already)."""
+    return build_frame_cache(frames, Preprocessing.from_config(cfg), cfg.data.cache_dir, cfg.data.cache_workers)
+
+
+def training_frame_cache(frames: SequenceFrames, cfg: ExperimentConfig) -> FrameCache:
     """The cache of ``frames``, cut from the cache of every 10 Hz frame of its sequence where it is a run of them.
 
     Training keeps only the frames the ground truth and the IMU cover (:func:`~paper_repro.data.
@@ -302,15 +308,13 @@ def sequence_frame_cache(frames: SequenceFrames, cfg: ExperimentConfig) -> Frame
     sequence. The flow of a pair depends only on its two frames, so the cut holds the same values a cache of
     ``frames`` alone would. Otherwise ``frames`` get a cache of their own.
     """
-    pre = Preprocessing.from_config(cfg)
     try:
         every = load_sequence_frames(
             frames.folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=frames.name, groundtruth_required=False
         )
     except PaperReproError:  # the frame lists are read again; a failure here is reported by the own cache below
-        every = None
-    start = None if every is None else frames_offset(frames, every)
-    if every is None or start is None or len(every.rgb_files) == len(frames.rgb_files):
-        return build_frame_cache(frames, pre, cfg.data.cache_dir, cfg.data.cache_workers)
-    cache = build_frame_cache(every, pre, cfg.data.cache_dir, cfg.data.cache_workers)
-    return cache.span(start, start + len(frames.rgb_files))
+        return frame_cache_of(frames, cfg)
+    start = frames_offset(frames, every)
+    if start is None:
+        return frame_cache_of(frames, cfg)
+    return frame_cache_of(every, cfg).span(start, start + len(frames.rgb_files))

@@ -179,7 +179,7 @@ def run_odometry(
     cache = None
     needs_frames = {"rgb", "depth"} & set(model.input_names)
     if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
-        cache = data.sequence_frame_cache(samples, cfg)
+        cache = data.frame_cache_of(samples, cfg)
     source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)

@@ -29,7 +29,7 @@ def sequence_source(cfg: ExperimentConfig, sequence: str, modality: str):
 def prediction_source(cfg: ExperimentConfig, folder: Path, inputs: tuple[str, ...], name: str):
     """A one-sequence :class:`~paper_repro.data.WindowSource` over ``folder`` with ``inputs``."""
     samples = data.load_prediction_samples(folder, cfg, name=name, with_imu="imu" in inputs)
-    cache = data.sequence_frame_cache(samples, cfg) if {"rgb", "depth"} & set(inputs) else None
+    cache = data.frame_cache_of(samples, cfg) if {"rgb", "depth"} & set(inputs) else None
     return data.WindowSource([samples], [cache], cfg.train.window, tuple(inputs))
 
 
@@ -100,7 +100,7 @@ def predict_sequence(
         inputs = MODALITY_INPUTS["rgbd"]
         cache = source.caches[0]
         if cache is None:
-            cache = data.sequence_frame_cache(samples, cfg)
+            cache = data.frame_cache_of(samples, cfg)
         fb_source = data.WindowSource([samples], [cache], cfg.train.window, inputs)
         rel[missing] = predict_relative(fallback_model, fb_source, 0, cfg.train.window, cfg.predict.batch_size)[missing]
     traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)

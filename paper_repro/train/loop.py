@@ -78,7 +78,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     samples = data.load_split_samples(cfg, split_cfg.validation)
     needs_images = "rgb" in inputs or "depth" in inputs
     caches: list[data.FrameCache | None] = (
-        [data.sequence_frame_cache(s, cfg) for s in samples] if needs_images else [None] * len(samples)
+        [data.training_frame_cache(s, cfg) for s in samples] if needs_images else [None] * len(samples)
     )
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
@@ -158,7 +158,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     inputs = MODALITY_INPUTS[modality]
     samples = data.load_split_samples(cfg, split_cfg.train)
     needs_images = "rgb" in inputs or "depth" in inputs
-    image_caches = [data.sequence_frame_cache(s, cfg) for s in samples] if needs_images else []
+    image_caches = [data.training_frame_cache(s, cfg) for s in samples] if needs_images else []
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
