@@ -15,7 +15,7 @@ MIRROR ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help venv test test-fast lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
-        fuse train predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
+        fuse train calibrate predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
         study study-report study-from-weights study-unseen generalisation curves budget export-weights rehearse
 
 help:  ## list the targets
@@ -82,6 +82,9 @@ fuse: train-rgb train-depth train-imu train-rgbd  ## the fused network, initiali
 
 train: train-rgb train-depth train-imu train-rgbd fuse  ## every network of the experiment
 
+calibrate: $(STAMP)  ## gains of the networks of calibrate.modalities fitted on the validation sequences (none: no-op)
+	$(CLI) calibrate --experiment $(CONFIG)
+
 predict: $(STAMP)  ## trajectories of every trained network on the test sequences -> results/$(EXP)/trajectories/
 	$(CLI) predict --experiment $(CONFIG)
 
@@ -102,7 +105,7 @@ figure5: $(STAMP)  ## Figure 5 -> results/$(EXP)/figure5.{png,pdf} and pointclou
 check: $(STAMP)  ## the reproduction check of $(EXP): artifacts parse, metrics recompute, fused beats zero motion
 	$(CLI) check --experiment $(CONFIG)
 
-pipeline: data train predict baselines table2 figure5  ## everything, in order, for experiments/$(EXP).toml
+pipeline: data train calibrate predict baselines table2 figure5  ## everything, in order, for experiments/$(EXP).toml
 
 demo:  ## set-up included: the whole pipeline on the embedded default (synthetic data, CPU-sized networks)
 	@start=$$(date +%s); $(MAKE) --no-print-directory pipeline EXP=demo && \
@@ -128,7 +131,7 @@ study-report: predict baselines table2 figure5 generalisation curves budget  ## 
 
 study:  ## the study end to end (render, train 3 seeds x 5 networks x 3 splits, report, ship weights); resumable
 	@start=$$(date +%s); $(MAKE) --no-print-directory data train EXP=study && \
-	$(MAKE) --no-print-directory export-weights study-report study-unseen EXP=study && \
+	$(MAKE) --no-print-directory calibrate export-weights study-report study-unseen EXP=study && \
 	echo "make study: finished in $$(( $$(date +%s) - start )) s" && cat results/study/table2.md
 
 # Sequences no study network ever saw: rendered along other real TUM trajectories, in rooms of their own (seeds

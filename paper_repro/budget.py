@@ -164,7 +164,7 @@ class MotionDecomposition:
     gains_per_axis: tuple[float, ...]
 
 
-def _paired_motions(gt: Trajectory, est: Trajectory) -> tuple[Trajectory, Trajectory, np.ndarray, np.ndarray]:
+def paired_motions(gt: Trajectory, est: Trajectory) -> tuple[Trajectory, Trajectory, np.ndarray, np.ndarray]:
     """``est`` cut to the ground truth's span, the ground truth at its stamps, and both per-pair motions (4x4)."""
     inside = (est.timestamps_s >= gt.timestamps_s[0]) & (est.timestamps_s <= gt.timestamps_s[-1])
     est = est.slice(inside)
@@ -174,7 +174,7 @@ def _paired_motions(gt: Trajectory, est: Trajectory) -> tuple[Trajectory, Trajec
 
 def decompose(gt: Trajectory, est: Trajectory) -> MotionDecomposition:
     """:class:`MotionDecomposition` of ``est`` (its poses inside the ground truth's span) scored on ``gt``."""
-    est, reference, est_rel, true_rel = _paired_motions(gt, est)
+    est, reference, est_rel, true_rel = paired_motions(gt, est)
     est_vec, true_vec = pose_to_vector(est_rel), pose_to_vector(true_rel)
 
     def gain(columns: slice) -> float:
@@ -211,7 +211,7 @@ def fitted_translation_scale(gt: Trajectory, est: Trajectory) -> float:
     truth: ``sum(est . true) / sum(est . est)``, the ``s`` minimising ``sum |s est - true|^2``. 1 for the true motion,
     2 for the true motion halved; unlike :attr:`MotionDecomposition.gain_translation` (the regression of the estimate
     on the truth), it is the correction an estimate needs."""
-    _, _, est_rel, true_rel = _paired_motions(gt, est)
+    _, _, est_rel, true_rel = paired_motions(gt, est)
     est_t, true_t = est_rel[:, :3, 3], true_rel[:, :3, 3]
     return float(np.sum(est_t * true_t) / np.sum(est_t**2))
 

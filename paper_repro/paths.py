@@ -8,8 +8,9 @@
     <results_root>/<experiment>/weights/<split>/<modality>/seed<k>/     shipped_run_dir, under weights_dir
 
 A trajectory file is named by its method: ``<modality>-seed<k>`` for a network (:func:`method_name`), the bare
-name for a baseline (``opencv``, ``zero``); :func:`parse_method` reads either back. Where the sequences
-themselves live is :mod:`paper_repro.tum.layout`.
+name for a baseline (``opencv``, ``zero``); :func:`parse_method` reads either back. A network's calibrated
+trajectory (:mod:`paper_repro.calibration`) is the method ``<modality>_cal`` (:func:`calibrated_method`). Where the
+sequences themselves live is :mod:`paper_repro.tum.layout`.
 """
 
 from __future__ import annotations
@@ -46,6 +47,19 @@ def trajectory_dir(cfg: ExperimentConfig, split: str, sequence: str) -> Path:
 def method_name(modality: str, seed: int) -> str:
     """The method (and trajectory file stem) of a network: ``<modality>-seed<k>``."""
     return f"{modality}-seed{seed}"
+
+
+CALIBRATED_SUFFIX = "_cal"
+
+
+def calibrated_method(modality: str) -> str:
+    """The method of a network's calibrated trajectory: ``<modality>_cal``."""
+    return f"{modality}{CALIBRATED_SUFFIX}"
+
+
+def method_modality(method: str) -> str:
+    """The network a learned method comes from: ``fused`` for ``fused`` and for ``fused_cal``."""
+    return method.removesuffix(CALIBRATED_SUFFIX)
 
 
 def parse_method(stem: str) -> tuple[str, int | None]:

@@ -2,7 +2,8 @@
 
 Each run folder ``<split>/<modality>/seed<k>/`` keeps what is needed to use and to judge the network without
 training it again: ``model.keras``, the resolved ``config.toml`` it was trained with (``paper-repro odometry``
-reads it), ``history.csv`` (the learning curves) and ``summary.json``. ``MANIFEST.sha256`` lists the sha256 of
+reads it), ``history.csv`` (the learning curves), ``summary.json`` and, for a calibrated network, ``calibration.json``
+(:mod:`paper_repro.calibration`). ``MANIFEST.sha256`` lists the sha256 of
 every file, in ``sha256sum`` format, so ``sha256sum -c MANIFEST.sha256`` (or :func:`verify_manifest`) checks them.
 
 Prediction uses a run's own ``runs/`` model when it exists and the shipped copy otherwise
@@ -21,7 +22,7 @@ from paper_repro.modalities import MODALITIES
 from paper_repro.paths import model_path, run_dir, shipped_run_dir, weights_dir
 
 MANIFEST = "MANIFEST.sha256"
-SHIPPED_FILES = ("model.keras", "config.toml", "history.csv", "summary.json")
+SHIPPED_FILES = ("model.keras", "config.toml", "history.csv", "summary.json", "calibration.json")
 
 
 def trained_model_path(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Path:

@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from paper_repro.cli import main
 from paper_repro.config import load_experiment, write_resolved
+from paper_repro.errors import PaperReproError
 
 from .conftest import REPO
 
@@ -174,3 +175,100 @@ def test_odometry_runs_a_flow_network_on_the_flow_of_its_frames_and_refuses_a_mi
     err = capsys.readouterr().err
     assert "its RGB branch reads rgb_input = 'flow'" in err and "data.rgb_input = 'frames'" in err
     assert not bad.exists()
+
+
+def _calibrated_run(setup, tmp_path, gains, sha=None):
+    """A copy of the constant rgb network's run folder with a calibration.json beside it."""
+    from paper_repro.atomic import sha256_file
+    from paper_repro.calibration import Calibration
+
+    run = tmp_path / "weights" / "smoke" / "rgb" / "seed0"
+    shutil.copytree(setup["models"]["rgb"].parent, run)
+    model = run / "model.keras"
+    record = Calibration(tuple(gains), tuple(gains), 0.1, 3, ("desk",), sha or sha256_file(model)).to_dict()
+    (run / "calibration.json").write_text(json.dumps(record))
+    return model
+
+
+def test_odometry_applies_the_calibration_beside_the_model_when_asked(setup, tmp_path, capsys):
+    gains = np.array([2.0, 1.0, 0.5, 1.0, 4.0, 1.0])
+    model = _calibrated_run(setup, tmp_path, gains)
+    raw = tmp_path / "raw.txt"
+    args = ["odometry", "--model", str(model), "--sequence", str(setup["folder"]), "--out", str(raw)]
+    assert main(args) == 0  # the network's own motion by default: the calibration is a deviation
+    _assert_trajectory(raw, setup["frames"], [MOTION_RGB] * 3)
+    assert "divided by the gains" not in raw.read_text()
+    out = tmp_path / "cal.txt"
+    assert main([*args[:-1], str(out), "--calibrated"]) == 0
+    _assert_trajectory(out, setup["frames"], [MOTION_RGB / gains] * 3)
+    assert "divided by the gains [2.0000 1.0000 0.5000 1.0000 4.0000 1.0000]" in out.read_text()
+    (model.parent / "calibration.json").unlink()
+    capsys.readouterr()
+    assert main([*args[:-1], str(tmp_path / "none.txt"), "--calibrated"]) == 2
+    assert "calibration.json: not found; --calibrated divides" in capsys.readouterr().err
+    assert not (tmp_path / "none.txt").exists()
+
+
+def test_odometry_refuses_a_stale_calibration(setup, tmp_path, capsys):
+    model = _calibrated_run(setup, tmp_path, np.ones(6), sha="0" * 64)
+    out = tmp_path / "cal.txt"
+    capsys.readouterr()
+    args = ["odometry", "--model", str(model), "--sequence", str(setup["folder"]), "--out", str(out), "--calibrated"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "calibration.json: fitted for the model with sha256 0000" in err and not out.exists()
+
+
+def test_calibrate_fits_on_validation_and_predict_writes_the_calibrated_trajectory(setup, tmp_path):
+    """calibrate reads the split's validation sequences only; predict then writes <modality>_cal beside the raw."""
+    import dataclasses
+
+    from paper_repro.budget import paired_motions
+    from paper_repro.calibration import fit_gains, read_calibration
+    from paper_repro.geometry import pose_to_vector
+    from paper_repro.predict import predict
+    from paper_repro.predict.calibrate import calibrate_trained
+    from paper_repro.tum.files import read_groundtruth, read_trajectory
+
+    base = setup["cfg"]
+    cfg = dataclasses.replace(
+        base,
+        splits={"smoke": dataclasses.replace(base.splits["smoke"], validation=("desk",))},
+        calibrate=dataclasses.replace(base.calibrate, modalities=("rgb",), min_gain=0.1),
+        train=dataclasses.replace(base.train, runs_root=str(tmp_path / "runs")),
+        predict=dataclasses.replace(base.predict, results_root=str(tmp_path / "results")),
+    )
+    run = tmp_path / "runs" / base.name / "smoke" / "rgb" / "seed0"
+    shutil.copytree(setup["models"]["rgb"].parent, run)
+    with pytest.raises(PaperReproError, match=r"calibration.json: not found; calibrate.modalities lists 'rgb'"):
+        predict(cfg, "smoke", "desk", "rgb")
+    (path,) = calibrate_trained(cfg, ["smoke"], [0])
+    assert path == run / "calibration.json"
+    calibration = read_calibration(path)
+    assert calibration.sequences == ("desk",) and calibration.pairs == 3
+    # the gains are the regression of the network's motion on the true one over the validation pairs
+    raw = read_trajectory(predict(cfg, "smoke", "desk", "rgb").trajectory_path)
+    _, _, est_rel, true_rel = paired_motions(read_groundtruth(setup["folder"] / "groundtruth.txt"), raw)
+    gains, fitted = fit_gains(pose_to_vector(est_rel), pose_to_vector(true_rel), 0.1)
+    assert 1 < int(np.sum(gains != 1.0)) < 6  # some components calibrated, some left alone
+    np.testing.assert_allclose(calibration.fitted_gains, fitted, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(calibration.gains, gains, rtol=1e-5, atol=1e-5)
+    cal = tmp_path / "results" / base.name / "trajectories" / "smoke" / "desk" / "rgb_cal-seed0.txt"
+    _assert_trajectory(cal, setup["frames"], [MOTION_RGB / np.array(calibration.gains)] * 3)
+    assert "calibration.json sha256" in cal.read_text()
+    assert calibrate_trained(dataclasses.replace(cfg, calibrate=base.calibrate), ["smoke"], [0]) == []
+
+
+def test_unseen_reports_the_raw_and_the_calibrated_network(setup, tmp_path):
+    from paper_repro.report.generalisation import unseen_report
+
+    gains = np.array([2.0, 1.0, 0.5, 1.0, 4.0, 1.0])
+    model = _calibrated_run(setup, tmp_path, gains)
+    _, record = unseen_report([model], setup["folder"], tmp_path / "unseen")
+    tags = [r["tag"] for r in record["models"]]
+    assert tags == ["smoke-rgb-seed0", "smoke-rgb-seed0-cal"]
+    raw, cal = (Path(r["trajectory"]) for r in record["models"])
+    _assert_trajectory(raw, setup["frames"], [MOTION_RGB] * 3)
+    _assert_trajectory(cal, setup["frames"], [MOTION_RGB / gains] * 3)
+    assert record["models"][1]["calibration"].endswith("calibration.json")
+    assert "smoke-rgb-seed0-cal" in (tmp_path / "unseen" / "desk.md").read_text()

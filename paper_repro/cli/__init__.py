@@ -24,7 +24,14 @@ from paper_repro import __version__
 from paper_repro.cli.bench import add_bench
 from paper_repro.cli.common import EXIT_USAGE, Parser, add_experiment_args, load_config, os_error_line
 from paper_repro.cli.data import add_download, add_imu, add_imu_check, add_prepare, add_synth
-from paper_repro.cli.predict import add_baseline, add_generalisation, add_odometry, add_predict, add_unseen
+from paper_repro.cli.predict import (
+    add_baseline,
+    add_calibrate,
+    add_generalisation,
+    add_odometry,
+    add_predict,
+    add_unseen,
+)
 from paper_repro.cli.report import (
     add_budget,
     add_check,
@@ -69,6 +76,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_train,
     add_predict,
     add_odometry,
+    add_calibrate,
     add_generalisation,
     add_export_weights,
     add_curves,
@@ -118,7 +126,17 @@ def import_tensorflow_quietly() -> None:
 
 # The commands that build or run a network: TensorFlow is imported (quietly) before they start.
 TENSORFLOW_COMMANDS = frozenset(
-    {"train", "predict", "odometry", "generalisation", "unseen", "model-summary", "bench", "export-weights"}
+    {
+        "train",
+        "predict",
+        "odometry",
+        "calibrate",
+        "generalisation",
+        "unseen",
+        "model-summary",
+        "bench",
+        "export-weights",
+    }
 )
 
 

@@ -55,6 +55,12 @@ def add_odometry(sub: argparse._SubParsersAction) -> None:
         help="an rgbd network's .keras file: estimates the frame pairs an imu or fused network has no IMU for",
     )
     p.add_argument("--experiment", type=Path, help="the config the model was trained with (default: beside the model)")
+    p.add_argument(
+        "--calibrated",
+        action="store_true",
+        help="divide the per-pair motion by the gains of the calibration.json beside the model (a deviation; "
+        "fitted on validation sequences by paper-repro calibrate)",
+    )
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value")
     p.set_defaults(run=_run_odometry)
 
@@ -69,7 +75,29 @@ def _run_odometry(args: argparse.Namespace) -> int:
         config_file=args.experiment,
         overrides=tuple(args.overrides),
         fallback_model_file=args.fallback_model,
+        calibrated=args.calibrated,
     )
+    return 0
+
+
+def add_calibrate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "calibrate",
+        help="fit the per-pair gains of the networks of calibrate.modalities on each split's validation sequences",
+        description="Writes calibration.json beside each model (runs/..., or the shipped copy); predict then writes "
+        "each calibrated test trajectory beside the raw one as <modality>_cal. Test sequences are never read.",
+    )
+    add_experiment_args(p)
+    add_split_seed_args(p)
+    p.set_defaults(run=_run_calibrate)
+
+
+def _run_calibrate(args: argparse.Namespace) -> int:
+    from paper_repro.predict.calibrate import calibrate_trained
+
+    cfg = load_config(args)
+    splits, seeds = splits_and_seeds(cfg, args)
+    calibrate_trained(cfg, splits, seeds)
     return 0
 
 

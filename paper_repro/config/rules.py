@@ -143,6 +143,8 @@ RULES: dict[str, Rule] = {
     "budget.grid_points": _ge(2),
     "budget.draws": COUNT,
     "budget.seed": NON_NEGATIVE,
+    "calibrate.modalities": choice(*MODALITIES),
+    "calibrate.min_gain": POSITIVE,
     "figure5.method": choice(*MODALITIES),
     "figure5.every_k_frames": COUNT,
     "figure5.pixel_step": COUNT,

@@ -288,6 +288,20 @@ def _no_budget() -> BudgetConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class CalibrateConfig:
+    """``paper-repro calibrate``: gains of each network's per-pair motion fitted on its split's validation sequences
+    (paper_repro.calibration; a deviation). Each calibrated network's test trajectory is written beside its raw one
+    as the method ``<modality>_cal``."""
+
+    modalities: tuple[str, ...]  # the networks calibrated; none: no calibration (the paper)
+    min_gain: float  # a component whose fitted gain is below this keeps a divisor of 1
+
+
+def _no_calibration() -> CalibrateConfig:
+    return CalibrateConfig((), 0.2)
+
+
+@dataclasses.dataclass(frozen=True)
 class EvaluateConfig:
     max_diff_s: float  # TUM's ATE association window
 
@@ -337,6 +351,8 @@ class ExperimentConfig:
     model: ModelConfig
     # Resolved configs written before [budget] existed (results/*/config.toml) load with no goals.
     budget: BudgetConfig = dataclasses.field(default_factory=_no_budget)
+    # And those written before [calibrate] existed with no calibration.
+    calibrate: CalibrateConfig = dataclasses.field(default_factory=_no_calibration)
     # The file it was loaded from (not a config key: never read from TOML nor written); errors name it.
     path: Path | None = dataclasses.field(default=None, compare=False, repr=False, metadata={INTERNAL: True})
 

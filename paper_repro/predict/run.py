@@ -13,12 +13,13 @@ import keras
 
 from paper_repro import data
 from paper_repro.atomic import sha256_file
+from paper_repro.calibration import calibrated_trajectory, calibration_path, read_model_calibration
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.memory import release_memory
 from paper_repro.modalities import MODALITIES, check_modality
 from paper_repro.models import OdometryModel  # importing paper_repro.models registers its layers for load_model
-from paper_repro.paths import method_name, trajectory_dir
+from paper_repro.paths import calibrated_method, method_name, trajectory_dir
 from paper_repro.predict.relative import inference_model, inference_policy
 from paper_repro.predict.sequence import pairs_without_imu, predict_sequence, sequence_source, write_prediction
 from paper_repro.train import load_trained
@@ -69,6 +70,28 @@ def predict(
         ],
     )
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
+    if modality in cfg.calibrate.modalities:
+        cal_file = calibration_path(mp)
+        if not cal_file.is_file():
+            raise PaperReproError(
+                f"{cal_file}: not found; calibrate.modalities lists {modality!r}, so fit its gains on the validation "
+                f"sequences first: `paper-repro calibrate --experiment <config> --split {split}` (make calibrate)"
+            )
+        gains = read_model_calibration(mp, sha256_file(mp)).gains
+        cal_path = path.with_name(f"{method_name(calibrated_method(modality), seed)}.txt")
+        write_prediction(
+            cal_path,
+            dataclasses.replace(prediction, trajectory=calibrated_trajectory(traj, gains)),
+            [
+                f"calibrated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
+                f"model {mp} sha256 {sha256_file(mp)}",
+                f"per-pair motion divided by the gains [{' '.join(f'{g:.4f}' for g in gains)}] (tx ty tz r1 r2 r3) "
+                f"of {cal_file} sha256 {sha256_file(cal_file)}, fitted on validation sequences",
+                f"data source {cfg.data.source}",
+                f"inference dtype policy {policy}",
+            ],
+        )
+        print(f"wrote {cal_path} ({len(traj)} poses, calibrated)", file=sys.stderr)
     return PredictResult(path, len(traj))
 
 
@@ -132,6 +155,7 @@ def run_odometry(
     config_file: str | os.PathLike | None = None,
     overrides: tuple[str, ...] = (),
     fallback_model_file: str | os.PathLike | None = None,
+    calibrated: bool = False,
 ) -> PredictResult:
     """Run a trained network over any TUM-layout folder and write its trajectory (TUM format) to ``out``.
 
@@ -141,7 +165,9 @@ def run_odometry(
     ``imu.txt`` (and ``groundtruth.txt`` to bridge its short gaps); pairs with no IMU are estimated by
     ``fallback_model_file`` (an rgbd network), or refused with a one-line error without one. Frames must be
     640x480, as TUM's (and the kit's synthetic ones) are. A ``<out stem>.coverage.json`` sidecar records what was
-    bridged and handed over.
+    bridged and handed over. With ``calibrated``, the per-pair motion is divided by the gains of the
+    ``calibration.json`` beside the model (:mod:`paper_repro.calibration`, fitted on validation sequences; a
+    deviation, so not by default), and the header says so.
     """
     model_file, folder = Path(model_file), Path(sequence_folder)
     config_file = Path(config_file) if config_file is not None else model_config_path(model_file)
@@ -189,15 +215,25 @@ def run_odometry(
     if cache is not None and not needs_frames:
         source = dataclasses.replace(source, caches=[cache])
     prediction = predict_sequence(cfg, model, source, fallback, fallback_name)
+    header = [
+        f"estimated trajectory of {folder} by the {model.modality} network {model_file}",
+        f"model sha256 {sha256_file(model_file)}, config {config_file}",
+        f"inference dtype policy {policy}",
+    ]
+    cal_file = calibration_path(model_file)
+    if calibrated:
+        if not cal_file.is_file():
+            raise PaperReproError(
+                f"{cal_file}: not found; --calibrated divides by the gains kept beside the model "
+                "(paper-repro calibrate fits them on the validation sequences)"
+            )
+        gains = read_model_calibration(model_file, sha256_file(model_file)).gains
+        prediction = dataclasses.replace(prediction, trajectory=calibrated_trajectory(prediction.trajectory, gains))
+        header.append(
+            f"per-pair motion divided by the gains [{' '.join(f'{g:.4f}' for g in gains)}] (tx ty tz r1 r2 r3) of "
+            f"{cal_file} sha256 {sha256_file(cal_file)}, fitted on validation sequences (--calibrated)"
+        )
     out = Path(out)
-    write_prediction(
-        out,
-        prediction,
-        [
-            f"estimated trajectory of {folder} by the {model.modality} network {model_file}",
-            f"model sha256 {sha256_file(model_file)}, config {config_file}",
-            f"inference dtype policy {policy}",
-        ],
-    )
+    write_prediction(out, prediction, header)
     print(f"wrote {out} ({len(prediction.trajectory)} poses)", file=sys.stderr)
     return PredictResult(out, len(prediction.trajectory))

@@ -40,13 +40,15 @@ from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import absolute_trajectory_error, relative_pose_error
 from paper_repro.imu import IMU_FILE, imu_samples_per_step
-from paper_repro.paths import results_dir
+from paper_repro.paths import calibrated_method, results_dir
 from paper_repro.report.record import read_metrics
 from paper_repro.tum.files import read_groundtruth, read_imu, read_trajectory
 
 log = logging.getLogger(__name__)
 
 LEARNED_ORDER = ("fused", "rgbd", "rgb", "depth", "imu")
+# each network's calibrated trajectories too, where metrics.json has them (paper_repro.calibration)
+METHOD_ORDER = (*LEARNED_ORDER, *(calibrated_method(m) for m in LEARNED_ORDER))
 DECOMPOSITION_FIELDS = (
     "ate_rmse_m",
     "ate_rotation_only_m",
@@ -114,7 +116,7 @@ def sequence_budget(cfg: ExperimentConfig, entries: list[dict], sequence: str, g
             "ate_with_true_translation_m": absolute_trajectory_error(gt, with_gyro).ate_rmse_m,
         }
     methods: dict = {}
-    for method in LEARNED_ORDER:
+    for method in METHOD_ORDER:
         runs = [e for e in entries if e["method"] == method]
         if not runs:
             continue

@@ -25,11 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import sha256_file
+from paper_repro.calibration import calibration_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.motion import motion_path, motion_trajectory
-from paper_repro.paths import results_dir, shipped_run_dir, weights_dir
+from paper_repro.paths import method_modality, results_dir, shipped_run_dir, weights_dir
 from paper_repro.report.metrics import rows_between, rows_sha256
 from paper_repro.report.record import read_metrics
 from paper_repro.report.table2 import build_rows, render_markdown
@@ -163,15 +164,24 @@ def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
     n = verify_manifest(folder)
     learned = [e for e in record["entries"] if e["seed"] is not None]
     for entry in learned:
-        model = shipped_run_dir(cfg, entry["split"], entry["method"], entry["seed"]) / "model.keras"
+        run = shipped_run_dir(cfg, entry["split"], method_modality(entry["method"]), entry["seed"])
+        model = run / "model.keras"
         require(model.is_file(), f"{entry['trajectory']}: no shipped model {model}")
         digest = sha256_file(model)
         header = "".join(
-            line for line in Path(entry["trajectory"]).read_text().splitlines()[:6] if line.startswith("#")
+            line for line in Path(entry["trajectory"]).read_text().splitlines()[:8] if line.startswith("#")
         )
         require(
             digest in header, f"{entry['trajectory']}: its header does not name the shipped model's sha256 {digest}"
         )
+        if entry["method"] != method_modality(entry["method"]):  # calibrated: by the gains shipped beside it
+            calibration = calibration_path(model)
+            require(calibration.is_file(), f"{entry['trajectory']}: no shipped calibration {calibration}")
+            cal_digest = sha256_file(calibration)
+            require(
+                cal_digest in header,
+                f"{entry['trajectory']}: its header does not name the shipped calibration's sha256 {cal_digest}",
+            )
     _logger.info(
         "ok: %s",
         f"{folder}: {n} files match MANIFEST.sha256; all {len(learned)} learned trajectories name a shipped model",

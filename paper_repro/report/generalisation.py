@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from paper_repro.atomic import atomic_write_text
+from paper_repro.atomic import atomic_write_text, sha256_file
+from paper_repro.calibration import calibrated_trajectory, calibration_path, read_model_calibration
 from paper_repro.config import load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
@@ -141,12 +142,34 @@ def unseen_report(
             est_path,
             config_file=config_file,
             fallback_model_file=fallback if fallback.is_file() and run.parent.name in ("imu", "fused") else None,
+            calibrated=False,
         )
         est = read_trajectory(est_path)
         stamps = est.timestamps_s
         rows.append(
             {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, max_diff_s)}
         )
+        if calibration_path(model).is_file():  # and calibrated by the gains fitted on its validation sequences
+            cal_file = calibration_path(model)
+            gains = read_model_calibration(model, sha256_file(model)).gains
+            cal_est = calibrated_trajectory(est, gains)
+            cal_path = write_trajectory(
+                out_dir / folder.name / f"{tag}-cal.txt",
+                cal_est,
+                header=[
+                    f"{est_path.name} with its per-pair motion divided by the gains of {cal_file} "
+                    f"sha256 {sha256_file(cal_file)}"
+                ],
+            )
+            rows.append(
+                {
+                    "model": str(model),
+                    "calibration": str(cal_file),
+                    "tag": f"{tag}-cal",
+                    "trajectory": str(cal_path),
+                    **evaluate_trajectory(gt, cal_est, max_diff_s),
+                }
+            )
     if stamps is None:  # unreachable: model_files is not empty
         raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))

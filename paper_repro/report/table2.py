@@ -15,6 +15,8 @@ import pandas as pd
 
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
+from paper_repro.modalities import MODALITIES
+from paper_repro.paths import calibrated_method
 from paper_repro.report.quoted import PAPER_ROWS, QUOTED_ATE_RMSE_M, QUOTED_MISMATCHES, QUOTED_SOURCES
 from paper_repro.report.record import read_metrics
 from paper_repro.tum.sequences import get_sequence
@@ -30,6 +32,18 @@ MEASURED_COLUMNS = [
     ("zero", "Zero motion"),
 ]
 QUOTED_COLUMNS = list(QUOTED_ATE_RMSE_M)
+# A network's calibrated trajectory (paper_repro.calibration; a deviation), shown after the learned columns only
+# where metrics.json has one.
+CALIBRATED_COLUMNS = [
+    (calibrated_method(m), f"{t}, gains fitted on validation") for m, t in MEASURED_COLUMNS if m in MODALITIES
+]
+N_LEARNED = len(MODALITIES)  # the first columns of MEASURED_COLUMNS
+
+
+def columns_of(rows: list[dict]) -> list[tuple[str, str]]:
+    """The measured columns a table shows: every one of MEASURED_COLUMNS, and the calibrated ones it has."""
+    calibrated = [(m, t) for m, t in CALIBRATED_COLUMNS if any(r.get(m) for r in rows)]
+    return [*MEASURED_COLUMNS[:N_LEARNED], *calibrated, *MEASURED_COLUMNS[N_LEARNED:]]
 
 
 def _row_label(split: str, sequence: str, source: str, follows: str | None = None) -> str:
@@ -65,7 +79,7 @@ def build_rows(record: dict) -> list[dict]:
         }
         for col in QUOTED_COLUMNS:
             row[f"quoted:{col}"] = QUOTED_ATE_RMSE_M[col].get(paper_row) if paper_row else None
-        for method, _ in MEASURED_COLUMNS:
+        for method, _ in [*MEASURED_COLUMNS, *CALIBRATED_COLUMNS]:
             values = [
                 e["ate_rmse_m"]
                 for e in record["entries"]
@@ -113,11 +127,24 @@ def _deviation_lines(record: dict) -> list[str]:
     return ["", head, ""] + [f"- `{d.split(': ', 1)[0]}`: {d.split(': ', 1)[1]}" for d in deviations]
 
 
+def _calibration_lines(columns: list[tuple[str, str]]) -> list[str]:
+    """What a calibrated column is, when the table has one."""
+    if not any(m in dict(CALIBRATED_COLUMNS) for m, _ in columns):
+        return []
+    return [
+        "",
+        'Columns "gains fitted on validation" (a deviation; REPRODUCE.md section 7): the same networks, each '
+        "component of their per-pair motion divided by its gain (the regression of the estimate on the true motion) "
+        "fitted on the split's validation sequences, never the test ones (`calibration.json` beside each model).",
+    ]
+
+
 def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
     source = rows[0]["data_source"]
-    seeds = max((r[m]["n"] for r in rows for m, _ in MEASURED_COLUMNS[:5] if r[m]), default=0)
+    columns = columns_of(rows)
+    seeds = max((r[m]["n"] for r in rows for m, _ in MEASURED_COLUMNS[:N_LEARNED] if r[m]), default=0)
     head = ["Sequence"] + [f"{c} (quoted [q{k + 1}])" for k, c in enumerate(QUOTED_COLUMNS)]
-    head += [f"{title} (measured)" for _, title in MEASURED_COLUMNS]
+    head += [f"{title} (measured)" for _, title in columns]
     lines = [
         f"# Table II: ATE RMSE (m), experiment `{record['experiment']}`",
         "",
@@ -137,13 +164,14 @@ def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
             else "Learned methods: one seed each."
         ),
         *_deviation_lines(record),
+        *_calibration_lines(columns),
         "",
         "| " + " | ".join(head) + " |",
         "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|",
     ]
     for r in rows:
         cells = [r["label"]] + [_fmt(r[f"quoted:{c}"]) for c in QUOTED_COLUMNS]
-        cells += [_cell(r[m]) for m, _ in MEASURED_COLUMNS]
+        cells += [_cell(r[m]) for m, _ in columns]
         lines.append("| " + " | ".join(cells) + " |")
     ranking = ranking_notes(rows)
     if ranking:
@@ -167,10 +195,10 @@ def ranking_notes(rows: list[dict]) -> list[str]:
     "Separated" means the seeds' [min, max] ranges do not overlap; only then does the table support a claim
     that one network beats another on that sequence. Rows with a single seed per method say so.
     """
-    titles = dict(MEASURED_COLUMNS)
+    titles = dict([*MEASURED_COLUMNS, *CALIBRATED_COLUMNS])
     notes = []
     for r in rows:
-        have = [(m, r[m]) for m in LEARNED if r.get(m)]
+        have = [(m, r[m]) for m in [*LEARNED, *dict(CALIBRATED_COLUMNS)] if r.get(m)]
         if len(have) < 2:
             continue
         best, b = min(have, key=lambda x: x[1]["median"])
@@ -205,10 +233,11 @@ def table_frame(rows: list[dict]) -> pd.DataFrame:
         for c in QUOTED_COLUMNS
     ]
     records = []
+    columns = columns_of(rows)
     for r in rows:
         record: dict = {"split": r["split"], "sequence": r["sequence"], "data_source": r["data_source"]}
         record.update({name: r[f"quoted:{c}"] for name, c in zip(quoted, QUOTED_COLUMNS, strict=True)})
-        for m, _ in MEASURED_COLUMNS:
+        for m, _ in columns:
             s = r[m]
             record[f"{m}_median_m"] = "" if s is None else f"{s['median']:.6f}"
             record[f"{m}_min_m"] = "" if s is None else f"{s['min']:.6f}"
@@ -230,7 +259,8 @@ def _tex_escape(text: str) -> str:
 
 
 def render_tex(record: dict, rows: list[dict]) -> str:
-    n_q, n_m = len(QUOTED_COLUMNS), len(MEASURED_COLUMNS)
+    columns = columns_of(rows)
+    n_q, n_m = len(QUOTED_COLUMNS), len(columns)
     lines = [
         "% Table II built by paper_repro from metrics.json; quoted columns are the paper's numbers.",
         r"\begin{tabular}{l" + "r" * (n_q + n_m) + "}",
@@ -240,13 +270,13 @@ def render_tex(record: dict, rows: list[dict]) -> str:
         "Sequence & "
         + " & ".join(_tex_escape(c) + f"$^{{q{k + 1}}}$" for k, c in enumerate(QUOTED_COLUMNS))
         + " & "
-        + " & ".join(_tex_escape(t) for _, t in MEASURED_COLUMNS)
+        + " & ".join(_tex_escape(t) for _, t in columns)
         + r" \\",
         r"\midrule",
     ]
     for r in rows:
         cells = [_tex_escape(r["label"])] + [_fmt(r[f"quoted:{c}"]).replace("–", "--") for c in QUOTED_COLUMNS]
-        cells += [_tex_escape(_cell(r[m])) for m, _ in MEASURED_COLUMNS]
+        cells += [_tex_escape(_cell(r[m])) for m, _ in columns]
         lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", ""]
     lines += [f"% {_tex_escape(n)}" for n in _footnotes(rows)]

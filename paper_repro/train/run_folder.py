@@ -20,6 +20,7 @@ RUN_ENTRIES = frozenset(
         "history.csv",
         "tensorboard",
         "summary.json",
+        "calibration.json",  # paper-repro calibrate: gains fitted on the validation sequences
         "backup",
         "best.weights.h5",
         "best.partial.weights.h5",  # the next best, while it is written (keras_training.AtomicModelCheckpoint)
