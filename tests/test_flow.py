@@ -98,6 +98,9 @@ def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(
         first = s.pair_first[start : start + 2]
         np.testing.assert_array_equal(w["rgb"], np.asarray(cache.flow)[first].astype(np.float32))
         np.testing.assert_array_equal(w[REVERSE_FLOW], np.asarray(cache.flow_reverse)[first].astype(np.float32))
+        lean = source.window_arrays(0, start, reverse_flow=False)  # prediction's: no flow back
+        assert REVERSE_FLOW not in lean and set(lean) == set(w) - {REVERSE_FLOW}
+        np.testing.assert_array_equal(lean["rgb"], w["rgb"])
     with pytest.raises(ValueError, match="the cache holds the flow of consecutive frames; step 2"):
         source.window_arrays(0, 0, 1, step=2)
 

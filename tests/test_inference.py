@@ -194,7 +194,7 @@ class _Source:
     arrays: dict
     inputs: tuple
 
-    def window_arrays(self, seq, start, length):
+    def window_arrays(self, seq, start, length, *, reverse_flow=True):
         return {k: v[start : start + length] for k, v in self.arrays.items()}
 
 

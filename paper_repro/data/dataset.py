@@ -37,7 +37,9 @@ class WindowSource:
             raise ValueError(f"sequence {seq}: the inputs {self.inputs} read frames, but it has no frame cache")
         return cache
 
-    def window_arrays(self, seq: int, start: int, length: int | None = None, step: int = 1) -> dict[str, np.ndarray]:
+    def window_arrays(
+        self, seq: int, start: int, length: int | None = None, step: int = 1, *, reverse_flow: bool = True
+    ) -> dict[str, np.ndarray]:
         """Inputs and target of ``length`` (default ``window``) pairs from pair ``start`` of sequence ``seq``.
 
         rgb: (T, H, W, 6) uint8, frames i and i+step stacked on channels (from a cache that holds flow,
@@ -47,6 +49,7 @@ class WindowSource:
         imu: (T, S, 6) float32; pose: (T, 6) float32 target. With ``step`` > 1 (``train.augment.frame_steps``)
         each pair spans ``step`` consecutive pairs (:meth:`can_step` says where), its target the motion between its
         two frames, and its IMU the span's ``step * S`` samples condensed to ``S`` (:func:`condense_imu`).
+        ``reverse_flow=False`` leaves out ``"rgb_reverse"`` (prediction: only the augmentation reads it).
         """
         t = self.window if length is None else length
         s = self.samples[seq]
@@ -64,7 +67,8 @@ class WindowSource:
                     raise ValueError(f"sequence {seq}: the cache holds the flow of consecutive frames; step {step}")
                 span = slice(first[0], first[-1] + 1)
                 out["rgb"] = np.asarray(cache.flow[span], dtype=np.float32)[local]
-                out[REVERSE_FLOW] = np.asarray(cache.flow_reverse[span], dtype=np.float32)[local]
+                if reverse_flow:
+                    out[REVERSE_FLOW] = np.asarray(cache.flow_reverse[span], dtype=np.float32)[local]
             else:
                 frames = np.asarray(cache.rgb[first[0] : first[-1] + step + 1])
                 out["rgb"] = np.concatenate([frames[local], frames[local + step]], axis=-1)

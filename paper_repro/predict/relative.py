@@ -43,7 +43,7 @@ def predict_relative(
     for length, group in by_length.items():
         for b in range(0, len(group), batch_size):
             chunk = group[b : b + batch_size]
-            arrays = [source.window_arrays(samples_index, start, length) for start, _ in chunk]
+            arrays = [source.window_arrays(samples_index, start, length, reverse_flow=False) for start, _ in chunk]
             inputs = {k: np.stack([a[k] for a in arrays]).astype(np.float32) for k in source.inputs}
             pred = np.asarray(model(inputs, training=False), dtype=np.float64)
             for (start, new), p in zip(chunk, pred, strict=True):
@@ -95,7 +95,7 @@ def stream_relative(network, source, samples_index: int, window: int, pairs: np.
     wanted = np.ones(samples.n_pairs, dtype=bool) if pairs is None else np.asarray(pairs, dtype=bool)
     stream = StreamingOdometry(network)
     for start, length, new in samples.cover_windows(window, wanted):
-        arrays = source.window_arrays(samples_index, start, length)
+        arrays = source.window_arrays(samples_index, start, length, reverse_flow=False)
         stream.reset()
         for t in range(length):
             pose = stream({k: np.asarray(arrays[k][t : t + 1], dtype=np.float32) for k in source.inputs})
