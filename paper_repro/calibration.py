@@ -13,7 +13,7 @@ so that the estimate is unbiased on those pairs, at the price of its noise divid
 whose gain is below ``min_gain`` (a network that barely estimates it, or not at all) is left alone: dividing
 would amplify noise more than it removes bias. Fitted on validation pairs only, never on test sequences.
 
-Pure functions here; :mod:`paper_repro.calibrate` runs the networks over the validation sequences and writes
+Pure functions here; :mod:`paper_repro.predict.calibrate` runs the networks over the validation sequences and writes
 ``calibration.json`` beside each model.
 """
 
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paper_repro.atomic import sha256_file
 from paper_repro.errors import PaperReproError
 from paper_repro.geometry import integrate_relative, pose_to_vector, relative_poses, vector_to_pose
 from paper_repro.tum.files import Trajectory
@@ -105,12 +106,13 @@ def calibrated_trajectory(est: Trajectory, gains: Sequence[float] | np.ndarray) 
     """``est`` with every per-pair motion calibrated (:func:`calibrate_relative`), chained again from its first
     pose at the same stamps. A held pose (identity motion, as across an image break) stays held."""
     poses = est.poses
-    rel = calibrate_relative(relative_poses(poses), gains) if len(poses) > 1 else np.zeros((0, 4, 4))
-    return Trajectory.from_poses(est.timestamps_s, integrate_relative(rel, poses[0]))
+    return Trajectory.from_poses(
+        est.timestamps_s, integrate_relative(calibrate_relative(relative_poses(poses), gains), poses[0])
+    )
 
 
 def read_calibration(path: str | Path) -> Calibration:
-    """A ``calibration.json`` written by :mod:`paper_repro.calibrate`, or a one-line error naming the file."""
+    """A ``calibration.json`` written by :mod:`paper_repro.predict.calibrate`, or a one-line error naming the file."""
     path = Path(path)
     try:
         d = json.loads(path.read_text())
@@ -128,13 +130,23 @@ def calibration_path(model_file: str | Path) -> Path:
     return Path(model_file).parent / CALIBRATION_FILE
 
 
-def read_model_calibration(model_file: str | Path, model_sha256: str) -> Calibration:
-    """The calibration beside ``model_file``, refused if it was fitted for another network (a stale file)."""
+def read_model_calibration(model_file: str | Path, model_sha256: str, missing: str) -> tuple[Calibration, str]:
+    """The calibration beside ``model_file`` and the trajectory header line that names its gains and its file.
+
+    A missing file is a one-line error ending with ``missing`` (how to make one); a calibration fitted for another
+    network (another sha256: a stale file) is refused."""
     path = calibration_path(model_file)
+    if not path.is_file():
+        raise PaperReproError(f"{path}: not found; {missing}")
     calibration = read_calibration(path)
     if calibration.model_sha256 and calibration.model_sha256 != model_sha256:
         raise PaperReproError(
             f"{path}: fitted for the model with sha256 {calibration.model_sha256}, not {model_file} "
             f"({model_sha256}); fit it again (paper-repro calibrate)"
         )
-    return calibration
+    gains = " ".join(f"{g:.4f}" for g in calibration.gains)
+    header = (
+        f"per-pair motion divided by the gains [{gains}] (tx ty tz r1 r2 r3) of {path} sha256 {sha256_file(path)}, "
+        "fitted on validation sequences"
+    )
+    return calibration, header

@@ -118,9 +118,14 @@ def test_calibration_file_round_trip_and_bad_files(tmp_path):
 def test_a_calibration_fitted_for_another_model_is_refused(tmp_path):
     (tmp_path / "calibration.json").write_text(json.dumps(_calibration()))
     model = tmp_path / "model.keras"
-    assert read_model_calibration(model, "ab" * 32).pairs == 123
+    calibration, line = read_model_calibration(model, "ab" * 32, "fit one")
+    assert calibration.pairs == 123
+    assert line.startswith("per-pair motion divided by the gains [0.5000 0.3000 0.9000 0.8000 1.2000 0.6000]")
+    assert f"{tmp_path / 'calibration.json'} sha256 " in line
     with pytest.raises(PaperReproError, match=r"fitted for the model with sha256 abab.*fit it again"):
-        read_model_calibration(model, "cd" * 32)
+        read_model_calibration(model, "cd" * 32, "fit one")
+    with pytest.raises(PaperReproError, match=r"other/calibration.json: not found; fit one"):
+        read_model_calibration(tmp_path / "other" / "model.keras", "ab" * 32, "fit one")
 
 
 def test_calibrated_method_names():

@@ -23,9 +23,7 @@ from paper_repro.geometry import pose_to_vector
 from paper_repro.memory import release_memory
 from paper_repro.modalities import check_modality
 from paper_repro.paths import weights_dir
-from paper_repro.predict.relative import inference_model, inference_policy
-from paper_repro.predict.sequence import pairs_without_imu, predict_sequence, sequence_source
-from paper_repro.train import load_trained
+from paper_repro.predict.run import split_prediction
 from paper_repro.tum.files import read_groundtruth
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.weights import trained_model_path, write_manifest
@@ -39,13 +37,9 @@ def validation_motions(cfg: ExperimentConfig, split: str, modality: str, seed: i
             f"split {split!r} of {cfg.path or cfg.name} has no validation sequences; a calibration is fitted on them "
             "(splits.<name>.validation)"
         )
-    model = load_trained(cfg, split, modality, seed)
-    model = inference_model(model, inference_policy(model, cfg.predict.dtype_policy))
     est_all, true_all = [], []
     for sequence in sequences:
-        source = sequence_source(cfg, sequence, modality)
-        fallback = load_trained(cfg, split, "rgbd", seed) if pairs_without_imu(source).any() else None
-        est = predict_sequence(cfg, model, source, fallback, "the split's rgbd network").trajectory
+        est = split_prediction(cfg, split, sequence, modality, seed)[0].trajectory
         gt = read_groundtruth(sequence_dir(cfg.data.root, sequence) / "groundtruth.txt")
         _, _, est_rel, true_rel = paired_motions(gt, est)
         est_all.append(pose_to_vector(est_rel))

@@ -13,7 +13,7 @@ import keras
 
 from paper_repro import data
 from paper_repro.atomic import sha256_file
-from paper_repro.calibration import calibrated_trajectory, calibration_path, read_model_calibration
+from paper_repro.calibration import calibrated_trajectory, read_model_calibration
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.memory import release_memory
@@ -21,7 +21,13 @@ from paper_repro.modalities import MODALITIES, check_modality
 from paper_repro.models import OdometryModel  # importing paper_repro.models registers its layers for load_model
 from paper_repro.paths import calibrated_method, method_name, trajectory_dir
 from paper_repro.predict.relative import inference_model, inference_policy
-from paper_repro.predict.sequence import pairs_without_imu, predict_sequence, sequence_source, write_prediction
+from paper_repro.predict.sequence import (
+    SequencePrediction,
+    pairs_without_imu,
+    predict_sequence,
+    sequence_source,
+    write_prediction,
+)
 from paper_repro.train import load_trained
 from paper_repro.weights import trained_model_path
 
@@ -34,18 +40,11 @@ class PredictResult:
     n_frames: int
 
 
-def predict(
-    cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, seed: int | None = None
-) -> PredictResult:
-    """Predict one test sequence with the trained model of (split, modality, seed)."""
-    check_modality(modality)
-    split_cfg = cfg.split(split)
-    if sequence not in split_cfg.test:
-        raise PaperReproError(
-            f"sequence {sequence!r} is not a test sequence of split {split!r}; expected one of: "
-            f"{', '.join(split_cfg.test)}"
-        )
-    seed = cfg.train.seeds[0] if seed is None else seed
+def split_prediction(
+    cfg: ExperimentConfig, split: str, sequence: str, modality: str, seed: int
+) -> tuple[SequencePrediction, str]:
+    """(the :class:`SequencePrediction`, the dtype policy): the trained network of (split, modality, seed) over any
+    sequence of ``cfg.data.root``, the pairs without IMU handed to the split's rgbd network of that seed."""
     model = load_trained(cfg, split, modality, seed)
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
@@ -55,41 +54,43 @@ def predict(
         fallback = load_trained(cfg, split, "rgbd", seed)
         fp = trained_model_path(cfg, split, "rgbd", seed)
         fallback_name = f"the rgbd network {fp} (sha256 {sha256_file(fp)})"
-    prediction = predict_sequence(cfg, model, source, fallback, fallback_name)
+    return predict_sequence(cfg, model, source, fallback, fallback_name), policy
+
+
+def predict(
+    cfg: ExperimentConfig, split: str, sequence: str, modality: str, *, seed: int | None = None
+) -> PredictResult:
+    """Predict one test sequence with the trained model of (split, modality, seed), and, for a modality of
+    ``calibrate.modalities``, write its calibrated trajectory beside it (method ``<modality>_cal``)."""
+    check_modality(modality)
+    split_cfg = cfg.split(split)
+    if sequence not in split_cfg.test:
+        raise PaperReproError(
+            f"sequence {sequence!r} is not a test sequence of split {split!r}; expected one of: "
+            f"{', '.join(split_cfg.test)}"
+        )
+    seed = cfg.train.seeds[0] if seed is None else seed
+    prediction, policy = split_prediction(cfg, split, sequence, modality, seed)
     traj = prediction.trajectory
     path = trajectory_dir(cfg, split, sequence) / f"{method_name(modality, seed)}.txt"
     mp = trained_model_path(cfg, split, modality, seed)
-    write_prediction(
-        path,
-        prediction,
-        [
-            f"estimated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
-            f"model {mp} sha256 {sha256_file(mp)}",
-            f"data source {cfg.data.source}",
-            f"inference dtype policy {policy}",
-        ],
-    )
+    model_sha = sha256_file(mp)
+    source_lines = [f"data source {cfg.data.source}", f"inference dtype policy {policy}"]
+    of = f"of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}"
+    write_prediction(path, prediction, [f"estimated trajectory {of}", f"model {mp} sha256 {model_sha}", *source_lines])
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
     if modality in cfg.calibrate.modalities:
-        cal_file = calibration_path(mp)
-        if not cal_file.is_file():
-            raise PaperReproError(
-                f"{cal_file}: not found; calibrate.modalities lists {modality!r}, so fit its gains on the validation "
-                f"sequences first: `paper-repro calibrate --experiment <config> --split {split}` (make calibrate)"
-            )
-        gains = read_model_calibration(mp, sha256_file(mp)).gains
+        calibration, line = read_model_calibration(
+            mp,
+            model_sha,
+            f"calibrate.modalities lists {modality!r}, so fit its gains on the validation sequences first: "
+            f"`paper-repro calibrate --experiment <config> --split {split}` (make calibrate)",
+        )
         cal_path = path.with_name(f"{method_name(calibrated_method(modality), seed)}.txt")
         write_prediction(
             cal_path,
-            dataclasses.replace(prediction, trajectory=calibrated_trajectory(traj, gains)),
-            [
-                f"calibrated trajectory of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}",
-                f"model {mp} sha256 {sha256_file(mp)}",
-                f"per-pair motion divided by the gains [{' '.join(f'{g:.4f}' for g in gains)}] (tx ty tz r1 r2 r3) "
-                f"of {cal_file} sha256 {sha256_file(cal_file)}, fitted on validation sequences",
-                f"data source {cfg.data.source}",
-                f"inference dtype policy {policy}",
-            ],
+            dataclasses.replace(prediction, trajectory=calibrated_trajectory(traj, calibration.gains)),
+            [f"calibrated trajectory {of}", f"model {mp} sha256 {model_sha}", line, *source_lines],
         )
         print(f"wrote {cal_path} ({len(traj)} poses, calibrated)", file=sys.stderr)
     return PredictResult(path, len(traj))
@@ -215,24 +216,22 @@ def run_odometry(
     if cache is not None and not needs_frames:
         source = dataclasses.replace(source, caches=[cache])
     prediction = predict_sequence(cfg, model, source, fallback, fallback_name)
+    model_sha = sha256_file(model_file)
     header = [
         f"estimated trajectory of {folder} by the {model.modality} network {model_file}",
-        f"model sha256 {sha256_file(model_file)}, config {config_file}",
+        f"model sha256 {model_sha}, config {config_file}",
         f"inference dtype policy {policy}",
     ]
-    cal_file = calibration_path(model_file)
     if calibrated:
-        if not cal_file.is_file():
-            raise PaperReproError(
-                f"{cal_file}: not found; --calibrated divides by the gains kept beside the model "
-                "(paper-repro calibrate fits them on the validation sequences)"
-            )
-        gains = read_model_calibration(model_file, sha256_file(model_file)).gains
-        prediction = dataclasses.replace(prediction, trajectory=calibrated_trajectory(prediction.trajectory, gains))
-        header.append(
-            f"per-pair motion divided by the gains [{' '.join(f'{g:.4f}' for g in gains)}] (tx ty tz r1 r2 r3) of "
-            f"{cal_file} sha256 {sha256_file(cal_file)}, fitted on validation sequences (--calibrated)"
+        calibration, line = read_model_calibration(
+            model_file,
+            model_sha,
+            "--calibrated divides by the gains kept beside the model "
+            "(paper-repro calibrate fits them on the validation sequences)",
         )
+        traj = calibrated_trajectory(prediction.trajectory, calibration.gains)
+        prediction = dataclasses.replace(prediction, trajectory=traj)
+        header.append(f"{line} (--calibrated)")
     out = Path(out)
     write_prediction(out, prediction, header)
     print(f"wrote {out} ({len(prediction.trajectory)} poses)", file=sys.stderr)

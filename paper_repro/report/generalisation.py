@@ -151,15 +151,10 @@ def unseen_report(
         )
         if calibration_path(model).is_file():  # and calibrated by the gains fitted on its validation sequences
             cal_file = calibration_path(model)
-            gains = read_model_calibration(model, sha256_file(model)).gains
-            cal_est = calibrated_trajectory(est, gains)
+            calibration, line = read_model_calibration(model, sha256_file(model), "")
+            cal_est = calibrated_trajectory(est, calibration.gains)
             cal_path = write_trajectory(
-                out_dir / folder.name / f"{tag}-cal.txt",
-                cal_est,
-                header=[
-                    f"{est_path.name} with its per-pair motion divided by the gains of {cal_file} "
-                    f"sha256 {sha256_file(cal_file)}"
-                ],
+                out_dir / folder.name / f"{tag}-cal.txt", cal_est, header=[f"{est_path.name}: {line}"]
             )
             rows.append(
                 {

@@ -15,35 +15,32 @@ import pandas as pd
 
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import PaperReproError
-from paper_repro.modalities import MODALITIES
 from paper_repro.paths import calibrated_method
 from paper_repro.report.quoted import PAPER_ROWS, QUOTED_ATE_RMSE_M, QUOTED_MISMATCHES, QUOTED_SOURCES
 from paper_repro.report.record import read_metrics
 from paper_repro.tum.sequences import get_sequence
 
-# (metrics.json method, column title)
-MEASURED_COLUMNS = [
+# (metrics.json method, column title): the learned networks, then the baselines
+LEARNED_COLUMNS = [
     ("fused", "RGB-D + IMU (fused)"),
     ("rgb", "RGB only"),
     ("depth", "Depth only"),
     ("imu", "IMU only"),
     ("rgbd", "RGB-D"),
-    ("opencv", "OpenCV RGB-D odometry"),
-    ("zero", "Zero motion"),
 ]
+BASELINE_COLUMNS = [("opencv", "OpenCV RGB-D odometry"), ("zero", "Zero motion")]
+MEASURED_COLUMNS = [*LEARNED_COLUMNS, *BASELINE_COLUMNS]
+LEARNED = tuple(m for m, _ in LEARNED_COLUMNS)
 QUOTED_COLUMNS = list(QUOTED_ATE_RMSE_M)
 # A network's calibrated trajectory (paper_repro.calibration; a deviation), shown after the learned columns only
 # where metrics.json has one.
-CALIBRATED_COLUMNS = [
-    (calibrated_method(m), f"{t}, gains fitted on validation") for m, t in MEASURED_COLUMNS if m in MODALITIES
-]
-N_LEARNED = len(MODALITIES)  # the first columns of MEASURED_COLUMNS
+CALIBRATED_COLUMNS = [(calibrated_method(m), f"{t}, gains fitted on validation") for m, t in LEARNED_COLUMNS]
 
 
 def columns_of(rows: list[dict]) -> list[tuple[str, str]]:
     """The measured columns a table shows: every one of MEASURED_COLUMNS, and the calibrated ones it has."""
     calibrated = [(m, t) for m, t in CALIBRATED_COLUMNS if any(r.get(m) for r in rows)]
-    return [*MEASURED_COLUMNS[:N_LEARNED], *calibrated, *MEASURED_COLUMNS[N_LEARNED:]]
+    return [*LEARNED_COLUMNS, *calibrated, *BASELINE_COLUMNS]
 
 
 def _row_label(split: str, sequence: str, source: str, follows: str | None = None) -> str:
@@ -142,7 +139,7 @@ def _calibration_lines(columns: list[tuple[str, str]]) -> list[str]:
 def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
     source = rows[0]["data_source"]
     columns = columns_of(rows)
-    seeds = max((r[m]["n"] for r in rows for m, _ in MEASURED_COLUMNS[:N_LEARNED] if r[m]), default=0)
+    seeds = max((r[m]["n"] for r in rows for m in LEARNED if r[m]), default=0)
     head = ["Sequence"] + [f"{c} (quoted [q{k + 1}])" for k, c in enumerate(QUOTED_COLUMNS)]
     head += [f"{title} (measured)" for _, title in columns]
     lines = [
@@ -184,9 +181,6 @@ def render_markdown(record: dict, rows: list[dict], metrics_path: str) -> str:
     lines += ["", "Notes:", ""]
     lines += [f"- {n}" for n in _footnotes(rows)]
     return "\n".join(lines) + "\n"
-
-
-LEARNED = ("fused", "rgb", "depth", "imu", "rgbd")
 
 
 def ranking_notes(rows: list[dict]) -> list[str]:
