@@ -561,3 +561,39 @@ def test_two_processes_training_one_run_do_not_mix(smoke_root, tmp_path):
     lines = (run / "history.csv").read_text().splitlines()
     assert len(lines) == 1 + 4  # one run's epochs, logged once
     assert not (run.parent / ".seed0.lock").exists()
+
+
+def test_xla_training_is_deterministic_on_cpu(smoke_root, tmp_path):
+    # train.jit_compile leaves TensorFlow's op determinism off (Keras drops XLA under it); XLA's CPU code is
+    # deterministic by itself: two runs give the same weights bit for bit.
+    xla = {"train.jit_compile": "true", "train.epochs": "2"}
+    weights = []
+    for k in range(2):
+        done = _run_cli(
+            smoke_root, "train", "--modality", "rgb", **xla, **{"train.runs_root": f'"{tmp_path / str(k)}"'}
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
+        assert "step compiled with XLA" in done.stderr
+        weights.append(_weights(tmp_path / str(k) / "smoke" / "smoke" / "rgb" / "seed0" / "model.keras"))
+    for x, y in zip(*weights, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.filterwarnings("ignore:Model doesn't support `jit_compile=True`")
+def test_xla_refused_where_op_determinism_is_already_on(smoke_root, tmp_path):
+    import tensorflow as tf
+    from tensorflow.python.framework import config as tf_config
+
+    from paper_repro.errors import PaperReproError
+    from paper_repro.train import train
+
+    was_on = tf_config.is_op_determinism_enabled()
+    tf.config.experimental.enable_op_determinism()
+    try:
+        cfg = _cfg(smoke_root, **{"train.jit_compile": "true", "train.runs_root": f'"{tmp_path / "runs"}"'})
+        with pytest.raises(PaperReproError, match="without XLA"):
+            train(cfg, "smoke", "rgb", verbose=0)
+    finally:
+        if not was_on:
+            tf_config.disable_op_determinism()
+    assert not (tmp_path / "runs" / "smoke" / "smoke" / "rgb" / "seed0" / "model.keras").exists()

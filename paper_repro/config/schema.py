@@ -237,6 +237,9 @@ class TrainConfig:
     # network, the pose LSTM and head fresh. "rgbd" (a deviation): as the trained rgbd network, its encoders,
     # pose LSTM and head, the IMU's inputs to the pose LSTM at zero, plus the trained IMU encoder
     fused_init: FusedInit = "encoders"
+    # Compile the training step with XLA (Keras' ``jit_compile``). Keras' own "auto" leaves XLA off on a machine
+    # without accelerators; on the study's 2-core CPUs a step ran 15-25 % faster with it (REPRODUCE.md section 11)
+    jit_compile: bool = False
 
 
 @dataclasses.dataclass(frozen=True)

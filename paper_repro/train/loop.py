@@ -88,6 +88,23 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
 
 
+def _make_deterministic(jit_compile: bool) -> None:
+    """Make training deterministic on this machine (``train.deterministic``).
+
+    Without XLA: TensorFlow's op determinism. With XLA (``train.jit_compile``) Keras would turn XLA off under op
+    determinism, and XLA's CPU code needs none: the same run twice gives the same weights bit for bit
+    (tests/test_train.py; REPRODUCE.md section 11). XLA's GPU code is not deterministic by default, so that
+    combination is refused where a GPU is visible.
+    """
+    if not jit_compile:
+        tf.config.experimental.enable_op_determinism()
+    elif tf.config.list_physical_devices("GPU"):
+        raise PaperReproError(
+            "train.deterministic with train.jit_compile is deterministic on CPUs only (XLA's GPU kernels are not); "
+            "set train.jit_compile = false on a GPU machine, or train.deterministic = false"
+        )
+
+
 def window_stride(cfg: ExperimentConfig, split: str) -> int:
     """Pairs between the starts of two training windows of ``split``: its own ``window_stride``, else ``train``'s."""
     return cfg.split(split).window_stride or cfg.train.window_stride
@@ -147,7 +164,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     distribute.configure_devices(cfg.train.strategy, cfg.train.cpu_replicas)  # before any TensorFlow op
     keras.utils.set_random_seed(seed)
     if cfg.train.deterministic:
-        tf.config.experimental.enable_op_determinism()
+        _make_deterministic(cfg.train.jit_compile)
     strategy = distribute.make_strategy(cfg.train.strategy)
     chief = distribute.is_chief()
     # Non-chief workers of a multi-worker run write into a private folder, as tf.distribute requires.
@@ -188,7 +205,14 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         model.compile(
             optimizer=keras.optimizers.Adam(cfg.train.learning_rate),
             loss=PoseLoss(cfg.train.rotation_weight, cfg.train.composed_weight),
+            jit_compile=cfg.train.jit_compile,
         )
+        if cfg.train.jit_compile and not model.jit_compile:
+            raise PaperReproError(
+                "train.jit_compile = true, but Keras compiled the training step without XLA: it does so while "
+                "TensorFlow's op determinism is on, and an earlier run of this process turned it on "
+                "(train.deterministic with train.jit_compile = false). Train them in separate processes"
+            )
 
     backup = write_dir / "backup"
     initial = initial_epoch(backup)
@@ -228,6 +252,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         f"training {modality} on {', '.join(split_cfg.train)}: {len(windows)} windows of {cfg.train.window} pairs, "
         f"{steps} steps x {epochs} epochs, batch {cfg.train.batch_size}, "
         f"strategy {cfg.train.strategy} ({strategy.num_replicas_in_sync} replica(s))"
+        + (", step compiled with XLA" if cfg.train.jit_compile else "")
         + (f", resuming after epoch {initial}" if initial else "")
     )
     history_path = write_dir / "history.csv"
