@@ -71,7 +71,7 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
         REPO / "experiments" / "paper.toml",
         REPO / "experiments" / "demo.toml",
         out,
-        sections=("streaming", "windowed", "train_bf16"),
+        sections=("streaming", "windowed", "train_bf16", "train_xla"),
         overrides=TINY,
         small=True,
         window=3,
@@ -127,8 +127,22 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
     for policy in ("float32", "mixed_bfloat16"):
         assert training[policy]["median_step_s"] > 0 and len(training[policy]["training_losses"]) == 3
     assert training["initial_loss_relative_difference"] < 0.05  # the same weights under both policies
+    xla = record["train_xla"]
+    assert set(xla["modalities"]) == {"rgb", "depth", "rgbd", "fused"} and xla["steps"] == 3
+    for row in xla["modalities"].values():
+        assert row["xla"]["compiled_with_xla"] and not row["graph"]["compiled_with_xla"]
+        assert row["speedup_xla"] == pytest.approx(row["graph"]["median_step_s"] / row["xla"]["median_step_s"])
+        # the same function from the same weights, before any step (evaluation: no dropout, whose masks XLA
+        # draws otherwise)
+        assert row["xla"]["evaluation_loss_before"] == pytest.approx(row["graph"]["evaluation_loss_before"], rel=1e-4)
     text = format_table(record)
-    for expected in ("memory bandwidth", "streaming, fused at 48x32", "windowed, fused at 48x32", "training step"):
+    for expected in (
+        "memory bandwidth",
+        "streaming, fused at 48x32",
+        "windowed, fused at 48x32",
+        "training step",
+        "training step with XLA",
+    ):
         assert expected in text, expected
 
 

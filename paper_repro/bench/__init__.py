@@ -22,6 +22,8 @@ Every figure is the median of several timed runs after a warm-up, recorded with 
    runs for bf16 (AMX or not) and the CPU's model name and flags;
 9. a training step under ``mixed_bfloat16`` against ``float32`` at the demo profile, from the same weights on
    the same batches: step time and loss (reported; the profiles are not changed by it);
+10. a training step of each modality at the demo profile (``--demo``) without and with XLA
+    (``train.jit_compile``), from the same weights on the same batches: step times and the speedup;
 
 plus, where a trained demo model exists, the ATE of its trajectory under ``mixed_bfloat16`` and the cast-once
 ``bfloat16`` path against ``float32`` with the same weights.
@@ -41,4 +43,14 @@ TensorFlow; import the module you need (the functions live where the paragraph a
 """
 
 # The sections of bench.json, in the order run_bench measures them.
-SECTIONS = ("training", "inference", "pipeline", "renderer", "bf16", "streaming", "windowed", "train_bf16")
+SECTIONS = (
+    "training",
+    "inference",
+    "pipeline",
+    "renderer",
+    "bf16",
+    "streaming",
+    "windowed",
+    "train_bf16",
+    "train_xla",
+)

@@ -22,7 +22,7 @@ from paper_repro.bench.roofline import (
     with_roofline,
 )
 from paper_repro.bench.timing import log, peak_dtype
-from paper_repro.bench.training import bench_train_bf16, bench_training
+from paper_repro.bench.training import bench_train_bf16, bench_train_xla, bench_training
 from paper_repro.config import load_experiment
 from paper_repro.modalities import MODALITIES
 
@@ -125,6 +125,11 @@ def run_bench(
         pipe["warm_over_consumption"] = pipe["paper_profile"]["warm_samples_per_s"] / fused["samples_per_s"]
     if "train_bf16" in sections:
         record["train_bf16"] = {"profile": demo_cfg.name, **bench_train_bf16(demo_cfg, steps=3 if small else 10)}
+    if "train_xla" in sections:
+        record["train_xla"] = {
+            "profile": demo_cfg.name,
+            **bench_train_xla(demo_cfg, modalities=("rgb", "depth", "rgbd", "fused"), steps=3 if small else 30),
+        }
     if "bf16" in sections:
         record["bf16_ate"] = bench_bf16_ate(demo_cfg)
     record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")

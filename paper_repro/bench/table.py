@@ -76,6 +76,13 @@ def format_table(record: dict) -> str:
             f"mixed_bfloat16 {t['mixed_bfloat16']['median_step_s']:.3f} s ({t['speedup_mixed_bfloat16']:.2f}x); "
             f"evaluation loss after {t['steps']} steps {t['final_loss_relative_difference']:.2%} apart"
         )
+    if record.get("train_xla"):
+        t = record["train_xla"]
+        steps = ", ".join(
+            f"{m} {r['graph']['median_step_s'] * 1e3:.0f} -> {r['xla']['median_step_s'] * 1e3:.0f} ms"
+            for m, r in t["modalities"].items()
+        )
+        lines.append(f"training step with XLA ({t['profile']}): {steps}")
     if record.get("renderer"):
         r = record["renderer"]
         lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")

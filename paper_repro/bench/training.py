@@ -1,6 +1,6 @@
 """Training sections: one optimizer step per modality at the paper profile, each in its own child process
-(:mod:`paper_repro.bench.child`, so each peak resident memory is its own), and ``mixed_bfloat16`` against
-``float32`` at the demo profile (``train_bf16``)."""
+(:mod:`paper_repro.bench.child`, so each peak resident memory is its own), ``mixed_bfloat16`` against
+``float32`` at the demo profile (``train_bf16``), and the step with and without XLA there (``train_xla``)."""
 
 from __future__ import annotations
 
@@ -24,18 +24,77 @@ from paper_repro.train import build_experiment_model, pose_loss
 # Training step under mixed_bfloat16 against float32
 
 
-def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: int, batches: int = 2) -> dict:
-    """Optimizer steps of ``modality`` at ``cfg``'s profile under ``float32`` and ``mixed_bfloat16``, from the
-    same initial weights on the same ``batches`` random batches (cycled): median step time (the first, traced,
-    step left out), the training loss of every step, and the evaluation loss (no dropout) on the batches before
-    and after the steps. A reported figure: equal validation loss needs whole trainings,
-    so the profiles keep their policy."""
+def _random_batches(cfg: ExperimentConfig, modality: str, batches: int) -> list[tuple[dict, tf.Tensor]]:
+    """``batches`` random (inputs, targets) batches of ``modality`` at ``cfg``'s batch size and window."""
     rng = np.random.default_rng(0)
     batch, window = cfg.train.batch_size, cfg.train.window
     data = []
     for _ in range(batches):
         x = {k: tf.constant(v) for k, v in random_inputs(rng, modality, cfg, batch, window).items()}
         data.append((x, tf.constant(rng.normal(0, 0.02, (batch, window, 6)).astype(np.float32))))
+    return data
+
+
+def bench_train_xla(cfg: ExperimentConfig, *, modalities: tuple[str, ...], steps: int, batches: int = 2) -> dict:
+    """Optimizer steps of each modality at ``cfg``'s profile without and with XLA (``train.jit_compile``), from
+    the same initial weights on the same random batches: the median step time (the first, traced or compiled,
+    step left out) and the speedup. The same function, rounded differently (the evaluation loss before the
+    steps shows it); XLA draws dropout's masks otherwise, so the runs part after the first step (the evaluation
+    loss after them). TensorFlow's op determinism must be off (Keras drops XLA under it)."""
+    out: dict = {"batch_size": cfg.train.batch_size, "window": cfg.train.window, "steps": steps, "modalities": {}}
+    for modality in modalities:
+        data = _random_batches(cfg, modality, batches)
+        row: dict = {}
+        initial = None
+        for variant, jit in (("graph", False), ("xla", True)):
+            keras.utils.set_random_seed(0)
+            model = build_experiment_model(cfg, modality)
+            if initial is None:
+                initial = model.get_weights()
+            else:
+                model.set_weights(initial)
+            model.compile(
+                optimizer=keras.optimizers.Adam(cfg.train.learning_rate),
+                loss=pose_loss(cfg.train.rotation_weight),
+                jit_compile=jit,
+            )
+
+            def evaluation_loss(model=model, data=data):  # no dropout, batch-norm moving statistics
+                return float(np.mean([np.asarray(model.test_on_batch(x, y)).ravel()[0] for x, y in data]))
+
+            before = evaluation_loss()
+            times = []
+            for i in range(steps):
+                x, y = data[i % batches]
+                start = time.perf_counter()
+                model.train_on_batch(x, y)
+                times.append(time.perf_counter() - start)
+            row[variant] = {
+                "median_step_s": statistics.median(times[1:]) if steps > 1 else times[0],
+                "first_step_s": times[0],
+                "compiled_with_xla": bool(model.jit_compile),
+                "evaluation_loss_before": before,
+                "evaluation_loss_after": evaluation_loss(),
+            }
+            del model
+            keras.backend.clear_session()
+        row["speedup_xla"] = row["graph"]["median_step_s"] / row["xla"]["median_step_s"]
+        out["modalities"][modality] = row
+        log(
+            f"  training step {modality}: graph {row['graph']['median_step_s'] * 1e3:.1f} ms, "
+            f"XLA {row['xla']['median_step_s'] * 1e3:.1f} ms ({row['speedup_xla']:.2f}x)"
+        )
+    return out
+
+
+def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: int, batches: int = 2) -> dict:
+    """Optimizer steps of ``modality`` at ``cfg``'s profile under ``float32`` and ``mixed_bfloat16``, from the
+    same initial weights on the same ``batches`` random batches (cycled): median step time (the first, traced,
+    step left out), the training loss of every step, and the evaluation loss (no dropout) on the batches before
+    and after the steps. A reported figure: equal validation loss needs whole trainings,
+    so the profiles keep their policy."""
+    batch, window = cfg.train.batch_size, cfg.train.window
+    data = _random_batches(cfg, modality, batches)
     out: dict = {"modality": modality, "batch_size": batch, "window": window, "steps": steps}
     initial = None
     for policy in POLICIES:
