@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from paper_repro.atomic import atomic_write_text
 from paper_repro.budget import decompose, gyro_relative_rotations, paired_motions
-from paper_repro.config import load_experiment
+from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.geometry import integrate_relative
 from paper_repro.imu import imu_samples_per_step
@@ -43,9 +43,8 @@ def toward_gyro(relative: np.ndarray, gyro: Rotation, pairs: np.ndarray, weight:
     return out
 
 
-def score_sequence(model: Path, folder: Path, weights: list[float], work: Path) -> dict:
-    """The scores of one network on one sequence folder (see the module doc)."""
-    cfg = load_experiment(model.parent / "config.toml")
+def score_sequence(cfg: ExperimentConfig, model: Path, folder: Path, weights: list[float], work: Path) -> dict:
+    """The scores of one network (trained with ``cfg``) on one sequence folder (see the module doc)."""
     est_path = work / f"{model.parent.parent.parent.name}-{model.parent.name}-{folder.name}.txt"
     run_odometry(model, folder, est_path)
     gt = read_groundtruth(folder / "groundtruth.txt")
@@ -78,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             split = model.parent.parent.parent.name
             cfg = load_experiment(model.parent / "config.toml")
             for sequence in cfg.split(split).validation:
-                record = score_sequence(model, Path(cfg.data.root) / sequence, args.gyro_weights, Path(tmp))
+                record = score_sequence(cfg, model, Path(cfg.data.root) / sequence, args.gyro_weights, Path(tmp))
                 rows.append({"split": split, "seed": model.parent.name, "sequence": sequence, **record})
                 print(json.dumps(rows[-1]), file=sys.stderr)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -35,80 +35,31 @@ def _random_batches(cfg: ExperimentConfig, modality: str, batches: int) -> list[
     return data
 
 
-def bench_train_xla(cfg: ExperimentConfig, *, modalities: tuple[str, ...], steps: int, batches: int = 2) -> dict:
-    """Optimizer steps of each modality at ``cfg``'s profile without and with XLA (``train.jit_compile``), from
-    the same initial weights on the same random batches: the median step time (the first, traced or compiled,
-    step left out) and the speedup. The same function, rounded differently (the evaluation loss before the
-    steps shows it); XLA draws dropout's masks otherwise, so the runs part after the first step (the evaluation
-    loss after them). TensorFlow's op determinism must be off (Keras drops XLA under it)."""
-    out: dict = {"batch_size": cfg.train.batch_size, "window": cfg.train.window, "steps": steps, "modalities": {}}
-    for modality in modalities:
-        data = _random_batches(cfg, modality, batches)
-        row: dict = {}
-        initial = None
-        for variant, jit in (("graph", False), ("xla", True)):
-            keras.utils.set_random_seed(0)
-            model = build_experiment_model(cfg, modality)
-            if initial is None:
-                initial = model.get_weights()
-            else:
-                model.set_weights(initial)
-            model.compile(
-                optimizer=keras.optimizers.Adam(cfg.train.learning_rate),
-                loss=pose_loss(cfg.train.rotation_weight),
-                jit_compile=jit,
-            )
-
-            def evaluation_loss(model=model, data=data):  # no dropout, batch-norm moving statistics
-                return float(np.mean([np.asarray(model.test_on_batch(x, y)).ravel()[0] for x, y in data]))
-
-            before = evaluation_loss()
-            times = []
-            for i in range(steps):
-                x, y = data[i % batches]
-                start = time.perf_counter()
-                model.train_on_batch(x, y)
-                times.append(time.perf_counter() - start)
-            row[variant] = {
-                "median_step_s": statistics.median(times[1:]) if steps > 1 else times[0],
-                "first_step_s": times[0],
-                "compiled_with_xla": bool(model.jit_compile),
-                "evaluation_loss_before": before,
-                "evaluation_loss_after": evaluation_loss(),
-            }
-            del model
-            keras.backend.clear_session()
-        row["speedup_xla"] = row["graph"]["median_step_s"] / row["xla"]["median_step_s"]
-        out["modalities"][modality] = row
-        log(
-            f"  training step {modality}: graph {row['graph']['median_step_s'] * 1e3:.1f} ms, "
-            f"XLA {row['xla']['median_step_s'] * 1e3:.1f} ms ({row['speedup_xla']:.2f}x)"
-        )
-    return out
-
-
-def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: int, batches: int = 2) -> dict:
-    """Optimizer steps of ``modality`` at ``cfg``'s profile under ``float32`` and ``mixed_bfloat16``, from the
-    same initial weights on the same ``batches`` random batches (cycled): median step time (the first, traced,
-    step left out), the training loss of every step, and the evaluation loss (no dropout) on the batches before
-    and after the steps. A reported figure: equal validation loss needs whole trainings,
-    so the profiles keep their policy."""
-    batch, window = cfg.train.batch_size, cfg.train.window
+def _timed_variants(
+    cfg: ExperimentConfig, modality: str, variants: dict[str, dict], *, steps: int, batches: int
+) -> dict:
+    """Optimizer steps of ``modality`` under each variant (``{name: {"dtype_policy": ..., "jit_compile": ...}}``),
+    every one from the same initial weights on the same ``batches`` random batches (cycled): per variant the median
+    step time (the first, traced or compiled, step left out), the training loss of every step, whether Keras
+    compiled it with XLA, and the evaluation loss (no dropout, batch-norm moving statistics) on the batches
+    before and after the steps."""
     data = _random_batches(cfg, modality, batches)
-    out: dict = {"modality": modality, "batch_size": batch, "window": window, "steps": steps}
+    out: dict = {}
     initial = None
-    for policy in POLICIES:
+    for name, variant in variants.items():
         keras.utils.set_random_seed(0)
-        model = build_experiment_model(cfg, modality, dtype_policy=policy)
+        model = build_experiment_model(cfg, modality, dtype_policy=variant.get("dtype_policy"))
         if initial is None:
             initial = model.get_weights()
         else:
             model.set_weights(initial)
         model.compile(
-            optimizer=keras.optimizers.Adam(cfg.train.learning_rate), loss=pose_loss(cfg.train.rotation_weight)
+            optimizer=keras.optimizers.Adam(cfg.train.learning_rate),
+            loss=pose_loss(cfg.train.rotation_weight),
+            jit_compile=variant.get("jit_compile", "auto"),  # Keras' own choice unless the variant says
         )
 
-        def evaluation_loss(model=model):  # deterministic (no dropout, batch-norm moving statistics)
+        def evaluation_loss(model=model):
             return float(np.mean([np.asarray(model.test_on_batch(x, y)).ravel()[0] for x, y in data]))
 
         before = evaluation_loss()
@@ -120,20 +71,50 @@ def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: i
             times.append(time.perf_counter() - start)
             losses.append(float(np.asarray(loss).ravel()[0]))
         step_s = statistics.median(times[1:]) if steps > 1 else times[0]
-        out[policy] = {
+        out[name] = {
             "median_step_s": step_s,
-            "samples_per_s": batch / step_s,
+            "samples_per_s": cfg.train.batch_size / step_s,
             "first_step_s": times[0],
+            "compiled_with_xla": bool(model.jit_compile),
             "training_losses": losses,
             "evaluation_loss_before": before,
             "evaluation_loss_after": evaluation_loss(),
         }
-        log(
-            f"  training step {modality} {policy:14s}: {step_s:.3f} s/step, evaluation loss {before:.4g} -> "
-            f"{out[policy]['evaluation_loss_after']:.4g}"
-        )
         del model
         keras.backend.clear_session()
+    return out
+
+
+def bench_train_xla(cfg: ExperimentConfig, *, modalities: tuple[str, ...], steps: int, batches: int = 2) -> dict:
+    """Optimizer steps of each modality at ``cfg``'s profile without and with XLA (``train.jit_compile``),
+    :func:`_timed_variants`: step times and the speedup. The same function, rounded differently (the evaluation
+    loss before the steps shows it); XLA draws dropout's masks otherwise, so the runs part after the first step
+    (the evaluation loss after them). TensorFlow's op determinism must be off (Keras drops XLA under it)."""
+    out: dict = {"batch_size": cfg.train.batch_size, "window": cfg.train.window, "steps": steps, "modalities": {}}
+    variants = {"graph": {"jit_compile": False}, "xla": {"jit_compile": True}}
+    for modality in modalities:
+        row = _timed_variants(cfg, modality, variants, steps=steps, batches=batches)
+        row["speedup_xla"] = row["graph"]["median_step_s"] / row["xla"]["median_step_s"]
+        out["modalities"][modality] = row
+        log(
+            f"  training step {modality}: graph {row['graph']['median_step_s'] * 1e3:.1f} ms, "
+            f"XLA {row['xla']['median_step_s'] * 1e3:.1f} ms ({row['speedup_xla']:.2f}x)"
+        )
+    return out
+
+
+def bench_train_bf16(cfg: ExperimentConfig, *, modality: str = "fused", steps: int, batches: int = 2) -> dict:
+    """Optimizer steps of ``modality`` at ``cfg``'s profile under ``float32`` and ``mixed_bfloat16``
+    (:func:`_timed_variants`): step times, training losses and the evaluation loss before and after. A reported
+    figure: equal validation loss needs whole trainings, so the profiles keep their policy."""
+    out: dict = {"modality": modality, "batch_size": cfg.train.batch_size, "window": cfg.train.window, "steps": steps}
+    out.update(_timed_variants(cfg, modality, {p: {"dtype_policy": p} for p in POLICIES}, steps=steps, batches=batches))
+    for policy in POLICIES:
+        r = out[policy]
+        log(
+            f"  training step {modality} {policy:14s}: {r['median_step_s']:.3f} s/step, evaluation loss "
+            f"{r['evaluation_loss_before']:.4g} -> {r['evaluation_loss_after']:.4g}"
+        )
     f32, bf16 = out["float32"], out["mixed_bfloat16"]
     out["speedup_mixed_bfloat16"] = f32["median_step_s"] / bf16["median_step_s"]
     out["initial_loss_relative_difference"] = abs(bf16["evaluation_loss_before"] / f32["evaluation_loss_before"] - 1)
