@@ -25,3 +25,17 @@ def check_modality(modality: str) -> None:
     """Raise a clear error for a name that is not one of :data:`MODALITIES`."""
     if modality not in MODALITIES:
         raise PaperReproError(f"unknown modality {modality!r}; expected one of: {', '.join(MODALITIES)}")
+
+
+MOTION_PRIORS: tuple[str, ...] = ("none", "flow_depth")  # model.motion_prior
+PRIOR_INPUT = "prior"  # read beside the modality's inputs by a network with a motion prior: (T, 6) per pair
+
+
+def network_inputs(modality: str, motion_prior: str = "none") -> tuple[str, ...]:
+    """The input names of ``modality``'s network under ``model.motion_prior``: the modality's, and
+    ``"prior"`` for a network that reads flow and depth and corrects the motion solved from them (rgbd, fused)."""
+    check_modality(modality)
+    inputs = MODALITY_INPUTS[modality]
+    if motion_prior != "none" and {"rgb", "depth"} <= set(inputs):
+        return (*inputs, PRIOR_INPUT)
+    return inputs

@@ -377,6 +377,56 @@ def test_an_rgb_network_on_optical_flow_trains_and_predicts(smoke_root, tmp_path
     assert len(traj) == out.n_frames > 30 and np.all(np.isfinite(traj.positions_xyz_m))
 
 
+def test_an_rgbd_network_with_a_motion_prior_keeps_the_start_unless_training_beats_it(smoke_root, tmp_path):
+    """model.motion_prior = "flow_depth" with train.checkpoint_start: the starting network (the prior itself, its
+    head at zero) is kept unless the best epoch has a lower validation ATE; predict and odometry solve the prior
+    as training did."""
+    import keras
+
+    from paper_repro.cli import main
+    from paper_repro.predict import predict
+    from paper_repro.train import train
+    from paper_repro.tum.files import read_trajectory
+
+    prior = {
+        "data.rgb_input": '"flow"',
+        "model.motion_prior": '"flow_depth"',
+        "train.checkpoint_start": "true",
+        "train.augment.flip_prob": "0.5",
+        "train.augment.reverse_prob": "0.5",
+        "train.runs_root": f'"{tmp_path / "runs"}"',
+        "predict.results_root": f'"{tmp_path / "results"}"',
+    }
+    cfg = _cfg(smoke_root, **prior)
+    for modality in ("rgb", "depth"):
+        train(cfg, "smoke", modality, verbose=0)
+    result = train(cfg, "smoke", "rgbd", verbose=0)
+    summary = json.loads((result.run_dir / "summary.json").read_text())
+    start = json.loads((result.run_dir / "start.json").read_text())
+    assert summary["start"]["val_ate_m"] == pytest.approx(start["val_ate_m"]) and np.isfinite(start["val_loss"])
+    assert (result.run_dir / "start.weights.h5").is_file()
+    # the best epoch by validation loss against the start by validation ATE; the kept model scores what was kept
+    kept_start = start["val_ate_m"] <= summary["start"]["kept_epoch_val_ate_m"]
+    assert summary["kept_epoch"] == (0 if kept_start else summary["best_epoch"])
+    from paper_repro.train.loop import validation_ate_m
+
+    kept_ate = start["val_ate_m"] if kept_start else summary["start"]["kept_epoch_val_ate_m"]
+    loaded = keras.models.load_model(result.model_path, compile=False)
+    assert validation_ate_m(cfg, cfg.split("smoke"), loaded) == pytest.approx(kept_ate, rel=1e-5)
+    model = keras.models.load_model(result.model_path, compile=False)
+    assert model.input_names == ("rgb", "depth", "prior") and model.motion_prior == "flow_depth"
+    out = predict(cfg, "smoke", "smoke_fr2_desk", "rgbd")
+    traj = read_trajectory(out.trajectory_path)
+    assert len(traj) == out.n_frames > 30 and np.all(np.isfinite(traj.positions_xyz_m))
+    # odometry on the same folder, from the model file alone, gives the same trajectory
+    est = tmp_path / "est.txt"
+    sets = [x for o in _overrides(smoke_root, **prior) for x in ("--set", o)]
+    folder = smoke_root / "data" / "smoke_fr2_desk"
+    argv = ["odometry", "--model", str(result.model_path), "--sequence", str(folder), "--out", str(est)]
+    assert main([*argv, "--experiment", str(SMOKE), *sets]) == 0
+    np.testing.assert_allclose(read_trajectory(est).positions_xyz_m, traj.positions_xyz_m, atol=1e-6)
+
+
 def test_a_run_started_with_other_settings_is_refused(smoke_root, tmp_path):
     from paper_repro.train import train
 

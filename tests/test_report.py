@@ -253,6 +253,10 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
     deviations = method_deviations(flow)
     assert [d.split(" = ")[0] for d in deviations] == ["data.rgb_input", "train.fused_init"]
     assert deviations[0].startswith('data.rgb_input = "flow": ') and "optical flow" in deviations[0]
+    study = load_experiment(REPO / "experiments" / "study.toml")
+    study_deviations = [d.split(" = ")[0] for d in method_deviations(study)]
+    assert study_deviations == ["data.rgb_input", "train.fused_init", "model.motion_prior", "train.checkpoint_start"]
+    assert "train.checkpoint_start = true: " in method_deviations(study)[-1]
     entries = [_entry("s", "synth_fr2_desk", "fused", 0, 0.2, "synthetic")]
     rows = build_rows(_record(entries))
     plain = render_markdown(_record(entries), rows, "m.json")

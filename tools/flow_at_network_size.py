@@ -7,7 +7,9 @@ For each 10 Hz pair, the flow the RGB branch sees under ``data.rgb_input = "flow
 frames, resized: :class:`paper_repro.data.flow.FlowComputer`) and, for comparison, DIS on the resized frames
 themselves, are turned into a motion with no learning: the first-order (small-motion) flow of a rigid scene is
 linear in the motion given each pixel's depth (the first frame's, resized as the networks get it), so a
-least-squares fit over every pixel with depth, reweighted against outliers, gives the pair's motion. The chained
+least-squares fit over every pixel with depth, reweighted against outliers, gives the pair's motion
+(:func:`paper_repro.models.prior.motion_from_flow`, the ``[model]`` ``prior_*`` settings; the same solver is
+the networks' prior under ``model.motion_prior = "flow_depth"``). The chained
 trajectory is scored like a network's (:func:`paper_repro.evaluate.evaluate_trajectory`,
 :func:`paper_repro.budget.decompose`), with zero motion beside it. Writes ``flow_least_squares.json``. A diagnostic
 for choices made on validation sequences (issue 13); never point it at a test sequence.
@@ -29,44 +31,10 @@ from paper_repro.budget import score_line, trajectory_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.flow import FlowComputer
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
+from paper_repro.data.prior import motion_from_flow, solver_settings
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
-
-MIN_DEPTH_M = 0.1  # pixels with less depth (holes) are left out
-BORDER_PX = 3  # pixels this close to the image edge are left out (flow there is extrapolated)
-REWEIGHTS = 3  # iterations of the robust (L1-like) reweighting
-RESIDUAL_FLOOR_PX = 0.3  # residuals below this weigh alike
-
-
-def motion_from_flow(flow: np.ndarray, depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
-    """The motion ``[t (m), rotation vector (rad)]`` of the second camera in the first's frame (``T_1^-1 T_2``, the
-    networks' target) from the flow ``(H, W, 2)`` from frame 1 to frame 2 and frame 1's depth ``(H, W)``.
-
-    A point ``P`` of frame 1 is at ``R^T (P - t) ~ P - t + P x w`` in frame 2 (first order in the motion); its pixel
-    moves by the projection's Jacobian times that change, which is linear in ``(t, w)``.
-    """
-    h, w = depth_m.shape
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    ok = (depth_m > MIN_DEPTH_M) & (u >= BORDER_PX) & (u < w - BORDER_PX) & (v >= BORDER_PX) & (v < h - BORDER_PX)
-    z = depth_m[ok].astype(np.float64)
-    x, y = (u[ok] - cx) / fx, (v[ok] - cy) / fy
-    p = np.stack([x * z, y * z, z], axis=-1)
-    n = len(z)
-    jac = np.zeros((n, 3, 6))  # d(point in frame 2) / d(t, w): -I for t, [P]x for w
-    jac[:, 0, 0] = jac[:, 1, 1] = jac[:, 2, 2] = -1.0
-    jac[:, 0, 4], jac[:, 0, 5] = -p[:, 2], p[:, 1]
-    jac[:, 1, 3], jac[:, 1, 5] = p[:, 2], -p[:, 0]
-    jac[:, 2, 3], jac[:, 2, 4] = -p[:, 1], p[:, 0]
-    rows_u = fx / z[:, None] * (jac[:, 0] - x[:, None] * jac[:, 2])
-    rows_v = fy / z[:, None] * (jac[:, 1] - y[:, None] * jac[:, 2])
-    a = np.concatenate([rows_u, rows_v])
-    b = np.concatenate([flow[..., 0][ok], flow[..., 1][ok]]).astype(np.float64)
-    theta = np.linalg.lstsq(a, b, rcond=None)[0]
-    for _ in range(REWEIGHTS):
-        weight = 1.0 / np.maximum(np.abs(a @ theta - b), RESIDUAL_FLOOR_PX)
-        theta = np.linalg.lstsq(a * weight[:, None], b * weight, rcond=None)[0]
-    return theta
 
 
 def run_sequence(cfg, name: str) -> dict:
@@ -91,7 +59,8 @@ def run_sequence(cfg, name: str) -> dict:
             if frames.frame_segment[k] != frames.frame_segment[k - 1]:
                 continue
             flow = computer.from_gray(grays[k - 1], grays[k])
-            motion = motion_from_flow(flow, depth[k - 1], camera.fx, camera.fy, camera.cx, camera.cy)
+            cam = np.array([camera.fx, camera.fy, camera.cx, camera.cy])
+            motion = motion_from_flow(flow, depth[k - 1], cam, **solver_settings(cfg.model))
             relative[k - 1] = geometry.vector_to_pose(motion[None], "rotvec")[0]
         out[label] = trajectory_scores(gt, Trajectory.from_poses(stamps, geometry.integrate_relative(relative)))
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))

@@ -1,7 +1,8 @@
 """The paper's method choices an experiment departs from, in words, for the reports (Table II's header).
 
 Each selectable deviation (REPRODUCE.md section 7) is a config choice whose schema default is the paper's:
-the RGB input, where fusion happens, where the fused network starts, and pairs of frames further apart.
+the RGB input, where fusion happens, where the fused network starts, pairs of frames further apart, a motion prior
+the networks correct, and keeping a network's start.
 """
 
 from __future__ import annotations
@@ -16,6 +17,13 @@ _DESCRIPTIONS = {
     ("model", "rgbd_fusion"): "RGB and depth are stacked into one CNN, not joined after two",
     ("train", "fused_init"): "the fused network starts as the trained RGB-D network, not from the single encoders",
     ("augment", "frame_steps"): "training pairs also span frames further apart than consecutive",
+    ("model", "motion_prior"): (
+        "the RGB-D and fused networks correct each pair's least-squares motion from its flow and depth, "
+        "not predict the whole motion"
+    ),
+    ("train", "checkpoint_start"): (
+        "a network started from trained ones keeps its starting weights unless training lowers its validation ATE"
+    ),
 }
 _SCHEMAS = {"data": DataConfig, "model": ModelConfig, "train": TrainConfig, "augment": AugmentConfig}
 
@@ -37,6 +45,9 @@ def method_deviations(cfg: ExperimentConfig) -> list[str]:
         value, paper = _value(cfg, section, name), _paper_value(section, name)
         if value != paper:
             key = f"train.augment.{name}" if section == "augment" else f"{section}.{name}"
-            shown = f'"{value}"' if isinstance(value, str) else str(list(value))
+            if isinstance(value, bool):
+                shown = str(value).lower()
+            else:
+                shown = f'"{value}"' if isinstance(value, str) else str(list(value))
             lines.append(f"{key} = {shown}: {text}")
     return lines

@@ -166,6 +166,10 @@ RULES: dict[str, Rule] = {
     "model.pose_lstm_layers": COUNT,
     "model.dropout": _between(0, 1, open_hi=True),
     "model.early_depth_scale": POSITIVE,
+    "model.prior_min_depth_m": NON_NEGATIVE,
+    "model.prior_border_px": NON_NEGATIVE,
+    "model.prior_reweights": NON_NEGATIVE,
+    "model.prior_residual_floor_px": POSITIVE,
 }
 # Arrays of a fixed length: [min, max] ranges (min <= max) and 3-vectors
 PAIRS = (
@@ -230,6 +234,12 @@ def check_experiment(config: ExperimentConfig, path: Path) -> ExperimentConfig:
             path,
             'train.composed_weight > 0 composes rotation vectors; it needs train.rotation = "rotvec". '
             f"Received: train.rotation = {config.train.rotation!r}",
+        )
+    if config.model.motion_prior != "none" and config.data.rgb_input != "flow":
+        raise ConfigError(
+            path,
+            f"model.motion_prior = {config.model.motion_prior!r} solves each pair's motion from its optical flow; it "
+            f'needs data.rgb_input = "flow". Received: data.rgb_input = {config.data.rgb_input!r}',
         )
     if config.data.rgb_input == "flow" and config.train.augment.frame_steps != (1,):
         raise ConfigError(

@@ -25,6 +25,7 @@ Checkpoint = Literal["last", "best_validation"]
 FusedInit = Literal["encoders", "rgbd"]  # paper_repro.train.networks
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry
+MotionPrior = Literal["none", "flow_depth"]  # paper_repro.models.prior
 RGBInput = Literal["frames", "flow"]  # paper_repro.models.odometry.RGB_INPUTS
 FlowPreset = Literal["ultrafast", "fast", "medium"]  # OpenCV's DIS optical flow presets (paper_repro.data.flow)
 DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
@@ -240,6 +241,10 @@ class TrainConfig:
     # Compile the training step with XLA (Keras' ``jit_compile``). Keras' own "auto" leaves XLA off on a machine
     # without accelerators; on the study's 2-core CPUs a step ran 15-25 % faster with it (REPRODUCE.md section 11)
     jit_compile: bool = False
+    # With checkpoint = "best_validation", for a network that starts from trained ones or as a motion prior: the
+    # starting weights are kept if their validation ATE is not above the best epoch's (training then never leaves
+    # such a network worse on the validation trajectories than it started)
+    checkpoint_start: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -334,6 +339,15 @@ class ModelConfig:
     # initialises the fused one). early_depth_scale: depth in metres x this beside the mean-subtracted RGB levels.
     rgbd_fusion: RGBDFusion = "late"
     early_depth_scale: float = 1.0
+    # A deviation (REPRODUCE.md section 7): "flow_depth" gives the rgbd and fused networks (on flow) the pair's
+    # least-squares motion from its flow and depth, which they correct (paper_repro.models.prior); "none": the paper.
+    # The prior_* settings are that solver's: pixels with less depth and this close to the edge are left out, the
+    # solution is reweighted this many times against outliers, residuals below the floor weigh alike.
+    motion_prior: MotionPrior = "none"
+    prior_min_depth_m: float = 0.1
+    prior_border_px: int = 3
+    prior_reweights: int = 3
+    prior_residual_floor_px: float = 0.3
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,7 +6,7 @@ import numpy as np
 
 from paper_repro import geometry
 from paper_repro.config import AugmentConfig
-from paper_repro.data.dataset import REVERSE_FLOW
+from paper_repro.data.dataset import PRIOR, REVERSE_FLOW, REVERSE_PRIOR
 from paper_repro.data.flow import flip_flow
 
 # --------------------------------------------------------------------------------------------------------
@@ -31,7 +31,8 @@ def augment_window(
       each pair swapped, each motion inverted (``T^-1``), IMU samples in reverse order with the gyroscope negated
       (the specific force of a time-reversed motion is the same, its angular rate the opposite);
     - flip (``aug.flip_prob``): mirrored left-right, with the target and IMU mirrored to match (exact for a
-      principal point at the image centre; TUM's are within 7 px of it at 640x480);
+      principal point at the image centre; TUM's are within 7 px of it at 640x480); a motion prior
+      (``"prior"``, ``"prior_reverse"``) takes the pose's mirror signs, exactly what mirroring its problem gives;
     - photometric (RGB only): per-window gain, per-channel gain and contrast, per-pixel noise; uint8 out.
     Depth keeps its values (a metric measurement). A window of flow (``data.rgb_input = "flow"``, told by its
     ``"rgb_reverse"``) has the RGB branch's flow mirrored
@@ -52,6 +53,8 @@ def augment_window(
                 out["rgb"] = np.concatenate([rgb[..., 3:], rgb[..., :3]], axis=-1)
         if "depth" in out:
             out["depth"] = out["depth"][::-1, ..., ::-1]
+        if PRIOR in out:  # pair j of the reversed window is pair T-1-j played backwards
+            out[PRIOR], out[REVERSE_PRIOR] = out[REVERSE_PRIOR][::-1], out[PRIOR][::-1]
         if "imu" in out:
             imu = out["imu"][::-1, ::-1].copy()
             imu[..., 3:] *= -1.0
@@ -63,6 +66,9 @@ def augment_window(
                 out[key] = flip_flow(out[key]) if key != "depth" and flow else out[key][:, :, ::-1]
         if "imu" in out:
             out["imu"] = out["imu"] * _FLIP_IMU_SIGNS
+        for key in (PRIOR, REVERSE_PRIOR):  # the mirrored pair's least-squares problem is the mirrored one
+            if key in out:
+                out[key] = out[key] * _FLIP_POSE_SIGNS
     if "rgb" in out and not flow and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
         rgb = out["rgb"].astype(np.float32)
         mean = rgb.mean()
@@ -73,7 +79,7 @@ def augment_window(
         if aug.noise_sigma:
             rgb += rng.normal(0.0, aug.noise_sigma, rgb.shape).astype(np.float32)
         out["rgb"] = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
-    for key in ("rgb", REVERSE_FLOW, "depth", "imu", "pose"):
+    for key in ("rgb", REVERSE_FLOW, "depth", "imu", PRIOR, REVERSE_PRIOR, "pose"):
         if key in out:
             out[key] = np.ascontiguousarray(out[key])
     return out

@@ -7,18 +7,44 @@ caches (the baselines, prediction's set-up, tests) does not start TensorFlow.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 
 from paper_repro.data.frame_cache import FrameCache
+from paper_repro.data.prior import check_solver_settings, motions_from_flow
 from paper_repro.data.samples import SequenceSamples, pair_targets
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
+from paper_repro.tum.layout import sequence_camera
 
 # --------------------------------------------------------------------------------------------------------
 # Window tensors
 
 REVERSE_FLOW = "rgb_reverse"  # window_arrays' key of the flow from each pair's second frame back to its first
+PRIOR = "prior"  # window_arrays' key of each pair's least-squares motion from its flow and depth (a motion prior)
+REVERSE_PRIOR = "prior_reverse"  # the same for the pair played backwards (the time-reversal augmentation)
+
+_logger = logging.getLogger(__name__)
+
+
+def sequence_priors(samples: SequenceSamples, cache: FrameCache, solver: Mapping) -> tuple[np.ndarray, np.ndarray]:
+    """(forward, reverse): ``(F - 1, 6)`` float32, the least-squares motion of each consecutive pair of the cache's
+    frames (:func:`paper_repro.data.prior.motions_from_flow`) from frame k's flow to k + 1 and k's depth, and of
+    the pair played backwards from the reverse flow and frame k + 1's depth; the sequence's camera scaled to the
+    cached size."""
+    if cache.flow is None or cache.flow_reverse is None:
+        raise ValueError(f"{samples.name}: a motion prior is solved from the flow; the frame cache holds none")
+    height, width = cache.depth_units.shape[1:3]
+    camera = sequence_camera(Path(samples.folder), samples.name).resized(int(height), int(width))
+    vector = np.array([camera.fx, camera.fy, camera.cx, camera.cy])
+    depth = np.asarray(cache.depth_units, dtype=np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
+    n = len(cache.flow)
+    forward = motions_from_flow(np.asarray(cache.flow), depth[:n], vector, **solver)
+    reverse = motions_from_flow(np.asarray(cache.flow_reverse), depth[1 : n + 1], vector, **solver)
+    return forward.astype(np.float32), reverse.astype(np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,6 +56,22 @@ class WindowSource:
     window: int
     inputs: tuple[str, ...]
     rotation: str = "rotvec"  # the targets' rotation parameterisation (train.rotation), for frame steps' targets
+    # With "prior" in the inputs (model.motion_prior): the solver's settings; the priors are solved once, here.
+    prior_solver: Mapping | None = None
+    _priors: list = dataclasses.field(default_factory=list, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if PRIOR not in self.inputs:
+            return
+        try:
+            solver = check_solver_settings(self.prior_solver)
+        except ValueError as error:
+            raise ValueError(f"the inputs {self.inputs} hold a motion prior: {error}") from None
+        start = time.perf_counter()
+        priors = [sequence_priors(s, self._cache(i), solver) for i, s in enumerate(self.samples)]
+        pairs = sum(len(f) for f, _ in priors)
+        _logger.info(f"solved the motion prior of {pairs} frame pairs in {time.perf_counter() - start:.1f} s")
+        object.__setattr__(self, "_priors", priors)
 
     def _cache(self, seq: int) -> FrameCache:
         cache = self.caches[seq]
@@ -46,10 +88,13 @@ class WindowSource:
         ``data.rgb_input = "flow"``: (T, H, W, 2) float32, the optical flow from frame i to i+1,
         :attr:`FrameCache.flow`, and under ``"rgb_reverse"`` the flow back from i+1 to i, which the time-reversal
         augmentation swaps in); depth: (T, H, W, 2) float32 metres;
-        imu: (T, S, 6) float32; pose: (T, 6) float32 target. With ``step`` > 1 (``train.augment.frame_steps``)
+        imu: (T, S, 6) float32; prior (with ``"prior"`` in the inputs): (T, 6) float32, each pair's least-squares
+        motion (:func:`sequence_priors`), and under ``"prior_reverse"`` the reversed pair's; pose: (T, 6) float32
+        target. With ``step`` > 1 (``train.augment.frame_steps``)
         each pair spans ``step`` consecutive pairs (:meth:`can_step` says where), its target the motion between its
         two frames, and its IMU the span's ``step * S`` samples condensed to ``S`` (:func:`condense_imu`).
-        ``reverse_flow=False`` leaves out ``"rgb_reverse"`` (prediction: only the augmentation reads it).
+        ``reverse_flow=False`` leaves out ``"rgb_reverse"`` and ``"prior_reverse"`` (prediction: only the
+        augmentation reads them).
         """
         t = self.window if length is None else length
         s = self.samples[seq]
@@ -79,6 +124,13 @@ class WindowSource:
         if "imu" in self.inputs:
             imu = s.pair_imu[start : start + t * step]
             out["imu"] = imu if step == 1 else condense_imu(imu.reshape(t, step, *imu.shape[1:]))
+        if PRIOR in self.inputs:
+            if step != 1:
+                raise ValueError(f"sequence {seq}: the motion prior is solved for consecutive frames; step {step}")
+            forward, reverse = self._priors[seq]
+            out[PRIOR] = forward[first]
+            if reverse_flow:
+                out[REVERSE_PRIOR] = reverse[first]
         return out
 
     def can_step(self, seq: int, start: int, length: int, step: int) -> bool:

@@ -36,7 +36,7 @@ def make_dataset(
     """
     t = source.window
     probe = source.window_arrays(int(windows[0, 0]), int(windows[0, 1]))
-    names = [k for k in ("rgb", "depth", "imu") if k in source.inputs] + ["pose"]
+    names = [k for k in ("rgb", "depth", "imu", "prior") if k in source.inputs] + ["pose"]
     dtypes = [tf.as_dtype(probe[k].dtype) for k in names]
     shapes = [probe[k].shape for k in names]
     keys = np.arange(len(order), dtype=np.int64) if keys is None else np.asarray(keys, np.int64)

@@ -78,6 +78,11 @@ class InferenceNetwork:
     def __init__(self, model, dtype: str = "bfloat16", *, jit_compile: bool = False, weight_layout: str = "auto"):
         if not isinstance(model, OdometryModel):
             raise ModelError(f"expected a paper_repro OdometryModel. Received: {type(model).__name__}")
+        if getattr(model, "motion_prior", "none") != "none":
+            raise ModelError(
+                f"{model.name} has a motion prior (motion_prior={model.motion_prior!r}), which this inference path "
+                "does not compute; run it through the Keras model (paper-repro odometry / predict)"
+            )
         if dtype not in INFERENCE_DTYPES:
             raise ModelError(f"dtype must be one of {', '.join(INFERENCE_DTYPES)}. Received: dtype={dtype!r}")
         if weight_layout not in WEIGHT_LAYOUTS:

@@ -33,9 +33,10 @@ from typing import Any
 import keras
 import numpy as np
 
+from paper_repro.data.prior import check_solver_settings, solver_settings
 from paper_repro.errors import ModelError
 from paper_repro.imu.windows import imu_samples_per_step
-from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
+from paper_repro.modalities import MODALITIES, MODALITY_INPUTS, MOTION_PRIORS, PRIOR_INPUT, network_inputs
 from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBDEncoder, RGBEncoder, conv_layer_specs
 from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
@@ -54,7 +55,12 @@ ENCODER_NAMES: dict[str, str] = {
     "rgbd": "rgbd_encoder",  # model.rgbd_fusion = "early": one CNN on RGB and depth together
     "imu": "imu_encoder",
 }
-STATISTICS_NAMES: dict[str, str] = {"rgb": "rgb_normalization", "imu": "imu_normalization", "pose": "pose"}
+STATISTICS_NAMES: dict[str, str] = {
+    "rgb": "rgb_normalization",
+    "imu": "imu_normalization",
+    "pose": "pose",
+    "prior": "prior_normalization",  # model.motion_prior: the prior's motion standardised as a pose-LSTM feature
+}
 
 __all__ = [
     "FEATURE_REDUCTIONS",
@@ -93,6 +99,13 @@ class OdometryModel(PaperModel):
             their conv6 features concatenated) or "early" (a deviation: one :class:`RGBDEncoder` over the RGB
             frames and the depth maps stacked on channels, with ``rgb_layers``).
         early_depth_scale: "early" only: depth enters beside the mean-subtracted RGB levels as metres x this.
+        motion_prior: "none" (the paper) or "flow_depth" (a deviation, ``model.motion_prior``; rgbd and fused on
+            flow only): an extra input ``"prior"`` (``(batch, T, 6)``), each pair's least-squares motion from its
+            flow and depth (:mod:`paper_repro.data.prior`), enters the pose LSTM as a standardised feature (after
+            the RGB and depth features, before the IMU's) and is added to the head's output: the network predicts
+            a correction to it. The head starts at zero, so an untrained network outputs the prior.
+        prior_solver: the least-squares settings the prior is solved with (:data:`paper_repro.data.prior.SOLVER_KEYS`),
+            kept in the config so that prediction solves it as training did; needed with a prior.
         rgb_input: what the ``"rgb"`` input holds: "frames" (the paper: two frames, 0..255, mean-subtracted in the
             model) or "flow" (a deviation, ``data.rgb_input``: the optical flow between them, ``(..., 2)`` pixels,
             fed as it is).
@@ -120,11 +133,30 @@ class OdometryModel(PaperModel):
         rgbd_fusion: str = "late",
         early_depth_scale: float = 1.0,
         rgb_input: str = "frames",
+        motion_prior: str = "none",
+        prior_solver: Mapping[str, Any] | None = None,
         dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
     ):
         _check_modality(modality)
+        if motion_prior not in MOTION_PRIORS:
+            raise ModelError(
+                f"motion_prior must be one of {', '.join(MOTION_PRIORS)}. Received: motion_prior={motion_prior!r}"
+            )
+        if motion_prior != "none":
+            if not {"rgb", "depth"} <= set(MODALITY_INPUTS[modality]) or rgb_input != "flow":
+                raise ModelError(
+                    f"motion_prior={motion_prior!r} solves the motion from the flow and the depth; it needs a modality "
+                    f"with both (rgbd, fused) and rgb_input='flow'. Received: modality={modality!r}, "
+                    f"rgb_input={rgb_input!r}"
+                )
+            try:
+                prior_solver = check_solver_settings(prior_solver)
+            except ValueError as error:
+                raise ModelError(f"motion_prior={motion_prior!r}: {error}") from None
+        else:
+            prior_solver = None
         if rgb_input not in RGB_INPUTS:
             raise ModelError(f"rgb_input must be one of {', '.join(RGB_INPUTS)}. Received: rgb_input={rgb_input!r}")
         if rgbd_fusion not in RGBD_FUSIONS:
@@ -190,6 +222,10 @@ class OdometryModel(PaperModel):
                 y = keras.layers.GlobalAveragePooling2D(name=f"{key}_avgpool", dtype=dtype_policy)(y)
             reference = inputs["rgb" if key == "rgbd" else key]  # for the batch and time sizes
             features.append(UnfoldTime(name=f"{key}_unfold_time")([y, reference]))
+        prior = None
+        if prior_solver is not None:
+            prior = inputs[PRIOR_INPUT] = keras.Input(shape=(None, POSE_SIZE), name=PRIOR_INPUT)
+            features.append(ChannelNormalization(POSE_SIZE, name=STATISTICS_NAMES["prior"])(prior))
         if "imu" in used:
             x = inputs["imu"] = keras.Input(shape=(None, imu_samples, IMU_CHANNELS), name="imu")
             x = ChannelNormalization(IMU_CHANNELS, name=STATISTICS_NAMES["imu"])(x)
@@ -216,8 +252,13 @@ class OdometryModel(PaperModel):
         # the motion standardised by the training set's per-component mean and std, and the last layer
         # ("pose") maps it back to metres and radians: translations of 1-3 cm per 10 Hz step and rotations of
         # a few hundredths of a radian then start at the right scale instead of a random one.
-        x = keras.layers.Dense(POSE_SIZE, name="pose_head", dtype="float32")(x)
+        # With a motion prior the head predicts the standardised correction to it and starts at zero.
+        start = "zeros" if prior is not None else None
+        head_init = {"kernel_initializer": start, "bias_initializer": start} if start else {}
+        x = keras.layers.Dense(POSE_SIZE, name="pose_head", dtype="float32", **head_init)(x)
         pose = ChannelNormalization(POSE_SIZE, inverse=True, name=STATISTICS_NAMES["pose"])(x)
+        if prior is not None:
+            pose = keras.layers.Add(name="pose_with_prior", dtype="float32")([prior, pose])
         super().__init__(inputs=inputs, outputs=pose, name=name, **kwargs)
         # Functional.__init__ ignores dtype=; the model's own policy is what makes compile() wrap the optimizer
         # in a LossScaleOptimizer under mixed_float16.
@@ -239,11 +280,14 @@ class OdometryModel(PaperModel):
         self.rgbd_fusion = rgbd_fusion
         self.early_depth_scale = float(early_depth_scale)
         self.rgb_input = rgb_input
+        self.motion_prior = motion_prior
+        self.prior_solver = prior_solver
 
     @property
     def input_names(self) -> tuple[str, ...]:
-        """The keys of the input dict this model reads, e.g. ``("rgb", "depth", "imu")`` for ``fused``."""
-        return MODALITY_INPUTS[self.modality]
+        """The keys of the input dict this model reads, e.g. ``("rgb", "depth", "imu")`` for ``fused`` (and
+        ``"prior"`` last with a motion prior)."""
+        return network_inputs(self.modality, self.motion_prior)
 
     def get_config(self) -> dict:
         config = super().get_config()
@@ -265,6 +309,8 @@ class OdometryModel(PaperModel):
                 "rgbd_fusion": self.rgbd_fusion,
                 "early_depth_scale": self.early_depth_scale,
                 "rgb_input": self.rgb_input,
+                "motion_prior": self.motion_prior,
+                "prior_solver": None if self.prior_solver is None else dict(self.prior_solver),
                 "dtype": resolve_dtype(self.dtype_policy),
             }
         )
@@ -295,7 +341,9 @@ def build_model(
     """The :class:`OdometryModel` of ``modality`` from the ``[model]`` config section.
 
     ``model_cfg`` is a :class:`paper_repro.config.ModelConfig`; the image size and ``rgb_input`` come from
-    ``[data]`` and ``imu_samples`` from :func:`imu_samples_per_step`. Raises :class:`ModelError` with a "Received: ..."
+    ``[data]`` and ``imu_samples`` from :func:`imu_samples_per_step`. ``model.motion_prior`` applies to the
+    networks that read flow and depth (:func:`prior_applies`); the others are built without it. Raises
+    :class:`ModelError` with a "Received: ..."
     message on an unknown modality or an inconsistent config.
     """
     _check_modality(modality)
@@ -316,8 +364,15 @@ def build_model(
         rgbd_fusion=model_cfg.rgbd_fusion,
         early_depth_scale=model_cfg.early_depth_scale,
         rgb_input=rgb_input,
+        motion_prior=model_cfg.motion_prior if prior_applies(model_cfg.motion_prior, modality) else "none",
+        prior_solver=solver_settings(model_cfg),
         dtype=model_cfg.dtype_policy,
     )
+
+
+def prior_applies(motion_prior: str, modality: str) -> bool:
+    """Whether ``model.motion_prior`` builds ``modality``'s network with a prior (rgbd and fused: flow and depth)."""
+    return PRIOR_INPUT in network_inputs(modality, motion_prior)
 
 
 def _statistic(value: Any, name: str, shape: tuple[int, ...], positive: bool = False) -> np.ndarray:
@@ -352,7 +407,9 @@ def set_input_statistics(
         imu_mean, imu_std: ``(6,)`` per-channel mean and standard deviation (> 0) of the training IMU samples,
             ``[ax ay az gx gy gz]`` in m/s^2 and rad/s.
         pose_mean, pose_std: ``(6,)`` per-component mean and standard deviation (> 0) of the training targets,
-            ``[t (m), rotation (rad)]``; the head's output is de-standardised with them.
+            ``[t (m), rotation (rad)]``; the head's output is de-standardised with them. With a motion prior the
+            prior's motion is standardised with them as a pose-LSTM feature, and the head's correction is
+            de-standardised with the std and mean zero.
 
     A statistic the model has no input for (``rgb_mean`` on the depth model) is ignored, so one call can
     serve every modality. Returns the weight paths set.
@@ -364,10 +421,16 @@ def set_input_statistics(
         updates.append(("imu", "mean", _statistic(imu_mean, "imu_mean", (IMU_CHANNELS,))))
     if imu_std is not None:
         updates.append(("imu", "std", _statistic(imu_std, "imu_std", (IMU_CHANNELS,), positive=True)))
+    has_prior = _layer_or_none(model, STATISTICS_NAMES["prior"]) is not None
     if pose_mean is not None:
-        updates.append(("pose", "mean", _statistic(pose_mean, "pose_mean", (POSE_SIZE,))))
+        mean = _statistic(pose_mean, "pose_mean", (POSE_SIZE,))
+        # With a motion prior the head's output is a correction to it: standardised by the motion's std, mean zero.
+        updates.append(("pose", "mean", np.zeros_like(mean) if has_prior else mean))
+        updates.append(("prior", "mean", mean))
     if pose_std is not None:
-        updates.append(("pose", "std", _statistic(pose_std, "pose_std", (POSE_SIZE,), positive=True)))
+        std = _statistic(pose_std, "pose_std", (POSE_SIZE,), positive=True)
+        updates.append(("pose", "std", std))
+        updates.append(("prior", "std", std))
     done = []
     for key, attr, value in updates:
         layer = _layer_or_none(model, STATISTICS_NAMES[key])
@@ -470,11 +533,17 @@ def initialize_pose_from(model: keras.Model, source: keras.Model) -> tuple[str, 
             f"cannot start {model.name}'s pose LSTM from {source.name}: its inputs ({', '.join(source_inputs)}) "
             f"must be some of {model.name}'s ({', '.join(model_inputs)}), not all"
         )
+    if getattr(model, "motion_prior", "none") != getattr(source, "motion_prior", "none"):
+        raise ModelError(
+            f"cannot start {model.name}'s pose LSTM from {source.name}: motion_prior "
+            f"{getattr(model, 'motion_prior', 'none')!r} against {getattr(source, 'motion_prior', 'none')!r}"
+        )
     names = [layer.name for layer in model.layers if layer.name.startswith("pose_lstm_")]
     if names != [layer.name for layer in source.layers if layer.name.startswith("pose_lstm_")]:
         raise ModelError(f"cannot start {model.name}'s pose LSTM from {source.name}: the pose LSTM layers differ")
     copied: list[str] = []
-    for name in names[1:] + ["pose_head", STATISTICS_NAMES["pose"]]:
+    extra = [STATISTICS_NAMES["prior"]] if _layer_or_none(model, STATISTICS_NAMES["prior"]) is not None else []
+    for name in names[1:] + ["pose_head", STATISTICS_NAMES["pose"], *extra]:
         copied += _copy_weights(model.get_layer(name), source.get_layer(name), source.name)
     target, first = model.get_layer(names[0]), source.get_layer(names[0])
     (kernel, recurrent, _), (src_kernel, src_recurrent, src_bias) = target.get_weights(), first.get_weights()

@@ -25,10 +25,11 @@ from paper_repro.predict.sequence import (
     SequencePrediction,
     pairs_without_imu,
     predict_sequence,
-    sequence_source,
+    prediction_source,
     write_prediction,
 )
 from paper_repro.train import load_trained
+from paper_repro.tum.layout import sequence_dir
 from paper_repro.weights import trained_model_path
 
 
@@ -48,7 +49,8 @@ def split_prediction(
     model = load_trained(cfg, split, modality, seed)
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
-    source = sequence_source(cfg, sequence, modality)
+    folder = sequence_dir(cfg.data.root, sequence)
+    source = prediction_source(cfg, folder, tuple(model.input_names), sequence, model.prior_solver)
     fallback, fallback_name = None, ""
     if pairs_without_imu(source).any():
         fallback = load_trained(cfg, split, "rgbd", seed)
@@ -207,7 +209,13 @@ def run_odometry(
     needs_frames = {"rgb", "depth"} & set(model.input_names)
     if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
         cache = data.frame_cache_of(samples, cfg)
-    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
+    source = data.WindowSource(
+        [samples],
+        [cache if needs_frames else None],
+        cfg.train.window,
+        model.input_names,
+        prior_solver=model.prior_solver,
+    )
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     if fallback is not None and policy != fallback.dtype_policy.name:

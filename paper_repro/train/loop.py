@@ -7,8 +7,10 @@ import dataclasses
 import gc
 import json
 import logging
+import os
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -20,10 +22,17 @@ from paper_repro import data, distribute, models
 from paper_repro.atomic import atomic_output_path, atomic_write_text, output_lock, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.data.pipeline import make_dataset
+from paper_repro.data.prior import solver_settings
 from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import AtomicBackupAndRestore, AtomicModelCheckpoint, EpochSeeds, PoseLoss
+from paper_repro.keras_training import (
+    AtomicBackupAndRestore,
+    AtomicModelCheckpoint,
+    EpochSeeds,
+    PoseLoss,
+    partial_path,
+)
 from paper_repro.memory import release_memory
-from paper_repro.modalities import MODALITY_INPUTS, check_modality
+from paper_repro.modalities import check_modality, network_inputs
 from paper_repro.paths import run_dir
 from paper_repro.train.networks import (
     build_experiment_model,
@@ -38,9 +47,11 @@ from paper_repro.train.run_folder import (
     history_rows,
     initial_epoch,
     remove_run_folder,
+    scores_start,
 )
 
 _logger = logging.getLogger(__name__)
+START_WEIGHTS = "start.weights.h5"  # train.checkpoint_start: the starting weights, kept if no epoch beats them
 
 # --------------------------------------------------------------------------------------------------------
 # Training
@@ -83,9 +94,53 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
     steps = len(windows) // batch
-    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
+    source = data.WindowSource(
+        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model)
+    )
     order = np.arange(steps * batch)
     return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
+
+
+def validation_ate_m(cfg: ExperimentConfig, split_cfg, model) -> float:
+    """The mean ATE (m) of ``model`` over the split's validation sequences: every 10 Hz pair estimated, the
+    trajectory chained and scored against the ground truth, as ``predict`` does for a test sequence."""
+    from paper_repro.evaluate import absolute_trajectory_error
+    from paper_repro.predict import predict_sequence, prediction_source
+    from paper_repro.tum.files import read_groundtruth
+    from paper_repro.tum.layout import sequence_dir
+
+    ates = []
+    for sequence in split_cfg.validation:
+        folder = sequence_dir(cfg.data.root, sequence)
+        prior_solver = getattr(model, "prior_solver", None)
+        source = prediction_source(cfg, folder, tuple(model.input_names), sequence, prior_solver)
+        trajectory = predict_sequence(cfg, model, source, None, "").trajectory
+        ates.append(absolute_trajectory_error(read_groundtruth(folder / "groundtruth.txt"), trajectory).ate_rmse_m)
+    return float(np.mean(ates))
+
+
+def _score_start(cfg, split_cfg, model, validation, write_dir: Path, initial: int) -> dict:
+    """``train.checkpoint_start``: the starting weights' validation loss and ATE (:func:`validation_ate_m`), their
+    weights kept in ``start.weights.h5``. A fresh run scores them before the first epoch and writes ``start.json``;
+    a resumed run reads it back."""
+    record_path, weights_path = write_dir / "start.json", write_dir / START_WEIGHTS
+    if initial and record_path.is_file() and weights_path.is_file():
+        return json.loads(record_path.read_text())
+    record = {
+        "val_loss": float(model.evaluate(validation[0], steps=validation[1], verbose=0)),
+        "val_ate_m": validation_ate_m(cfg, split_cfg, model),
+    }
+    if not all(np.isfinite(v) for v in record.values()):
+        raise PaperReproError(f"{write_dir}: the starting weights score {record} on validation")
+    partial = partial_path(weights_path)  # Keras wants the name to end in .weights.h5
+    model.save_weights(str(partial))
+    os.replace(partial, weights_path)
+    atomic_write_text(record_path, json.dumps(record) + "\n")
+    _logger.info(
+        f"starting weights: validation loss {record['val_loss']:.6g}, ATE {record['val_ate_m']:.4f} m "
+        "(train.checkpoint_start)"
+    )
+    return record
 
 
 def _make_deterministic(jit_compile: bool) -> None:
@@ -172,14 +227,16 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     write_dir.mkdir(parents=True, exist_ok=True)
 
     epochs = cfg.train.modality_epochs.get(modality, cfg.train.epochs)
-    inputs = MODALITY_INPUTS[modality]
+    inputs = network_inputs(modality, cfg.model.motion_prior)
     samples = data.load_split_samples(cfg, split_cfg.train)
     needs_images = "rgb" in inputs or "depth" in inputs
     image_caches = [data.training_frame_cache(s, cfg) for s in samples] if needs_images else []
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
-    source = data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
+    source = data.WindowSource(
+        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model)
+    )
     validation = _validation_data(cfg, split_cfg, inputs)
     if cfg.train.checkpoint == "best_validation" and validation is None:
         raise PaperReproError(
@@ -272,6 +329,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     ]
     best_path = write_dir / "best.weights.h5"
     fit_kwargs = {}
+    start_record: dict | None = None
     if validation is not None:
         fit_kwargs = {"validation_data": validation[0], "validation_steps": validation[1]}
         if cfg.train.checkpoint == "best_validation":
@@ -283,6 +341,8 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
                     initial_value_threshold=best_so_far(history_path, initial) if best_path.is_file() else None,
                 )
             )
+            if scores_start(cfg, modality):
+                start_record = _score_start(cfg, split_cfg, model, validation, write_dir, initial)
     if verbose is None:
         verbose = 1 if sys.stderr.isatty() and sys.stdout.isatty() else 2
     start = time.monotonic()
@@ -309,8 +369,23 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         val = np.array([float(r.get("val_loss", "nan")) for r in rows])
         best_epoch = int(np.nanargmin(val)) + 1
         best_val_loss = float(val[best_epoch - 1])
+    kept_epoch = best_epoch if cfg.train.checkpoint == "best_validation" else epochs
     if cfg.train.checkpoint == "best_validation":
         model.load_weights(str(best_path))
+    if start_record is not None:
+        # train.checkpoint_start: the best epoch (by validation loss) against the start, by validation ATE.
+        start_record["kept_epoch_val_ate_m"] = validation_ate_m(cfg, split_cfg, model)
+        if not start_record["val_ate_m"] > start_record["kept_epoch_val_ate_m"]:
+            with warnings.catch_warnings():
+                # The start's weights were saved before the optimizer had its moments; only the network's matter.
+                warnings.filterwarnings("ignore", message="Skipping variable loading for optimizer")
+                model.load_weights(str(write_dir / START_WEIGHTS))
+            kept_epoch = 0
+        _logger.info(
+            f"validation ATE: start {start_record['val_ate_m']:.4f} m, epoch {best_epoch} "
+            f"{start_record['kept_epoch_val_ate_m']:.4f} "
+            f"m; kept {'the start' if kept_epoch == 0 else f'epoch {kept_epoch}'} (train.checkpoint_start)"
+        )
     parameters = int(model.count_params())
     validation_windows = int(validation[2]) if validation is not None else 0
     network = inference_model(model)
@@ -341,7 +416,8 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         "checkpoint": cfg.train.checkpoint,
         "best_epoch": best_epoch,
         "best_val_loss": best_val_loss,
-        "kept_epoch": best_epoch if cfg.train.checkpoint == "best_validation" else epochs,
+        "start": start_record,
+        "kept_epoch": kept_epoch,
         "seconds_this_process": round(seconds, 3),
         "parameters": parameters,
         "model_sha256": sha256_file(write_dir / "model.keras"),

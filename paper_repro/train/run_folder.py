@@ -10,6 +10,7 @@ from pathlib import Path
 
 from paper_repro.config import ExperimentConfig, config_to_dict, load_experiment
 from paper_repro.errors import PaperReproError
+from paper_repro.modalities import PRIOR_INPUT, network_inputs
 
 # What a run folder holds (see the paper_repro.train docstring); train --force deletes only folders holding
 # nothing else.
@@ -23,6 +24,9 @@ RUN_ENTRIES = frozenset(
         "calibration.json",  # paper-repro calibrate: gains fitted on the validation sequences
         "backup",
         "best.weights.h5",
+        "start.json",  # train.checkpoint_start: the starting weights' validation loss and ATE
+        "start.weights.h5",  # and their weights
+        "start.partial.weights.h5",  # while they are written
         "best.partial.weights.h5",  # the next best, while it is written (keras_training.AtomicModelCheckpoint)
     }
 )
@@ -40,13 +44,27 @@ def initial_epoch(backup: Path) -> int:
 # encoder, train.fused_init only the fused one. A depth run stays valid when the RGB input changes.
 RGB_MODALITIES = frozenset({"rgb", "rgbd", "fused"})
 RGB_INPUT_KEYS = ("rgb_input", "flow_preset")
+# model.motion_prior and its solver: only the networks it builds with a prior (rgbd, fused) read them.
+PRIOR_KEYS = ("motion_prior", "prior_min_depth_m", "prior_border_px", "prior_reweights", "prior_residual_floor_px")
+
+
+def scores_start(cfg: ExperimentConfig, modality: str) -> bool:
+    """Whether ``train.checkpoint_start`` applies to ``modality``'s training: where the network starts from trained
+    networks or as a motion prior, not from random weights (which no epoch fails to beat)."""
+    from paper_repro.train.networks import pretrained_sources
+
+    if not cfg.train.checkpoint_start or cfg.train.checkpoint != "best_validation":
+        return False
+    return bool(pretrained_sources(cfg, modality)) or PRIOR_INPUT in network_inputs(modality, cfg.model.motion_prior)
 
 
 def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = None) -> dict:
     """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences.
 
     With ``modality``, only what that network's training reads: its own epochs in place of ``epochs`` and
-    ``modality_epochs``, the RGB input only for a network with an RGB encoder, ``fused_init`` only for fused.
+    ``modality_epochs``, the RGB input only for a network with an RGB encoder, ``fused_init`` only for fused, the
+    motion prior's settings only for a network built with one (:func:`paper_repro.modalities.network_inputs`),
+    ``checkpoint_start`` only where it applies (:func:`scores_start`).
     """
     d = config_to_dict(cfg)
     train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
@@ -59,7 +77,13 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
         if modality not in RGB_MODALITIES:
             for key in RGB_INPUT_KEYS:
                 data_cfg.pop(key)
-    return {"data": data_cfg, "imu": imu_cfg, "model": d["model"], "train": train_cfg, "split": d["splits"][split]}
+        if not scores_start(cfg, modality):
+            train_cfg.pop("checkpoint_start", None)
+    model_cfg = dict(d["model"])
+    if modality is not None and PRIOR_INPUT not in network_inputs(modality, cfg.model.motion_prior):
+        for key in PRIOR_KEYS:
+            model_cfg.pop(key, None)
+    return {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
 
 
 def check_same_training(cfg: ExperimentConfig, split: str, out: Path, modality: str | None = None) -> None:

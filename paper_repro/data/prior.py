@@ -1,0 +1,129 @@
+"""The motion a frame pair's optical flow and depth hold, solved by least squares: the prior a network corrects.
+
+``model.motion_prior = "flow_depth"`` (a deviation, REPRODUCE.md section 7) gives the rgbd and fused networks,
+which read the flow (``data.rgb_input = "flow"``) and the depth maps, a third input: each pair's motion solved
+from them with no learning. The network's pose LSTM reads it as a feature and predicts a correction to it
+(:class:`paper_repro.models.OdometryModel`); like the flow, the kit computes it from the frames (pure numpy).
+
+The model (first order in the motion, the small motion of a 10 Hz step): a point ``P = (X, Y, Z)`` of the first
+frame, seen at normalised coordinates ``x = X / Z``, ``y = Y / Z``, is at ``R^T (P - t) ~ P - t + P x w`` in the
+second camera (``T = [R | t]`` the second camera in the first's frame, ``w`` its rotation vector), so its pixel
+moves by ::
+
+    du = fx * (-tx / Z + x tz / Z + x y w1 - (1 + x^2) w2 + y w3)
+    dv = fy * (-ty / Z + y tz / Z + (1 + y^2) w1 - x y w2 - x w3)
+
+linear in ``(t, w)``. Every pixel with depth (``min_depth_m``; ``border_px`` from the edge, where the flow is
+extrapolated) gives two rows; the least-squares solution is reweighted ``reweights`` times by
+``1 / max(|residual|, residual_floor_px)`` per row against outliers (occlusions, flow errors). The result is the
+6-vector ``[t (m), rotation vector (rad)]`` of :func:`paper_repro.geometry.pose_to_vector`, the networks' target.
+Solved in float64 through the 6 x 6 normal equations (those of translation and rotation are nearly collinear for
+a distant scene).
+
+Mirroring a pair left-right (the flip augmentation) mirrors this problem exactly (the pixel grid, the border and
+the principal point ``cx -> W - 1 - cx`` with it), so the mirrored pair's prior is the prior with the pose's
+mirror signs; the prior of the pair played backwards is the one solved from the reverse flow and the second
+frame's depth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+POSE_SIZE = 6
+SOLVER_KEYS = ("border_px", "min_depth_m", "residual_floor_px", "reweights")
+BATCH_PAIRS = 64  # pairs solved together (memory: about 20 MB of rows at 64x96)
+
+
+def solver_settings(model_cfg) -> dict:
+    """The solver's settings from a ``[model]`` config (``prior_*``): the keyword arguments of
+    :func:`motion_from_flow`."""
+    return {
+        "border_px": model_cfg.prior_border_px,
+        "min_depth_m": model_cfg.prior_min_depth_m,
+        "residual_floor_px": model_cfg.prior_residual_floor_px,
+        "reweights": model_cfg.prior_reweights,
+    }
+
+
+def check_solver_settings(settings: Mapping | None) -> dict:
+    """The settings as a dict with exactly :data:`SOLVER_KEYS`, or ValueError naming what is wrong."""
+    if settings is None or set(settings) != set(SOLVER_KEYS):
+        raise ValueError(f"the prior's solver settings need the keys {', '.join(SOLVER_KEYS)}. Received: {settings!r}")
+    return {k: settings[k] for k in SOLVER_KEYS}
+
+
+def _rows(x, y, inv_z, fx: float, fy: float):
+    """The (..., 6) rows of ``du`` and ``dv`` (module doc) for pixels at normalised ``x, y`` with ``1 / Z``."""
+    zero = np.zeros_like(x)
+    rows_u = fx * np.stack([-inv_z, zero, x * inv_z, x * y, -(1.0 + x * x), y], axis=-1)
+    rows_v = fy * np.stack([zero, -inv_z, y * inv_z, 1.0 + y * y, -x * y, -x], axis=-1)
+    return rows_u, rows_v
+
+
+def _solve(rows_u, rows_v, du, dv, weight_u, weight_v, enough):
+    """The weighted least-squares solution ``(B, 6)`` through the normal equations; zero where not ``enough``."""
+    wu, wv = rows_u * weight_u[..., None], rows_v * weight_v[..., None]
+    normal = np.matmul(wu.transpose(0, 2, 1), rows_u) + np.matmul(wv.transpose(0, 2, 1), rows_v)
+    rhs = np.einsum("npi,np->ni", wu, du) + np.einsum("npi,np->ni", wv, dv)
+    normal[~enough] = np.eye(POSE_SIZE)  # zero motion rather than a singular system
+    rhs[~enough] = 0.0
+    return np.linalg.solve(normal, rhs[..., None])[..., 0]
+
+
+def _reweighted_solution(rows_u, rows_v, du, dv, mask, enough, reweights: int, floor: float):
+    """The solution reweighted ``reweights`` times by ``1 / max(|residual|, floor)`` per row (module doc)."""
+    theta = _solve(rows_u, rows_v, du, dv, mask, mask, enough)
+    for _ in range(reweights):
+        res_u = np.einsum("npi,ni->np", rows_u, theta) - du
+        res_v = np.einsum("npi,ni->np", rows_v, theta) - dv
+        weight_u = mask / np.square(np.maximum(np.abs(res_u), floor))
+        weight_v = mask / np.square(np.maximum(np.abs(res_v), floor))
+        theta = _solve(rows_u, rows_v, du, dv, weight_u, weight_v, enough)
+    return theta
+
+
+def motions_from_flow(
+    flow: np.ndarray,
+    depth_m: np.ndarray,
+    camera: np.ndarray,
+    *,
+    min_depth_m: float,
+    border_px: int,
+    reweights: int,
+    residual_floor_px: float,
+) -> np.ndarray:
+    """Each pair's motion ``(N, 6)`` float64 from its flow ``(N, H, W, 2)`` (pixels, first frame to second), its
+    first frame's depth ``(N, H, W)`` (metres) and the camera ``[fx, fy, cx, cy]`` (pixels of that size). A pair
+    with fewer than six pixels with depth gets zero motion."""
+    flow = np.asarray(flow)
+    depth_m = np.asarray(depth_m)
+    if flow.ndim != 4 or flow.shape[-1] != 2 or depth_m.shape != flow.shape[:3]:
+        raise ValueError(f"expected flow (N, H, W, 2) and depth (N, H, W). Received: {flow.shape} and {depth_m.shape}")
+    n, h, w = depth_m.shape
+    fx, fy, cx, cy = (float(c) for c in camera)
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    inside = ((u >= border_px) & (u < w - border_px) & (v >= border_px) & (v < h - border_px)).reshape(-1)
+    x, y = ((u - cx) / fx).reshape(-1), ((v - cy) / fy).reshape(-1)
+    out = np.zeros((n, POSE_SIZE))
+    floor = float(residual_floor_px)
+    for start in range(0, n, BATCH_PAIRS):
+        z = depth_m[start : start + BATCH_PAIRS].reshape(-1, h * w).astype(np.float64)
+        f = flow[start : start + BATCH_PAIRS].reshape(-1, h * w, 2).astype(np.float64)
+        du, dv = f[..., 0], f[..., 1]
+        valid = (z > min_depth_m) & inside & np.isfinite(du) & np.isfinite(dv)
+        inv_z = np.where(valid, 1.0 / np.where(valid, z, 1.0), 0.0)
+        du, dv = np.where(valid, du, 0.0), np.where(valid, dv, 0.0)
+        xb, yb = np.broadcast_to(x, z.shape), np.broadcast_to(y, z.shape)
+        rows_u, rows_v = _rows(xb, yb, inv_z, fx, fy)  # (B, HW, 6)
+        enough = valid.sum(axis=1) >= POSE_SIZE
+        theta = _reweighted_solution(rows_u, rows_v, du, dv, valid.astype(np.float64), enough, reweights, floor)
+        out[start : start + BATCH_PAIRS] = theta
+    return out
+
+
+def motion_from_flow(flow: np.ndarray, depth_m: np.ndarray, camera: np.ndarray, **settings) -> np.ndarray:
+    """One pair's motion ``(6,)``: :func:`motions_from_flow` of ``flow (H, W, 2)`` and ``depth_m (H, W)``."""
+    return motions_from_flow(np.asarray(flow)[None], np.asarray(depth_m)[None], camera, **settings)[0]

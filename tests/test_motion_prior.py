@@ -1,0 +1,292 @@
+"""model.motion_prior = "flow_depth" (a deviation): the least-squares motion of each pair from its flow and depth,
+which the rgbd and fused networks correct.
+
+The solver is checked against the exact flow of known motions (computed here with scipy, not the kit), its
+mirror symmetry (what the flip augmentation relies on), on real TUM frames through the frame cache, and the
+networks against it: untrained, a network outputs exactly the prior.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import keras
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from paper_repro import data
+from paper_repro.config import AugmentConfig, load_experiment
+from paper_repro.data.dataset import PRIOR, REVERSE_PRIOR
+from paper_repro.data.flow import flip_flow
+from paper_repro.data.prior import motion_from_flow, motions_from_flow, solver_settings
+from paper_repro.errors import ConfigError, ModelError
+from paper_repro.models import (
+    InferenceNetwork,
+    build_model,
+    initialize_from_pretrained,
+    initialize_pose_from,
+    set_input_statistics,
+)
+from paper_repro.train.run_folder import scores_start, training_settings
+from paper_repro.tum.layout import sequence_camera
+
+from .conftest import REPO, TINY, TINY_HW
+
+BASE = REPO / "experiments" / "base.toml"
+SOLVER = {"min_depth_m": 0.1, "border_px": 3, "reweights": 3, "residual_floor_px": 0.3}
+H, W, FX, FY, CX, CY = 64, 96, 79.0, 70.0, 46.0, 33.5
+CAMERA = np.array([FX, FY, CX, CY])
+
+
+def _exact_flow(motion: np.ndarray, depth: np.ndarray, camera=CAMERA) -> np.ndarray:
+    """The flow ``(H, W, 2)`` of frame 1's points seen from the second camera ``T_1^-1 T_2 = motion``."""
+    fx, fy, cx, cy = camera
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    p1 = np.stack([(u - cx) / fx * depth, (v - cy) / fy * depth, depth], axis=-1)
+    rot = Rotation.from_rotvec(motion[3:]).as_matrix()
+    p2 = (p1 - motion[:3]) @ rot  # R^T (P - t), row vectors
+    return np.stack([fx * p2[..., 0] / p2[..., 2] + cx - u, fy * p2[..., 1] / p2[..., 2] + cy - v], axis=-1)
+
+
+def _scene(rng) -> np.ndarray:
+    depth = rng.uniform(1.0, 3.0, (H, W))
+    depth[:5, :5] = 0.0  # a hole: left out
+    return depth
+
+
+MOTION = np.array([0.012, -0.006, 0.02, 0.004, -0.009, 0.003])  # t (m), rotation vector (rad)
+
+
+def test_motion_from_the_exact_flow_of_a_known_motion(rng):
+    depth = _scene(rng)
+    flow = _exact_flow(MOTION, depth)
+    got = motion_from_flow(flow, depth, CAMERA, **SOLVER)
+    # First order in the motion: the second-order terms are ~1e-4 here.
+    np.testing.assert_allclose(got[:3], MOTION[:3], atol=5e-4)
+    np.testing.assert_allclose(got[3:], MOTION[3:], atol=3e-4)
+    # The other direction's flow gives the opposite motion, to first order.
+    np.testing.assert_allclose(motion_from_flow(-flow, depth, CAMERA, **SOLVER), -MOTION, atol=2e-3)
+
+
+def test_outliers_are_reweighted_away_and_pairs_are_solved_alike_in_a_batch(rng):
+    depth = _scene(rng)
+    flow = _exact_flow(MOTION, depth)
+    spoilt = flow.copy()
+    spoilt[20:40, 30:60] += 4.0  # a tenth of the pixels, 4 px off (an occlusion, a flow error)
+    plain = motion_from_flow(spoilt, depth, CAMERA, **{**SOLVER, "reweights": 0})
+    robust = motion_from_flow(spoilt, depth, CAMERA, **SOLVER)
+    clean = motion_from_flow(flow, depth, CAMERA, **SOLVER)
+    assert np.abs(plain - MOTION).max() > 10 * np.abs(robust - clean).max()
+    np.testing.assert_allclose(robust, clean, atol=2e-4)
+    # A batch (more pairs than one block of the solver) gives each pair's own solution; a pair without depth: zero.
+    motions = [MOTION * s for s in np.linspace(-1.0, 1.0, 70)]
+    flows = np.stack([_exact_flow(m, depth) for m in motions])
+    depths = np.repeat(depth[None], len(motions), axis=0)
+    depths[5] = 0.0
+    batch = motions_from_flow(flows, depths, CAMERA, **SOLVER)
+    assert batch.shape == (70, 6) and not batch[5].any()
+    for k in (0, 37, 69):
+        np.testing.assert_allclose(batch[k], motion_from_flow(flows[k], depth, CAMERA, **SOLVER), atol=1e-12)
+    with pytest.raises(ValueError, match=r"expected flow \(N, H, W, 2\) and depth \(N, H, W\)"):
+        motions_from_flow(flows[:, :, :, :1], depths, CAMERA, **SOLVER)
+
+
+def test_the_mirrored_pair_has_the_mirrored_prior(rng):
+    """What the flip augmentation relies on: mirroring the frames (flow, depth, principal point) gives the prior
+    with the pose's mirror signs, exactly (the problem is the mirrored one), with outliers and all."""
+    depth = _scene(rng)
+    flow = _exact_flow(MOTION, depth) + rng.normal(0.0, 0.2, (H, W, 2))
+    flow[10:30, 5:25] -= 3.0
+    prior = motion_from_flow(flow, depth, CAMERA, **SOLVER)
+    mirrored_camera = np.array([FX, FY, W - 1 - CX, CY])
+    mirrored = motion_from_flow(flip_flow(flow), depth[:, ::-1], mirrored_camera, **SOLVER)
+    np.testing.assert_allclose(mirrored, prior * np.array([-1, 1, 1, 1, -1, -1]), atol=1e-10)
+
+
+def _flow_cfg(tmp, *extra):
+    return load_experiment(
+        BASE,
+        [
+            f'data.root="{tmp}"',
+            f'data.cache_dir="{tmp / "cache"}"',
+            f"data.image_height={H}",
+            f"data.image_width={W}",
+            'data.rgb_input="flow"',
+            'model.motion_prior="flow_depth"',
+            *extra,
+        ],
+    )
+
+
+def test_windows_hand_out_each_pairs_prior_and_augmentation_transforms_it(desk, tmp_path):
+    """On real TUM frames (fr1/desk): the prior of each window pair is the solver's on the cached flow and depth,
+    with fr1's camera; reversed, the reverse flow's with the second frame's depth; mirrored, the mirror signs."""
+    cfg = _flow_cfg(tmp_path)
+    s = data.load_sequence_samples(desk, cfg, name="freiburg1_desk")  # a real TUM folder: its camera by name
+    cache = data.build_frame_cache(s, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
+    inputs = ("rgb", "depth", PRIOR)
+    with pytest.raises(ValueError, match="hold a motion prior: the prior's solver settings need the keys"):
+        data.WindowSource([s], [cache], 2, inputs)
+    source = data.WindowSource([s], [cache], 2, inputs, prior_solver=solver_settings(cfg.model))
+    camera = sequence_camera(desk, "freiburg1_desk").resized(H, W)
+    vector = np.array([camera.fx, camera.fy, camera.cx, camera.cy])
+    depth = np.asarray(cache.depth_units, np.float64) / 5000.0
+    w = source.window_arrays(0, 0)
+    first = s.pair_first[:2]
+    assert w[PRIOR].shape == (2, 6) and w[PRIOR].dtype == np.float32
+    for j, k in enumerate(first):
+        forward = motion_from_flow(np.asarray(cache.flow[k], np.float64), depth[k], vector, **SOLVER)
+        backward = motion_from_flow(np.asarray(cache.flow_reverse[k], np.float64), depth[k + 1], vector, **SOLVER)
+        np.testing.assert_allclose(w[PRIOR][j], forward, rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(w[REVERSE_PRIOR][j], backward, rtol=1e-5, atol=1e-7)
+    # The prior follows the true motion (fr1/desk moves ~1-2 cm and ~1 deg per 10 Hz pair here).
+    assert np.abs(w[PRIOR] - w["pose"]).max() < 0.5 * np.abs(w["pose"]).max()
+    assert REVERSE_PRIOR not in source.window_arrays(0, 0, reverse_flow=False)
+    rev = data.augment_window(w, np.random.default_rng(0), AugmentConfig(reverse_prob=1.0), "rotvec")
+    np.testing.assert_array_equal(rev[PRIOR], w[REVERSE_PRIOR][::-1])
+    np.testing.assert_array_equal(rev[REVERSE_PRIOR], w[PRIOR][::-1])
+    flip = data.augment_window(w, np.random.default_rng(0), AugmentConfig(flip_prob=1.0), "rotvec")
+    np.testing.assert_array_equal(flip[PRIOR], w[PRIOR] * np.array([-1, 1, 1, 1, -1, -1], np.float32))
+
+
+def test_the_prior_needs_flow_and_is_read_only_by_the_networks_it_builds(tmp_path):
+    with pytest.raises(ConfigError, match="needs data.rgb_input = \"flow\". Received: data.rgb_input = 'frames'"):
+        load_experiment(BASE, ['model.motion_prior="flow_depth"'])
+    cfg = _flow_cfg(tmp_path)
+    plain = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, motion_prior="none"))
+    # A trained rgb / depth / imu run stays valid when the prior is switched on; the rgbd and fused ones do not.
+    for modality in ("rgb", "depth", "imu"):
+        assert training_settings(cfg, "fr1", modality) == training_settings(plain, "fr1", modality)
+    for modality in ("rgbd", "fused"):
+        assert training_settings(cfg, "fr1", modality) != training_settings(plain, "fr1", modality)
+    # train.checkpoint_start: read by the networks that have a start worth keeping (trained sources or a prior).
+    keep = load_experiment(REPO / "experiments" / "study.toml", ["train.checkpoint_start=false"])
+    score = dataclasses.replace(keep, train=dataclasses.replace(keep.train, checkpoint_start=True))
+    for modality in ("rgb", "depth", "imu"):
+        assert not scores_start(score, modality)
+        assert training_settings(keep, "fr1", modality) == training_settings(score, "fr1", modality)
+    for modality in ("rgbd", "fused"):
+        assert scores_start(score, modality) and not scores_start(keep, modality)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return load_experiment(BASE, [*TINY, 'data.rgb_input="flow"', 'model.motion_prior="flow_depth"'])
+
+
+def _net(cfg, modality, **changes):
+    return build_model(
+        dataclasses.replace(cfg.model, **changes),
+        image_height=TINY_HW[0],
+        image_width=TINY_HW[1],
+        imu_samples=10,
+        modality=modality,
+        rgb_input="flow",
+    )
+
+
+def _x(rng, modality_inputs, batch=2, steps=3):
+    h, w = TINY_HW
+    every = {
+        "rgb": rng.normal(0, 2, (batch, steps, h, w, 2)),
+        "depth": rng.uniform(0.5, 4, (batch, steps, h, w, 2)),
+        "imu": rng.normal(0, 1, (batch, steps, 10, 6)),
+        "prior": rng.normal(0, 0.02, (batch, steps, 6)),
+    }
+    return {k: every[k].astype(np.float32) for k in modality_inputs}
+
+
+def _randomise(model, rng, skip=()):
+    for v in model.weights:
+        if any(s in v.path for s in skip):
+            continue
+        value = rng.normal(0, 0.1, v.shape)
+        if "variance" in v.path or v.path.endswith("/std"):
+            value = np.abs(value) + 0.5
+        v.assign(value.astype(np.float32))
+
+
+def test_an_untrained_network_outputs_the_prior_and_a_trained_one_corrects_it(tiny, rng, tmp_path):
+    rgb, rgbd, fused = (_net(tiny, m) for m in ("rgb", "rgbd", "fused"))
+    assert rgb.input_names == ("rgb",) and rgb.motion_prior == "none"  # the prior needs depth too
+    assert rgbd.input_names == ("rgb", "depth", "prior") and fused.input_names == ("rgb", "depth", "imu", "prior")
+    pose_mean, pose_std = np.full(6, 0.01), np.full(6, 0.02)
+    set_input_statistics(fused, pose_mean=pose_mean, pose_std=pose_std)
+    # The head's correction has mean zero; the prior enters the pose LSTM standardised by the motion's statistics.
+    np.testing.assert_array_equal(fused.get_layer("pose").mean.numpy(), np.zeros(6))
+    np.testing.assert_allclose(fused.get_layer("prior_normalization").mean.numpy(), pose_mean)
+    x = _x(rng, fused.input_names)
+    out = keras.ops.convert_to_numpy(fused(x, training=False))
+    np.testing.assert_array_equal(out, x["prior"])  # the head starts at zero: the prior, exactly
+    _randomise(fused, rng)
+    out = keras.ops.convert_to_numpy(fused(x, training=False))
+    shifted = keras.ops.convert_to_numpy(fused({**x, "prior": x["prior"] + 0.01}, training=False))
+    assert not np.allclose(out, x["prior"]) and not np.allclose(shifted - out, 0.01)  # the LSTM reads the prior
+    fused.save(tmp_path / "fused.keras")
+    loaded = keras.models.load_model(tmp_path / "fused.keras", compile=False)
+    assert loaded.motion_prior == "flow_depth" and loaded.prior_solver == solver_settings(tiny.model)
+    np.testing.assert_array_equal(keras.ops.convert_to_numpy(loaded(x, training=False)), out)
+    with pytest.raises(ModelError, match="does not compute"):
+        InferenceNetwork(fused, "float32")
+
+
+def test_a_fused_network_with_a_prior_starts_as_the_rgbd_one(tiny, rng):
+    rgbd, imu, fused = (_net(tiny, m) for m in ("rgbd", "imu", "fused"))
+    _randomise(rgbd, rng)
+    _randomise(imu, rng)
+    initialize_from_pretrained(fused, {"rgb": rgbd, "depth": rgbd, "imu": imu})
+    copied = initialize_pose_from(fused, rgbd)
+    assert "prior_normalization/std" in copied
+    x = _x(rng, fused.input_names)
+    expected = keras.ops.convert_to_numpy(rgbd({k: x[k] for k in rgbd.input_names}, training=False))
+    for scale in (1.0, 30.0):  # whatever the IMU holds
+        out = keras.ops.convert_to_numpy(fused({**x, "imu": x["imu"] * scale}, training=False))
+        np.testing.assert_allclose(out, expected, rtol=1e-4, atol=1e-6)
+    without = _net(tiny, "rgbd", motion_prior="none")
+    with pytest.raises(ModelError, match="motion_prior 'flow_depth' against 'none'"):
+        initialize_pose_from(fused, without)
+
+
+@pytest.mark.parametrize(
+    ("modality", "changes", "rgb_input", "expected"),
+    [
+        ("rgbd", {"motion_prior": "ransac"}, "flow", "motion_prior must be one of none, flow_depth"),
+        ("rgbd", {}, "frames", "needs a modality with both .* and rgb_input='flow'"),
+        ("rgbd", {"prior_reweights": None}, "flow", None),
+    ],
+)
+def test_bad_prior_arguments_are_clear_errors(tiny, modality, changes, rgb_input, expected):
+    if expected is None:  # a solver without one of its settings
+        from paper_repro.models import OdometryModel
+
+        config = _net(tiny, "rgbd").get_config()
+        del config["prior_solver"]["reweights"]
+        with pytest.raises(ModelError, match="solver settings need the keys border_px, min_depth_m"):
+            OdometryModel.from_config(config)
+        return
+    with pytest.raises(ModelError, match=expected):
+        build_model(
+            dataclasses.replace(tiny.model, **changes),
+            image_height=TINY_HW[0],
+            image_width=TINY_HW[1],
+            imu_samples=10,
+            modality=modality,
+            rgb_input=rgb_input,
+        )
+
+
+def test_a_resumed_run_reads_back_its_starts_score(tmp_path):
+    """train.checkpoint_start: a run resumed after a kill keeps the start it scored before its first epoch (the
+    start's weights are gone from the model by then); scoring again would need a model, and none is given here."""
+    from paper_repro.train.loop import START_WEIGHTS, _score_start
+
+    record = {"val_loss": 3.1e-4, "val_ate_m": 0.145}
+    (tmp_path / "start.json").write_text(json.dumps(record))
+    (tmp_path / START_WEIGHTS).write_bytes(b"weights")
+    assert _score_start(None, None, None, None, tmp_path, initial=2) == record
+    (tmp_path / START_WEIGHTS).unlink()  # a record without its weights is not a start to keep: scored again
+    with pytest.raises(AttributeError):
+        _score_start(None, None, None, None, tmp_path, initial=2)
