@@ -112,6 +112,32 @@ def test_windowed_float32_on_flow_is_the_keras_model(tiny, rng, fusion):
     np.testing.assert_allclose(network.windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
 
 
+@pytest.mark.parametrize(("modality", "fusion"), [("rgbd", "late"), ("fused", "late"), ("fused", "early")])
+def test_a_network_with_a_motion_prior_is_the_keras_model_in_both_modes(tiny, rng, modality, fusion):
+    """model.motion_prior: the "prior" input is a pose-LSTM feature and is added to the head's output."""
+    model = _model(
+        tiny, modality, rgb_input="flow", rgbd_fusion=fusion, early_depth_scale=100.0, motion_prior="flow_depth"
+    )
+    network = InferenceNetwork(model, "float32")
+    assert network.input_names == (*MODALITY_INPUTS[modality], "prior")
+    assert network.prior_solver == model.prior_solver is not None  # prediction solves the prior as training did
+    x = _inputs(rng, modality, 3)
+    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
+    x["prior"] = rng.normal(0, 0.02, (2, 3, 6)).astype(np.float32)
+    want = _keras(model, x)
+    np.testing.assert_allclose(network.windowed(x), want, rtol=RTOL, atol=ATOL)
+    stream = StreamingOdometry(network, batch_size=2)
+    poses = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(3)], axis=1)
+    np.testing.assert_allclose(poses, want, rtol=RTOL, atol=ATOL)
+    # The prior is added: moving it by d moves the output by d plus what the LSTM feature makes of it.
+    shifted = dict(x, prior=x["prior"] + 0.01)
+    assert np.abs(network.windowed(shifted).numpy() - want).max() > 1e-3
+    with pytest.raises(ModelError, match="prior"):
+        network.windowed({k: v for k, v in x.items() if k != "prior"})
+    bf16 = InferenceNetwork(model, "bfloat16").windowed(x).numpy()
+    assert np.abs(bf16 - want).max() < 0.05 * np.abs(want).max()
+
+
 def test_both_weight_layouts_compute_the_same_function(tiny, rng):
     model = _model(tiny, "fused")
     x = _inputs(rng, "fused", 7)
@@ -345,17 +371,25 @@ def test_inference_model_per_policy(tiny):
         inference_policy(model, "float64")
 
 
-def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys):
+@pytest.mark.parametrize("prior", [False, True], ids=["frames", "flow_with_prior"])
+def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys, prior):
     from paper_repro.cli import main
     from paper_repro.tum.files import read_trajectory
 
-    model = _model(tiny, "rgbd")
+    data_cfg = dataclasses.replace(tiny.data, cache_dir=str(tmp_path))
+    if prior:  # model.motion_prior on a real TUM folder: the prior is solved with the fr1 camera it names
+        data_cfg = dataclasses.replace(data_cfg, rgb_input="flow")
+        model = _model(tiny, "rgbd", rgb_input="flow", motion_prior="flow_depth")
+        model.get_layer("pose_head").kernel.assign(np.zeros(model.get_layer("pose_head").kernel.shape))
+    else:
+        model = _model(tiny, "rgbd")
     folder = tmp_path / "models"
     folder.mkdir()
     model.save(folder / "model.keras")
-    write_resolved(
-        dataclasses.replace(tiny, data=dataclasses.replace(tiny.data, cache_dir=str(tmp_path))), folder / "config.toml"
-    )
+    cfg = dataclasses.replace(tiny, data=data_cfg)
+    if prior:
+        cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, motion_prior="flow_depth"))
+    write_resolved(cfg, folder / "config.toml")
     trajectories = {}
     for policy in ("trained", "bfloat16"):
         out = tmp_path / f"{policy}.txt"

@@ -3,8 +3,8 @@ from __future__ import annotations
 import pytest
 
 from paper_repro.errors import PaperReproError
-from paper_repro.tum.layout import sequence_dir
-from paper_repro.tum.sequences import get_sequence
+from paper_repro.tum.layout import SYNTH_METADATA, sequence_camera, sequence_dir
+from paper_repro.tum.sequences import CAMERAS, get_sequence
 
 
 def test_finds_plain_and_archive_names(tmp_path):
@@ -52,3 +52,19 @@ def test_atomic_outputs_get_normal_permissions(tmp_path):
         assert ((tmp_path / "c").stat().st_mode & 0o777) == 0o755
     finally:
         os.umask(mask)
+
+
+def test_the_camera_of_a_folder(tmp_path):
+    # registered names, then TUM's freiburg<N> / fr<N> convention for folders the registry does not list
+    assert sequence_camera(tmp_path, "freiburg2_desk") == CAMERAS["fr2"]
+    assert sequence_camera(tmp_path, "fr1_desk_first9") == CAMERAS["fr1"]
+    assert sequence_camera(tmp_path, "rgbd_dataset_freiburg3_my_excerpt") == CAMERAS["fr3"]
+    for name in ("my_room", "fr4_desk", "fr12_x", "afr1_desk"):
+        with pytest.raises(PaperReproError, match=f"{tmp_path}: cannot tell which camera"):
+            sequence_camera(tmp_path, name)
+    # a synthetic folder's synth.json wins over its name
+    (tmp_path / SYNTH_METADATA).write_text('{"camera": {"name": "fr3"}}')
+    assert sequence_camera(tmp_path, "fr1_anything") == CAMERAS["fr3"]
+    (tmp_path / SYNTH_METADATA).write_text('{"camera": "fr9"}')
+    with pytest.raises(PaperReproError, match="camera 'fr9' is not one of"):
+        sequence_camera(tmp_path, "fr1_anything")

@@ -10,14 +10,15 @@ What is computed is the Keras model's function at inference (dropout off), layer
 
 - convolutions with batch normalisation folded into their kernel and bias (float32 arithmetic, then cast), so
   one convolution and one bias add per layer; "same" padding; ReLU after every layer but the last;
-- the feature reduction (flatten or average pooling), the IMU encoder's LSTM, the concatenation;
+- the feature reduction (flatten or average pooling), the IMU encoder's LSTM, the concatenation (with
+  ``model.motion_prior``, the prior input standardised between the image and IMU features);
 - the stacked pose LSTM. For a window of ``T`` pairs, the input projection of every layer is computed for the
   whole window as one matrix product, ``(B * T, F) @ (F, 4U)``, so each input weight is read once per window;
   then the small recurrent part ``h @ (U, 4U)`` step by step. (Keras' LSTM on a CPU multiplies the input by
   the kernel step by step, reading the 143,488 x 4,000 kernel of the paper's fused network ``T`` times.)
   The LSTM weights may be stored transposed, ``(4U, F)`` (``weight_layout``, :data:`WEIGHT_LAYOUTS`): the
   same products with oneDNN reading the weights in the other order.
-- the pose head and the de-standardisation, in float32.
+- the pose head and the de-standardisation, in float32 (with a motion prior, plus the prior).
 
 In ``bfloat16`` the matrix products and convolutions take bfloat16 operands (oneDNN accumulates in float32
 and rounds the result); the LSTM gates, the cell and hidden state, the LSTM biases, the pose head and the
@@ -46,8 +47,9 @@ import numpy as np
 import tensorflow as tf
 
 from paper_repro.errors import ModelError
+from paper_repro.modalities import PRIOR_INPUT
 from paper_repro.models.inference_weights import ConvWeights, LSTMWeights, WeightStore, float32_value
-from paper_repro.models.odometry import ENCODER_NAMES, RGB_INPUT_CHANNELS, STATISTICS_NAMES, OdometryModel
+from paper_repro.models.odometry import ENCODER_NAMES, POSE_SIZE, RGB_INPUT_CHANNELS, STATISTICS_NAMES, OdometryModel
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # How the LSTM weights are stored: "ab" (F, 4U) as Keras holds them, "ba" (4U, F) multiplied with transpose_b.
@@ -78,11 +80,6 @@ class InferenceNetwork:
     def __init__(self, model, dtype: str = "bfloat16", *, jit_compile: bool = False, weight_layout: str = "auto"):
         if not isinstance(model, OdometryModel):
             raise ModelError(f"expected a paper_repro OdometryModel. Received: {type(model).__name__}")
-        if getattr(model, "motion_prior", "none") != "none":
-            raise ModelError(
-                f"{model.name} has a motion prior (motion_prior={model.motion_prior!r}), which this inference path "
-                "does not compute; run it through the Keras model (paper-repro odometry / predict)"
-            )
         if dtype not in INFERENCE_DTYPES:
             raise ModelError(f"dtype must be one of {', '.join(INFERENCE_DTYPES)}. Received: dtype={dtype!r}")
         if weight_layout not in WEIGHT_LAYOUTS:
@@ -95,6 +92,7 @@ class InferenceNetwork:
         self.jit_compile = bool(jit_compile)
         self.modality = model.modality
         self.input_names = tuple(model.input_names)
+        self.motion_prior, self.prior_solver = model.motion_prior, model.prior_solver  # the prior solved as trained
         self.image_height, self.image_width = model.image_height, model.image_width
         self.imu_samples = model.imu_samples
         self.feature_reduction = model.feature_reduction
@@ -126,6 +124,13 @@ class InferenceNetwork:
             weights.lstm(model.get_layer(f"pose_lstm_{i + 1}"), f"pose_lstm_{i + 1}")
             for i in range(model.pose_lstm_layers)
         ]
+        # model.motion_prior: the prior's motion (an input, solved outside the network as for the Keras model) is
+        # standardised into a pose-LSTM feature after the image features and added to the de-standardised head.
+        self._prior_mean = self._prior_std = None
+        if PRIOR_INPUT in self.input_names:
+            stats = model.get_layer(STATISTICS_NAMES["prior"])
+            self._prior_mean = weights.keep(float32_value(stats.mean), "prior_mean")
+            self._prior_std = weights.keep(float32_value(stats.std), "prior_std")
         head = model.get_layer("pose_head")
         self._head_kernel = weights.keep(float32_value(head.kernel), "pose_head_kernel")
         self._head_bias = weights.keep(float32_value(head.bias), "pose_head_bias")
@@ -184,6 +189,8 @@ class InferenceNetwork:
         for key in self._convs:
             h, w, c = self._map_size(key)
             sizes[key] = h * w * c if self.feature_reduction == "flatten" else c
+        if self._prior_mean is not None:
+            sizes[PRIOR_INPUT] = POSE_SIZE
         if self._imu_lstm:
             sizes["imu"] = self._imu_lstm[-1].units
         return sizes
@@ -209,6 +216,8 @@ class InferenceNetwork:
     def _input_shape(self, key: str) -> tuple[int, ...]:
         if key == "imu":
             return (self.imu_samples, 6)
+        if key == PRIOR_INPUT:
+            return (POSE_SIZE,)
         return (self.image_height, self.image_width, RGB_INPUT_CHANNELS[self.rgb_input] if key == "rgb" else 2)
 
     def _features(self, inputs: Mapping[str, tf.Tensor]) -> tf.Tensor:
@@ -237,6 +246,8 @@ class InferenceNetwork:
             else:
                 x = tf.cast(tf.reduce_mean(tf.cast(x, tf.float32), axis=(1, 2)), cdt)
             parts.append(x)
+        if self._prior_mean is not None:
+            parts.append(tf.cast((inputs[PRIOR_INPUT] - self._prior_mean) / self._prior_std, cdt))
         if self._imu_lstm:
             x = tf.cast((inputs["imu"] - self._imu_mean) / self._imu_std, cdt)
             n = tf.shape(x)[0]
@@ -279,6 +290,8 @@ class InferenceNetwork:
             new_state += [h, c]
         hidden = tf.reshape(tf.cast(x, tf.float32), (-1, self._pose_lstm[-1].units))
         pose = (tf.matmul(hidden, self._head_kernel) + self._head_bias) * self._pose_std + self._pose_mean
+        if self._prior_mean is not None:
+            pose = pose + tf.reshape(inputs[PRIOR_INPUT], (-1, POSE_SIZE))
         return tf.reshape(pose, (batch, steps, 6)), tuple(new_state)
 
     # ----------------------------------------------------------------------------------------------------

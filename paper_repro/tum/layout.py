@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 
 from paper_repro.errors import PaperReproError
@@ -38,9 +39,14 @@ def sequence_dir(root: str | os.PathLike, name: str) -> Path:
     )
 
 
+# TUM's own naming: every sequence of a Kinect is freiburg<N>_..., whose calibration is the camera fr<N>.
+_CAMERA_IN_NAME = re.compile(r"^(?:rgbd_dataset_)?(?:freiburg|fr)([123])(?:[_/]|$)")
+
+
 def sequence_camera(folder: str | os.PathLike, name: str):
     """The pinhole camera of a sequence folder: a synthetic sequence names it in ``synth.json``; a TUM
-    sequence's camera comes from the registry."""
+    sequence's camera comes from the registry, or, for a folder of TUM data the registry does not list (an
+    excerpt, a renamed copy), from the ``freiburg<N>`` / ``fr<N>`` its name starts with, as TUM names them."""
     meta = Path(folder) / SYNTH_METADATA
     if meta.is_file():
         camera = json.loads(meta.read_text()).get("camera")
@@ -48,4 +54,14 @@ def sequence_camera(folder: str | os.PathLike, name: str):
         if key not in CAMERAS:
             raise PaperReproError(f"{meta}: camera {key!r} is not one of {', '.join(CAMERAS)}")
         return CAMERAS[key]
-    return get_sequence(name).intrinsics
+    try:
+        return get_sequence(name).intrinsics
+    except PaperReproError:
+        match = _CAMERA_IN_NAME.match(name)
+        if match is None:
+            raise PaperReproError(
+                f"{folder}: cannot tell which camera recorded it; expected a {SYNTH_METADATA} naming the camera, a "
+                "registered TUM sequence name, or a folder name starting with freiburg1/2/3 or fr1/2/3 (TUM's "
+                "convention: the Kinect of fr<N>)"
+            ) from None
+        return CAMERAS[f"fr{match.group(1)}"]
