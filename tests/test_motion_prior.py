@@ -20,7 +20,7 @@ from paper_repro import data
 from paper_repro.config import AugmentConfig, load_experiment
 from paper_repro.data.dataset import PRIOR, REVERSE_PRIOR
 from paper_repro.data.flow import flip_flow
-from paper_repro.data.prior import motion_from_flow, motions_from_flow, solver_settings
+from paper_repro.data.prior import check_solver_settings, motion_from_flow, motions_from_flow, solver_settings
 from paper_repro.errors import ConfigError, ModelError
 from paper_repro.models import (
     InferenceNetwork,
@@ -94,15 +94,49 @@ def test_outliers_are_reweighted_away_and_pairs_are_solved_alike_in_a_batch(rng)
         motions_from_flow(flows[:, :, :, :1], depths, CAMERA, **SOLVER)
 
 
-def test_the_mirrored_pair_has_the_mirrored_prior(rng):
+def test_the_exact_model_recovers_a_fast_step_that_the_first_order_one_misses(rng):
+    """model.prior_iterations: Gauss-Newton on the exact model from the first-order solution. A step of fr1's
+    fastest hand-held motion (6 cm, 6 degrees) is off by centimetres to first order; refined, it is exact (the flow
+    is exactly a rigid motion's), with a hole and outliers reweighted away as before."""
+    fast = np.array([0.04, -0.02, 0.05, 0.03, -0.09, 0.02])
+    depth = _scene(rng)
+    flow = _exact_flow(fast, depth)
+    first = motion_from_flow(flow, depth, CAMERA, **SOLVER)
+    refined = motion_from_flow(flow, depth, CAMERA, **SOLVER, iterations=4)
+    assert np.abs(first - fast).max() > 5e-3
+    np.testing.assert_allclose(refined, fast, atol=1e-6)
+    spoilt = flow.copy()
+    spoilt[20:30, 30:50] += 4.0  # outliers: down-weighted, not ignored (the residual floor)
+    np.testing.assert_allclose(motion_from_flow(spoilt, depth, CAMERA, **SOLVER, iterations=4), fast, atol=2e-4)
+    # In a batch, each pair refined on its own; a pair without depth stays zero.
+    flows = np.stack([flow, _exact_flow(MOTION, depth), flow])
+    depths = np.stack([depth, depth, np.zeros_like(depth)])
+    batch = motions_from_flow(flows, depths, CAMERA, **SOLVER, iterations=4)
+    np.testing.assert_allclose(batch[0], refined, atol=1e-12)
+    np.testing.assert_allclose(batch[1], MOTION, atol=1e-6)
+    assert not batch[2].any()
+
+
+def test_solver_settings_are_checked_and_an_older_networks_lack_of_iterations_reads_as_none():
+    assert check_solver_settings(SOLVER)["iterations"] == 0  # saved before model.prior_iterations existed
+    assert check_solver_settings({**SOLVER, "iterations": 3})["iterations"] == 3
+    with pytest.raises(ValueError, match="need the keys border_px, min_depth_m, residual_floor_px, reweights"):
+        check_solver_settings({**SOLVER, "sweeps": 2})
+    with pytest.raises(ValueError, match="need the keys"):
+        check_solver_settings(None)
+
+
+@pytest.mark.parametrize("iterations", [0, 3])
+def test_the_mirrored_pair_has_the_mirrored_prior(rng, iterations):
     """What the flip augmentation relies on: mirroring the frames (flow, depth, principal point) gives the prior
-    with the pose's mirror signs, exactly (the problem is the mirrored one), with outliers and all."""
+    with the pose's mirror signs, exactly (the problem is the mirrored one), with outliers and all, with or
+    without the exact model's refinement."""
     depth = _scene(rng)
     flow = _exact_flow(MOTION, depth) + rng.normal(0.0, 0.2, (H, W, 2))
     flow[10:30, 5:25] -= 3.0
-    prior = motion_from_flow(flow, depth, CAMERA, **SOLVER)
+    prior = motion_from_flow(flow, depth, CAMERA, **SOLVER, iterations=iterations)
     mirrored_camera = np.array([FX, FY, W - 1 - CX, CY])
-    mirrored = motion_from_flow(flip_flow(flow), depth[:, ::-1], mirrored_camera, **SOLVER)
+    mirrored = motion_from_flow(flip_flow(flow), depth[:, ::-1], mirrored_camera, **SOLVER, iterations=iterations)
     np.testing.assert_allclose(mirrored, prior * np.array([-1, 1, 1, 1, -1, -1]), atol=1e-10)
 
 
@@ -150,6 +184,32 @@ def test_windows_hand_out_each_pairs_prior_and_augmentation_transforms_it(desk, 
     np.testing.assert_array_equal(rev[REVERSE_PRIOR], w[PRIOR][::-1])
     flip = data.augment_window(w, np.random.default_rng(0), AugmentConfig(flip_prob=1.0), "rotvec")
     np.testing.assert_array_equal(flip[PRIOR], w[PRIOR] * np.array([-1, 1, 1, 1, -1, -1], np.float32))
+
+
+def test_priors_kept_on_disk_are_read_back_and_keyed_by_the_solver(desk, tmp_path):
+    """prior_cache_dir (data.cache_dir): a second source with the same flow, depth, camera and settings reads the
+    kept priors (the file is not rewritten); other settings are solved again into a file of their own."""
+    cfg = _flow_cfg(tmp_path)
+    s = data.load_sequence_samples(desk, cfg, name="freiburg1_desk")
+    cache = data.build_frame_cache(s, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
+    inputs = ("rgb", "depth", PRIOR)
+    solver = solver_settings(cfg.model)
+    plain = data.WindowSource([s], [cache], 2, inputs, prior_solver=solver).window_arrays(0, 0)
+    kept_dir = tmp_path / "kept"
+    first = data.WindowSource([s], [cache], 2, inputs, prior_solver=solver, prior_cache_dir=kept_dir)
+    (path,) = (kept_dir / "priors").glob("freiburg1_desk-*.npz")
+    stamp = path.stat().st_mtime_ns
+    again = data.WindowSource([s], [cache], 2, inputs, prior_solver=solver, prior_cache_dir=kept_dir)
+    assert path.stat().st_mtime_ns == stamp
+    for source in (first, again):
+        w = source.window_arrays(0, 0)
+        np.testing.assert_array_equal(w[PRIOR], plain[PRIOR])
+        np.testing.assert_array_equal(w[REVERSE_PRIOR], plain[REVERSE_PRIOR])
+    other = data.WindowSource(
+        [s], [cache], 2, inputs, prior_solver={**solver, "iterations": 2}, prior_cache_dir=kept_dir
+    )
+    assert len(list((kept_dir / "priors").glob("*.npz"))) == 2
+    assert not np.array_equal(other.window_arrays(0, 0)[PRIOR], plain[PRIOR])
 
 
 def test_the_prior_needs_flow_and_is_read_only_by_the_networks_it_builds(tmp_path):
@@ -229,8 +289,9 @@ def test_an_untrained_network_outputs_the_prior_and_a_trained_one_corrects_it(ti
     loaded = keras.models.load_model(tmp_path / "fused.keras", compile=False)
     assert loaded.motion_prior == "flow_depth" and loaded.prior_solver == solver_settings(tiny.model)
     np.testing.assert_array_equal(keras.ops.convert_to_numpy(loaded(x, training=False)), out)
-    with pytest.raises(ModelError, match="does not compute"):
-        InferenceNetwork(fused, "float32")
+    # The inference path of REPRODUCE.md section 8 takes the prior as an input too (tests/test_inference.py).
+    fast = InferenceNetwork(fused, "float32").windowed(x)
+    np.testing.assert_allclose(keras.ops.convert_to_numpy(fast), out, rtol=1e-4, atol=1e-6)
 
 
 def test_a_fused_network_with_a_prior_starts_as_the_rgbd_one(tiny, rng):

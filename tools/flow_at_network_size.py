@@ -8,7 +8,7 @@ frames, resized: :class:`paper_repro.data.flow.FlowComputer`) and, for compariso
 themselves, are turned into a motion with no learning: the first-order (small-motion) flow of a rigid scene is
 linear in the motion given each pixel's depth (the first frame's, resized as the networks get it), so a
 least-squares fit over every pixel with depth, reweighted against outliers, gives the pair's motion
-(:func:`paper_repro.models.prior.motion_from_flow`, the ``[model]`` ``prior_*`` settings; the same solver is
+(:func:`paper_repro.data.prior.motion_from_flow`, the ``[model]`` ``prior_*`` settings; the same solver is
 the networks' prior under ``model.motion_prior = "flow_depth"``). The chained
 trajectory is scored like a network's (:func:`paper_repro.evaluate.evaluate_trajectory`,
 :func:`paper_repro.budget.decompose`), with zero motion beside it. Writes ``flow_least_squares.json``. A diagnostic

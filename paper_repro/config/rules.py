@@ -170,6 +170,7 @@ RULES: dict[str, Rule] = {
     "model.prior_border_px": NON_NEGATIVE,
     "model.prior_reweights": NON_NEGATIVE,
     "model.prior_residual_floor_px": POSITIVE,
+    "model.prior_iterations": NON_NEGATIVE,
 }
 # Arrays of a fixed length: [min, max] ranges (min <= max) and 3-vectors
 PAIRS = (

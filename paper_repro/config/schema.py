@@ -342,12 +342,14 @@ class ModelConfig:
     # A deviation (REPRODUCE.md section 7): "flow_depth" gives the rgbd and fused networks (on flow) the pair's
     # least-squares motion from its flow and depth, which they correct (paper_repro.models.prior); "none": the paper.
     # The prior_* settings are that solver's: pixels with less depth and this close to the edge are left out, the
-    # solution is reweighted this many times against outliers, residuals below the floor weigh alike.
+    # solution is reweighted this many times against outliers, residuals below the floor weigh alike, then refined
+    # by prior_iterations Gauss-Newton steps on the exact (not first-order) rigid model.
     motion_prior: MotionPrior = "none"
     prior_min_depth_m: float = 0.1
     prior_border_px: int = 3
     prior_reweights: int = 3
     prior_residual_floor_px: float = 0.3
+    prior_iterations: int = 0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -7,13 +7,17 @@ caches (the baselines, prediction's set-up, tests) does not start TensorFlow.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import logging
+import os
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from paper_repro.atomic import atomic_output_path
 from paper_repro.data.frame_cache import FrameCache
 from paper_repro.data.prior import check_solver_settings, motions_from_flow
 from paper_repro.data.samples import SequenceSamples, pair_targets
@@ -30,21 +34,47 @@ REVERSE_PRIOR = "prior_reverse"  # the same for the pair played backwards (the t
 _logger = logging.getLogger(__name__)
 
 
-def sequence_priors(samples: SequenceSamples, cache: FrameCache, solver: Mapping) -> tuple[np.ndarray, np.ndarray]:
+PRIOR_CACHE_VERSION = 1  # bump when the solver's arithmetic changes under the same settings
+
+
+def _prior_cache_path(cache_dir, name: str, arrays, camera: np.ndarray, solver: Mapping) -> Path:
+    """Where a sequence's priors are kept: named by a digest of everything they are solved from."""
+    h = hashlib.sha256(json.dumps([PRIOR_CACHE_VERSION, dict(solver), camera.tolist()], sort_keys=True).encode())
+    for array in arrays:
+        h.update(np.ascontiguousarray(array).tobytes())
+    return Path(cache_dir) / "priors" / f"{name}-{h.hexdigest()[:20]}.npz"
+
+
+def sequence_priors(
+    samples: SequenceSamples, cache: FrameCache, solver: Mapping, cache_dir=None
+) -> tuple[np.ndarray, np.ndarray]:
     """(forward, reverse): ``(F - 1, 6)`` float32, the least-squares motion of each consecutive pair of the cache's
     frames (:func:`paper_repro.data.prior.motions_from_flow`) from frame k's flow to k + 1 and k's depth, and of
     the pair played backwards from the reverse flow and frame k + 1's depth; the sequence's camera scaled to the
-    cached size."""
+    cached size. With ``cache_dir``, kept there (``priors/``) under a digest of the flow, depth, camera and solver
+    settings, and read back by every later run that solves the same."""
     if cache.flow is None or cache.flow_reverse is None:
         raise ValueError(f"{samples.name}: a motion prior is solved from the flow; the frame cache holds none")
     height, width = cache.depth_units.shape[1:3]
     camera = sequence_camera(Path(samples.folder), samples.name).resized(int(height), int(width))
     vector = np.array([camera.fx, camera.fy, camera.cx, camera.cy])
+    path = None
+    if cache_dir is not None:
+        path = _prior_cache_path(
+            cache_dir, samples.name, (cache.flow, cache.flow_reverse, cache.depth_units), vector, solver
+        )
+        if path.is_file():
+            with np.load(path) as kept:
+                return kept["forward"], kept["reverse"]
     depth = np.asarray(cache.depth_units, dtype=np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
     n = len(cache.flow)
-    forward = motions_from_flow(np.asarray(cache.flow), depth[:n], vector, **solver)
-    reverse = motions_from_flow(np.asarray(cache.flow_reverse), depth[1 : n + 1], vector, **solver)
-    return forward.astype(np.float32), reverse.astype(np.float32)
+    forward = motions_from_flow(np.asarray(cache.flow), depth[:n], vector, **solver).astype(np.float32)
+    reverse = motions_from_flow(np.asarray(cache.flow_reverse), depth[1 : n + 1], vector, **solver).astype(np.float32)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_output_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, forward=forward, reverse=reverse)
+    return forward, reverse
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,8 +86,10 @@ class WindowSource:
     window: int
     inputs: tuple[str, ...]
     rotation: str = "rotvec"  # the targets' rotation parameterisation (train.rotation), for frame steps' targets
-    # With "prior" in the inputs (model.motion_prior): the solver's settings; the priors are solved once, here.
+    # With "prior" in the inputs (model.motion_prior): the solver's settings; the priors are solved once, here, and
+    # kept under prior_cache_dir (data.cache_dir) for the next run that solves the same, if it is given.
     prior_solver: Mapping | None = None
+    prior_cache_dir: str | os.PathLike | None = None
     _priors: list = dataclasses.field(default_factory=list, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -68,7 +100,7 @@ class WindowSource:
         except ValueError as error:
             raise ValueError(f"the inputs {self.inputs} hold a motion prior: {error}") from None
         start = time.perf_counter()
-        priors = [sequence_priors(s, self._cache(i), solver) for i, s in enumerate(self.samples)]
+        priors = [sequence_priors(s, self._cache(i), solver, self.prior_cache_dir) for i, s in enumerate(self.samples)]
         pairs = sum(len(f) for f, _ in priors)
         _logger.info(f"solved the motion prior of {pairs} frame pairs in {time.perf_counter() - start:.1f} s")
         object.__setattr__(self, "_priors", priors)

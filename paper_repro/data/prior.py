@@ -20,6 +20,13 @@ extrapolated) gives two rows; the least-squares solution is reweighted ``reweigh
 Solved in float64 through the 6 x 6 normal equations (those of translation and rotation are nearly collinear for
 a distant scene).
 
+The first-order model shrinks or overshoots a step that turns by degrees (fr1's hand-held motion: 4-7 degrees per
+10 Hz step). ``iterations`` Gauss-Newton steps then refine the solution on the exact model: ``P`` is at
+``R^T (P - t)`` in the second camera and projects there, the residual is that pixel motion minus the flow, each
+step reweighted like the first-order solve and taken in the second camera (:func:`_refined_solution`). On a pair
+whose flow is exactly that of a rigid motion it recovers the motion to the solver's precision
+(``tests/test_motion_prior.py``).
+
 Mirroring a pair left-right (the flip augmentation) mirrors this problem exactly (the pixel grid, the border and
 the principal point ``cx -> W - 1 - cx`` with it), so the mirrored pair's prior is the prior with the pose's
 mirror signs; the prior of the pair played backwards is the one solved from the reverse flow and the second
@@ -31,10 +38,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 POSE_SIZE = 6
-SOLVER_KEYS = ("border_px", "min_depth_m", "residual_floor_px", "reweights")
+SOLVER_KEYS = ("border_px", "min_depth_m", "residual_floor_px", "reweights", "iterations")
+# A network saved before the exact model's refinement existed was solved without it.
+SOLVER_DEFAULTS = {"iterations": 0}
 BATCH_PAIRS = 64  # pairs solved together (memory: about 20 MB of rows at 64x96)
+MIN_DEPTH_IN_VIEW_M = 1e-6  # a point the motion would put behind the second camera is clamped here
 
 
 def solver_settings(model_cfg) -> dict:
@@ -45,11 +56,15 @@ def solver_settings(model_cfg) -> dict:
         "min_depth_m": model_cfg.prior_min_depth_m,
         "residual_floor_px": model_cfg.prior_residual_floor_px,
         "reweights": model_cfg.prior_reweights,
+        "iterations": model_cfg.prior_iterations,
     }
 
 
 def check_solver_settings(settings: Mapping | None) -> dict:
-    """The settings as a dict with exactly :data:`SOLVER_KEYS`, or ValueError naming what is wrong."""
+    """The settings as a dict with exactly :data:`SOLVER_KEYS` (those of :data:`SOLVER_DEFAULTS` may be missing),
+    or ValueError naming what is wrong."""
+    if settings is not None:
+        settings = {**SOLVER_DEFAULTS, **settings}
     if settings is None or set(settings) != set(SOLVER_KEYS):
         raise ValueError(f"the prior's solver settings need the keys {', '.join(SOLVER_KEYS)}. Received: {settings!r}")
     return {k: settings[k] for k in SOLVER_KEYS}
@@ -85,6 +100,40 @@ def _reweighted_solution(rows_u, rows_v, du, dv, mask, enough, reweights: int, f
     return theta
 
 
+def _moved_points(theta, points):
+    """``R^T (P - t)`` (B, P, 3): ``points`` (B, P, 3) of the first camera in the second, for the motions ``theta``
+    (B, 6) (module doc)."""
+    rotations = Rotation.from_rotvec(theta[:, 3:]).as_matrix()  # (B, 3, 3)
+    return np.einsum("bpi,bij->bpj", points - theta[:, None, :3], rotations)  # row-wise R^T (P - t)
+
+
+def _compose(theta, step):
+    """The motions whose second-camera points are ``exp(w) Q + t`` for ``step = [t, w]`` (B, 6) and ``Q`` those
+    of ``theta``: ``R' = R exp(-w)``, ``t' = t_theta - R' t``."""
+    rotations = Rotation.from_rotvec(theta[:, 3:]) * Rotation.from_rotvec(step[:, 3:]).inv()
+    out = np.empty_like(theta)
+    out[:, :3] = theta[:, :3] - rotations.apply(step[:, :3])
+    out[:, 3:] = rotations.as_rotvec()
+    return out
+
+
+def _refined_solution(theta, x, y, z, du, dv, mask, enough, iterations: int, floor: float, fx: float, fy: float):
+    """``iterations`` reweighted Gauss-Newton steps on the exact model from ``theta`` (module doc). Each step
+    perturbs the points in the second camera, ``Q -> exp(w) Q + t``: the pixel motion's Jacobian there is minus
+    the first-order rows at ``Q``'s own normalised coordinates and inverse depth."""
+    points = np.stack([x * z, y * z, z], axis=-1)
+    for _ in range(iterations):
+        moved = _moved_points(theta, points)
+        inv_z = mask / np.maximum(moved[..., 2], MIN_DEPTH_IN_VIEW_M)
+        mx, my = moved[..., 0] * inv_z, moved[..., 1] * inv_z
+        res_u, res_v = fx * (mx - x) - du, fy * (my - y) - dv
+        rows_u, rows_v = _rows(mx, my, inv_z, fx, fy)
+        weight_u = mask / np.square(np.maximum(np.abs(res_u), floor))
+        weight_v = mask / np.square(np.maximum(np.abs(res_v), floor))
+        theta = _compose(theta, _solve(rows_u, rows_v, res_u, res_v, weight_u, weight_v, enough))
+    return theta
+
+
 def motions_from_flow(
     flow: np.ndarray,
     depth_m: np.ndarray,
@@ -94,10 +143,12 @@ def motions_from_flow(
     border_px: int,
     reweights: int,
     residual_floor_px: float,
+    iterations: int = 0,
 ) -> np.ndarray:
     """Each pair's motion ``(N, 6)`` float64 from its flow ``(N, H, W, 2)`` (pixels, first frame to second), its
     first frame's depth ``(N, H, W)`` (metres) and the camera ``[fx, fy, cx, cy]`` (pixels of that size). A pair
-    with fewer than six pixels with depth gets zero motion."""
+    with fewer than six pixels with depth gets zero motion. ``iterations`` > 0 refines each solution on the exact
+    model (module doc)."""
     flow = np.asarray(flow)
     depth_m = np.asarray(depth_m)
     if flow.ndim != 4 or flow.shape[-1] != 2 or depth_m.shape != flow.shape[:3]:
@@ -119,7 +170,11 @@ def motions_from_flow(
         xb, yb = np.broadcast_to(x, z.shape), np.broadcast_to(y, z.shape)
         rows_u, rows_v = _rows(xb, yb, inv_z, fx, fy)  # (B, HW, 6)
         enough = valid.sum(axis=1) >= POSE_SIZE
-        theta = _reweighted_solution(rows_u, rows_v, du, dv, valid.astype(np.float64), enough, reweights, floor)
+        mask = valid.astype(np.float64)
+        theta = _reweighted_solution(rows_u, rows_v, du, dv, mask, enough, reweights, floor)
+        if iterations:
+            zb = np.where(valid, z, 0.0)
+            theta = _refined_solution(theta, xb, yb, zb, du, dv, mask, enough, iterations, floor, fx, fy)
         out[start : start + BATCH_PAIRS] = theta
     return out
 

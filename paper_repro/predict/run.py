@@ -28,7 +28,7 @@ from paper_repro.predict.sequence import (
     prediction_source,
     write_prediction,
 )
-from paper_repro.train import load_trained
+from paper_repro.train.networks import load_trained  # the module, not the package: train imports predict
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.weights import trained_model_path
 
@@ -215,6 +215,7 @@ def run_odometry(
         cfg.train.window,
         model.input_names,
         prior_solver=model.prior_solver,
+        prior_cache_dir=cfg.data.cache_dir,
     )
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)

@@ -39,7 +39,14 @@ def prediction_source(
         prior_solver = solver_settings(cfg.model)
     samples = data.load_prediction_samples(folder, cfg, name=name, with_imu="imu" in inputs)
     cache = data.frame_cache_of(samples, cfg) if {"rgb", "depth"} & set(inputs) else None
-    return data.WindowSource([samples], [cache], cfg.train.window, tuple(inputs), prior_solver=prior_solver)
+    return data.WindowSource(
+        [samples],
+        [cache],
+        cfg.train.window,
+        tuple(inputs),
+        prior_solver=prior_solver,
+        prior_cache_dir=cfg.data.cache_dir,
+    )
 
 
 def pairs_without_imu(source) -> np.ndarray:
@@ -111,7 +118,12 @@ def predict_sequence(
         if cache is None:
             cache = data.frame_cache_of(samples, cfg)
         fb_source = data.WindowSource(
-            [samples], [cache], cfg.train.window, inputs, prior_solver=fallback_model.prior_solver
+            [samples],
+            [cache],
+            cfg.train.window,
+            inputs,
+            prior_solver=fallback_model.prior_solver,
+            prior_cache_dir=cfg.data.cache_dir,
         )
         rel[missing] = predict_relative(fallback_model, fb_source, 0, cfg.train.window, cfg.predict.batch_size)[missing]
     traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)

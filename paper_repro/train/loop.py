@@ -24,6 +24,7 @@ from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.data.pipeline import make_dataset
 from paper_repro.data.prior import solver_settings
 from paper_repro.errors import PaperReproError
+from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.keras_training import (
     AtomicBackupAndRestore,
     AtomicModelCheckpoint,
@@ -34,6 +35,7 @@ from paper_repro.keras_training import (
 from paper_repro.memory import release_memory
 from paper_repro.modalities import check_modality, network_inputs
 from paper_repro.paths import run_dir
+from paper_repro.predict.sequence import predict_sequence, prediction_source
 from paper_repro.train.networks import (
     build_experiment_model,
     encoder_sources,
@@ -49,6 +51,8 @@ from paper_repro.train.run_folder import (
     remove_run_folder,
     scores_start,
 )
+from paper_repro.tum.files import read_groundtruth
+from paper_repro.tum.layout import sequence_dir
 
 _logger = logging.getLogger(__name__)
 START_WEIGHTS = "start.weights.h5"  # train.checkpoint_start: the starting weights, kept if no epoch beats them
@@ -95,7 +99,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     batch = min(cfg.train.batch_size, len(windows))
     steps = len(windows) // batch
     source = data.WindowSource(
-        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model)
+        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model), cfg.data.cache_dir
     )
     order = np.arange(steps * batch)
     return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
@@ -104,11 +108,6 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
 def validation_ate_m(cfg: ExperimentConfig, split_cfg, model) -> float:
     """The mean ATE (m) of ``model`` over the split's validation sequences: every 10 Hz pair estimated, the
     trajectory chained and scored against the ground truth, as ``predict`` does for a test sequence."""
-    from paper_repro.evaluate import absolute_trajectory_error
-    from paper_repro.predict import predict_sequence, prediction_source
-    from paper_repro.tum.files import read_groundtruth
-    from paper_repro.tum.layout import sequence_dir
-
     ates = []
     for sequence in split_cfg.validation:
         folder = sequence_dir(cfg.data.root, sequence)
@@ -235,7 +234,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
     source = data.WindowSource(
-        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model)
+        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model), cfg.data.cache_dir
     )
     validation = _validation_data(cfg, split_cfg, inputs)
     if cfg.train.checkpoint == "best_validation" and validation is None:

@@ -11,6 +11,7 @@ from pathlib import Path
 from paper_repro.config import ExperimentConfig, config_to_dict, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import PRIOR_INPUT, network_inputs
+from paper_repro.train.networks import pretrained_sources
 
 # What a run folder holds (see the paper_repro.train docstring); train --force deletes only folders holding
 # nothing else.
@@ -45,14 +46,19 @@ def initial_epoch(backup: Path) -> int:
 RGB_MODALITIES = frozenset({"rgb", "rgbd", "fused"})
 RGB_INPUT_KEYS = ("rgb_input", "flow_preset")
 # model.motion_prior and its solver: only the networks it builds with a prior (rgbd, fused) read them.
-PRIOR_KEYS = ("motion_prior", "prior_min_depth_m", "prior_border_px", "prior_reweights", "prior_residual_floor_px")
+PRIOR_KEYS = (
+    "motion_prior",
+    "prior_min_depth_m",
+    "prior_border_px",
+    "prior_reweights",
+    "prior_residual_floor_px",
+    "prior_iterations",
+)
 
 
 def scores_start(cfg: ExperimentConfig, modality: str) -> bool:
     """Whether ``train.checkpoint_start`` applies to ``modality``'s training: where the network starts from trained
     networks or as a motion prior, not from random weights (which no epoch fails to beat)."""
-    from paper_repro.train.networks import pretrained_sources
-
     if not cfg.train.checkpoint_start or cfg.train.checkpoint != "best_validation":
         return False
     return bool(pretrained_sources(cfg, modality)) or PRIOR_INPUT in network_inputs(modality, cfg.model.motion_prior)
