@@ -168,8 +168,10 @@ def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):
     assert strip[0] == strip[1]
 
 
-def test_killed_run_resumes_to_the_same_weights(smoke_root, tmp_path):
-    epochs = {"train.epochs": "6"}
+@pytest.mark.parametrize("jit_compile", ["false", "true"], ids=["eager", "xla"])
+def test_killed_run_resumes_to_the_same_weights(smoke_root, tmp_path, jit_compile):
+    # The study trains under XLA (train.jit_compile): a resumed XLA run must land on the same weights too.
+    epochs = {"train.epochs": "6", "train.jit_compile": jit_compile}
     full = tmp_path / "full"
     done = _run_cli(smoke_root, "train", "--modality", "rgb", **epochs, **{"train.runs_root": f'"{full}"'})
     assert done.returncode == 0, done.stderr[-2000:]
@@ -198,7 +200,7 @@ def test_killed_run_resumes_to_the_same_weights(smoke_root, tmp_path):
 
     again = _run_cli(smoke_root, "train", "--modality", "rgb", **epochs, **{"train.runs_root": f'"{resumed}"'})
     assert again.returncode == 0, again.stderr[-2000:]
-    assert f"resuming after epoch {killed_after}" in again.stderr or "resuming after epoch" in again.stderr
+    assert "resuming after epoch" in again.stderr
     a = _weights(full / "smoke" / "smoke" / "rgb" / "seed0" / "model.keras")
     b = _weights(run / "model.keras")
     assert len(a) == len(b)
