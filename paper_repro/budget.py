@@ -229,6 +229,12 @@ def trajectory_scores(gt: Trajectory, est: Trajectory, *, decomposed: bool = Tru
     return out
 
 
+def zero_motion_scores(gt: Trajectory, timestamps_s: np.ndarray) -> dict:
+    """:func:`trajectory_scores` (not decomposed) of zero motion at ``timestamps_s``: the validation tools' floor."""
+    zero = Trajectory.from_poses(timestamps_s, np.tile(np.eye(4), (len(timestamps_s), 1, 1)))
+    return trajectory_scores(gt, zero, decomposed=False)
+
+
 def score_line(scores: dict) -> str:
     """One line of a :func:`trajectory_scores` record: ATE, per-frame RPE, and the translation gain if it has one."""
     gain = f", translation gain {scores['gain_translation']:.2f}" if "gain_translation" in scores else ""

@@ -14,34 +14,20 @@ import numpy as np
 import pytest
 
 from paper_repro import data
-from paper_repro.config import AugmentConfig, load_experiment
+from paper_repro.config import AugmentConfig
 from paper_repro.data.dataset import REVERSE_FLOW
 from paper_repro.data.flow import FlowComputer, flip_flow
 from paper_repro.errors import ConfigError
 from paper_repro.tum.files import read_frame_list
 
-from .conftest import REPO, cut_groundtruth
+from .conftest import FLOW_HW, REPO, cut_groundtruth, flow_config
 
 BASE = REPO / "experiments" / "base.toml"
-H, W = 64, 96
+H, W = FLOW_HW
 
 
 def _rgb(path: Path) -> np.ndarray:
     return np.ascontiguousarray(cv2.imread(str(path), cv2.IMREAD_COLOR)[:, :, ::-1])
-
-
-def _cfg(tmp: Path, *extra: str):
-    return load_experiment(
-        BASE,
-        [
-            f'data.root="{tmp}"',
-            f'data.cache_dir="{tmp / "cache"}"',
-            f"data.image_height={H}",
-            f"data.image_width={W}",
-            'data.rgb_input="flow"',
-            *extra,
-        ],
-    )
 
 
 def test_flow_of_a_shifted_frame_is_the_shift_in_network_pixels(desk):
@@ -73,7 +59,7 @@ def test_unknown_preset_is_refused():
 
 
 def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(desk, tmp_path):
-    cfg = _cfg(tmp_path)
+    cfg = flow_config(tmp_path)
     s = data.load_sequence_samples(desk, cfg, name="desk")
     pre = data.Preprocessing.from_config(cfg)
     cache = data.build_frame_cache(s, pre, cfg.data.cache_dir)
@@ -111,7 +97,7 @@ def test_training_frames_read_the_cache_of_every_frame_where_they_are_a_run_of_t
     shutil.copytree(desk, folder)
     stamps = read_frame_list(desk / "rgb.txt").timestamps_s
     cut_groundtruth(desk / "groundtruth.txt", folder / "groundtruth.txt", 0.0, stamps[2] - 0.005)
-    cfg = _cfg(tmp_path, "data.frame_rate_hz=30.0")
+    cfg = flow_config(tmp_path, "data.frame_rate_hz=30.0")
     train = data.load_sequence_samples(folder, cfg)
     every = data.load_prediction_samples(folder, cfg)
     assert len(every.rgb_files) == 9 and train.rgb_files == every.rgb_files[2:]
@@ -143,7 +129,7 @@ def test_training_frames_read_the_cache_of_every_frame_where_they_are_a_run_of_t
 def test_cache_workers_build_the_same_cache_as_one_process(desk, tmp_path, monkeypatch):
     # Runs of two frames: four forked workers' runs meet inside the sequence, each redoing its first pair's flow.
     monkeypatch.setattr("paper_repro.data.frame_cache.CACHE_RUN_FRAMES", 2)
-    cfg = _cfg(tmp_path, "data.frame_rate_hz=30.0")
+    cfg = flow_config(tmp_path, "data.frame_rate_hz=30.0")
     s = data.load_prediction_samples(desk, cfg)
     pre = data.Preprocessing.from_config(cfg)
     one = data.build_frame_cache(s, pre, tmp_path / "one", 1)
@@ -186,6 +172,6 @@ def test_augmenting_a_flow_window_mirrors_and_reverses_the_flow(rng):
 
 def test_flow_with_frame_steps_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="it needs train.augment.frame_steps"):
-        _cfg(tmp_path, "train.augment.frame_steps=[1, 2]")
+        flow_config(tmp_path, "train.augment.frame_steps=[1, 2]")
     with pytest.raises(ConfigError, match="data.rgb_input must be one of 'frames', 'flow'"):
-        _cfg(tmp_path, 'data.rgb_input="sift"')
+        flow_config(tmp_path, 'data.rgb_input="sift"')

@@ -32,11 +32,11 @@ from paper_repro.models import (
 from paper_repro.train.run_folder import scores_start, training_settings
 from paper_repro.tum.layout import sequence_camera
 
-from .conftest import REPO, TINY, TINY_HW
+from .conftest import FLOW_HW, REPO, TINY, TINY_HW, flow_config
 
 BASE = REPO / "experiments" / "base.toml"
 SOLVER = {"min_depth_m": 0.1, "border_px": 3, "reweights": 3, "residual_floor_px": 0.3}
-H, W, FX, FY, CX, CY = 64, 96, 79.0, 70.0, 46.0, 33.5
+(H, W), (FX, FY, CX, CY) = FLOW_HW, (79.0, 70.0, 46.0, 33.5)
 CAMERA = np.array([FX, FY, CX, CY])
 
 
@@ -141,18 +141,7 @@ def test_the_mirrored_pair_has_the_mirrored_prior(rng, iterations):
 
 
 def _flow_cfg(tmp, *extra):
-    return load_experiment(
-        BASE,
-        [
-            f'data.root="{tmp}"',
-            f'data.cache_dir="{tmp / "cache"}"',
-            f"data.image_height={H}",
-            f"data.image_width={W}",
-            'data.rgb_input="flow"',
-            'model.motion_prior="flow_depth"',
-            *extra,
-        ],
-    )
+    return flow_config(tmp, 'model.motion_prior="flow_depth"', *extra)
 
 
 def test_windows_hand_out_each_pairs_prior_and_augmentation_transforms_it(desk, tmp_path):

@@ -27,7 +27,7 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import score_line, trajectory_scores
+from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.flow import FlowComputer
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
@@ -63,8 +63,7 @@ def run_sequence(cfg, name: str) -> dict:
             motion = motion_from_flow(flow, depth[k - 1], cam, **solver_settings(cfg.model))
             relative[k - 1] = geometry.vector_to_pose(motion[None], "rotvec")[0]
         out[label] = trajectory_scores(gt, Trajectory.from_poses(stamps, geometry.integrate_relative(relative)))
-    zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
-    out["zero motion"] = trajectory_scores(gt, zero, decomposed=False)
+    out["zero motion"] = zero_motion_scores(gt, stamps)
     return out
 
 

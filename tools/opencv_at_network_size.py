@@ -24,7 +24,7 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import score_line, trajectory_scores
+from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
 from paper_repro.rgbd_odometry import ODOMETRY_TYPES, OdometryError, RGBDOdometry
@@ -62,8 +62,7 @@ def run_sequence(cfg, name: str, height: int, width: int) -> dict:
                 failed += 1
         est = Trajectory.from_poses(stamps, geometry.integrate_relative(relative))
         out[mode] = {**trajectory_scores(gt, est), "failed_pairs": failed}
-    zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
-    out["zero motion"] = trajectory_scores(gt, zero, decomposed=False)
+    out["zero motion"] = zero_motion_scores(gt, stamps)
     return out
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_write_text
 from paper_repro.bench.machine import machine_info
-from paper_repro.budget import score_line, trajectory_scores
+from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.prior import motions_from_flow, solver_settings
 from paper_repro.tum.files import DEPTH_UNITS_PER_M, Trajectory, read_groundtruth
@@ -52,8 +52,7 @@ def run_sequence(cfg, name: str, iterations: list[int]) -> dict:
         relative[~same] = np.eye(4)
         est = Trajectory.from_poses(stamps, geometry.integrate_relative(relative))
         out[f"{n} steps"] = {**trajectory_scores(gt, est), "solve_ms_per_pair": per_pair_ms}
-    zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
-    out["zero motion"] = trajectory_scores(gt, zero, decomposed=False)
+    out["zero motion"] = zero_motion_scores(gt, stamps)
     return out
 
 

@@ -46,14 +46,6 @@ def initial_epoch(backup: Path) -> int:
 RGB_MODALITIES = frozenset({"rgb", "rgbd", "fused"})
 RGB_INPUT_KEYS = ("rgb_input", "flow_preset")
 # model.motion_prior and its solver: only the networks it builds with a prior (rgbd, fused) read them.
-PRIOR_KEYS = (
-    "motion_prior",
-    "prior_min_depth_m",
-    "prior_border_px",
-    "prior_reweights",
-    "prior_residual_floor_px",
-    "prior_iterations",
-)
 
 
 def scores_start(cfg: ExperimentConfig, modality: str) -> bool:
@@ -87,8 +79,8 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
             train_cfg.pop("checkpoint_start", None)
     model_cfg = dict(d["model"])
     if modality is not None and PRIOR_INPUT not in network_inputs(modality, cfg.model.motion_prior):
-        for key in PRIOR_KEYS:
-            model_cfg.pop(key, None)
+        for key in [k for k in model_cfg if k == "motion_prior" or k.startswith("prior_")]:  # the prior's settings
+            model_cfg.pop(key)
     return {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
 
 
