@@ -41,7 +41,7 @@ def _prior_cache_path(cache_dir, name: str, arrays, camera: np.ndarray, solver: 
     """Where a sequence's priors are kept: named by a digest of everything they are solved from."""
     h = hashlib.sha256(json.dumps([PRIOR_CACHE_VERSION, dict(solver), camera.tolist()], sort_keys=True).encode())
     for array in arrays:
-        h.update(np.ascontiguousarray(array))  # the buffer itself, no bytes copy
+        h.update(np.ascontiguousarray(array).data)  # the buffer itself, no bytes copy
     return Path(cache_dir) / "priors" / f"{name}-{h.hexdigest()[:20]}.npz"
 
 
