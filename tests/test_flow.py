@@ -56,6 +56,24 @@ def test_mirrored_frames_have_the_mirrored_flow(desk):
 def test_unknown_preset_is_refused():
     with pytest.raises(ValueError, match="flow preset must be one of ultrafast, fast, medium"):
         FlowComputer("slow", H, W)
+    with pytest.raises(ValueError, match="finest_scale must be 0 or more"):
+        FlowComputer("medium", H, W, finest_scale=-1)
+
+
+def test_finest_scale_is_opencvs_and_zero_refines_on_the_full_frame(desk):
+    files = sorted((desk / "rgb").iterdir())
+    a, b = _rgb(files[0]), _rgb(files[3])
+    gray_a, gray_b = (cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (a, b))
+    for scale in (None, 0):
+        dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+        if scale is not None:
+            dis.setFinestScale(scale)
+        expected = dis.calc(gray_a, gray_b, None)  # OpenCV directly, on the full frames
+        np.testing.assert_array_equal(FlowComputer("medium", 480, 640, finest_scale=scale)(a, b), expected)
+    # The preset's own level (1) and the full frame (0) give different flows: the setting reaches DIS.
+    coarse, fine = (FlowComputer("medium", 480, 640, finest_scale=s)(a, b) for s in (1, 0))
+    np.testing.assert_array_equal(coarse, FlowComputer("medium", 480, 640)(a, b))
+    assert np.abs(fine - coarse).mean() > 0.01
 
 
 def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(desk, tmp_path):
@@ -74,6 +92,11 @@ def test_cache_holds_both_flows_of_consecutive_frames_and_windows_hand_them_out(
     # A cache of frames has the key it had before flow existed, and another folder than the flow cache.
     frames_pre = dataclasses.replace(pre, rgb_input="frames")
     assert "rgb_input" not in frames_pre.key_fields() and pre.key_fields()["rgb_input"] == "flow"
+    # The finest scale joins the key only where it is set (caches of the preset's own keep their keys).
+    fine_pre = dataclasses.replace(pre, flow_finest_scale=0)
+    assert pre.flow_finest_scale is None and "flow_finest_scale" not in pre.key_fields()
+    assert fine_pre.key_fields()["flow_finest_scale"] == 0
+    assert "flow_finest_scale" not in dataclasses.replace(fine_pre, rgb_input="frames").key_fields()
     frames_cache = data.build_frame_cache(s, frames_pre, cfg.data.cache_dir)
     assert frames_cache.flow is None and frames_cache.folder != cache.folder
     # Windows: the RGB branch's input is each pair's flow, float32, and the flow back beside it.

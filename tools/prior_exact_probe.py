@@ -8,7 +8,8 @@ a rigid scene, then refines it by ``iterations`` Gauss-Newton steps on the exact
 sequence, the flow the networks see (DIS on the full 640x480 frames, resized: the frame cache's) and the first
 frame's depth are solved with each number of steps, the experiment's other ``[model] prior_*`` settings, and
 the chained trajectories scored like a network's, zero motion beside them, with the solve's time per pair. Writes
-``prior_exact.json``. A diagnostic for choices made on validation sequences; never point it at a test sequence.
+``prior_exact.json``. ``--flow-finest-scale N`` replaces the experiment's ``data.flow_finest_scale`` (the finest
+pyramid level of DIS; the frame caches of that setting are built, and kept for training). A diagnostic for choices made on validation sequences; never point it at a test sequence.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import argparse
 import json
 import sys
 import time
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -61,12 +63,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--experiment", type=Path, required=True)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--iterations", type=int, nargs="+", default=[0, 8, 16, 32])
+    parser.add_argument("--flow-finest-scale", type=int, default=None, help="replaces data.flow_finest_scale")
     parser.add_argument("sequences", nargs="+")
     args = parser.parse_args(argv)
     cfg = load_experiment(args.experiment)
+    if args.flow_finest_scale is not None:
+        cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, flow_finest_scale=args.flow_finest_scale))
     report = {
         "experiment": str(args.experiment),
         "data_source": cfg.data.source,
+        "flow": {"preset": cfg.data.flow_preset, "finest_scale": cfg.data.flow_finest_scale},
         "machine": {k: v for k, v in machine_info().items() if k in ("cpu", "cores", "cpu_features")},
         "sequences": {},
     }

@@ -61,6 +61,7 @@ RULES: dict[str, Rule] = {
     "data.image_height": COUNT,
     "data.image_width": COUNT,
     "data.depth_clip_m": POSITIVE,
+    "data.flow_finest_scale": NON_NEGATIVE,
     "data.cache_workers": COUNT,
     "imu.rate_hz": POSITIVE,
     "imu.sigma_acc": NON_NEGATIVE,

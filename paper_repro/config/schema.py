@@ -72,6 +72,9 @@ class DataConfig:
     # configs written before the keys existed load with the paper's frames.
     rgb_input: RGBInput = "frames"
     flow_preset: FlowPreset = "medium"  # DIS preset of rgb_input = "flow"
+    # The finest pyramid level DIS computes the flow at (0: the full 640x480 frame; none: the preset's own, 1 for
+    # "medium", 2 for "fast" and "ultrafast"; OpenCV's setFinestScale).
+    flow_finest_scale: int | None = None
     cache_workers: int = 1  # processes building a sequence's frame cache (the values do not depend on it)
 
 

@@ -22,13 +22,18 @@ class FlowComputer:
 
     ``__call__(rgb0, rgb1)`` takes two (H0, W0, 3) uint8 frames and returns (height, width, 2) float32: the flow
     ``(u, v)`` from ``rgb0`` to ``rgb1`` in pixels of the resized frame (a point at ``p`` in the first frame is
-    at ``p + flow(p)`` in the second).
+    at ``p + flow(p)`` in the second). ``finest_scale``: the finest pyramid level DIS refines the flow at (0 the
+    full frame; None the preset's own: 1 for "medium", so the flow is computed at half resolution and upsampled).
     """
 
-    def __init__(self, preset: str, height: int, width: int):
+    def __init__(self, preset: str, height: int, width: int, *, finest_scale: int | None = None):
         if preset not in FLOW_PRESET_IDS:
             raise ValueError(f"flow preset must be one of {', '.join(FLOW_PRESET_IDS)}. Received: {preset!r}")
+        if finest_scale is not None and finest_scale < 0:
+            raise ValueError(f"flow finest_scale must be 0 or more (or None). Received: {finest_scale!r}")
         self._dis = cv2.DISOpticalFlow_create(FLOW_PRESET_IDS[preset])  # type: ignore[attr-defined]
+        if finest_scale is not None:
+            self._dis.setFinestScale(finest_scale)
         self.height, self.width = height, width
 
     def gray(self, rgb: np.ndarray) -> np.ndarray:

@@ -42,18 +42,22 @@ class Preprocessing:
     depth_clip_m: float
     rgb_input: str = "frames"  # "flow": the cache also holds the flow of consecutive frames (data.flow)
     flow_preset: str = "medium"
+    flow_finest_scale: int | None = None  # None: the preset's own
 
     @classmethod
     def from_config(cls, cfg: ExperimentConfig) -> Preprocessing:
         d = cfg.data
-        return cls(d.image_height, d.image_width, d.depth_clip_m, d.rgb_input, d.flow_preset)
+        return cls(d.image_height, d.image_width, d.depth_clip_m, d.rgb_input, d.flow_preset, d.flow_finest_scale)
 
     def key_fields(self) -> dict:
         """The settings the cache key covers: the flow's only where the cache holds flow, so caches of frames keep
-        the keys they had before flow existed."""
+        the keys they had before flow existed, and the finest scale only where it is set, so caches of the
+        preset's own keep theirs."""
         fields = dataclasses.asdict(self)
         if self.rgb_input != "flow":
             del fields["rgb_input"], fields["flow_preset"]
+        if self.rgb_input != "flow" or self.flow_finest_scale is None:
+            del fields["flow_finest_scale"]
         return fields
 
 
@@ -182,7 +186,11 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
     n_pairs = stop - first_pair if with_flow else 0
     flow = np.zeros((n_pairs, pre.image_height, pre.image_width, 2), np.float16)
     reverse = np.zeros_like(flow)
-    computer = FlowComputer(pre.flow_preset, pre.image_height, pre.image_width) if with_flow else None
+    computer = (
+        FlowComputer(pre.flow_preset, pre.image_height, pre.image_width, finest_scale=pre.flow_finest_scale)
+        if with_flow
+        else None
+    )
     previous_gray = computer.gray(load_rgb(job.folder / job.rgb_files[start - 1])) if computer and start > 0 else None
     for k in range(start, stop):
         full = load_rgb(job.folder / job.rgb_files[k])

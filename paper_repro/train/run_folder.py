@@ -41,10 +41,10 @@ def initial_epoch(backup: Path) -> int:
     return int(json.loads(meta.read_text())["epoch"])
 
 
-# Settings that only some networks read: the RGB input (data.rgb_input, data.flow_preset) only those with an RGB
+# Settings that only some networks read: the RGB input (data.rgb_input, data.flow_*) only those with an RGB
 # encoder, train.fused_init only the fused one. A depth run stays valid when the RGB input changes.
 RGB_MODALITIES = frozenset({"rgb", "rgbd", "fused"})
-RGB_INPUT_KEYS = ("rgb_input", "flow_preset")
+RGB_INPUT_KEYS = ("rgb_input", "flow_preset", "flow_finest_scale")
 # model.motion_prior and its solver: only the networks it builds with a prior (rgbd, fused) read them.
 
 
