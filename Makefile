@@ -43,8 +43,8 @@ test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no training, 
 	$(PY) -m pytest -q -m "not slow"
 
 lint: $(STAMP)  ## ruff (lint and formatting) and mypy (types of paper_repro/)
-	$(PY) -m ruff check paper_repro tests
-	$(PY) -m ruff format --check paper_repro tests
+	$(PY) -m ruff check paper_repro tests tools
+	$(PY) -m ruff format --check paper_repro tests tools
 	$(PY) -m mypy paper_repro
 
 # --- data ---------------------------------------------------------------------------------------------

@@ -43,7 +43,7 @@ def run_sequence(cfg, name: str) -> dict:
     h, w = cfg.data.image_height, cfg.data.image_width
     pre = data.Preprocessing.from_config(cfg)
     camera = sequence_camera(folder, name).resized(h, w)
-    computer = FlowComputer(cfg.data.flow_preset, h, w)
+    computer = FlowComputer(cfg.data.flow_preset, h, w, finest_scale=cfg.data.flow_finest_scale)
     full = [computer.gray(load_rgb(folder / f)) for f in frames.rgb_files]
     small = [cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA) for g in full]
     depth = [
@@ -52,7 +52,12 @@ def run_sequence(cfg, name: str) -> dict:
     ]
     gt = read_groundtruth(folder / "groundtruth.txt")
     stamps = frames.frame_stamps_s
-    out: dict = {"frames": len(stamps), "size": [h, w], "flow_preset": cfg.data.flow_preset}
+    out: dict = {
+        "frames": len(stamps),
+        "size": [h, w],
+        "flow_preset": cfg.data.flow_preset,
+        "flow_finest_scale": cfg.data.flow_finest_scale,
+    }
     for label, grays in (("flow of the full frames (the flow input)", full), ("flow of the resized frames", small)):
         relative = np.tile(np.eye(4), (len(stamps) - 1, 1, 1))
         for k in range(1, len(stamps)):

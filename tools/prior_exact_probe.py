@@ -9,16 +9,17 @@ sequence, the flow the networks see (DIS on the full 640x480 frames, resized: th
 frame's depth are solved with each number of steps, the experiment's other ``[model] prior_*`` settings, and
 the chained trajectories scored like a network's, zero motion beside them, with the solve's time per pair. Writes
 ``prior_exact.json``. ``--flow-finest-scale N`` replaces the experiment's ``data.flow_finest_scale`` (the finest
-pyramid level of DIS; the frame caches of that setting are built, and kept for training). A diagnostic for choices made on validation sequences; never point it at a test sequence.
+pyramid level of DIS; the frame caches of that setting are built, and kept for training). A diagnostic for
+choices made on validation sequences; never point it at a test sequence.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
-import dataclasses
 from pathlib import Path
 
 import numpy as np

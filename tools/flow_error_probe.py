@@ -1,0 +1,164 @@
+"""Where the motion prior's error comes from: the flow, its resolution, the depth's resizing (issue 13).
+
+    python tools/flow_error_probe.py --experiment experiments/study.toml \\
+        --out results/study/selection/flow_error val_fr2_coke val_fr1_desk2
+
+For each 10 Hz pair of each sequence the prior (:func:`paper_repro.data.prior.motions_from_flow`, the
+experiment's ``[model] prior_*`` settings) is solved from one variant of its flow and depth, and the chained
+trajectory scored like a network's, with the per-component gains of the per-pair motion on the true one
+(:func:`paper_repro.calibration.fit_gains`). A variant ``SOURCE:HxW[:key=value...]``:
+
+- ``SOURCE`` ``dis``: OpenCV's DIS flow on the full 640x480 frames (the experiment's preset), or ``rigid``: the
+  flow the true motion gives the rendered depth (no occlusion, no flow error: what the resizing alone costs);
+- ``HxW``: the size the flow is resized to (area) and the depth sampled at;
+- ``finest=N`` DIS's finest pyramid level (default: the experiment's ``data.flow_finest_scale``), ``stride=N`` its
+  patch stride, ``depth=nearest|exact|area`` how the depth is resized (default nearest, the frame cache's).
+
+Writes ``flow_error.json``. A diagnostic for choices made on validation sequences; never point it at a test one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from paper_repro import data, geometry
+from paper_repro.atomic import atomic_write_text
+from paper_repro.bench.machine import machine_info
+from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
+from paper_repro.calibration import fit_gains
+from paper_repro.config import load_experiment
+from paper_repro.data.flow import FLOW_PRESET_IDS
+from paper_repro.data.prior import motions_from_flow, solver_settings
+from paper_repro.tum.files import Trajectory, read_groundtruth
+from paper_repro.tum.images import load_depth, load_rgb
+from paper_repro.tum.layout import sequence_camera, sequence_dir
+
+DEPTH_RESIZE = {"nearest": cv2.INTER_NEAREST, "exact": cv2.INTER_NEAREST_EXACT, "area": cv2.INTER_AREA}
+
+
+def parse_variant(text: str) -> dict:
+    source, size, *options = text.split(":")
+    if source not in ("dis", "rigid"):
+        raise SystemExit(f"variant {text!r}: source must be dis or rigid")
+    height, width = (int(v) for v in size.split("x"))
+    out = {"source": source, "height": height, "width": width, "finest": None, "stride": None, "depth": "nearest"}
+    for option in options:
+        key, _, value = option.partition("=")
+        if key not in ("finest", "stride", "depth"):
+            raise SystemExit(f"variant {text!r}: unknown option {key!r}")
+        out[key] = value if key == "depth" else int(value)
+    if out["depth"] not in DEPTH_RESIZE:
+        raise SystemExit(f"variant {text!r}: depth must be one of {', '.join(DEPTH_RESIZE)}")
+    return out
+
+
+def rigid_flow(depth_m: np.ndarray, relative: np.ndarray, camera) -> np.ndarray:
+    """(H, W, 2) the pixel motion of each point with depth under the relative pose ``[R | t]`` (the second camera
+    in the first's frame: the point is at ``R^T (P - t)`` there); zero where there is no depth."""
+    h, w = depth_m.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    x, y = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
+    points = np.stack([x * depth_m, y * depth_m, depth_m], axis=-1)
+    moved = (points - relative[:3, 3]) @ relative[:3, :3]
+    z = np.maximum(moved[..., 2], 1e-6)
+    flow = np.stack([camera.fx * moved[..., 0] / z + camera.cx - u, camera.fy * moved[..., 1] / z + camera.cy - v], -1)
+    flow[depth_m <= 0] = 0.0
+    return flow.astype(np.float32)
+
+
+def run_sequence(cfg, name: str, variants: list[str]) -> dict:
+    folder = sequence_dir(cfg.data.root, name)
+    frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name)
+    gray = [cv2.cvtColor(load_rgb(folder / f), cv2.COLOR_RGB2GRAY) for f in frames.rgb_files]
+    depth = [np.clip(load_depth(folder / f), 0.0, cfg.data.depth_clip_m).astype(np.float32) for f in frames.depth_files]
+    camera = sequence_camera(folder, name)
+    same = np.asarray(frames.frame_segment[1:]) == np.asarray(frames.frame_segment[:-1])
+    true_relative = geometry.relative_poses(frames.frame_poses)
+    true_vectors = geometry.pose_to_vector(true_relative, "rotvec")
+    gt = read_groundtruth(folder / "groundtruth.txt")
+    out: dict = {"frames": len(gray)}
+    for text in variants:
+        v = parse_variant(text)
+        h, w = v["height"], v["width"]
+        dis = cv2.DISOpticalFlow_create(FLOW_PRESET_IDS[cfg.data.flow_preset])  # type: ignore[attr-defined]
+        finest = v["finest"] if v["finest"] is not None else cfg.data.flow_finest_scale
+        if finest is not None:
+            dis.setFinestScale(finest)
+        if v["stride"] is not None:
+            dis.setPatchStride(v["stride"])
+        scale = np.array([w / gray[0].shape[1], h / gray[0].shape[0]], np.float32)
+        flows, depths = [], []
+        start = time.perf_counter()
+        for k in range(len(gray) - 1):
+            if v["source"] == "dis":
+                full = dis.calc(gray[k], gray[k + 1], None)
+            else:
+                full = rigid_flow(depth[k], true_relative[k], camera)
+            flows.append(cv2.resize(full, (w, h), interpolation=cv2.INTER_AREA) * scale)
+            depths.append(cv2.resize(depth[k], (w, h), interpolation=DEPTH_RESIZE[v["depth"]]))
+        flow_ms = (time.perf_counter() - start) / len(flows) * 1e3
+        small = camera.resized(h, w)
+        start = time.perf_counter()
+        motion = motions_from_flow(
+            np.stack(flows), np.stack(depths), np.array([small.fx, small.fy, small.cx, small.cy]),
+            **solver_settings(cfg.model),
+        )  # fmt: skip
+        solve_ms = (time.perf_counter() - start) / len(motion) * 1e3
+        relative = geometry.vector_to_pose(motion, "rotvec")
+        relative[~same] = np.eye(4)
+        est = Trajectory.from_poses(frames.frame_stamps_s, geometry.integrate_relative(relative))
+        _, gains = fit_gains(motion[same], true_vectors[same], 0.0)
+        out[text] = {
+            **trajectory_scores(gt, est),
+            "gains_t_xyz_r_xyz": [round(float(g), 4) for g in gains],
+            "flow_ms_per_pair": flow_ms,
+            "solve_ms_per_pair": solve_ms,
+        }
+    out["zero motion"] = zero_motion_scores(gt, frames.frame_stamps_s)
+    return out
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--experiment", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--variants",
+        nargs="+",
+        default=[
+            "dis:64x96:finest=1", "dis:64x96:finest=0", "dis:64x96:finest=0:stride=4", "dis:64x96:finest=0:depth=area",
+            "dis:120x160:finest=0", "rigid:64x96", "rigid:64x96:depth=exact", "rigid:120x160",
+        ],
+    )  # fmt: skip
+    parser.add_argument("sequences", nargs="+")
+    args = parser.parse_args(argv)
+    for text in args.variants:
+        parse_variant(text)  # refuse a bad variant before any work
+    cfg = load_experiment(args.experiment)
+    report = {
+        "experiment": str(args.experiment),
+        "data_source": cfg.data.source,
+        "flow_preset": cfg.data.flow_preset,
+        "machine": {k: v for k, v in machine_info().items() if k in ("cpu", "cores", "cpu_features")},
+        "sequences": {},
+    }
+    for name in args.sequences:
+        r = report["sequences"][name] = run_sequence(cfg, name, args.variants)
+        for label, m in r.items():
+            if isinstance(m, dict):
+                extra = f", gains {m['gains_t_xyz_r_xyz']}" if "gains_t_xyz_r_xyz" in m else ""
+                print(f"{name} {label:32s}: {score_line(m)}{extra}", flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "flow_error.json", json.dumps(report, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
