@@ -57,6 +57,8 @@ def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
         ("", ["train.augment.frame_steps=[1, 0]"], "train.augment.frame_steps[1] must be >= 1"),
         ("", ["train.augment.frame_steps=[]"], "train.augment.frame_steps must not be empty"),
         ("", ["model.early_depth_scale=0"], "model.early_depth_scale must be > 0"),
+        ("[data]\nflow_finest_scale = -1\n", [], "data.flow_finest_scale must be >= 0"),
+        ("[data]\nflow_finest_scale = 0.5\n", [], "data.flow_finest_scale must be an integer"),
     ],
 )
 def test_bad_configs_name_the_file_and_key(tmp_path, text, overrides, expected):
