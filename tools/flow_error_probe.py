@@ -34,7 +34,7 @@ from paper_repro.bench.machine import machine_info
 from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.calibration import fit_gains
 from paper_repro.config import load_experiment
-from paper_repro.data.flow import FLOW_PRESET_IDS
+from paper_repro.data.flow import FLOW_PRESET_IDS, resize_flow
 from paper_repro.data.prior import motions_from_flow, solver_settings
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
@@ -93,7 +93,6 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
             dis.setFinestScale(finest)
         if v["stride"] is not None:
             dis.setPatchStride(v["stride"])
-        scale = np.array([w / gray[0].shape[1], h / gray[0].shape[0]], np.float32)
         flows, depths = [], []
         start = time.perf_counter()
         for k in range(len(gray) - 1):
@@ -101,7 +100,7 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
                 full = dis.calc(gray[k], gray[k + 1], None)
             else:
                 full = rigid_flow(depth[k], true_relative[k], camera)
-            flows.append(cv2.resize(full, (w, h), interpolation=cv2.INTER_AREA) * scale)
+            flows.append(resize_flow(full, h, w))
             depths.append(cv2.resize(depth[k], (w, h), interpolation=DEPTH_RESIZE[v["depth"]]))
         flow_ms = (time.perf_counter() - start) / len(flows) * 1e3
         small = camera.resized(h, w)

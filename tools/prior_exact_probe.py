@@ -16,7 +16,6 @@ choices made on validation sequences; never point it at a test sequence.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -67,9 +66,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--flow-finest-scale", type=int, default=None, help="replaces data.flow_finest_scale")
     parser.add_argument("sequences", nargs="+")
     args = parser.parse_args(argv)
-    cfg = load_experiment(args.experiment)
-    if args.flow_finest_scale is not None:
-        cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, flow_finest_scale=args.flow_finest_scale))
+    overrides = [] if args.flow_finest_scale is None else [f"data.flow_finest_scale={args.flow_finest_scale}"]
+    cfg = load_experiment(args.experiment, overrides)
     report = {
         "experiment": str(args.experiment),
         "data_source": cfg.data.source,

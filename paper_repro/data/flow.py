@@ -42,15 +42,20 @@ class FlowComputer:
     def from_gray(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
         if gray0.shape != gray1.shape:
             raise ValueError(f"frames of different sizes: {gray0.shape} and {gray1.shape}")
-        full = self._dis.calc(gray0, gray1, None)
-        scale = np.array([self.width / gray0.shape[1], self.height / gray0.shape[0]], np.float32)
-        if full.shape[:2] == (self.height, self.width):
-            return full.astype(np.float32)
-        small = cv2.resize(full, (self.width, self.height), interpolation=cv2.INTER_AREA)
-        return (small * scale).astype(np.float32)
+        return resize_flow(self._dis.calc(gray0, gray1, None), self.height, self.width)
 
     def __call__(self, rgb0: np.ndarray, rgb1: np.ndarray) -> np.ndarray:
         return self.from_gray(self.gray(rgb0), self.gray(rgb1))
+
+
+def resize_flow(flow: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(H0, W0, 2) flow in pixels of its frame -> (height, width, 2) float32 in pixels of the resized frame (area
+    interpolation, each component scaled with its axis)."""
+    if flow.shape[:2] == (height, width):
+        return flow.astype(np.float32)
+    scale = np.array([width / flow.shape[1], height / flow.shape[0]], np.float32)
+    small = cv2.resize(flow, (width, height), interpolation=cv2.INTER_AREA)
+    return (small * scale).astype(np.float32)
 
 
 def flip_flow(flow: np.ndarray) -> np.ndarray:
