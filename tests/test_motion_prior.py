@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from paper_repro import data
 from paper_repro.config import AugmentConfig, load_experiment
-from paper_repro.data.dataset import PRIOR, REVERSE_PRIOR
+from paper_repro.data.dataset import PRIOR, REVERSE_PRIOR, sequence_priors
 from paper_repro.data.flow import flip_flow
 from paper_repro.data.prior import check_solver_settings, motion_from_flow, motions_from_flow, solver_settings
 from paper_repro.errors import ConfigError, ModelError
@@ -186,10 +186,11 @@ def test_priors_kept_on_disk_are_read_back_and_keyed_by_the_solver(desk, tmp_pat
     plain = data.WindowSource([s], [cache], 2, inputs, prior_solver=solver).window_arrays(0, 0)
     kept_dir = tmp_path / "kept"
     first = data.WindowSource([s], [cache], 2, inputs, prior_solver=solver, prior_cache_dir=kept_dir)
-    (path,) = (kept_dir / "priors").glob("freiburg1_desk-*.npz")
-    stamp = path.stat().st_mtime_ns
+    (path,) = (kept_dir / "priors").glob("freiburg1_desk-forward-*.npy")
+    (back,) = (kept_dir / "priors").glob("freiburg1_desk-reverse-*.npy")
+    stamps = path.stat().st_mtime_ns, back.stat().st_mtime_ns
     again = data.WindowSource([s], [cache], 2, inputs, prior_solver=solver, prior_cache_dir=kept_dir)
-    assert path.stat().st_mtime_ns == stamp
+    assert (path.stat().st_mtime_ns, back.stat().st_mtime_ns) == stamps
     for source in (first, again):
         w = source.window_arrays(0, 0)
         np.testing.assert_array_equal(w[PRIOR], plain[PRIOR])
@@ -197,8 +198,45 @@ def test_priors_kept_on_disk_are_read_back_and_keyed_by_the_solver(desk, tmp_pat
     other = data.WindowSource(
         [s], [cache], 2, inputs, prior_solver={**solver, "iterations": 2}, prior_cache_dir=kept_dir
     )
-    assert len(list((kept_dir / "priors").glob("*.npz"))) == 2
+    assert len(list((kept_dir / "priors").glob("*.npy"))) == 4
     assert not np.array_equal(other.window_arrays(0, 0)[PRIOR], plain[PRIOR])
+
+
+def test_a_span_of_a_sequence_reads_the_priors_solved_for_the_whole_sequence(desk, tmp_path):
+    """Training's frames, a run of prediction's (FrameCache.span): the whole sequence's priors are solved and kept
+    once, and the span's are exactly their cut; a cache built without the reverse flow gets no reverse prior, and a
+    window that asks for one is a one-line error naming the sequence."""
+    cfg = _flow_cfg(tmp_path)
+    s = data.load_sequence_samples(desk, cfg, name="freiburg1_desk")
+    pre = data.Preprocessing.from_config(cfg)
+    whole = data.build_frame_cache(s, pre, cfg.data.cache_dir)
+    solver = solver_settings(cfg.model)
+    kept = tmp_path / "kept"
+    forward, reverse = sequence_priors(s, whole, solver, kept)
+    files = sorted((kept / "priors").iterdir())
+    assert len(files) == 2 and reverse is not None
+    part = whole.span(2, 6)
+    assert part.whole is whole and part.offset == 2 and part.span(1, 3).offset == 3
+    part_forward, part_reverse = sequence_priors(s, part, solver, kept)
+    assert sorted((kept / "priors").iterdir()) == files  # read, not solved again
+    np.testing.assert_array_equal(part_forward, forward[2:5])
+    assert part_reverse is not None
+    np.testing.assert_array_equal(part_reverse, reverse[2:5])
+    lean = data.build_frame_cache(s, pre, tmp_path / "lean", reverse=False)
+    assert lean.flow is not None and lean.flow_reverse is None
+    np.testing.assert_array_equal(lean.flow, whole.flow)
+    lean_forward, lean_reverse = sequence_priors(s, lean, solver, kept)
+    assert lean_reverse is None
+    np.testing.assert_array_equal(lean_forward, forward)
+    source = data.WindowSource([s], [lean], 2, ("rgb", "depth", PRIOR), prior_solver=solver)
+    assert REVERSE_PRIOR not in source.window_arrays(0, 0, reverse_flow=False)
+    with pytest.raises(ValueError, match="freiburg1_desk: the windows ask for the reverse flow"):
+        source.window_arrays(0, 0)
+    # Asked for later, the reverse flow is computed: the cache is rebuilt with it, the forward flow unchanged.
+    full = data.build_frame_cache(s, pre, tmp_path / "lean", reverse=True)
+    assert full.flow_reverse is not None
+    np.testing.assert_array_equal(full.flow_reverse, whole.flow_reverse)
+    np.testing.assert_array_equal(full.flow, whole.flow)
 
 
 def test_the_prior_needs_flow_and_is_read_only_by_the_networks_it_builds(tmp_path):

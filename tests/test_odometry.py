@@ -167,7 +167,8 @@ def test_odometry_runs_a_flow_network_on_the_flow_of_its_frames_and_refuses_a_mi
     args = ["odometry", "--model", str(run / "model.keras"), "--sequence", str(setup["folder"]), "--out", str(out)]
     assert main(args) == 0
     _assert_trajectory(out, setup["frames"], [MOTION_RGB] * 3)
-    assert list((setup["root"] / "cache").glob("desk-*/flow_reverse.npy"))  # the flow cache was built
+    (built,) = (setup["root"] / "cache").glob("desk-*/flow.npy")  # the flow cache was built,
+    assert not (built.parent / "flow_reverse.npy").exists()  # without the reverse flow only training reads
     write_resolved(frames_cfg, tmp_path / "frames.toml")
     bad = tmp_path / "bad.txt"
     capsys.readouterr()

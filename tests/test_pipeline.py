@@ -378,6 +378,14 @@ def test_an_rgb_network_on_optical_flow_trains_and_predicts(smoke_root, tmp_path
     traj = read_trajectory(out.trajectory_path)
     assert len(traj) == out.n_frames > 30 and np.all(np.isfinite(traj.positions_xyz_m))
 
+    # The flow back (for the time-reversal augmentation) is computed for the training sequences only.
+    def names(pattern):
+        return {path.parent.name.rsplit("-", 1)[0] for path in Path(cfg.data.cache_dir).glob(pattern)}
+
+    split = cfg.split("smoke")
+    assert names("*/flow_reverse.npy") & set(names("*/flow.npy")) == set(split.train)
+    assert {*split.validation, "smoke_fr2_desk"} <= names("*/flow.npy") - names("*/flow_reverse.npy")
+
 
 def test_an_rgbd_network_with_a_motion_prior_keeps_the_start_unless_training_beats_it(smoke_root, tmp_path):
     """model.motion_prior = "flow_depth" with train.checkpoint_start: the starting network (the prior itself, its

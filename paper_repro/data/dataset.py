@@ -34,47 +34,63 @@ REVERSE_PRIOR = "prior_reverse"  # the same for the pair played backwards (the t
 _logger = logging.getLogger(__name__)
 
 
-PRIOR_CACHE_VERSION = 1  # bump when the solver's arithmetic changes under the same settings
+# Bump when the solver's arithmetic changes under the same settings. 2: one file per direction, of the whole sequence.
+PRIOR_CACHE_VERSION = 2
 
 
-def _prior_cache_path(cache_dir, name: str, arrays, camera: np.ndarray, solver: Mapping) -> Path:
-    """Where a sequence's priors are kept: named by a digest of everything they are solved from."""
-    h = hashlib.sha256(json.dumps([PRIOR_CACHE_VERSION, dict(solver), camera.tolist()], sort_keys=True).encode())
+def _prior_cache_path(cache_dir, name: str, direction: str, arrays, camera: np.ndarray, solver: Mapping) -> Path:
+    """Where one direction of a sequence's priors is kept: named by a digest of everything it is solved from."""
+    key = [PRIOR_CACHE_VERSION, direction, dict(solver), camera.tolist()]
+    h = hashlib.sha256(json.dumps(key, sort_keys=True).encode())
     for array in arrays:
         h.update(np.ascontiguousarray(array).data)  # the buffer itself, no bytes copy
-    return Path(cache_dir) / "priors" / f"{name}-{h.hexdigest()[:20]}.npz"
+    return Path(cache_dir) / "priors" / f"{name}-{direction}-{h.hexdigest()[:20]}.npy"
+
+
+def _solved_priors(flow, depth_m, vector, solver, path: Path | None) -> np.ndarray:
+    """``motions_from_flow`` of each pair as float32, read from ``path`` where it was kept, else kept there."""
+    if path is not None and path.is_file():
+        return np.load(path)
+    motions = motions_from_flow(np.asarray(flow), depth_m, vector, **solver).astype(np.float32)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_output_path(path) as tmp, open(tmp, "wb") as f:
+            np.save(f, motions)
+    return motions
 
 
 def sequence_priors(
     samples: SequenceSamples, cache: FrameCache, solver: Mapping, cache_dir=None
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray | None]:
     """(forward, reverse): ``(F - 1, 6)`` float32, the least-squares motion of each consecutive pair of the cache's
     frames (:func:`paper_repro.data.prior.motions_from_flow`) from frame k's flow to k + 1 and k's depth, and of
-    the pair played backwards from the reverse flow and frame k + 1's depth; the sequence's camera scaled to the
-    cached size. With ``cache_dir``, kept there (``priors/``) under a digest of the flow, depth, camera and solver
-    settings, and read back by every later run that solves the same."""
-    if cache.flow is None or cache.flow_reverse is None:
+    the pair played backwards from the reverse flow and frame k + 1's depth (None where the cache holds no reverse
+    flow); the sequence's camera scaled to the cached size. With ``cache_dir``, each kept there (``priors/``)
+    under a digest of its flow, the depth, camera and solver settings, and read back by every later run that
+    solves the same. A cache cut from a whole sequence's (:meth:`FrameCache.span`: training's frames are a run of
+    prediction's) has the whole sequence's priors solved and kept, then cut: each pair's motion depends on that
+    pair alone, so training, validation and prediction share one solve."""
+    if cache.whole is not None:
+        forward, reverse = sequence_priors(samples, cache.whole, solver, cache_dir)
+        pairs = slice(cache.offset, cache.offset + (0 if cache.flow is None else len(cache.flow)))
+        return forward[pairs], None if reverse is None or cache.flow_reverse is None else reverse[pairs]
+    if cache.flow is None:
         raise ValueError(f"{samples.name}: a motion prior is solved from the flow; the frame cache holds none")
     height, width = cache.depth_units.shape[1:3]
     camera = sequence_camera(Path(samples.folder), samples.name).resized(int(height), int(width))
     vector = np.array([camera.fx, camera.fy, camera.cx, camera.cy])
-    path = None
-    if cache_dir is not None:
-        path = _prior_cache_path(
-            cache_dir, samples.name, (cache.flow, cache.flow_reverse, cache.depth_units), vector, solver
-        )
-        if path.is_file():
-            with np.load(path) as kept:
-                return kept["forward"], kept["reverse"]
     depth = np.asarray(cache.depth_units, dtype=np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
     n = len(cache.flow)
-    forward = motions_from_flow(np.asarray(cache.flow), depth[:n], vector, **solver).astype(np.float32)
-    reverse = motions_from_flow(np.asarray(cache.flow_reverse), depth[1 : n + 1], vector, **solver).astype(np.float32)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_output_path(path) as tmp, open(tmp, "wb") as f:
-            np.savez(f, forward=forward, reverse=reverse)
-    return forward, reverse
+    directions = [("forward", cache.flow, depth[:n])]
+    if cache.flow_reverse is not None:
+        directions.append(("reverse", cache.flow_reverse, depth[1 : n + 1]))
+    solved = []
+    for direction, flow, depth_m in directions:
+        path = None
+        if cache_dir is not None:
+            path = _prior_cache_path(cache_dir, samples.name, direction, (flow, depth_m), vector, solver)
+        solved.append(_solved_priors(flow, depth_m, vector, solver, path))
+    return solved[0], solved[1] if len(solved) > 1 else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,6 +127,15 @@ class WindowSource:
             raise ValueError(f"sequence {seq}: the inputs {self.inputs} read frames, but it has no frame cache")
         return cache
 
+    def _reverse_flow(self, seq: int) -> np.ndarray:
+        flow = self._cache(seq).flow_reverse
+        if flow is None:
+            raise ValueError(
+                f"{self.samples[seq].name}: the windows ask for the reverse flow (the time-reversal augmentation), "
+                "but its frame cache was built without it (build_frame_cache(..., reverse=True) computes it)"
+            )
+        return flow
+
     def window_arrays(
         self, seq: int, start: int, length: int | None = None, step: int = 1, *, reverse_flow: bool = True
     ) -> dict[str, np.ndarray]:
@@ -139,13 +164,13 @@ class WindowSource:
         local = first - first[0]
         if "rgb" in self.inputs:
             cache = self._cache(seq)
-            if cache.flow is not None and cache.flow_reverse is not None:  # data.rgb_input = "flow"
+            if cache.flow is not None:  # data.rgb_input = "flow"
                 if step != 1:
                     raise ValueError(f"sequence {seq}: the cache holds the flow of consecutive frames; step {step}")
                 span = slice(first[0], first[-1] + 1)
                 out["rgb"] = np.asarray(cache.flow[span], dtype=np.float32)[local]
                 if reverse_flow:
-                    out[REVERSE_FLOW] = np.asarray(cache.flow_reverse[span], dtype=np.float32)[local]
+                    out[REVERSE_FLOW] = np.asarray(self._reverse_flow(seq)[span], dtype=np.float32)[local]
             else:
                 frames = np.asarray(cache.rgb[first[0] : first[-1] + step + 1])
                 out["rgb"] = np.concatenate([frames[local], frames[local + step]], axis=-1)
@@ -162,6 +187,7 @@ class WindowSource:
             forward, reverse = self._priors[seq]
             out[PRIOR] = forward[first]
             if reverse_flow:
+                self._reverse_flow(seq)  # the same one-line error where the cache holds no reverse flow
                 out[REVERSE_PRIOR] = reverse[first]
         return out
 

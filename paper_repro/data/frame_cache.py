@@ -134,7 +134,9 @@ class FrameCache:
     rgb: (F, H, W, 3) uint8. depth_units: (F, H, W) uint16, 5000 per metre. flow: (F - 1, H, W, 2) float16, the
     optical flow from frame k to frame k + 1 in pixels of the (H, W) frame (:mod:`paper_repro.data.flow`), and
     flow_reverse the same from frame k + 1 back to frame k (for the time-reversal augmentation); both None unless
-    ``data.rgb_input = "flow"``.
+    ``data.rgb_input = "flow"``, and flow_reverse also None where the cache was built without it (only training
+    reads it). A cache cut from another (:meth:`span`) keeps that one as ``whole`` and its first frame's index there
+    as ``offset``, so what is solved per pair (the motion prior) is solved, and kept, once for the whole sequence.
     """
 
     rgb: np.ndarray
@@ -142,6 +144,8 @@ class FrameCache:
     folder: Path
     flow: np.ndarray | None = None
     flow_reverse: np.ndarray | None = None
+    whole: FrameCache | None = dataclasses.field(default=None, compare=False, repr=False)
+    offset: int = 0
 
     def span(self, start: int, stop: int) -> FrameCache:
         """Frames ``start .. stop - 1`` and the flow between them, still memory-mapped (slices, not copies)."""
@@ -152,6 +156,8 @@ class FrameCache:
             self.folder,
             None if self.flow is None else self.flow[pairs],
             None if self.flow_reverse is None else self.flow_reverse[pairs],
+            whole=self if self.whole is None else self.whole,
+            offset=self.offset + start,
         )
 
 
@@ -163,6 +169,7 @@ class _CacheJob:
     rgb_files: tuple[str, ...]
     depth_files: tuple[str, ...]
     pre: Preprocessing
+    reverse: bool = True  # also the flow back from each pair's second frame to its first
 
 
 _WORKER_JOB: _CacheJob | None = None
@@ -176,7 +183,8 @@ def _init_worker(job: _CacheJob) -> None:
 def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Frames ``start .. stop - 1`` resized (rgb, depth units) and, where the cache holds flow, the flow of the
     pairs that end in them (``k - 1 -> k`` and back, for ``k`` in ``max(start, 1) .. stop - 1``; frame
-    ``start - 1`` is decoded again for the first). Arrays of zero pairs without flow."""
+    ``start - 1`` is decoded again for the first). Arrays of zero pairs without flow; the reverse flow of zero
+    pairs unless ``job.reverse``."""
     pre = job.pre
     n = stop - start
     rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
@@ -185,7 +193,7 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
     first_pair = max(start, 1)
     n_pairs = stop - first_pair if with_flow else 0
     flow = np.zeros((n_pairs, pre.image_height, pre.image_width, 2), np.float16)
-    reverse = np.zeros_like(flow)
+    reverse = np.zeros_like(flow) if job.reverse else np.zeros((0, *flow.shape[1:]), np.float16)
     computer = (
         FlowComputer(pre.flow_preset, pre.image_height, pre.image_width, finest_scale=pre.flow_finest_scale)
         if with_flow
@@ -200,7 +208,8 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
             gray = computer.gray(full)
             if previous_gray is not None:
                 flow[k - first_pair] = computer.from_gray(previous_gray, gray)
-                reverse[k - first_pair] = computer.from_gray(gray, previous_gray)
+                if job.reverse:
+                    reverse[k - first_pair] = computer.from_gray(gray, previous_gray)
             previous_gray = gray
     return rgb, depth, flow, reverse
 
@@ -231,17 +240,21 @@ def _preprocessed_runs(job: _CacheJob, n: int, workers: int, run_frames: int):
 
 
 def build_frame_cache(
-    samples: SequenceFrames, pre: Preprocessing, cache_dir: str | os.PathLike, workers: int = 1
+    samples: SequenceFrames, pre: Preprocessing, cache_dir: str | os.PathLike, workers: int = 1, *, reverse: bool = True
 ) -> FrameCache:
     """Decode and resize every kept frame once (with ``workers`` processes); reuse the cache when its key matches.
 
+    Where the cache holds flow, ``reverse`` also computes the flow back from each pair's second frame to its first
+    (the time-reversal augmentation's; about half the flow's time). A cache built without it is rebuilt when it is
+    asked for; one built with it keeps it (:attr:`FrameCache.flow_reverse`) whatever ``reverse`` says.
     Every frame must be TUM's 640x480 (:func:`check_frame_size`): another size would be stretched silently."""
     check_frame_size(samples)
     folder = Path(cache_dir) / f"{samples.name}-{_cache_key(samples, pre)}"
     rgb_path, depth_path = folder / "rgb.npy", folder / "depth.npy"
     flow_path, reverse_path = folder / "flow.npy", folder / "flow_reverse.npy"
     with_flow = pre.rgb_input == "flow"
-    flow_ready = not with_flow or (flow_path.is_file() and reverse_path.is_file())
+    with_reverse = with_flow and reverse
+    flow_ready = not with_flow or (flow_path.is_file() and (reverse_path.is_file() or not reverse))
     if not (rgb_path.is_file() and depth_path.is_file() and flow_ready):
         folder.mkdir(parents=True, exist_ok=True)
         n = len(samples.frame_stamps_s)
@@ -249,15 +262,16 @@ def build_frame_cache(
         depth = np.empty((n, pre.image_height, pre.image_width), np.uint16)
         flow_shape = (max(n - 1, 0), pre.image_height, pre.image_width, 2)
         flow = np.zeros(flow_shape, np.float16) if with_flow else None
-        reverse = np.zeros(flow_shape, np.float16) if with_flow else None
-        job = _CacheJob(samples.folder, tuple(samples.rgb_files), tuple(samples.depth_files), pre)
+        back = np.zeros(flow_shape, np.float16) if with_reverse else None
+        job = _CacheJob(samples.folder, tuple(samples.rgb_files), tuple(samples.depth_files), pre, with_reverse)
         start, done, logged = time.monotonic(), 0, 0
         for a, (rgb_run, depth_run, flow_run, reverse_run) in _preprocessed_runs(job, n, workers, CACHE_RUN_FRAMES):
             rgb[a : a + len(rgb_run)], depth[a : a + len(rgb_run)] = rgb_run, depth_run
-            if flow is not None and reverse is not None and len(flow_run):
+            if flow is not None and len(flow_run):
                 first_pair = max(a, 1) - 1
                 flow[first_pair : first_pair + len(flow_run)] = flow_run
-                reverse[first_pair : first_pair + len(flow_run)] = reverse_run
+                if back is not None:
+                    back[first_pair : first_pair + len(flow_run)] = reverse_run
             done += len(rgb_run)
             if done - logged >= 200 or done == n:
                 logged = done
@@ -265,25 +279,30 @@ def build_frame_cache(
                     f"  cache {samples.name}: {done}/{n} frames ({done / (time.monotonic() - start):.0f}/s"
                     + (f", {workers} processes" if workers > 1 else "")
                     + ")"
-                    + (", with their optical flow" if with_flow else "")
+                    + (", with their optical flow" + (" both ways" if with_reverse else "") if with_flow else "")
                 )
         outputs: list[tuple[Path, np.ndarray]] = [(depth_path, depth)]
-        if flow is not None and reverse is not None:
-            outputs += [(flow_path, flow), (reverse_path, reverse)]
+        if flow is not None:
+            outputs.append((flow_path, flow))
+        if back is not None:
+            outputs.append((reverse_path, back))
         outputs.append((rgb_path, rgb))
         for path, array in outputs:  # rgb last: its presence marks completion
             with atomic_output_path(path) as tmp:
                 np.save(tmp, array)
         atomic_write_text(
             folder / "meta.json",
-            json.dumps({"sequence": str(samples.folder), "frames": n, **pre.key_fields()}, indent=2),
+            json.dumps(
+                {"sequence": str(samples.folder), "frames": n, "flow_reverse": with_reverse, **pre.key_fields()},
+                indent=2,
+            ),
         )
     return FrameCache(
         np.load(rgb_path, mmap_mode="r"),
         np.load(depth_path, mmap_mode="r"),
         folder,
         np.load(flow_path, mmap_mode="r") if with_flow else None,
-        np.load(reverse_path, mmap_mode="r") if with_flow else None,
+        np.load(reverse_path, mmap_mode="r") if with_flow and reverse_path.is_file() else None,
     )
 
 
@@ -300,13 +319,15 @@ def frames_offset(frames: SequenceFrames, within: SequenceFrames) -> int | None:
     return start
 
 
-def frame_cache_of(frames: SequenceFrames, cfg: ExperimentConfig) -> FrameCache:
+def frame_cache_of(frames: SequenceFrames, cfg: ExperimentConfig, *, reverse: bool = False) -> FrameCache:
     """The cache of exactly ``frames``, with ``cfg``'s preprocessing, cache folder and ``data.cache_workers``
-    (prediction's frames are every 10 Hz frame already)."""
-    return build_frame_cache(frames, Preprocessing.from_config(cfg), cfg.data.cache_dir, cfg.data.cache_workers)
+    (prediction's frames are every 10 Hz frame already); the reverse flow only with ``reverse`` (training's
+    sequences: the time-reversal augmentation reads it; validation and prediction do not)."""
+    pre = Preprocessing.from_config(cfg)
+    return build_frame_cache(frames, pre, cfg.data.cache_dir, cfg.data.cache_workers, reverse=reverse)
 
 
-def training_frame_cache(frames: SequenceFrames, cfg: ExperimentConfig) -> FrameCache:
+def training_frame_cache(frames: SequenceFrames, cfg: ExperimentConfig, *, reverse: bool = True) -> FrameCache:
     """The cache of ``frames``, cut from the cache of every 10 Hz frame of its sequence where it is a run of them.
 
     Training keeps only the frames the ground truth and the IMU cover (:func:`~paper_repro.data.
@@ -314,15 +335,16 @@ def training_frame_cache(frames: SequenceFrames, cfg: ExperimentConfig) -> Frame
     Where the training frames are a run of consecutive prediction frames (no hole in the ground truth or the IMU
     that moves the 10 Hz picks), both read one cache, so each frame is decoded, and each flow computed, once per
     sequence. The flow of a pair depends only on its two frames, so the cut holds the same values a cache of
-    ``frames`` alone would. Otherwise ``frames`` get a cache of their own.
+    ``frames`` alone would. Otherwise ``frames`` get a cache of their own. ``reverse``: as
+    :func:`frame_cache_of` (validation sequences pass False).
     """
     try:
         every = load_sequence_frames(
             frames.folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=frames.name, groundtruth_required=False
         )
     except PaperReproError:  # the frame lists are read again; a failure here is reported by the own cache below
-        return frame_cache_of(frames, cfg)
+        return frame_cache_of(frames, cfg, reverse=reverse)
     start = frames_offset(frames, every)
     if start is None:
-        return frame_cache_of(frames, cfg)
-    return frame_cache_of(every, cfg).span(start, start + len(frames.rgb_files))
+        return frame_cache_of(frames, cfg, reverse=reverse)
+    return frame_cache_of(every, cfg, reverse=reverse).span(start, start + len(frames.rgb_files))

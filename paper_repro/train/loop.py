@@ -93,7 +93,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     samples = data.load_split_samples(cfg, split_cfg.validation)
     needs_images = "rgb" in inputs or "depth" in inputs
     caches: list[data.FrameCache | None] = (
-        [data.training_frame_cache(s, cfg) for s in samples] if needs_images else [None] * len(samples)
+        [data.training_frame_cache(s, cfg, reverse=False) for s in samples] if needs_images else [None] * len(samples)
     )
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
@@ -229,7 +229,8 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     inputs = network_inputs(modality, cfg.model.motion_prior)
     samples = data.load_split_samples(cfg, split_cfg.train)
     needs_images = "rgb" in inputs or "depth" in inputs
-    image_caches = [data.training_frame_cache(s, cfg) for s in samples] if needs_images else []
+    reverse = cfg.train.augment.reverse_prob > 0  # only the time-reversal augmentation reads the reverse flow
+    image_caches = [data.training_frame_cache(s, cfg, reverse=reverse) for s in samples] if needs_images else []
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
@@ -302,6 +303,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         augment=augment,
         keys=keys,
         frame_step=frame_step,
+        reverse_flow=reverse and augment is not None,
     )
     distribute.prepare_model_for_strategy(model, strategy, dataset)
     _logger.info(
