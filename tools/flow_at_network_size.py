@@ -18,7 +18,6 @@ for choices made on validation sequences (issue 13); never point it at a test se
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -26,12 +25,12 @@ import cv2
 import numpy as np
 
 from paper_repro import data, geometry
-from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
+from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.flow import FlowComputer
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
 from paper_repro.data.prior import motion_from_flow, solver_settings
+from paper_repro.report.probe import print_scores, probe_report, write_report
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
@@ -79,15 +78,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("sequences", nargs="+")
     args = parser.parse_args(argv)
     cfg = load_experiment(args.experiment)
-    report = {"experiment": str(args.experiment), "data_source": cfg.data.source, "sequences": {}}
+    report = probe_report(args.experiment, cfg)
     for name in args.sequences:
-        r = report["sequences"][name] = run_sequence(cfg, name)
-        for label, m in r.items():
-            if not isinstance(m, dict):
-                continue
-            print(f"{name} {label:42s}: {score_line(m)}")
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "flow_least_squares.json", json.dumps(report, indent=1) + "\n")
+        print_scores(name, report["sequences"].setdefault(name, run_sequence(cfg, name)), 42)
+    write_report(args.out, "flow_least_squares.json", report)
     return 0
 
 

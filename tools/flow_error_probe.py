@@ -12,7 +12,12 @@ trajectory scored like a network's, with the per-component gains of the per-pair
   flow the true motion gives the rendered depth (no occlusion, no flow error: what the resizing alone costs);
 - ``HxW``: the size the flow is resized to (area) and the depth sampled at;
 - ``finest=N`` DIS's finest pyramid level (default: the experiment's ``data.flow_finest_scale``), ``stride=N`` its
-  patch stride, ``depth=nearest|exact|area`` how the depth is resized (default nearest, the frame cache's).
+  patch stride, ``depth=nearest|exact|area`` how the depth is resized (default nearest, the frame cache's);
+- ``grid=N``: instead of resizing, every N-th pixel of the full frame (from pixel N // 2), its flow and depth as
+  they are, solved in the full frame's camera on that grid (``HxW`` must be the grid's, 480 / N x 640 / N): what
+  a prior solved from the full-frame flow, not the network's resized one, would give;
+- ``patch=N``, ``gd=N``, ``vr=N``, ``alpha=X``, ``delta=X``, ``gamma=X``: DIS's patch size, gradient-descent
+  iterations, variational-refinement iterations and weights (smoothness, colour constancy, gradient constancy).
 
 Writes ``flow_error.json``. A diagnostic for choices made on validation sequences; never point it at a test one.
 """
@@ -20,7 +25,6 @@ Writes ``flow_error.json``. A diagnostic for choices made on validation sequence
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -29,17 +33,25 @@ import cv2
 import numpy as np
 
 from paper_repro import data, geometry
-from paper_repro.atomic import atomic_write_text
-from paper_repro.bench.machine import machine_info
-from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
+from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.calibration import fit_gains
 from paper_repro.config import load_experiment
 from paper_repro.data.flow import FLOW_PRESET_IDS, resize_flow
 from paper_repro.data.prior import motions_from_flow, solver_settings
+from paper_repro.report.probe import print_scores, probe_report, write_report
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 
+# Options that set one more of DIS's parameters (the preset's own otherwise): name -> (setter, type).
+DIS_SETTERS = {
+    "patch": ("setPatchSize", int),
+    "gd": ("setGradientDescentIterations", int),
+    "vr": ("setVariationalRefinementIterations", int),
+    "alpha": ("setVariationalRefinementAlpha", float),
+    "delta": ("setVariationalRefinementDelta", float),
+    "gamma": ("setVariationalRefinementGamma", float),
+}
 DEPTH_RESIZE = {"nearest": cv2.INTER_NEAREST, "exact": cv2.INTER_NEAREST_EXACT, "area": cv2.INTER_AREA}
 
 
@@ -48,14 +60,23 @@ def parse_variant(text: str) -> dict:
     if source not in ("dis", "rigid"):
         raise SystemExit(f"variant {text!r}: source must be dis or rigid")
     height, width = (int(v) for v in size.split("x"))
-    out = {"source": source, "height": height, "width": width, "finest": None, "stride": None, "depth": "nearest"}
+    out = {
+        "source": source, "height": height, "width": width, "finest": None, "stride": None, "depth": "nearest",
+        "grid": None,
+    }  # fmt: skip
     for option in options:
         key, _, value = option.partition("=")
-        if key not in ("finest", "stride", "depth"):
+        if key in DIS_SETTERS:
+            out.setdefault("dis", {})[key] = DIS_SETTERS[key][1](value)
+            continue
+        if key not in ("finest", "stride", "depth", "grid"):
             raise SystemExit(f"variant {text!r}: unknown option {key!r}")
         out[key] = value if key == "depth" else int(value)
     if out["depth"] not in DEPTH_RESIZE:
         raise SystemExit(f"variant {text!r}: depth must be one of {', '.join(DEPTH_RESIZE)}")
+    grid = out["grid"]
+    if grid is not None and (grid < 1 or (height, width) != (-(-480 // grid), -(-640 // grid))):
+        raise SystemExit(f"variant {text!r}: grid={grid} samples {-(-480 // grid)}x{-(-640 // grid)} pixels")
     return out
 
 
@@ -93,6 +114,8 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
             dis.setFinestScale(finest)
         if v["stride"] is not None:
             dis.setPatchStride(v["stride"])
+        for key, value in v.get("dis", {}).items():
+            getattr(dis, DIS_SETTERS[key][0])(value)
         flows, depths = [], []
         start = time.perf_counter()
         for k in range(len(gray) - 1):
@@ -100,15 +123,22 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
                 full = dis.calc(gray[k], gray[k + 1], None)
             else:
                 full = rigid_flow(depth[k], true_relative[k], camera)
-            flows.append(resize_flow(full, h, w))
-            depths.append(cv2.resize(depth[k], (w, h), interpolation=DEPTH_RESIZE[v["depth"]]))
+            if v["grid"] is None:
+                flows.append(resize_flow(full, h, w))
+                depths.append(cv2.resize(depth[k], (w, h), interpolation=DEPTH_RESIZE[v["depth"]]))
+            else:  # pixel (i, j) of the grid is the full frame's (g i + o, g j + o): its flow in grid pixels
+                g, o = v["grid"], v["grid"] // 2
+                flows.append(full[o::g, o::g] / np.float32(g))
+                depths.append(depth[k][o::g, o::g])
         flow_ms = (time.perf_counter() - start) / len(flows) * 1e3
-        small = camera.resized(h, w)
+        if v["grid"] is None:
+            small = camera.resized(h, w)
+            vector = np.array([small.fx, small.fy, small.cx, small.cy])
+        else:
+            g, o = v["grid"], v["grid"] // 2
+            vector = np.array([camera.fx / g, camera.fy / g, (camera.cx - o) / g, (camera.cy - o) / g])
         start = time.perf_counter()
-        motion = motions_from_flow(
-            np.stack(flows), np.stack(depths), np.array([small.fx, small.fy, small.cx, small.cy]),
-            **solver_settings(cfg.model),
-        )  # fmt: skip
+        motion = motions_from_flow(np.stack(flows), np.stack(depths), vector, **solver_settings(cfg.model))
         solve_ms = (time.perf_counter() - start) / len(motion) * 1e3
         relative = geometry.vector_to_pose(motion, "rotvec")
         relative[~same] = np.eye(4)
@@ -141,21 +171,11 @@ def main(argv: list[str]) -> int:
     for text in args.variants:
         parse_variant(text)  # refuse a bad variant before any work
     cfg = load_experiment(args.experiment)
-    report = {
-        "experiment": str(args.experiment),
-        "data_source": cfg.data.source,
-        "flow_preset": cfg.data.flow_preset,
-        "machine": {k: v for k, v in machine_info().items() if k in ("cpu", "cores", "cpu_features")},
-        "sequences": {},
-    }
+    report = probe_report(args.experiment, cfg, flow_preset=cfg.data.flow_preset)
     for name in args.sequences:
         r = report["sequences"][name] = run_sequence(cfg, name, args.variants)
-        for label, m in r.items():
-            if isinstance(m, dict):
-                extra = f", gains {m['gains_t_xyz_r_xyz']}" if "gains_t_xyz_r_xyz" in m else ""
-                print(f"{name} {label:32s}: {score_line(m)}{extra}", flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "flow_error.json", json.dumps(report, indent=1) + "\n")
+        print_scores(name, r, 32, lambda m: f", gains {m['gains_t_xyz_r_xyz']}" if "gains_t_xyz_r_xyz" in m else "")
+    write_report(args.out, "flow_error.json", report)
     return 0
 
 

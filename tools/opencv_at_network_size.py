@@ -16,17 +16,16 @@ sequence.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from paper_repro import data, geometry
-from paper_repro.atomic import atomic_write_text
 from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
+from paper_repro.report.probe import probe_report, write_report
 from paper_repro.rgbd_odometry import ODOMETRY_TYPES, OdometryError, RGBDOdometry
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
@@ -77,7 +76,7 @@ def main(argv: list[str]) -> int:
     height, width = (cfg.data.image_height, cfg.data.image_width)
     if args.size:
         height, width = (int(v) for v in args.size.lower().split("x"))
-    report = {"experiment": str(args.experiment), "data_source": cfg.data.source, "sequences": {}}
+    report = probe_report(args.experiment, cfg)
     for name in args.sequences:
         r = report["sequences"][name] = run_sequence(cfg, name, height, width)
         zero = r["zero motion"]
@@ -86,8 +85,7 @@ def main(argv: list[str]) -> int:
             print(
                 f"{name} {height}x{width} {mode:11s}: {score_line(m)} (zero motion {zero['rpe_trans_m'] * 1e3:.1f} mm)"
             )
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "opencv.json", json.dumps(report, indent=1) + "\n")
+    write_report(args.out, "opencv.json", report)
     return 0
 
 

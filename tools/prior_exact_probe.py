@@ -16,7 +16,6 @@ choices made on validation sequences; never point it at a test sequence.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -24,11 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro import data, geometry
-from paper_repro.atomic import atomic_write_text
-from paper_repro.bench.machine import machine_info
-from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
+from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.prior import motions_from_flow, solver_settings
+from paper_repro.report.probe import print_scores, probe_report, write_report
 from paper_repro.tum.files import DEPTH_UNITS_PER_M, Trajectory, read_groundtruth
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 
@@ -58,6 +56,10 @@ def run_sequence(cfg, name: str, iterations: list[int]) -> dict:
     return out
 
 
+def _timing(scores: dict) -> str:
+    return f", {scores['solve_ms_per_pair']:.1f} ms per pair" if "solve_ms_per_pair" in scores else ""
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--experiment", type=Path, required=True)
@@ -68,21 +70,12 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     overrides = [] if args.flow_finest_scale is None else [f"data.flow_finest_scale={args.flow_finest_scale}"]
     cfg = load_experiment(args.experiment, overrides)
-    report = {
-        "experiment": str(args.experiment),
-        "data_source": cfg.data.source,
-        "flow": {"preset": cfg.data.flow_preset, "finest_scale": cfg.data.flow_finest_scale},
-        "machine": {k: v for k, v in machine_info().items() if k in ("cpu", "cores", "cpu_features")},
-        "sequences": {},
-    }
+    flow = {"preset": cfg.data.flow_preset, "finest_scale": cfg.data.flow_finest_scale}
+    report = probe_report(args.experiment, cfg, flow=flow)
     for name in args.sequences:
         r = report["sequences"][name] = run_sequence(cfg, name, args.iterations)
-        for label, m in r.items():
-            if isinstance(m, dict):
-                timing = f", {m['solve_ms_per_pair']:.1f} ms per pair" if "solve_ms_per_pair" in m else ""
-                print(f"{name} {label:12s}: {score_line(m)}{timing}", flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "prior_exact.json", json.dumps(report, indent=1) + "\n")
+        print_scores(name, r, 12, _timing)
+    write_report(args.out, "prior_exact.json", report)
     return 0
 
 

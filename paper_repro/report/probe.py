@@ -1,0 +1,48 @@
+"""The record the validation probes in ``tools/`` share: a header naming the experiment, its data and the machine,
+each sequence's scores printed one line per variant, and one JSON file written whole.
+
+The probes score variants of a stage (the flow, the prior, OpenCV's odometry) on validation sequences with
+:func:`paper_repro.budget.trajectory_scores`; this is the part around that which every one of them repeats.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+from paper_repro.atomic import atomic_write_text
+from paper_repro.bench.machine import machine_info
+from paper_repro.budget import score_line
+
+MACHINE_KEYS = ("cpu", "cores", "cpu_features")  # what a probe's timings need beside them
+
+
+def probe_report(experiment, cfg, **fields) -> dict:
+    """A probe's record before any sequence: the experiment file, its data source (synthetic or TUM), ``fields``,
+    the machine (timings are that CPU's) and an empty ``sequences``."""
+    machine = machine_info()
+    return {
+        "experiment": str(experiment),
+        "data_source": cfg.data.source,
+        **fields,
+        "machine": {k: machine[k] for k in MACHINE_KEYS},
+        "sequences": {},
+    }
+
+
+def print_scores(name: str, results: dict, label_width: int, extra: Callable[[dict], str] = lambda m: "") -> None:
+    """One line per scored variant of ``results`` (the entries that are records; the rest, such as a frame count,
+    are skipped): the sequence, the variant, :func:`~paper_repro.budget.score_line` and ``extra(record)``."""
+    for label, record in results.items():
+        if isinstance(record, dict):
+            print(f"{name} {label:{label_width}s}: {score_line(record)}{extra(record)}", flush=True)
+
+
+def write_report(out_dir: Path, filename: str, report: dict) -> Path:
+    """``report`` as ``out_dir/filename``, written whole (a reader never sees half a file)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / filename
+    atomic_write_text(path, json.dumps(report, indent=1) + "\n")
+    return path
