@@ -59,6 +59,8 @@ def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
         ("", ["model.early_depth_scale=0"], "model.early_depth_scale must be > 0"),
         ("[data]\nflow_finest_scale = -1\n", [], "data.flow_finest_scale must be >= 0"),
         ("[data]\nflow_finest_scale = 0.5\n", [], "data.flow_finest_scale must be an integer"),
+        ("", ["data.flow_gradient_iterations=0"], "data.flow_gradient_iterations must be >= 1"),
+        ("", ["data.flow_refinement_iterations=-1"], "data.flow_refinement_iterations must be >= 0"),
     ],
 )
 def test_bad_configs_name_the_file_and_key(tmp_path, text, overrides, expected):

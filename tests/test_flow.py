@@ -58,6 +58,31 @@ def test_unknown_preset_is_refused():
         FlowComputer("slow", H, W)
     with pytest.raises(ValueError, match="finest_scale must be 0 or more"):
         FlowComputer("medium", H, W, finest_scale=-1)
+    with pytest.raises(ValueError, match="gradient_iterations must be 1 or more"):
+        FlowComputer("medium", H, W, gradient_iterations=0)
+    with pytest.raises(ValueError, match="refinement_iterations must be 0 or more"):
+        FlowComputer("medium", H, W, refinement_iterations=-1)
+
+
+def test_dis_iterations_are_opencvs_and_reach_the_cache_key(desk):
+    """data.flow_gradient_iterations and data.flow_refinement_iterations: OpenCV's setters, bit-equal to DIS called
+    directly; each joins the cache key only where it is set."""
+    files = sorted((desk / "rgb").iterdir())
+    a, b = _rgb(files[0]), _rgb(files[3])
+    gray_a, gray_b = (cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in (a, b))
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    dis.setFinestScale(0)
+    dis.setGradientDescentIterations(50)
+    dis.setVariationalRefinementIterations(0)
+    expected = dis.calc(gray_a, gray_b, None)
+    pre = data.Preprocessing(480, 640, 10.0, "flow", "medium", 0, 50, 0)
+    np.testing.assert_array_equal(pre.flow_computer()(a, b), expected)
+    own = data.Preprocessing(480, 640, 10.0, "flow", "medium", 0).flow_computer()(a, b)
+    assert np.abs(own - expected).mean() > 0.01  # the settings change the flow
+    assert pre.key_fields()["flow_gradient_iterations"] == 50 and pre.key_fields()["flow_refinement_iterations"] == 0
+    plain = data.Preprocessing(480, 640, 10.0, "flow", "medium", 0).key_fields()
+    assert "flow_gradient_iterations" not in plain and "flow_refinement_iterations" not in plain
+    assert "flow_refinement_iterations" not in dataclasses.replace(pre, rgb_input="frames").key_fields()
 
 
 def test_finest_scale_is_opencvs_and_zero_refines_on_the_full_frame(desk):

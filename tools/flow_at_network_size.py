@@ -27,7 +27,6 @@ import numpy as np
 from paper_repro import data, geometry
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
-from paper_repro.data.flow import FlowComputer
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
 from paper_repro.data.prior import motion_from_flow, solver_settings
 from paper_repro.report.probe import print_scores, probe_report, write_report
@@ -42,7 +41,7 @@ def run_sequence(cfg, name: str) -> dict:
     h, w = cfg.data.image_height, cfg.data.image_width
     pre = data.Preprocessing.from_config(cfg)
     camera = sequence_camera(folder, name).resized(h, w)
-    computer = FlowComputer(cfg.data.flow_preset, h, w, finest_scale=cfg.data.flow_finest_scale)
+    computer = data.Preprocessing.from_config(cfg).flow_computer()  # the cached size: h x w
     full = [computer.gray(load_rgb(folder / f)) for f in frames.rgb_files]
     small = [cv2.resize(g, (w, h), interpolation=cv2.INTER_AREA) for g in full]
     depth = [

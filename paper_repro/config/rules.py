@@ -62,6 +62,8 @@ RULES: dict[str, Rule] = {
     "data.image_width": COUNT,
     "data.depth_clip_m": POSITIVE,
     "data.flow_finest_scale": NON_NEGATIVE,
+    "data.flow_gradient_iterations": COUNT,
+    "data.flow_refinement_iterations": NON_NEGATIVE,
     "data.cache_workers": COUNT,
     "imu.rate_hz": POSITIVE,
     "imu.sigma_acc": NON_NEGATIVE,

@@ -75,6 +75,10 @@ class DataConfig:
     # The finest pyramid level DIS computes the flow at (0: the full 640x480 frame; none: the preset's own, 1 for
     # "medium", 2 for "fast" and "ultrafast"; OpenCV's setFinestScale).
     flow_finest_scale: int | None = None
+    # DIS's gradient-descent iterations per patch and variational-refinement iterations per level (none: the
+    # preset's own, 25 and 5 for "medium"; OpenCV's setGradientDescentIterations, setVariationalRefinementIterations).
+    flow_gradient_iterations: int | None = None
+    flow_refinement_iterations: int | None = None
     cache_workers: int = 1  # processes building a sequence's frame cache (the values do not depend on it)
 
 

@@ -24,16 +24,37 @@ class FlowComputer:
     ``(u, v)`` from ``rgb0`` to ``rgb1`` in pixels of the resized frame (a point at ``p`` in the first frame is
     at ``p + flow(p)`` in the second). ``finest_scale``: the finest pyramid level DIS refines the flow at (0 the
     full frame; None the preset's own: 1 for "medium", so the flow is computed at half resolution and upsampled).
+    ``gradient_iterations`` and ``refinement_iterations``: DIS's gradient-descent iterations per patch (at least
+    1) and variational-refinement iterations per level (0 turns the refinement off); None the preset's own.
     """
 
-    def __init__(self, preset: str, height: int, width: int, *, finest_scale: int | None = None):
+    def __init__(
+        self,
+        preset: str,
+        height: int,
+        width: int,
+        *,
+        finest_scale: int | None = None,
+        gradient_iterations: int | None = None,
+        refinement_iterations: int | None = None,
+    ):
         if preset not in FLOW_PRESET_IDS:
             raise ValueError(f"flow preset must be one of {', '.join(FLOW_PRESET_IDS)}. Received: {preset!r}")
         if finest_scale is not None and finest_scale < 0:
             raise ValueError(f"flow finest_scale must be 0 or more (or None). Received: {finest_scale!r}")
+        if gradient_iterations is not None and gradient_iterations < 1:
+            raise ValueError(f"flow gradient_iterations must be 1 or more (or None). Received: {gradient_iterations!r}")
+        if refinement_iterations is not None and refinement_iterations < 0:
+            raise ValueError(
+                f"flow refinement_iterations must be 0 or more (or None). Received: {refinement_iterations!r}"
+            )
         self._dis = cv2.DISOpticalFlow_create(FLOW_PRESET_IDS[preset])  # type: ignore[attr-defined]
         if finest_scale is not None:
             self._dis.setFinestScale(finest_scale)
+        if gradient_iterations is not None:
+            self._dis.setGradientDescentIterations(gradient_iterations)
+        if refinement_iterations is not None:
+            self._dis.setVariationalRefinementIterations(refinement_iterations)
         self.height, self.width = height, width
 
     def gray(self, rgb: np.ndarray) -> np.ndarray:

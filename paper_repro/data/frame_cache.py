@@ -43,21 +43,44 @@ class Preprocessing:
     rgb_input: str = "frames"  # "flow": the cache also holds the flow of consecutive frames (data.flow)
     flow_preset: str = "medium"
     flow_finest_scale: int | None = None  # None: the preset's own
+    flow_gradient_iterations: int | None = None  # None: the preset's own
+    flow_refinement_iterations: int | None = None  # None: the preset's own
 
     @classmethod
     def from_config(cls, cfg: ExperimentConfig) -> Preprocessing:
         d = cfg.data
-        return cls(d.image_height, d.image_width, d.depth_clip_m, d.rgb_input, d.flow_preset, d.flow_finest_scale)
+        return cls(
+            d.image_height,
+            d.image_width,
+            d.depth_clip_m,
+            d.rgb_input,
+            d.flow_preset,
+            d.flow_finest_scale,
+            d.flow_gradient_iterations,
+            d.flow_refinement_iterations,
+        )
+
+    def flow_computer(self) -> FlowComputer:
+        """The flow of this preprocessing: DIS with its preset and settings, at the cached size."""
+        return FlowComputer(
+            self.flow_preset,
+            self.image_height,
+            self.image_width,
+            finest_scale=self.flow_finest_scale,
+            gradient_iterations=self.flow_gradient_iterations,
+            refinement_iterations=self.flow_refinement_iterations,
+        )
 
     def key_fields(self) -> dict:
         """The settings the cache key covers: the flow's only where the cache holds flow, so caches of frames keep
-        the keys they had before flow existed, and the finest scale only where it is set, so caches of the
+        the keys they had before flow existed, and each of DIS's settings only where it is set, so caches of the
         preset's own keep theirs."""
         fields = dataclasses.asdict(self)
         if self.rgb_input != "flow":
             del fields["rgb_input"], fields["flow_preset"]
-        if self.rgb_input != "flow" or self.flow_finest_scale is None:
-            del fields["flow_finest_scale"]
+        for name in ("flow_finest_scale", "flow_gradient_iterations", "flow_refinement_iterations"):
+            if self.rgb_input != "flow" or fields[name] is None:
+                del fields[name]
         return fields
 
 
@@ -194,11 +217,7 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
     n_pairs = stop - first_pair if with_flow else 0
     flow = np.zeros((n_pairs, pre.image_height, pre.image_width, 2), np.float16)
     reverse = np.zeros_like(flow) if job.reverse else np.zeros((0, *flow.shape[1:]), np.float16)
-    computer = (
-        FlowComputer(pre.flow_preset, pre.image_height, pre.image_width, finest_scale=pre.flow_finest_scale)
-        if with_flow
-        else None
-    )
+    computer = pre.flow_computer() if with_flow else None
     previous_gray = computer.gray(load_rgb(job.folder / job.rgb_files[start - 1])) if computer and start > 0 else None
     for k in range(start, stop):
         full = load_rgb(job.folder / job.rgb_files[k])

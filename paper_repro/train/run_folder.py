@@ -44,7 +44,13 @@ def initial_epoch(backup: Path) -> int:
 # Settings that only some networks read: the RGB input (data.rgb_input, data.flow_*) only those with an RGB
 # encoder, train.fused_init only the fused one. A depth run stays valid when the RGB input changes.
 RGB_MODALITIES = frozenset({"rgb", "rgbd", "fused"})
-RGB_INPUT_KEYS = ("rgb_input", "flow_preset", "flow_finest_scale")
+RGB_INPUT_KEYS = (
+    "rgb_input",
+    "flow_preset",
+    "flow_finest_scale",
+    "flow_gradient_iterations",
+    "flow_refinement_iterations",
+)
 # model.motion_prior and its solver: only the networks it builds with a prior (rgbd, fused) read them.
 
 
