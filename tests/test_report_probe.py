@@ -13,9 +13,10 @@ from .conftest import REPO
 def test_a_probe_report_names_its_data_and_machine_and_is_written_whole(tmp_path, capsys):
     experiment = REPO / "experiments" / "smoke.toml"
     cfg = load_experiment(experiment)
-    report = probe_report(experiment, cfg, flow={"preset": "medium"})
+    machine = {"cpu": "AMD EPYC", "cores": 2, "cpu_features": ["avx2"], "memory_gib": 23.5}
+    report = probe_report(experiment, cfg, machine, flow={"preset": "medium"})
     assert report["experiment"] == str(experiment) and report["data_source"] == cfg.data.source == "synthetic"
-    assert report["flow"] == {"preset": "medium"} and set(report["machine"]) == set(MACHINE_KEYS)
+    assert report["flow"] == {"preset": "medium"} and report["machine"] == {k: machine[k] for k in MACHINE_KEYS}
     assert report["sequences"] == {}
     scores = {"ate_rmse_m": 0.0123, "rpe_trans_m": 0.0021, "rpe_rot_deg": 0.114}
     report["sequences"]["val"] = {"frames": 9, "dis": dict(scores, solve_ms=4.0), "zero motion": scores}

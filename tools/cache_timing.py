@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from paper_repro import data
+from paper_repro.bench.machine import machine_info
 from paper_repro.config import load_experiment
 from paper_repro.report.probe import probe_report, write_report
 from paper_repro.tum.layout import sequence_dir
@@ -34,7 +35,12 @@ def main(argv: list[str]) -> int:
     frames = data.load_prediction_samples(sequence_dir(cfg.data.root, args.sequence), cfg, name=args.sequence)
     pre = data.Preprocessing.from_config(cfg)
     report = probe_report(
-        args.experiment, cfg, sequence=args.sequence, frames=len(frames.frame_stamps_s), workers=cfg.data.cache_workers
+        args.experiment,
+        cfg,
+        machine_info(),
+        sequence=args.sequence,
+        frames=len(frames.frame_stamps_s),
+        workers=cfg.data.cache_workers,
     )
     for reverse in (False, True):
         folder = args.scratch / f"reverse_{reverse}"

@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 
 from paper_repro import data
+from paper_repro.bench.machine import machine_info
 from paper_repro.config import load_experiment
 from paper_repro.report.probe import probe_report, write_report
 from paper_repro.tum.images import load_rgb
@@ -40,7 +41,9 @@ def main(argv: list[str]) -> int:
     frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=args.sequence)
     computer = data.Preprocessing.from_config(cfg).flow_computer()
     gray = [computer.gray(load_rgb(folder / f)) for f in frames.rgb_files[: args.pairs + 1]]
-    report = probe_report(args.experiment, cfg, sequence=args.sequence, pairs=len(gray) - 1, variants={})
+    report = probe_report(
+        args.experiment, cfg, machine_info(), sequence=args.sequence, pairs=len(gray) - 1, variants={}
+    )
     threads = cv2.getNumThreads()
     for variant in args.variants:
         overrides = [o for o in variant.split(",") if o]

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from paper_repro import data, geometry
+from paper_repro.bench.machine import machine_info
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
@@ -77,7 +78,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("sequences", nargs="+")
     args = parser.parse_args(argv)
     cfg = load_experiment(args.experiment)
-    report = probe_report(args.experiment, cfg)
+    report = probe_report(args.experiment, cfg, machine_info())
     for name in args.sequences:
         print_scores(name, report["sequences"].setdefault(name, run_sequence(cfg, name)), 42)
     write_report(args.out, "flow_least_squares.json", report)

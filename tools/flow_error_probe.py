@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 
 from paper_repro import data, geometry
+from paper_repro.bench.machine import machine_info
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.calibration import fit_gains
 from paper_repro.config import load_experiment
@@ -171,7 +172,7 @@ def main(argv: list[str]) -> int:
     for text in args.variants:
         parse_variant(text)  # refuse a bad variant before any work
     cfg = load_experiment(args.experiment)
-    report = probe_report(args.experiment, cfg, flow_preset=cfg.data.flow_preset)
+    report = probe_report(args.experiment, cfg, machine_info(), flow_preset=cfg.data.flow_preset)
     for name in args.sequences:
         r = report["sequences"][name] = run_sequence(cfg, name, args.variants)
         print_scores(name, r, 32, lambda m: f", gains {m['gains_t_xyz_r_xyz']}" if "gains_t_xyz_r_xyz" in m else "")

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro import data, geometry
+from paper_repro.bench.machine import machine_info
 from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
@@ -76,7 +77,7 @@ def main(argv: list[str]) -> int:
     height, width = (cfg.data.image_height, cfg.data.image_width)
     if args.size:
         height, width = (int(v) for v in args.size.lower().split("x"))
-    report = probe_report(args.experiment, cfg)
+    report = probe_report(args.experiment, cfg, machine_info())
     for name in args.sequences:
         r = report["sequences"][name] = run_sequence(cfg, name, height, width)
         zero = r["zero motion"]

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro import data, geometry
+from paper_repro.bench.machine import machine_info
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.prior import motions_from_flow, solver_settings
@@ -71,7 +72,7 @@ def main(argv: list[str]) -> int:
     overrides = [] if args.flow_finest_scale is None else [f"data.flow_finest_scale={args.flow_finest_scale}"]
     cfg = load_experiment(args.experiment, overrides)
     flow = {"preset": cfg.data.flow_preset, "finest_scale": cfg.data.flow_finest_scale}
-    report = probe_report(args.experiment, cfg, flow=flow)
+    report = probe_report(args.experiment, cfg, machine_info(), flow=flow)
     for name in args.sequences:
         r = report["sequences"][name] = run_sequence(cfg, name, args.iterations)
         print_scores(name, r, 12, _timing)

@@ -12,16 +12,15 @@ from collections.abc import Callable
 from pathlib import Path
 
 from paper_repro.atomic import atomic_write_text
-from paper_repro.bench.machine import machine_info
 from paper_repro.budget import score_line
 
 MACHINE_KEYS = ("cpu", "cores", "cpu_features")  # what a probe's timings need beside them
 
 
-def probe_report(experiment, cfg, **fields) -> dict:
+def probe_report(experiment, cfg, machine: dict, **fields) -> dict:
     """A probe's record before any sequence: the experiment file, its data source (synthetic or TUM), ``fields``,
-    the machine (timings are that CPU's) and an empty ``sequences``."""
-    machine = machine_info()
+    the machine (``paper_repro.bench.machine.machine_info()``'s CPU, cores and features: timings are that CPU's;
+    passed in, as the core does not import the bench) and an empty ``sequences``."""
     return {
         "experiment": str(experiment),
         "data_source": cfg.data.source,
