@@ -80,7 +80,8 @@ def main(argv: list[str]) -> int:
     cfg = load_experiment(args.experiment)
     report = probe_report(args.experiment, cfg, machine_info())
     for name in args.sequences:
-        print_scores(name, report["sequences"].setdefault(name, run_sequence(cfg, name)), 42)
+        r = report["sequences"][name] = run_sequence(cfg, name)
+        print_scores(name, r, 42)
     write_report(args.out, "flow_least_squares.json", report)
     return 0
 

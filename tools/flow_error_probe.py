@@ -25,6 +25,7 @@ Writes ``flow_error.json``. A diagnostic for choices made on validation sequence
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -37,7 +38,7 @@ from paper_repro.bench.machine import machine_info
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.calibration import fit_gains
 from paper_repro.config import load_experiment
-from paper_repro.data.flow import FLOW_PRESET_IDS, resize_flow
+from paper_repro.data.flow import resize_flow
 from paper_repro.data.prior import motions_from_flow, solver_settings
 from paper_repro.report.probe import print_scores, probe_report, write_report
 from paper_repro.tum.files import Trajectory, read_groundtruth
@@ -109,15 +110,16 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
     for text in variants:
         v = parse_variant(text)
         h, w = v["height"], v["width"]
-        dis = cv2.DISOpticalFlow_create(FLOW_PRESET_IDS[cfg.data.flow_preset])  # type: ignore[attr-defined]
-        finest = v["finest"] if v["finest"] is not None else cfg.data.flow_finest_scale
-        if finest is not None:
-            dis.setFinestScale(finest)
+        pre = data.Preprocessing.from_config(cfg)  # the experiment's DIS settings, then the variant's
+        if v["finest"] is not None:
+            pre = dataclasses.replace(pre, flow_finest_scale=v["finest"])
+        dis = pre.flow_computer().dis
         if v["stride"] is not None:
             dis.setPatchStride(v["stride"])
         for key, value in v.get("dis", {}).items():
             getattr(dis, DIS_SETTERS[key][0])(value)
         flows, depths = [], []
+        g, o = (v["grid"], v["grid"] // 2) if v["grid"] is not None else (1, 0)
         start = time.perf_counter()
         for k in range(len(gray) - 1):
             if v["source"] == "dis":
@@ -128,7 +130,6 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
                 flows.append(resize_flow(full, h, w))
                 depths.append(cv2.resize(depth[k], (w, h), interpolation=DEPTH_RESIZE[v["depth"]]))
             else:  # pixel (i, j) of the grid is the full frame's (g i + o, g j + o): its flow in grid pixels
-                g, o = v["grid"], v["grid"] // 2
                 flows.append(full[o::g, o::g] / np.float32(g))
                 depths.append(depth[k][o::g, o::g])
         flow_ms = (time.perf_counter() - start) / len(flows) * 1e3
@@ -136,7 +137,6 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
             small = camera.resized(h, w)
             vector = np.array([small.fx, small.fy, small.cx, small.cy])
         else:
-            g, o = v["grid"], v["grid"] // 2
             vector = np.array([camera.fx / g, camera.fy / g, (camera.cx - o) / g, (camera.cy - o) / g])
         start = time.perf_counter()
         motion = motions_from_flow(np.stack(flows), np.stack(depths), vector, **solver_settings(cfg.model))

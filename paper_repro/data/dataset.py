@@ -71,9 +71,9 @@ def sequence_priors(
     prediction's) has the whole sequence's priors solved and kept, then cut: each pair's motion depends on that
     pair alone, so training, validation and prediction share one solve."""
     if cache.whole is not None:
-        forward, reverse = sequence_priors(samples, cache.whole, solver, cache_dir)
-        pairs = slice(cache.offset, cache.offset + (0 if cache.flow is None else len(cache.flow)))
-        return forward[pairs], None if reverse is None or cache.flow_reverse is None else reverse[pairs]
+        forward, reverse = sequence_priors(samples, cache.whole, solver, cache_dir)  # a span shares whole's flows
+        pairs = slice(cache.offset, cache.offset + len(cache.depth_units) - 1)
+        return forward[pairs], None if reverse is None else reverse[pairs]
     if cache.flow is None:
         raise ValueError(f"{samples.name}: a motion prior is solved from the flow; the frame cache holds none")
     height, width = cache.depth_units.shape[1:3]
@@ -127,14 +127,11 @@ class WindowSource:
             raise ValueError(f"sequence {seq}: the inputs {self.inputs} read frames, but it has no frame cache")
         return cache
 
-    def _reverse_flow(self, seq: int) -> np.ndarray:
-        flow = self._cache(seq).flow_reverse
-        if flow is None:
-            raise ValueError(
-                f"{self.samples[seq].name}: the windows ask for the reverse flow (the time-reversal augmentation), "
-                "but its frame cache was built without it (build_frame_cache(..., reverse=True) computes it)"
-            )
-        return flow
+    def _no_reverse(self, seq: int) -> ValueError:
+        return ValueError(
+            f"{self.samples[seq].name}: the windows ask for the reverse flow (the time-reversal augmentation), "
+            "but its frame cache was built without it (build_frame_cache(..., reverse=True) computes it)"
+        )
 
     def window_arrays(
         self, seq: int, start: int, length: int | None = None, step: int = 1, *, reverse_flow: bool = True
@@ -170,7 +167,9 @@ class WindowSource:
                 span = slice(first[0], first[-1] + 1)
                 out["rgb"] = np.asarray(cache.flow[span], dtype=np.float32)[local]
                 if reverse_flow:
-                    out[REVERSE_FLOW] = np.asarray(self._reverse_flow(seq)[span], dtype=np.float32)[local]
+                    if cache.flow_reverse is None:
+                        raise self._no_reverse(seq)
+                    out[REVERSE_FLOW] = np.asarray(cache.flow_reverse[span], dtype=np.float32)[local]
             else:
                 frames = np.asarray(cache.rgb[first[0] : first[-1] + step + 1])
                 out["rgb"] = np.concatenate([frames[local], frames[local + step]], axis=-1)
@@ -187,7 +186,8 @@ class WindowSource:
             forward, reverse = self._priors[seq]
             out[PRIOR] = forward[first]
             if reverse_flow:
-                self._reverse_flow(seq)  # the same one-line error where the cache holds no reverse flow
+                if reverse is None:  # the cache holds no reverse flow
+                    raise self._no_reverse(seq)
                 out[REVERSE_PRIOR] = reverse[first]
         return out
 

@@ -57,6 +57,11 @@ class FlowComputer:
             self._dis.setVariationalRefinementIterations(refinement_iterations)
         self.height, self.width = height, width
 
+    @property
+    def dis(self):
+        """The OpenCV DIS object itself (for tools that set parameters the config does not name)."""
+        return self._dis
+
     def gray(self, rgb: np.ndarray) -> np.ndarray:
         return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 

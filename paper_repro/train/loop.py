@@ -303,7 +303,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         augment=augment,
         keys=keys,
         frame_step=frame_step,
-        reverse_flow=reverse and augment is not None,
+        reverse_flow=reverse,
     )
     distribute.prepare_model_for_strategy(model, strategy, dataset)
     _logger.info(
