@@ -29,3 +29,10 @@ def test_a_probe_report_names_its_data_and_machine_and_is_written_whole(tmp_path
     path = write_report(tmp_path / "new" / "dir", "probe.json", report)
     assert path == tmp_path / "new" / "dir" / "probe.json" and json.loads(path.read_text()) == report
     assert [p.name for p in path.parent.iterdir()] == ["probe.json"]  # no temporary file left beside it
+
+
+def test_a_timing_of_one_sequence_has_no_empty_sequences_table():
+    experiment = REPO / "experiments" / "smoke.toml"
+    machine = {"cpu": "AMD EPYC", "cores": 2, "cpu_features": ["avx2"]}
+    report = probe_report(experiment, load_experiment(experiment), machine, per_sequence=False, sequence="val")
+    assert "sequences" not in report and report["sequence"] == "val" and report["machine"] == machine

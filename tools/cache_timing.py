@@ -38,6 +38,7 @@ def main(argv: list[str]) -> int:
         args.experiment,
         cfg,
         machine_info(),
+        per_sequence=False,
         sequence=args.sequence,
         frames=len(frames.frame_stamps_s),
         workers=cfg.data.cache_workers,

@@ -42,7 +42,13 @@ def main(argv: list[str]) -> int:
     computer = data.Preprocessing.from_config(cfg).flow_computer()
     gray = [computer.gray(load_rgb(folder / f)) for f in frames.rgb_files[: args.pairs + 1]]
     report = probe_report(
-        args.experiment, cfg, machine_info(), sequence=args.sequence, pairs=len(gray) - 1, variants={}
+        args.experiment,
+        cfg,
+        machine_info(),
+        per_sequence=False,
+        sequence=args.sequence,
+        pairs=len(gray) - 1,
+        variants={},
     )
     threads = cv2.getNumThreads()
     for variant in args.variants:
@@ -57,8 +63,9 @@ def main(argv: list[str]) -> int:
                 flow.from_gray(a, b)
             row[f"ms_per_pair_{n}_threads"] = round((time.perf_counter() - start) / (len(gray) - 1) * 1e3, 1)
         cv2.setNumThreads(threads)
-        report["variants"][variant or "(the experiment's own)"] = row
-        print(f"{variant or '(the experiment own)'}: {row}", flush=True)
+        label = variant or "(the experiment's own)"
+        report["variants"][label] = row
+        print(f"{label}: {row}", flush=True)
     write_report(args.out, "dis_timing.json", report)
     return 0
 

@@ -96,6 +96,19 @@ def rigid_flow(depth_m: np.ndarray, relative: np.ndarray, camera) -> np.ndarray:
     return flow.astype(np.float32)
 
 
+def variant_dis(cfg, v: dict):
+    """OpenCV's DIS object of a ``dis`` variant: the experiment's settings, then the variant's own."""
+    pre = data.Preprocessing.from_config(cfg)
+    if v["finest"] is not None:
+        pre = dataclasses.replace(pre, flow_finest_scale=v["finest"])
+    dis = pre.flow_computer().dis
+    if v["stride"] is not None:
+        dis.setPatchStride(v["stride"])
+    for key, value in v.get("dis", {}).items():
+        getattr(dis, DIS_SETTERS[key][0])(value)
+    return dis
+
+
 def run_sequence(cfg, name: str, variants: list[str]) -> dict:
     folder = sequence_dir(cfg.data.root, name)
     frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name)
@@ -110,14 +123,7 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
     for text in variants:
         v = parse_variant(text)
         h, w = v["height"], v["width"]
-        pre = data.Preprocessing.from_config(cfg)  # the experiment's DIS settings, then the variant's
-        if v["finest"] is not None:
-            pre = dataclasses.replace(pre, flow_finest_scale=v["finest"])
-        dis = pre.flow_computer().dis
-        if v["stride"] is not None:
-            dis.setPatchStride(v["stride"])
-        for key, value in v.get("dis", {}).items():
-            getattr(dis, DIS_SETTERS[key][0])(value)
+        dis = variant_dis(cfg, v) if v["source"] == "dis" else None
         flows, depths = [], []
         g, o = (v["grid"], v["grid"] // 2) if v["grid"] is not None else (1, 0)
         start = time.perf_counter()

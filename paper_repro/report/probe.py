@@ -17,17 +17,21 @@ from paper_repro.budget import score_line
 MACHINE_KEYS = ("cpu", "cores", "cpu_features")  # what a probe's timings need beside them
 
 
-def probe_report(experiment, cfg, machine: dict, **fields) -> dict:
+def probe_report(experiment, cfg, machine: dict, *, per_sequence: bool = True, **fields) -> dict:
     """A probe's record before any sequence: the experiment file, its data source (synthetic or TUM), ``fields``,
     the machine (``paper_repro.bench.machine.machine_info()``'s CPU, cores and features: timings are that CPU's;
-    passed in, as the core does not import the bench) and an empty ``sequences``."""
-    return {
+    passed in, as the core does not import the bench) and, for a probe that scores sequences (``per_sequence``),
+    an empty ``sequences`` to fill. A timing of one sequence passes ``per_sequence=False`` and names it in ``fields``.
+    """
+    report = {
         "experiment": str(experiment),
         "data_source": cfg.data.source,
         **fields,
         "machine": {k: machine[k] for k in MACHINE_KEYS},
-        "sequences": {},
     }
+    if per_sequence:
+        report["sequences"] = {}
+    return report
 
 
 def print_scores(name: str, results: dict, label_width: int, extra: Callable[[dict], str] = lambda m: "") -> None:
