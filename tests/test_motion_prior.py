@@ -11,12 +11,13 @@ from __future__ import annotations
 import dataclasses
 import json
 
+import cv2
 import keras
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from paper_repro import data
+from paper_repro import data, geometry
 from paper_repro.config import AugmentConfig, load_experiment
 from paper_repro.data.dataset import PRIOR, REVERSE_PRIOR, sequence_priors
 from paper_repro.data.flow import flip_flow
@@ -378,3 +379,95 @@ def test_a_resumed_run_reads_back_its_starts_score(tmp_path):
     (tmp_path / START_WEIGHTS).unlink()  # a record without its weights is not a start to keep: scored again
     with pytest.raises(AttributeError):
         _score_start(None, None, None, None, tmp_path, initial=2)
+
+
+def test_warp_passes_remove_the_flows_shortfall_on_a_known_motion(rng):
+    """A textured plane 2 m away, the camera moved 1.6 cm sideways: every pixel moves by the same known amount. A
+    flow that falls 10 % short of it (the bias DIS has, exaggerated) is refined by one warp pass to the true motion
+    to a fraction of that shortfall: the residual it measures is small, so the same shortfall of it is small."""
+    from paper_repro.data.flow import rigid_flow, warp_refined_flow
+    from paper_repro.tum.sequences import CAMERAS
+
+    camera = CAMERAS["fr1"]
+    depth = np.full((480, 640), 2.0)
+    pose = np.eye(4)
+    pose[0, 3] = 0.016
+    true = rigid_flow(depth, pose, camera)
+    assert np.allclose(true[..., 0], -camera.fx * 0.016 / 2.0, atol=1e-3) and np.abs(true[..., 1]).max() < 1e-3
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (480, 640)).astype(np.float32), (0, 0), 2.0)
+    v, u = np.mgrid[0:480, 0:640].astype(np.float32)
+    gray0 = np.clip(texture, 0, 255).astype(np.uint8)
+    gray1 = cv2.remap(texture, u - true[..., 0], v - true[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    gray1 = np.clip(gray1, 0, 255).astype(np.uint8)
+
+    def short_calc(a, b):  # a flow measuring 90 % of the motion between its frames
+        return 0.9 * cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a, b, None)
+
+    def solve(flow):  # the plane's motion from the flow's median (the exact model of this scene)
+        out = np.eye(4)
+        out[0, 3] = -np.median(flow[..., 0]) * 2.0 / camera.fx
+        return out
+
+    inner = (slice(40, -40), slice(40, -40))
+    first = short_calc(gray0, gray1)
+    refined = warp_refined_flow(short_calc, gray0, gray1, first, depth, camera, solve, 1)
+    twice = warp_refined_flow(short_calc, gray0, gray1, first, depth, camera, solve, 2)
+    error = [abs(np.median(f[inner][..., 0]) - true[0, 0, 0]) for f in (first, refined, twice)]
+    assert error[0] > 0.05 * abs(true[0, 0, 0])  # the shortfall is there to remove
+    assert error[1] < 0.25 * error[0] and error[2] < error[1]
+    assert np.abs(np.median(refined[inner][..., 1])) < 0.05
+    # No depth anywhere: the flow so far is the warp, so a pass still measures only what it leaves.
+    blind = warp_refined_flow(short_calc, gray0, gray1, first, np.zeros_like(depth), camera, solve, 1)
+    assert abs(np.median(blind[inner][..., 0]) - true[0, 0, 0]) < 0.25 * error[0]
+
+
+def test_the_cache_holds_the_refined_flow_the_prior_is_solved_from(desk, tmp_path):
+    """model.prior_warps on real TUM frames (fr1/desk): the cache (its own key) holds the warp-refined flow beside
+    the flow, which is unchanged; the prior is solved from it, the reversed pair's prior its inverse; without the
+    flow_depth prior or at 0 warps the cache is the one it was before."""
+    cfg = _flow_cfg(tmp_path)
+    warped = _flow_cfg(tmp_path, "model.prior_warps=1")
+    s = data.load_sequence_samples(desk, cfg, name="freiburg1_desk")
+    plain_pre, warped_pre = data.Preprocessing.from_config(cfg), data.Preprocessing.from_config(warped)
+    assert warped_pre.prior_warps == 1 and dict(warped_pre.prior_solver) == solver_settings(warped.model)
+    assert plain_pre.key_fields() == dataclasses.replace(warped_pre, prior_warps=0, prior_solver=()).key_fields()
+    assert "prior_warps" not in plain_pre.key_fields() and warped_pre.key_fields()["prior_warps"] == 1
+    no_prior = flow_config(tmp_path, "model.prior_warps=1")  # motion_prior "none": nothing to refine for
+    assert data.Preprocessing.from_config(no_prior).prior_warps == 0
+    full = ("data.flow_finest_scale=0", "model.prior_warps=1")
+    half = data.Preprocessing.from_config(_flow_cfg(tmp_path, *full, "model.prior_warp_finest_scale=1"))
+    same = data.Preprocessing.from_config(_flow_cfg(tmp_path, *full))
+    assert half.key_fields()["prior_warp_finest_scale"] == 1 and half.key_fields() != same.key_fields()
+    assert same.warp_flow_computer().dis.getFinestScale() == 0
+    assert half.warp_flow_computer().dis.getFinestScale() == 1 and half.flow_computer().dis.getFinestScale() == 0
+    for bad in ("model.prior_warps=-1", "model.prior_warp_finest_scale=-1"):
+        with pytest.raises(ConfigError, match=bad.split("=")[0].replace(".", r"\.")):
+            _flow_cfg(tmp_path, bad)
+    plain = data.build_frame_cache(s, plain_pre, cfg.data.cache_dir)
+    cache = data.build_frame_cache(s, warped_pre, cfg.data.cache_dir)
+    assert plain.flow_prior is None and cache.folder != plain.folder
+    assert cache.flow_prior is not None and cache.flow_prior.shape == cache.flow.shape
+    np.testing.assert_array_equal(cache.flow, plain.flow)
+    moved = np.abs(cache.flow.astype(np.float32)).mean()
+    change = np.abs(cache.flow_prior.astype(np.float32) - cache.flow.astype(np.float32)).mean()
+    assert 0.0 < change < 0.2 * moved  # a refinement of the flow, not another flow
+    solver = solver_settings(warped.model)
+    kept = tmp_path / "kept"
+    forward, reverse = sequence_priors(s, cache, solver, kept)
+    assert [p.name.split("-")[1] for p in (kept / "priors").iterdir()] == ["refined"]
+    expected = motions_from_flow(
+        np.asarray(cache.flow_prior), cache.depth_units[:-1] / 5000.0, _desk_camera(s, cache), **solver
+    )
+    np.testing.assert_allclose(forward, expected, atol=1e-6)
+    assert reverse is not None
+    composed = geometry.vector_to_pose(forward.astype(np.float64)) @ geometry.vector_to_pose(reverse.astype(np.float64))
+    np.testing.assert_allclose(composed, np.broadcast_to(np.eye(4), composed.shape), atol=1e-6)
+    part_forward, part_reverse = sequence_priors(s, cache.span(2, 6), solver, kept)
+    np.testing.assert_array_equal(part_forward, forward[2:5])
+    np.testing.assert_array_equal(part_reverse, reverse[2:5])
+
+
+def _desk_camera(s, cache) -> np.ndarray:
+    h, w = cache.depth_units.shape[1:3]
+    c = sequence_camera(s.folder, s.name).resized(int(h), int(w))
+    return np.array([c.fx, c.fy, c.cx, c.cy])

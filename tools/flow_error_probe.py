@@ -16,6 +16,10 @@ trajectory scored like a network's, with the per-component gains of the per-pair
 - ``grid=N``: instead of resizing, every N-th pixel of the full frame (from pixel N // 2), its flow and depth as
   they are, solved in the full frame's camera on that grid (``HxW`` must be the grid's, 480 / N x 640 / N): what
   a prior solved from the full-frame flow, not the network's resized one, would give;
+- ``warp=N``: N more DIS passes, each against the second frame warped back by the rigid flow of the motion solved
+  so far (the first frame's full depth), so DIS measures only what that motion leaves; the flow is the rigid flow
+  plus that residual, each pass solved again (a ``dis`` variant without ``grid``); ``wfinest=N`` and ``wgd=N`` give
+  the warp passes' DIS its own finest level and gradient-descent iterations (the variant's otherwise);
 - ``patch=N``, ``gd=N``, ``vr=N``, ``alpha=X``, ``delta=X``, ``gamma=X``: DIS's patch size, gradient-descent
   iterations, variational-refinement iterations and weights (smoothness, colour constancy, gradient constancy).
 
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 import time
 from pathlib import Path
@@ -38,7 +43,7 @@ from paper_repro.bench.machine import machine_info
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.calibration import fit_gains
 from paper_repro.config import load_experiment
-from paper_repro.data.flow import resize_flow
+from paper_repro.data.flow import resize_flow, rigid_flow, warp_refined_flow
 from paper_repro.data.prior import motions_from_flow, solver_settings
 from paper_repro.report.probe import print_scores, probe_report, write_report
 from paper_repro.tum.files import Trajectory, read_groundtruth
@@ -64,14 +69,14 @@ def parse_variant(text: str) -> dict:
     height, width = (int(v) for v in size.split("x"))
     out = {
         "source": source, "height": height, "width": width, "finest": None, "stride": None, "depth": "nearest",
-        "grid": None,
+        "grid": None, "warp": 0, "wfinest": None, "wgd": None,
     }  # fmt: skip
     for option in options:
         key, _, value = option.partition("=")
         if key in DIS_SETTERS:
             out.setdefault("dis", {})[key] = DIS_SETTERS[key][1](value)
             continue
-        if key not in ("finest", "stride", "depth", "grid"):
+        if key not in ("finest", "stride", "depth", "grid", "warp", "wfinest", "wgd"):
             raise SystemExit(f"variant {text!r}: unknown option {key!r}")
         out[key] = value if key == "depth" else int(value)
     if out["depth"] not in DEPTH_RESIZE:
@@ -79,21 +84,24 @@ def parse_variant(text: str) -> dict:
     grid = out["grid"]
     if grid is not None and (grid < 1 or (height, width) != (-(-480 // grid), -(-640 // grid))):
         raise SystemExit(f"variant {text!r}: grid={grid} samples {-(-480 // grid)}x{-(-640 // grid)} pixels")
+    if out["warp"] and (source != "dis" or grid is not None):
+        raise SystemExit(f"variant {text!r}: warp is for dis variants without grid")
     return out
 
 
-def rigid_flow(depth_m: np.ndarray, relative: np.ndarray, camera) -> np.ndarray:
-    """(H, W, 2) the pixel motion of each point with depth under the relative pose ``[R | t]`` (the second camera
-    in the first's frame: the point is at ``R^T (P - t)`` there); zero where there is no depth."""
-    h, w = depth_m.shape
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    x, y = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
-    points = np.stack([x * depth_m, y * depth_m, depth_m], axis=-1)
-    moved = (points - relative[:3, 3]) @ relative[:3, :3]
-    z = np.maximum(moved[..., 2], 1e-6)
-    flow = np.stack([camera.fx * moved[..., 0] / z + camera.cx - u, camera.fy * moved[..., 1] / z + camera.cy - v], -1)
-    flow[depth_m <= 0] = 0.0
-    return flow.astype(np.float32)
+def calc_flow(dis, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+    return dis.calc(gray0, gray1, None)
+
+
+def prior_solve(small_depth: np.ndarray, small_vector: np.ndarray, solver: dict):
+    """The relative pose (4 x 4) the motion prior solves from a full-frame flow, resized to ``small_depth``'s size."""
+
+    def solve(flow: np.ndarray) -> np.ndarray:
+        small = resize_flow(flow, *small_depth.shape)[None]
+        theta = motions_from_flow(small, small_depth[None], small_vector, **solver)
+        return geometry.vector_to_pose(theta, "rotvec")[0]
+
+    return solve
 
 
 def variant_dis(cfg, v: dict):
@@ -124,12 +132,26 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
         v = parse_variant(text)
         h, w = v["height"], v["width"]
         dis = variant_dis(cfg, v) if v["source"] == "dis" else None
+        warp_dis = None
+        if v["warp"]:
+            warp_dis = variant_dis(cfg, v)
+            if v["wfinest"] is not None:
+                warp_dis.setFinestScale(v["wfinest"])
+            if v["wgd"] is not None:
+                warp_dis.setGradientDescentIterations(v["wgd"])
         flows, depths = [], []
+        small_camera = camera.resized(h, w)
+        small_vector = np.array([small_camera.fx, small_camera.fy, small_camera.cx, small_camera.cy])
         g, o = (v["grid"], v["grid"] // 2) if v["grid"] is not None else (1, 0)
         start = time.perf_counter()
         for k in range(len(gray) - 1):
             if v["source"] == "dis":
                 full = dis.calc(gray[k], gray[k + 1], None)
+                if v["warp"]:
+                    small_depth = cv2.resize(depth[k], (w, h), interpolation=DEPTH_RESIZE[v["depth"]])
+                    solve = prior_solve(small_depth, small_vector, solver_settings(cfg.model))
+                    calc = functools.partial(calc_flow, warp_dis)
+                    full = warp_refined_flow(calc, gray[k], gray[k + 1], full, depth[k], camera, solve, v["warp"])
             else:
                 full = rigid_flow(depth[k], true_relative[k], camera)
             if v["grid"] is None:

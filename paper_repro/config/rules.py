@@ -174,6 +174,8 @@ RULES: dict[str, Rule] = {
     "model.prior_reweights": NON_NEGATIVE,
     "model.prior_residual_floor_px": POSITIVE,
     "model.prior_iterations": NON_NEGATIVE,
+    "model.prior_warps": NON_NEGATIVE,
+    "model.prior_warp_finest_scale": NON_NEGATIVE,
 }
 # Arrays of a fixed length: [min, max] ranges (min <= max) and 3-vectors
 PAIRS = (

@@ -350,13 +350,18 @@ class ModelConfig:
     # least-squares motion from its flow and depth, which they correct (paper_repro.models.prior); "none": the paper.
     # The prior_* settings are that solver's: pixels with less depth and this close to the edge are left out, the
     # solution is reweighted this many times against outliers, residuals below the floor weigh alike, then refined
-    # by prior_iterations Gauss-Newton steps on the exact (not first-order) rigid model.
+    # by prior_iterations Gauss-Newton steps on the exact (not first-order) rigid model. prior_warps > 0 solves it
+    # from a flow refined that many times against the second frame warped back by the motion solved so far
+    # (paper_repro.data.flow.warp_refined_flow; the frame cache holds it), the reversed pair's prior its inverse;
+    # prior_warp_finest_scale: DIS's finest pyramid level in those passes (None: data.flow_finest_scale's).
     motion_prior: MotionPrior = "none"
     prior_min_depth_m: float = 0.1
     prior_border_px: int = 3
     prior_reweights: int = 3
     prior_residual_floor_px: float = 0.3
     prior_iterations: int = 0
+    prior_warps: int = 0
+    prior_warp_finest_scale: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from paper_repro import geometry
 from paper_repro.atomic import atomic_output_path
 from paper_repro.data.frame_cache import FrameCache
 from paper_repro.data.prior import check_solver_settings, motions_from_flow
@@ -81,6 +82,15 @@ def sequence_priors(
     vector = np.array([camera.fx, camera.fy, camera.cx, camera.cy])
     depth = np.asarray(cache.depth_units, dtype=np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
     n = len(cache.flow)
+    if cache.flow_prior is not None:  # model.prior_warps: solved from the refined flow, the reversed pair inverted
+        path = None
+        if cache_dir is not None:
+            path = _prior_cache_path(cache_dir, samples.name, "refined", (cache.flow_prior, depth[:n]), vector, solver)
+        forward = _solved_priors(cache.flow_prior, depth[:n], vector, solver, path)
+        if cache.flow_reverse is None:
+            return forward, None
+        inverse = geometry.invert(geometry.vector_to_pose(forward.astype(np.float64), "rotvec"))
+        return forward, geometry.pose_to_vector(inverse, "rotvec").astype(np.float32)
     directions = [("forward", cache.flow, depth[:n])]
     if cache.flow_reverse is not None:
         directions.append(("reverse", cache.flow_reverse, depth[1 : n + 1]))

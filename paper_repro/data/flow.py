@@ -3,9 +3,16 @@
 The flow from a frame to the next is computed on the full 640x480 frames and resized to the network's size, its
 components scaled with the image (pixels of the network's frame). At the study's 64x96 a 10 Hz step moves the
 image about one pixel, so the resized frames lose most of the motion; the flow computed before resizing keeps it.
+
+DIS's flow falls a few per cent short of a pair's motion (validation, REPRODUCE.md section 11), a bias that adds up
+along a trajectory. :func:`warp_refined_flow` is how the motion prior (``model.prior_warps``) removes most of it:
+the second frame is warped back by the rigid flow of the motion solved so far, DIS measures only what that motion
+leaves, and the flow is the rigid flow plus that residual.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -65,10 +72,14 @@ class FlowComputer:
     def gray(self, rgb: np.ndarray) -> np.ndarray:
         return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 
-    def from_gray(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+    def full(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+        """The (H0, W0, 2) float32 flow of two grey frames at their own size (pixels of that frame)."""
         if gray0.shape != gray1.shape:
             raise ValueError(f"frames of different sizes: {gray0.shape} and {gray1.shape}")
-        return resize_flow(self._dis.calc(gray0, gray1, None), self.height, self.width)
+        return self._dis.calc(gray0, gray1, None)
+
+    def from_gray(self, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
+        return resize_flow(self.full(gray0, gray1), self.height, self.width)
 
     def __call__(self, rgb0: np.ndarray, rgb1: np.ndarray) -> np.ndarray:
         return self.from_gray(self.gray(rgb0), self.gray(rgb1))
@@ -89,3 +100,56 @@ def flip_flow(flow: np.ndarray) -> np.ndarray:
     out = flow[..., ::-1, :].copy()
     out[..., 0] *= -1.0
     return out
+
+
+def rigid_flow(depth_m: np.ndarray, relative: np.ndarray, camera) -> np.ndarray:
+    """(H, W, 2) float32: the pixel motion of each point with depth under the relative pose ``relative`` (4 x 4,
+    the second camera in the first's frame: the point ``P`` is at ``R^T (P - t)`` there), for a pinhole ``camera``
+    with ``fx, fy, cx, cy`` in pixels of ``depth_m``'s size; zero where there is no depth. In float32, component by
+    component (a few ms for 640x480)."""
+    h, w = depth_m.shape
+    z = np.asarray(depth_m, np.float32)
+    u = np.arange(w, dtype=np.float32)[None, :]
+    v = np.arange(h, dtype=np.float32)[:, None]
+    x, y = (u - np.float32(camera.cx)) / np.float32(camera.fx), (v - np.float32(camera.cy)) / np.float32(camera.fy)
+    r, t = np.asarray(relative[:3, :3], np.float32), np.asarray(relative[:3, 3], np.float32)
+    px, py, pz = x * z - t[0], y * z - t[1], z - t[2]
+    mx = r[0, 0] * px + r[1, 0] * py + r[2, 0] * pz  # R^T (P - t)
+    my = r[0, 1] * px + r[1, 1] * py + r[2, 1] * pz
+    mz = np.maximum(r[0, 2] * px + r[1, 2] * py + r[2, 2] * pz, np.float32(1e-6))
+    du = np.float32(camera.fx) * mx / mz + np.float32(camera.cx) - u
+    dv = np.float32(camera.fy) * my / mz + np.float32(camera.cy) - v
+    flow = np.stack([du, dv], axis=-1)
+    flow[z <= 0] = 0.0
+    return flow
+
+
+def warp_refined_flow(
+    calc: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    gray0: np.ndarray,
+    gray1: np.ndarray,
+    flow: np.ndarray,
+    depth_m: np.ndarray,
+    camera,
+    solve: Callable[[np.ndarray], np.ndarray],
+    passes: int,
+) -> np.ndarray:
+    """The (H, W, 2) flow from ``gray0`` to ``gray1`` (both H x W) after ``passes`` warp passes from ``flow``.
+
+    Each pass solves the motion of the flow so far (``solve``: flow -> 4 x 4 relative pose), warps ``gray1`` back
+    by that motion's rigid flow on the first frame's depth ``depth_m`` (:func:`rigid_flow`; the flow so far where
+    there is no depth), lets ``calc`` (DIS) measure the residual motion between ``gray0`` and the warped frame, and
+    takes the rigid flow at where the residual leads plus the residual: a pixel at ``p`` is at ``p + r(p)`` in the
+    warped frame, so at ``p + r(p) + rigid(p + r(p))`` in ``gray1``. A flow biased in proportion to the motion it
+    measures keeps only the bias of the residual, which is small."""
+    h, w = gray0.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    border = cv2.BORDER_REPLICATE
+    for _ in range(passes):
+        rigid = np.where((depth_m > 0)[..., None], rigid_flow(depth_m, solve(flow), camera), flow)
+        warped = cv2.remap(gray1, u + rigid[..., 0], v + rigid[..., 1], cv2.INTER_LINEAR, borderMode=border)
+        residual = calc(gray0, warped)
+        at = (u + residual[..., 0], v + residual[..., 1])
+        back = np.stack([cv2.remap(rigid[..., c], *at, cv2.INTER_LINEAR, borderMode=border) for c in (0, 1)], -1)
+        flow = (residual + back).astype(np.float32)
+    return flow

@@ -18,13 +18,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from paper_repro import geometry
 from paper_repro.atomic import atomic_output_path, atomic_write_text
 from paper_repro.config import ExperimentConfig
-from paper_repro.data.flow import FlowComputer
+from paper_repro.data.flow import FlowComputer, resize_flow, warp_refined_flow
+from paper_repro.data.prior import motions_from_flow, solver_settings
 from paper_repro.data.samples import SequenceFrames, load_sequence_frames
 from paper_repro.errors import PaperReproError, TUMFormatError
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
 from paper_repro.tum.images import load_depth, load_rgb
+from paper_repro.tum.layout import sequence_camera
 
 _logger = logging.getLogger(__name__)
 
@@ -45,10 +48,16 @@ class Preprocessing:
     flow_finest_scale: int | None = None  # None: the preset's own
     flow_gradient_iterations: int | None = None  # None: the preset's own
     flow_refinement_iterations: int | None = None  # None: the preset's own
+    # model.prior_warps > 0 (with the flow_depth prior): the cache also holds each pair's warp-refined flow
+    # (paper_repro.data.flow.warp_refined_flow), solved on the way with the prior's solver settings.
+    prior_warps: int = 0
+    prior_solver: tuple[tuple[str, float], ...] = ()
+    prior_warp_finest_scale: int | None = None  # DIS's finest level in the warp passes (None: flow_finest_scale)
 
     @classmethod
     def from_config(cls, cfg: ExperimentConfig) -> Preprocessing:
-        d = cfg.data
+        d, m = cfg.data, cfg.model
+        warps = m.prior_warps if d.rgb_input == "flow" and m.motion_prior == "flow_depth" else 0
         return cls(
             d.image_height,
             d.image_width,
@@ -58,6 +67,9 @@ class Preprocessing:
             d.flow_finest_scale,
             d.flow_gradient_iterations,
             d.flow_refinement_iterations,
+            warps,
+            tuple(sorted(solver_settings(m).items())) if warps else (),
+            m.prior_warp_finest_scale if warps else None,
         )
 
     def flow_computer(self) -> FlowComputer:
@@ -71,6 +83,12 @@ class Preprocessing:
             refinement_iterations=self.flow_refinement_iterations,
         )
 
+    def warp_flow_computer(self) -> FlowComputer:
+        """The flow of the prior's warp passes: this preprocessing's, at ``prior_warp_finest_scale`` if set."""
+        if self.prior_warp_finest_scale is None:
+            return self.flow_computer()
+        return dataclasses.replace(self, flow_finest_scale=self.prior_warp_finest_scale).flow_computer()
+
     def key_fields(self) -> dict:
         """The settings the cache key covers: the flow's only where the cache holds flow, so caches of frames keep
         the keys they had before flow existed, and each of DIS's settings only where it is set, so caches of the
@@ -81,6 +99,8 @@ class Preprocessing:
         for name in ("flow_finest_scale", "flow_gradient_iterations", "flow_refinement_iterations"):
             if self.rgb_input != "flow" or fields[name] is None:
                 del fields[name]
+        if not self.prior_warps:  # caches without the refined flow keep the keys they had before it existed
+            del fields["prior_warps"], fields["prior_solver"], fields["prior_warp_finest_scale"]
         return fields
 
 
@@ -158,8 +178,10 @@ class FrameCache:
     optical flow from frame k to frame k + 1 in pixels of the (H, W) frame (:mod:`paper_repro.data.flow`), and
     flow_reverse the same from frame k + 1 back to frame k (for the time-reversal augmentation); both None unless
     ``data.rgb_input = "flow"``, and flow_reverse also None where the cache was built without it (only training
-    reads it). A cache cut from another (:meth:`span`) keeps that one as ``whole`` and its first frame's index there
-    as ``offset``, so what is solved per pair (the motion prior) is solved, and kept, once for the whole sequence.
+    reads it). flow_prior: the same pairs' warp-refined flow the motion prior is solved from (``model.prior_warps``;
+    :func:`paper_repro.data.flow.warp_refined_flow`), None without it. A cache cut from another (:meth:`span`)
+    keeps that one as ``whole`` and its first frame's index there as ``offset``, so what is solved per pair (the
+    motion prior) is solved, and kept, once for the whole sequence.
     """
 
     rgb: np.ndarray
@@ -167,6 +189,7 @@ class FrameCache:
     folder: Path
     flow: np.ndarray | None = None
     flow_reverse: np.ndarray | None = None
+    flow_prior: np.ndarray | None = None
     whole: FrameCache | None = dataclasses.field(default=None, compare=False, repr=False)
     offset: int = 0
 
@@ -179,6 +202,7 @@ class FrameCache:
             self.folder,
             None if self.flow is None else self.flow[pairs],
             None if self.flow_reverse is None else self.flow_reverse[pairs],
+            None if self.flow_prior is None else self.flow_prior[pairs],
             whole=self if self.whole is None else self.whole,
             offset=self.offset + start,
         )
@@ -193,6 +217,7 @@ class _CacheJob:
     depth_files: tuple[str, ...]
     pre: Preprocessing
     reverse: bool = True  # also the flow back from each pair's second frame to its first
+    camera: object = None  # the sequence's full-frame camera (pre.prior_warps only)
 
 
 _WORKER_JOB: _CacheJob | None = None
@@ -203,11 +228,27 @@ def _init_worker(job: _CacheJob) -> None:
     _WORKER_JOB = job
 
 
-def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _prior_solve(pre: Preprocessing, camera, depth_units: np.ndarray):
+    """The relative pose (4 x 4) the motion prior solves from a full-frame flow, on the cached size's flow and
+    depth (``depth_units`` of the pair's first frame) as :func:`paper_repro.data.dataset.sequence_priors` does."""
+    small = camera.resized(pre.image_height, pre.image_width)
+    vector = np.array([small.fx, small.fy, small.cx, small.cy])
+    depth_m = depth_units[None].astype(np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
+    solver: dict = dict(pre.prior_solver)
+
+    def solve(flow: np.ndarray) -> np.ndarray:
+        resized = resize_flow(flow, pre.image_height, pre.image_width)[None]
+        return geometry.vector_to_pose(motions_from_flow(resized, depth_m, vector, **solver), "rotvec")[0]
+
+    return solve
+
+
+def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, ...]:
     """Frames ``start .. stop - 1`` resized (rgb, depth units) and, where the cache holds flow, the flow of the
     pairs that end in them (``k - 1 -> k`` and back, for ``k`` in ``max(start, 1) .. stop - 1``; frame
-    ``start - 1`` is decoded again for the first). Arrays of zero pairs without flow; the reverse flow of zero
-    pairs unless ``job.reverse``."""
+    ``start - 1`` is decoded again for the first), then their warp-refined flow (``pre.prior_warps``). Arrays of
+    zero pairs without flow; the reverse flow of zero pairs unless ``job.reverse``, the refined of zero pairs
+    without warps."""
     pre = job.pre
     n = stop - start
     rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
@@ -217,23 +258,41 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
     n_pairs = stop - first_pair if with_flow else 0
     flow = np.zeros((n_pairs, pre.image_height, pre.image_width, 2), np.float16)
     reverse = np.zeros_like(flow) if job.reverse else np.zeros((0, *flow.shape[1:]), np.float16)
+    warps = pre.prior_warps if with_flow else 0
+    refined = np.zeros_like(flow) if warps else np.zeros((0, *flow.shape[1:]), np.float16)
     computer = pre.flow_computer() if with_flow else None
-    previous_gray = computer.gray(load_rgb(job.folder / job.rgb_files[start - 1])) if computer and start > 0 else None
+    warp_computer = pre.warp_flow_computer() if warps else None
+    previous_gray = previous_depth_m = previous_units = None
+    if computer is not None and start > 0:
+        previous_gray = computer.gray(load_rgb(job.folder / job.rgb_files[start - 1]))
+        if warps:
+            previous_depth_m = load_depth(job.folder / job.depth_files[start - 1])
+            previous_units = preprocess_depth_units(previous_depth_m, pre)
     for k in range(start, stop):
         full = load_rgb(job.folder / job.rgb_files[k])
         rgb[k - start] = preprocess_rgb(full, pre)
-        depth[k - start] = preprocess_depth_units(load_depth(job.folder / job.depth_files[k]), pre)
+        depth_m = load_depth(job.folder / job.depth_files[k])
+        depth[k - start] = preprocess_depth_units(depth_m, pre)
         if computer is not None:
             gray = computer.gray(full)
             if previous_gray is not None:
-                flow[k - first_pair] = computer.from_gray(previous_gray, gray)
+                full_flow = computer.full(previous_gray, gray)
+                flow[k - first_pair] = resize_flow(full_flow, pre.image_height, pre.image_width)
                 if job.reverse:
                     reverse[k - first_pair] = computer.from_gray(gray, previous_gray)
-            previous_gray = gray
-    return rgb, depth, flow, reverse
+                if warps:
+                    assert warp_computer is not None and previous_depth_m is not None and previous_units is not None
+                    clipped = np.clip(previous_depth_m, 0.0, pre.depth_clip_m)
+                    solve = _prior_solve(pre, job.camera, previous_units)
+                    better = warp_refined_flow(
+                        warp_computer.full, previous_gray, gray, full_flow, clipped, job.camera, solve, warps
+                    )
+                    refined[k - first_pair] = resize_flow(better, pre.image_height, pre.image_width)
+            previous_gray, previous_depth_m, previous_units = gray, depth_m, depth[k - start]
+    return rgb, depth, flow, reverse, refined
 
 
-def _worker_run(run: tuple[int, int]) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+def _worker_run(run: tuple[int, int]) -> tuple[int, tuple[np.ndarray, ...]]:
     assert _WORKER_JOB is not None
     return run[0], _preprocess_run(_WORKER_JOB, *run)
 
@@ -271,9 +330,12 @@ def build_frame_cache(
     folder = Path(cache_dir) / f"{samples.name}-{_cache_key(samples, pre)}"
     rgb_path, depth_path = folder / "rgb.npy", folder / "depth.npy"
     flow_path, reverse_path = folder / "flow.npy", folder / "flow_reverse.npy"
+    refined_path = folder / "flow_prior.npy"
     with_flow = pre.rgb_input == "flow"
     with_reverse = with_flow and reverse
+    with_refined = with_flow and pre.prior_warps > 0
     flow_ready = not with_flow or (flow_path.is_file() and (reverse_path.is_file() or not reverse))
+    flow_ready = flow_ready and (refined_path.is_file() or not with_refined)
     if not (rgb_path.is_file() and depth_path.is_file() and flow_ready):
         folder.mkdir(parents=True, exist_ok=True)
         n = len(samples.frame_stamps_s)
@@ -282,15 +344,21 @@ def build_frame_cache(
         flow_shape = (max(n - 1, 0), pre.image_height, pre.image_width, 2)
         flow = np.zeros(flow_shape, np.float16) if with_flow else None
         back = np.zeros(flow_shape, np.float16) if with_reverse else None
-        job = _CacheJob(samples.folder, tuple(samples.rgb_files), tuple(samples.depth_files), pre, with_reverse)
+        refined = np.zeros(flow_shape, np.float16) if with_refined else None
+        camera = sequence_camera(samples.folder, samples.name) if with_refined else None
+        job = _CacheJob(samples.folder, tuple(samples.rgb_files), tuple(samples.depth_files), pre, with_reverse, camera)
         start, done, logged = time.monotonic(), 0, 0
-        for a, (rgb_run, depth_run, flow_run, reverse_run) in _preprocessed_runs(job, n, workers, CACHE_RUN_FRAMES):
+        for a, (rgb_run, depth_run, flow_run, reverse_run, refined_run) in _preprocessed_runs(
+            job, n, workers, CACHE_RUN_FRAMES
+        ):
             rgb[a : a + len(rgb_run)], depth[a : a + len(rgb_run)] = rgb_run, depth_run
             if flow is not None and len(flow_run):
                 first_pair = max(a, 1) - 1
                 flow[first_pair : first_pair + len(flow_run)] = flow_run
                 if back is not None:
                     back[first_pair : first_pair + len(flow_run)] = reverse_run
+                if refined is not None:
+                    refined[first_pair : first_pair + len(flow_run)] = refined_run
             done += len(rgb_run)
             if done - logged >= 200 or done == n:
                 logged = done
@@ -299,12 +367,15 @@ def build_frame_cache(
                     + (f", {workers} processes" if workers > 1 else "")
                     + ")"
                     + (", with their optical flow" + (" both ways" if with_reverse else "") if with_flow else "")
+                    + (f" and {pre.prior_warps} warp pass(es) for the prior" if with_refined else "")
                 )
         outputs: list[tuple[Path, np.ndarray]] = [(depth_path, depth)]
         if flow is not None:
             outputs.append((flow_path, flow))
         if back is not None:
             outputs.append((reverse_path, back))
+        if refined is not None:
+            outputs.append((refined_path, refined))
         outputs.append((rgb_path, rgb))
         for path, array in outputs:  # rgb last: its presence marks completion
             with atomic_output_path(path) as tmp:
@@ -322,6 +393,7 @@ def build_frame_cache(
         folder,
         np.load(flow_path, mmap_mode="r") if with_flow else None,
         np.load(reverse_path, mmap_mode="r") if with_flow and reverse_path.is_file() else None,
+        np.load(refined_path, mmap_mode="r") if with_refined else None,
     )
 
 
