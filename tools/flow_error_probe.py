@@ -44,7 +44,7 @@ from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.calibration import fit_gains
 from paper_repro.config import load_experiment
 from paper_repro.data.flow import resize_flow, rigid_flow, warp_refined_flow
-from paper_repro.data.prior import motions_from_flow, solver_settings
+from paper_repro.data.prior import motions_from_flow, pose_from_full_flow, solver_settings
 from paper_repro.report.probe import print_scores, probe_report, write_report
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
@@ -93,17 +93,6 @@ def calc_flow(dis, gray0: np.ndarray, gray1: np.ndarray) -> np.ndarray:
     return dis.calc(gray0, gray1, None)
 
 
-def prior_solve(small_depth: np.ndarray, small_vector: np.ndarray, solver: dict):
-    """The relative pose (4 x 4) the motion prior solves from a full-frame flow, resized to ``small_depth``'s size."""
-
-    def solve(flow: np.ndarray) -> np.ndarray:
-        small = resize_flow(flow, *small_depth.shape)[None]
-        theta = motions_from_flow(small, small_depth[None], small_vector, **solver)
-        return geometry.vector_to_pose(theta, "rotvec")[0]
-
-    return solve
-
-
 def variant_dis(cfg, v: dict):
     """OpenCV's DIS object of a ``dis`` variant: the experiment's settings, then the variant's own."""
     pre = data.Preprocessing.from_config(cfg)
@@ -149,7 +138,9 @@ def run_sequence(cfg, name: str, variants: list[str]) -> dict:
                 full = dis.calc(gray[k], gray[k + 1], None)
                 if v["warp"]:
                     small_depth = cv2.resize(depth[k], (w, h), interpolation=DEPTH_RESIZE[v["depth"]])
-                    solve = prior_solve(small_depth, small_vector, solver_settings(cfg.model))
+                    solve = functools.partial(
+                        pose_from_full_flow, depth_m=small_depth, camera=small_vector, **solver_settings(cfg.model)
+                    )
                     calc = functools.partial(calc_flow, warp_dis)
                     full = warp_refined_flow(calc, gray[k], gray[k + 1], full, depth[k], camera, solve, v["warp"])
             else:

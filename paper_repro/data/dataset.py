@@ -82,17 +82,9 @@ def sequence_priors(
     vector = np.array([camera.fx, camera.fy, camera.cx, camera.cy])
     depth = np.asarray(cache.depth_units, dtype=np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
     n = len(cache.flow)
-    if cache.flow_prior is not None:  # model.prior_warps: solved from the refined flow, the reversed pair inverted
-        path = None
-        if cache_dir is not None:
-            path = _prior_cache_path(cache_dir, samples.name, "refined", (cache.flow_prior, depth[:n]), vector, solver)
-        forward = _solved_priors(cache.flow_prior, depth[:n], vector, solver, path)
-        if cache.flow_reverse is None:
-            return forward, None
-        inverse = geometry.invert(geometry.vector_to_pose(forward.astype(np.float64), "rotvec"))
-        return forward, geometry.pose_to_vector(inverse, "rotvec").astype(np.float32)
-    directions = [("forward", cache.flow, depth[:n])]
-    if cache.flow_reverse is not None:
+    refined = cache.flow_prior is not None  # model.prior_warps: the refined flow, the reversed pair inverted
+    directions = [("refined", cache.flow_prior, depth[:n]) if refined else ("forward", cache.flow, depth[:n])]
+    if cache.flow_reverse is not None and not refined:
         directions.append(("reverse", cache.flow_reverse, depth[1 : n + 1]))
     solved = []
     for direction, flow, depth_m in directions:
@@ -100,6 +92,9 @@ def sequence_priors(
         if cache_dir is not None:
             path = _prior_cache_path(cache_dir, samples.name, direction, (flow, depth_m), vector, solver)
         solved.append(_solved_priors(flow, depth_m, vector, solver, path))
+    if refined and cache.flow_reverse is not None:
+        inverse = geometry.invert(geometry.vector_to_pose(solved[0].astype(np.float64), "rotvec"))
+        solved.append(geometry.pose_to_vector(inverse, "rotvec").astype(np.float32))
     return solved[0], solved[1] if len(solved) > 1 else None
 
 

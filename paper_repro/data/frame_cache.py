@@ -7,6 +7,7 @@ and the preprocessing settings (:class:`Preprocessing`), so any change to them r
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import logging
@@ -18,16 +19,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from paper_repro import geometry
 from paper_repro.atomic import atomic_output_path, atomic_write_text
 from paper_repro.config import ExperimentConfig
 from paper_repro.data.flow import FlowComputer, resize_flow, warp_refined_flow
-from paper_repro.data.prior import motions_from_flow, solver_settings
+from paper_repro.data.prior import pose_from_full_flow, solver_settings
 from paper_repro.data.samples import SequenceFrames, load_sequence_frames
 from paper_repro.errors import PaperReproError, TUMFormatError
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera
+from paper_repro.tum.sequences import Camera
 
 _logger = logging.getLogger(__name__)
 
@@ -217,7 +218,7 @@ class _CacheJob:
     depth_files: tuple[str, ...]
     pre: Preprocessing
     reverse: bool = True  # also the flow back from each pair's second frame to its first
-    camera: object = None  # the sequence's full-frame camera (pre.prior_warps only)
+    camera: Camera | None = None  # the sequence's full-frame camera (pre.prior_warps only)
 
 
 _WORKER_JOB: _CacheJob | None = None
@@ -226,21 +227,6 @@ _WORKER_JOB: _CacheJob | None = None
 def _init_worker(job: _CacheJob) -> None:
     global _WORKER_JOB
     _WORKER_JOB = job
-
-
-def _prior_solve(pre: Preprocessing, camera, depth_units: np.ndarray):
-    """The relative pose (4 x 4) the motion prior solves from a full-frame flow, on the cached size's flow and
-    depth (``depth_units`` of the pair's first frame) as :func:`paper_repro.data.dataset.sequence_priors` does."""
-    small = camera.resized(pre.image_height, pre.image_width)
-    vector = np.array([small.fx, small.fy, small.cx, small.cy])
-    depth_m = depth_units[None].astype(np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
-    solver: dict = dict(pre.prior_solver)
-
-    def solve(flow: np.ndarray) -> np.ndarray:
-        resized = resize_flow(flow, pre.image_height, pre.image_width)[None]
-        return geometry.vector_to_pose(motions_from_flow(resized, depth_m, vector, **solver), "rotvec")[0]
-
-    return solve
 
 
 def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, ...]:
@@ -262,6 +248,11 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
     refined = np.zeros_like(flow) if warps else np.zeros((0, *flow.shape[1:]), np.float16)
     computer = pre.flow_computer() if with_flow else None
     warp_computer = pre.warp_flow_computer() if warps else None
+    if warps:  # the prior's solve at the cached size, as sequence_priors solves it
+        assert job.camera is not None
+        small = job.camera.resized(pre.image_height, pre.image_width)
+        small_camera = np.array([small.fx, small.fy, small.cx, small.cy])
+        solver: dict = dict(pre.prior_solver)
     previous_gray = previous_depth_m = previous_units = None
     if computer is not None and start > 0:
         previous_gray = computer.gray(load_rgb(job.folder / job.rgb_files[start - 1]))
@@ -283,7 +274,8 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
                 if warps:
                     assert warp_computer is not None and previous_depth_m is not None and previous_units is not None
                     clipped = np.clip(previous_depth_m, 0.0, pre.depth_clip_m)
-                    solve = _prior_solve(pre, job.camera, previous_units)
+                    small_depth_m = previous_units.astype(np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
+                    solve = functools.partial(pose_from_full_flow, depth_m=small_depth_m, camera=small_camera, **solver)
                     better = warp_refined_flow(
                         warp_computer.full, previous_gray, gray, full_flow, clipped, job.camera, solve, warps
                     )

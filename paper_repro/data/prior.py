@@ -179,6 +179,17 @@ def motions_from_flow(
     return out
 
 
+def pose_from_full_flow(flow: np.ndarray, depth_m: np.ndarray, camera: np.ndarray, **settings) -> np.ndarray:
+    """The relative pose (4 x 4) of one pair from its full-frame flow ``(H0, W0, 2)``: the flow resized to
+    ``depth_m``'s ``(H, W)`` (:func:`paper_repro.data.flow.resize_flow`) and solved there with ``camera`` (pixels of
+    that size), as the networks' prior is (the ``solve`` of :func:`paper_repro.data.flow.warp_refined_flow`)."""
+    from paper_repro.data.flow import resize_flow  # flow imports cv2; the solver alone does not need it
+    from paper_repro.geometry import vector_to_pose
+
+    small = resize_flow(flow, *depth_m.shape)
+    return vector_to_pose(motion_from_flow(small, depth_m, camera, **settings)[None], "rotvec")[0]
+
+
 def motion_from_flow(flow: np.ndarray, depth_m: np.ndarray, camera: np.ndarray, **settings) -> np.ndarray:
     """One pair's motion ``(6,)``: :func:`motions_from_flow` of ``flow (H, W, 2)`` and ``depth_m (H, W)``."""
     return motions_from_flow(np.asarray(flow)[None], np.asarray(depth_m)[None], camera, **settings)[0]
