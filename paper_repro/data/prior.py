@@ -40,6 +40,9 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from paper_repro.data.flow import resize_flow
+from paper_repro.geometry import vector_to_pose
+
 POSE_SIZE = 6
 SOLVER_KEYS = ("border_px", "min_depth_m", "residual_floor_px", "reweights", "iterations")
 # A network saved before the exact model's refinement existed was solved without it.
@@ -183,9 +186,6 @@ def pose_from_full_flow(flow: np.ndarray, depth_m: np.ndarray, camera: np.ndarra
     """The relative pose (4 x 4) of one pair from its full-frame flow ``(H0, W0, 2)``: the flow resized to
     ``depth_m``'s ``(H, W)`` (:func:`paper_repro.data.flow.resize_flow`) and solved there with ``camera`` (pixels of
     that size), as the networks' prior is (the ``solve`` of :func:`paper_repro.data.flow.warp_refined_flow`)."""
-    from paper_repro.data.flow import resize_flow  # flow imports cv2; the solver alone does not need it
-    from paper_repro.geometry import vector_to_pose
-
     small = resize_flow(flow, *depth_m.shape)
     return vector_to_pose(motion_from_flow(small, depth_m, camera, **settings)[None], "rotvec")[0]
 
