@@ -214,7 +214,8 @@ class WorstPairs:
     pairs: indices of the ``count`` pairs with the largest translation error (worst first), counted over the
     estimate's pairs inside the ground truth's span; stamps_s: the first stamp of each; trans_error_m and
     rot_error_deg: the error of each pair's motion (``true^-1 est``); true_trans_m, true_rot_deg: the true motion;
-    ate_rmse_m: the estimate's ATE; ate_worst_true_m: its ATE with those pairs' motions replaced by the true ones.
+    est_rot_deg: the estimate's rotation angle; ate_rmse_m: the estimate's ATE; ate_worst_true_m: its ATE with those
+    pairs' motions replaced by the true ones.
     """
 
     pairs: tuple[int, ...]
@@ -223,6 +224,7 @@ class WorstPairs:
     rot_error_deg: tuple[float, ...]
     true_trans_m: tuple[float, ...]
     true_rot_deg: tuple[float, ...]
+    est_rot_deg: tuple[float, ...]
     ate_rmse_m: float
     ate_worst_true_m: float
 
@@ -248,6 +250,7 @@ def worst_pairs(gt: Trajectory, est: Trajectory, count: int) -> WorstPairs:
         rot_error_deg=floats(np.degrees(rotation_angle_rad(error[order]))),
         true_trans_m=floats(np.linalg.norm(true_rel[order, :3, 3], axis=1)),
         true_rot_deg=floats(np.degrees(rotation_angle_rad(true_rel[order]))),
+        est_rot_deg=floats(np.degrees(rotation_angle_rad(est_rel[order]))),
         ate_rmse_m=absolute_trajectory_error(gt, est).ate_rmse_m,
         ate_worst_true_m=absolute_trajectory_error(gt, repaired).ate_rmse_m,
     )

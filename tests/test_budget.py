@@ -132,6 +132,7 @@ def test_worst_pairs_finds_two_failed_pairs_and_their_share_of_the_ate(fr1_desk2
     assert out.trans_error_m[0] > out.trans_error_m[1] > 0.09
     assert out.rot_error_deg[1] == pytest.approx(np.degrees(0.1), rel=1e-3) and out.rot_error_deg[0] < 1e-6
     assert out.stamps_s == tuple(float(t) for t in reference.timestamps_s[failed])
+    assert out.est_rot_deg[0] == pytest.approx(out.true_rot_deg[0], abs=1e-9)  # only its translation broke
     assert out.ate_rmse_m == pytest.approx(absolute_trajectory_error(gt, est).ate_rmse_m)
     assert out.ate_rmse_m > 0.05 and out.ate_worst_true_m < 0.01  # the two pairs carry the ATE
     assert worst_pairs(gt, est, 0).ate_worst_true_m == pytest.approx(out.ate_rmse_m)

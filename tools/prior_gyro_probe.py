@@ -4,12 +4,12 @@
         gen_fr1_handheld4 gen_fr1_handheld5 gen_fr2_handheld5 val_fr1_desk2
 
 For each sequence its frame cache is built (or read) as training builds it and its priors solved as the networks
-get them (:func:`paper_repro.data.dataset.sequence_priors`). Each pair's prior is compared with the true motion
-(its error) and with the rotation the gyro samples a network gets give for that pair
-(:func:`paper_repro.budget.gyro_relative_rotations`): the angle between the prior's rotation and the gyro's. A pair
-whose prior is more than ``--failed-mm`` off counts as failed. Writes ``prior_gyro.json`` with every failed pair and
-the spread of the gyro disagreement on the others: whether a gate on that disagreement could tell a failed pair
-from a good one. Never point it at a test sequence.
+get them (:func:`paper_repro.report.probe.probe_priors`). Each pair's prior is compared with the true motion (its
+error; pairs across a gap between segments are left out) and with the rotation the gyro samples a network gets
+give for that pair (:func:`paper_repro.budget.gyro_relative_rotations`): the angle between the prior's rotation and
+the gyro's. A pair whose prior is more than ``--failed-mm`` off counts as failed. Writes ``prior_gyro.json`` with
+every failed pair and the spread of the gyro disagreement on the others: whether a gate on that disagreement could
+tell a failed pair from a good one. Never point it at a test sequence.
 """
 
 from __future__ import annotations
@@ -21,24 +21,20 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from paper_repro import data, geometry
+from paper_repro import geometry
 from paper_repro.bench.machine import machine_info
 from paper_repro.budget import gyro_relative_rotations
 from paper_repro.config import load_experiment
-from paper_repro.data.dataset import sequence_priors
-from paper_repro.data.prior import solver_settings
 from paper_repro.imu import IMU_FILE, imu_samples_per_step
-from paper_repro.report.probe import probe_report, write_report
+from paper_repro.report.probe import probe_priors, probe_report, write_report
 from paper_repro.tum.files import read_imu
 from paper_repro.tum.layout import sequence_dir
 
 
 def run_sequence(cfg, name: str, failed_mm: float) -> dict:
-    folder = sequence_dir(cfg.data.root, name)
-    frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name)
-    samples = data.load_sequence_samples(folder, cfg, name=name)
-    motion, _ = sequence_priors(samples, data.frame_cache_of(frames, cfg), solver_settings(cfg.model))
-    prior = geometry.vector_to_pose(motion.astype(np.float64), "rotvec")
+    probed = probe_priors(cfg, name)
+    frames = probed.frames
+    prior = geometry.vector_to_pose(probed.motion.astype(np.float64), "rotvec")
     true = geometry.relative_poses(frames.frame_poses)
     error = geometry.invert(true) @ prior
     error_mm = 1e3 * np.linalg.norm(error[:, :3, 3], axis=1)
@@ -46,14 +42,14 @@ def run_sequence(cfg, name: str, failed_mm: float) -> dict:
     true_deg = np.degrees(geometry.rotation_angle_rad(true))
     samples_per_step = imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz)
     gyro, covered = gyro_relative_rotations(
-        read_imu(folder / IMU_FILE), np.asarray(frames.frame_stamps_s), samples_per_step
+        read_imu(sequence_dir(cfg.data.root, name) / IMU_FILE), np.asarray(frames.frame_stamps_s), samples_per_step
     )
     disagreement = np.full(len(prior), np.nan)
     disagreement[covered] = np.degrees((gyro.inv() * Rotation.from_matrix(prior[covered, :3, :3])).magnitude())
-    failed = error_mm > failed_mm
-    good = ~failed & np.isfinite(disagreement)
+    failed = (error_mm > failed_mm) & probed.same_segment  # a pair across a gap is no motion, not a failure
+    good = ~failed & probed.same_segment & np.isfinite(disagreement)
     return {
-        "pairs": len(prior),
+        "pairs": int(np.sum(probed.same_segment)),
         "failed": [
             {
                 "pair": int(i),

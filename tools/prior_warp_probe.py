@@ -16,19 +16,16 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
-from paper_repro import data, geometry
+from paper_repro import geometry
 from paper_repro.bench.machine import machine_info
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.calibration import fit_gains
 from paper_repro.config import load_experiment
-from paper_repro.data.dataset import sequence_priors
-from paper_repro.data.prior import solver_settings
-from paper_repro.report.probe import print_scores, probe_report, write_report
+from paper_repro.report.probe import print_scores, probe_priors, probe_report, write_report
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.layout import sequence_dir
 
@@ -37,24 +34,18 @@ def run_sequence(experiment: Path, name: str, warps: list[int], overrides: list[
     out: dict = {}
     for n in warps:
         cfg = load_experiment(experiment, (*overrides, f"model.prior_warps={n}"))
-        folder = sequence_dir(cfg.data.root, name)
-        frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name)
-        samples = data.load_sequence_samples(folder, cfg, name=name)
-        start = time.perf_counter()
-        cache = data.frame_cache_of(frames, cfg)
-        cache_s = time.perf_counter() - start
-        motion, _ = sequence_priors(samples, cache, solver_settings(cfg.model))
-        same = np.asarray(frames.frame_segment[1:]) == np.asarray(frames.frame_segment[:-1])
+        probed = probe_priors(cfg, name)
+        frames, motion, same = probed.frames, probed.motion, probed.same_segment
         relative = geometry.vector_to_pose(motion.astype(np.float64), "rotvec")
         relative[~same] = np.eye(4)
         est = Trajectory.from_poses(frames.frame_stamps_s, geometry.integrate_relative(relative))
-        gt = read_groundtruth(folder / "groundtruth.txt")
+        gt = read_groundtruth(sequence_dir(cfg.data.root, name) / "groundtruth.txt")
         true = geometry.pose_to_vector(geometry.relative_poses(frames.frame_poses), "rotvec")
         _, gains = fit_gains(motion[same].astype(np.float64), true[same], 0.0)
         out[f"{n} warps"] = {
             **trajectory_scores(gt, est),
             "gains_t_xyz_r_xyz": [round(float(g), 4) for g in gains],
-            "cache_s": cache_s,
+            "cache_s": probed.cache_s,
             "cache_workers": cfg.data.cache_workers,
         }
         out["frames"] = len(frames.frame_stamps_s)

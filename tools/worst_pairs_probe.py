@@ -24,7 +24,6 @@ import numpy as np
 from paper_repro.bench.machine import machine_info
 from paper_repro.budget import gyro_relative_rotations, paired_motions, worst_pairs
 from paper_repro.config import load_experiment
-from paper_repro.geometry import rotation_angle_rad
 from paper_repro.imu import IMU_FILE, imu_samples_per_step
 from paper_repro.paths import results_dir
 from paper_repro.report.probe import probe_report, write_report
@@ -32,11 +31,12 @@ from paper_repro.report.record import read_metrics
 from paper_repro.tum.files import read_groundtruth, read_imu, read_trajectory
 
 
-def gyro_angles_deg(cfg, imu_path: Path, est, gt, pairs: tuple[int, ...]) -> list[float | None]:
-    """The gyro's rotation angle over each of ``pairs`` (None where the IMU does not cover the pair)."""
-    est_in, _, _, _ = paired_motions(gt, est)
+def gyro_angles_deg(cfg, imu_path: Path, gt, est, pairs: tuple[int, ...]) -> list[float | None]:
+    """The gyro's rotation angle over each of ``pairs`` of ``est`` inside ``gt``'s span (None where the IMU does not
+    cover the pair)."""
+    stamps = paired_motions(gt, est)[0].timestamps_s
     samples = imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz)
-    rotations, covered = gyro_relative_rotations(read_imu(imu_path), est_in.timestamps_s, samples)
+    rotations, covered = gyro_relative_rotations(read_imu(imu_path), stamps, samples)
     angle = dict(zip(covered.tolist(), np.degrees(rotations.magnitude()).tolist(), strict=True))
     return [angle.get(i) for i in pairs]
 
@@ -45,36 +45,26 @@ def entry_record(cfg, entry: dict, counts: list[int]) -> dict:
     gt = read_groundtruth(entry["groundtruth"])
     est = read_trajectory(entry["trajectory"])
     worst = worst_pairs(gt, est, max(counts))
+    columns = ("pair", "stamp_s", "trans_error_m", "rot_error_deg", "true_trans_m", "true_rot_deg", "est_rot_deg")
+    rows = zip(
+        worst.pairs,
+        worst.stamps_s,
+        worst.trans_error_m,
+        worst.rot_error_deg,
+        worst.true_trans_m,
+        worst.true_rot_deg,
+        worst.est_rot_deg,
+        strict=True,
+    )
     record = {
         "trajectory": entry["trajectory"],
         "ate_rmse_m": worst.ate_rmse_m,
         "ate_worst_true_m": {str(k): worst_pairs(gt, est, k).ate_worst_true_m for k in counts},
-        "worst": [
-            {
-                "pair": p,
-                "stamp_s": s,
-                "trans_error_mm": 1e3 * te,
-                "rot_error_deg": re,
-                "true_trans_mm": 1e3 * tt,
-                "true_rot_deg": tr,
-            }
-            for p, s, te, re, tt, tr in zip(
-                worst.pairs,
-                worst.stamps_s,
-                worst.trans_error_m,
-                worst.rot_error_deg,
-                worst.true_trans_m,
-                worst.true_rot_deg,
-                strict=True,
-            )
-        ],
+        "worst": [dict(zip(columns, row, strict=True)) for row in rows],
     }
-    _, _, est_rel, _ = paired_motions(gt, est)
-    for item, angle in zip(record["worst"], np.degrees(rotation_angle_rad(est_rel[list(worst.pairs)])), strict=True):
-        item["est_rot_deg"] = float(angle)
     imu_path = Path(entry["groundtruth"]).parent / IMU_FILE
     if imu_path.is_file():
-        for item, angle in zip(record["worst"], gyro_angles_deg(cfg, imu_path, est, gt, worst.pairs), strict=True):
+        for item, angle in zip(record["worst"], gyro_angles_deg(cfg, imu_path, gt, est, worst.pairs), strict=True):
             item["gyro_rot_deg"] = angle
     return record
 
@@ -98,8 +88,8 @@ def main(argv: list[str]) -> int:
         top = record["worst"][0]
         print(
             f"{name}: ATE {record['ate_rmse_m']:.3f} m; with the worst pair(s) {fixed} m; worst pair "
-            f"{top['pair']}: {top['trans_error_mm']:.0f} mm / {top['rot_error_deg']:.1f} deg off "
-            f"(true {top['true_trans_mm']:.0f} mm / {top['true_rot_deg']:.1f} deg, estimate "
+            f"{top['pair']}: {1e3 * top['trans_error_m']:.0f} mm / {top['rot_error_deg']:.1f} deg off "
+            f"(true {1e3 * top['true_trans_m']:.0f} mm / {top['true_rot_deg']:.1f} deg, estimate "
             f"{top['est_rot_deg']:.1f} deg, gyro {top.get('gyro_rot_deg') or float('nan'):.1f} deg)",
             flush=True,
         )

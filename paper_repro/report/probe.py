@@ -7,12 +7,21 @@ The probes score variants of a stage (the flow, the prior, OpenCV's odometry) on
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
+from paper_repro import data
 from paper_repro.atomic import atomic_write_text
 from paper_repro.budget import score_line
+from paper_repro.data.dataset import sequence_priors
+from paper_repro.data.prior import solver_settings
+from paper_repro.data.samples import SequenceFrames
+from paper_repro.tum.layout import sequence_dir
 
 MACHINE_KEYS = ("cpu", "cores", "cpu_features")  # what a probe's timings need beside them
 
@@ -49,3 +58,33 @@ def write_report(out_dir: Path, filename: str, report: dict) -> Path:
     path = out_dir / filename
     atomic_write_text(path, json.dumps(report, indent=1) + "\n")
     return path
+
+
+@dataclasses.dataclass(frozen=True)
+class ProbedPriors:
+    """A sequence's motion prior as the networks get it, for the prior probes.
+
+    frames: the sequence's frames at the networks' rate; motion: the (N - 1, 6) forward prior of each pair
+    (translation, rotation vector); same_segment: (N - 1,) whether a pair lies inside one gap-free segment (the
+    others are no motion); cache_s: the time the frame cache took to build or read.
+    """
+
+    frames: SequenceFrames
+    motion: np.ndarray
+    same_segment: np.ndarray
+    cache_s: float
+
+
+def probe_priors(cfg, name: str) -> ProbedPriors:
+    """:class:`ProbedPriors` of sequence ``name`` under ``cfg.data.root``: its frame cache built (or read) as
+    training builds it (:func:`paper_repro.data.frame_cache_of`, timed) and its priors solved as the networks get
+    them (:func:`paper_repro.data.dataset.sequence_priors`)."""
+    folder = sequence_dir(cfg.data.root, name)
+    frames = data.load_sequence_frames(folder, cfg, rate_hz=cfg.data.frame_rate_hz, name=name)
+    samples = data.load_sequence_samples(folder, cfg, name=name)
+    start = time.perf_counter()
+    cache = data.frame_cache_of(frames, cfg)
+    cache_s = time.perf_counter() - start
+    motion, _ = sequence_priors(samples, cache, solver_settings(cfg.model))
+    segment = np.asarray(frames.frame_segment)
+    return ProbedPriors(frames, motion, segment[1:] == segment[:-1], cache_s)
