@@ -176,6 +176,7 @@ RULES: dict[str, Rule] = {
     "model.prior_iterations": NON_NEGATIVE,
     "model.prior_warps": NON_NEGATIVE,
     "model.prior_warp_finest_scale": NON_NEGATIVE,
+    "model.prior_gyro_gate_deg": NON_NEGATIVE,
 }
 # Arrays of a fixed length: [min, max] ranges (min <= max) and 3-vectors
 PAIRS = (

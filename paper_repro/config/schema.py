@@ -362,6 +362,9 @@ class ModelConfig:
     prior_iterations: int = 0
     prior_warps: int = 0
     prior_warp_finest_scale: int | None = None
+    # The fused network's gyro gate on the prior (paper_repro.data.gyro_gate): a pair whose prior turns more than
+    # this many degrees away from its gyro rotation gets the gyro's rotation and its neighbours' translation. 0: off.
+    prior_gyro_gate_deg: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

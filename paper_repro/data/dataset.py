@@ -20,6 +20,7 @@ import numpy as np
 from paper_repro import geometry
 from paper_repro.atomic import atomic_output_path
 from paper_repro.data.frame_cache import FrameCache
+from paper_repro.data.gyro_gate import sequence_gate
 from paper_repro.data.prior import check_solver_settings, motions_from_flow
 from paper_repro.data.samples import SequenceSamples, pair_targets
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
@@ -111,6 +112,9 @@ class WindowSource:
     # kept under prior_cache_dir (data.cache_dir) for the next run that solves the same, if it is given.
     prior_solver: Mapping | None = None
     prior_cache_dir: str | os.PathLike | None = None
+    # With "imu" in the inputs too (the fused network): model.prior_gyro_gate_deg, the gyro gate on each pair's
+    # prior (paper_repro.data.gyro_gate); 0 leaves the priors as solved.
+    prior_gyro_gate_deg: float = 0.0
     _priors: list = dataclasses.field(default_factory=list, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -124,7 +128,25 @@ class WindowSource:
         priors = [sequence_priors(s, self._cache(i), solver, self.prior_cache_dir) for i, s in enumerate(self.samples)]
         pairs = sum(len(f) for f, _ in priors)
         _logger.info(f"solved the motion prior of {pairs} frame pairs in {time.perf_counter() - start:.1f} s")
+        if self.prior_gyro_gate_deg > 0 and "imu" in self.inputs:
+            priors = [self._gated(s, *p) for s, p in zip(self.samples, priors, strict=True)]
         object.__setattr__(self, "_priors", priors)
+
+    def _gated(self, s: SequenceSamples, forward: np.ndarray, reverse: np.ndarray | None):
+        """A sequence's (forward, reverse) priors through the gyro gate; a flagged pair's reverse is its inverse."""
+        gated, flagged = sequence_gate(
+            s.frame_stamps_s, s.frame_segment, s.pair_first, s.pair_imu, forward, self.prior_gyro_gate_deg
+        )
+        if flagged.any():
+            _logger.info(
+                f"{s.name}: the gyro gate ({self.prior_gyro_gate_deg:g} deg) replaced the prior of "
+                f"{int(flagged.sum())} of {len(flagged)} frame pairs"
+            )
+            if reverse is not None:
+                reverse = reverse.copy()
+                inverse = geometry.invert(geometry.vector_to_pose(gated[flagged].astype(np.float64), "rotvec"))
+                reverse[flagged] = geometry.pose_to_vector(inverse, "rotvec")
+        return gated, reverse
 
     def _cache(self, seq: int) -> FrameCache:
         cache = self.caches[seq]

@@ -93,6 +93,7 @@ class InferenceNetwork:
         self.modality = model.modality
         self.input_names = tuple(model.input_names)
         self.motion_prior, self.prior_solver = model.motion_prior, model.prior_solver  # the prior solved as trained
+        self.prior_gyro_gate_deg = model.prior_gyro_gate_deg
         self.image_height, self.image_width = model.image_height, model.image_width
         self.imu_samples = model.imu_samples
         self.feature_reduction = model.feature_reduction

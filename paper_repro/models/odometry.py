@@ -106,6 +106,9 @@ class OdometryModel(PaperModel):
             a correction to it. The head starts at zero, so an untrained network outputs the prior.
         prior_solver: the least-squares settings the prior is solved with (:data:`paper_repro.data.prior.SOLVER_KEYS`),
             kept in the config so that prediction solves it as training did; needed with a prior.
+        prior_gyro_gate_deg: with a prior and the IMU (fused; ``model.prior_gyro_gate_deg``, a deviation): the gyro
+            gate the prior goes through before it enters (:mod:`paper_repro.data.gyro_gate`), kept in the config so
+            that prediction gates as training did. It acts on the input data, not in the graph; 0: none.
         rgb_input: what the ``"rgb"`` input holds: "frames" (the paper: two frames, 0..255, mean-subtracted in the
             model) or "flow" (a deviation, ``data.rgb_input``: the optical flow between them, ``(..., 2)`` pixels,
             fed as it is).
@@ -135,6 +138,7 @@ class OdometryModel(PaperModel):
         rgb_input: str = "frames",
         motion_prior: str = "none",
         prior_solver: Mapping[str, Any] | None = None,
+        prior_gyro_gate_deg: float = 0.0,
         dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
@@ -157,6 +161,15 @@ class OdometryModel(PaperModel):
                 raise ModelError(f"motion_prior={motion_prior!r}: {error}") from None
         else:
             prior_solver = None
+        prior_gyro_gate_deg = float(prior_gyro_gate_deg)
+        if not (np.isfinite(prior_gyro_gate_deg) and prior_gyro_gate_deg >= 0):
+            raise ModelError(f"prior_gyro_gate_deg must be >= 0. Received: prior_gyro_gate_deg={prior_gyro_gate_deg!r}")
+        if prior_gyro_gate_deg > 0 and (prior_solver is None or "imu" not in MODALITY_INPUTS[modality]):
+            raise ModelError(
+                "prior_gyro_gate_deg checks the motion prior against the gyro; it needs a prior and the IMU "
+                f"(fused). Received: modality={modality!r}, motion_prior={motion_prior!r}, "
+                f"prior_gyro_gate_deg={prior_gyro_gate_deg!r}"
+            )
         if rgb_input not in RGB_INPUTS:
             raise ModelError(f"rgb_input must be one of {', '.join(RGB_INPUTS)}. Received: rgb_input={rgb_input!r}")
         if rgbd_fusion not in RGBD_FUSIONS:
@@ -282,6 +295,7 @@ class OdometryModel(PaperModel):
         self.rgb_input = rgb_input
         self.motion_prior = motion_prior
         self.prior_solver = prior_solver
+        self.prior_gyro_gate_deg = prior_gyro_gate_deg
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -311,6 +325,7 @@ class OdometryModel(PaperModel):
                 "rgb_input": self.rgb_input,
                 "motion_prior": self.motion_prior,
                 "prior_solver": None if self.prior_solver is None else dict(self.prior_solver),
+                "prior_gyro_gate_deg": self.prior_gyro_gate_deg,
                 "dtype": resolve_dtype(self.dtype_policy),
             }
         )
@@ -366,6 +381,7 @@ def build_model(
         rgb_input=rgb_input,
         motion_prior=model_cfg.motion_prior if prior_applies(model_cfg.motion_prior, modality) else "none",
         prior_solver=solver_settings(model_cfg),
+        prior_gyro_gate_deg=model_cfg.prior_gyro_gate_deg if gate_applies(model_cfg.motion_prior, modality) else 0.0,
         dtype=model_cfg.dtype_policy,
     )
 
@@ -373,6 +389,11 @@ def build_model(
 def prior_applies(motion_prior: str, modality: str) -> bool:
     """Whether ``model.motion_prior`` builds ``modality``'s network with a prior (rgbd and fused: flow and depth)."""
     return PRIOR_INPUT in network_inputs(modality, motion_prior)
+
+
+def gate_applies(motion_prior: str, modality: str) -> bool:
+    """Whether ``model.prior_gyro_gate_deg`` acts on ``modality``'s network (a prior and the IMU: fused)."""
+    return prior_applies(motion_prior, modality) and "imu" in network_inputs(modality, motion_prior)
 
 
 def _statistic(value: Any, name: str, shape: tuple[int, ...], positive: bool = False) -> np.ndarray:

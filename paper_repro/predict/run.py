@@ -50,7 +50,9 @@ def split_prediction(
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     folder = sequence_dir(cfg.data.root, sequence)
-    source = prediction_source(cfg, folder, tuple(model.input_names), sequence, model.prior_solver)
+    source = prediction_source(
+        cfg, folder, tuple(model.input_names), sequence, model.prior_solver, model.prior_gyro_gate_deg
+    )
     fallback, fallback_name = None, ""
     if pairs_without_imu(source).any():
         fallback = load_trained(cfg, split, "rgbd", seed)
@@ -216,6 +218,7 @@ def run_odometry(
         model.input_names,
         prior_solver=model.prior_solver,
         prior_cache_dir=cfg.data.cache_dir,
+        prior_gyro_gate_deg=model.prior_gyro_gate_deg,
     )
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)

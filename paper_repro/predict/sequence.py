@@ -31,12 +31,20 @@ def sequence_source(cfg: ExperimentConfig, sequence: str, modality: str):
 
 
 def prediction_source(
-    cfg: ExperimentConfig, folder: Path, inputs: tuple[str, ...], name: str, prior_solver: Mapping | None = None
+    cfg: ExperimentConfig,
+    folder: Path,
+    inputs: tuple[str, ...],
+    name: str,
+    prior_solver: Mapping | None = None,
+    prior_gyro_gate_deg: float | None = None,
 ):
     """A one-sequence :class:`~paper_repro.data.WindowSource` over ``folder`` with ``inputs`` (a motion prior's,
-    ``"prior"``, solved with ``prior_solver``: the network's own, default ``cfg.model``'s)."""
+    ``"prior"``, solved with ``prior_solver`` and, with the IMU, gated by ``prior_gyro_gate_deg``: the network's
+    own, default ``cfg.model``'s)."""
     if prior_solver is None:
         prior_solver = solver_settings(cfg.model)
+    if prior_gyro_gate_deg is None:
+        prior_gyro_gate_deg = cfg.model.prior_gyro_gate_deg
     samples = data.load_prediction_samples(folder, cfg, name=name, with_imu="imu" in inputs)
     cache = data.frame_cache_of(samples, cfg) if {"rgb", "depth"} & set(inputs) else None
     return data.WindowSource(
@@ -46,6 +54,7 @@ def prediction_source(
         tuple(inputs),
         prior_solver=prior_solver,
         prior_cache_dir=cfg.data.cache_dir,
+        prior_gyro_gate_deg=prior_gyro_gate_deg,
     )
 
 

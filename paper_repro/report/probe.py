@@ -20,7 +20,7 @@ from paper_repro.atomic import atomic_write_text
 from paper_repro.budget import score_line
 from paper_repro.data.dataset import sequence_priors
 from paper_repro.data.prior import solver_settings
-from paper_repro.data.samples import SequenceFrames
+from paper_repro.data.samples import SequenceFrames, SequenceSamples
 from paper_repro.tum.layout import sequence_dir
 
 MACHINE_KEYS = ("cpu", "cores", "cpu_features")  # what a probe's timings need beside them
@@ -66,13 +66,15 @@ class ProbedPriors:
 
     frames: the sequence's frames at the networks' rate; motion: the (N - 1, 6) forward prior of each pair
     (translation, rotation vector); same_segment: (N - 1,) whether a pair lies inside one gap-free segment (the
-    others are no motion); cache_s: the time the frame cache took to build or read.
+    others are no motion); cache_s: the time the frame cache took to build or read; samples: the sequence's
+    training samples (the IMU of each pair the networks get).
     """
 
     frames: SequenceFrames
     motion: np.ndarray
     same_segment: np.ndarray
     cache_s: float
+    samples: SequenceSamples
 
 
 def probe_priors(cfg, name: str) -> ProbedPriors:
@@ -87,4 +89,4 @@ def probe_priors(cfg, name: str) -> ProbedPriors:
     cache_s = time.perf_counter() - start
     motion, _ = sequence_priors(samples, cache, solver_settings(cfg.model))
     segment = np.asarray(frames.frame_segment)
-    return ProbedPriors(frames, motion, segment[1:] == segment[:-1], cache_s)
+    return ProbedPriors(frames, motion, segment[1:] == segment[:-1], cache_s, samples)

@@ -99,7 +99,14 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     batch = min(cfg.train.batch_size, len(windows))
     steps = len(windows) // batch
     source = data.WindowSource(
-        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model), cfg.data.cache_dir
+        samples,
+        caches,
+        cfg.train.window,
+        inputs,
+        cfg.train.rotation,
+        solver_settings(cfg.model),
+        cfg.data.cache_dir,
+        cfg.model.prior_gyro_gate_deg,
     )
     order = np.arange(steps * batch)
     return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
@@ -111,8 +118,8 @@ def validation_ate_m(cfg: ExperimentConfig, split_cfg, model) -> float:
     ates = []
     for sequence in split_cfg.validation:
         folder = sequence_dir(cfg.data.root, sequence)
-        prior_solver = getattr(model, "prior_solver", None)
-        source = prediction_source(cfg, folder, tuple(model.input_names), sequence, prior_solver)
+        prior_solver, gate_deg = getattr(model, "prior_solver", None), getattr(model, "prior_gyro_gate_deg", 0.0)
+        source = prediction_source(cfg, folder, tuple(model.input_names), sequence, prior_solver, gate_deg)
         trajectory = predict_sequence(cfg, model, source, None, "").trajectory
         ates.append(absolute_trajectory_error(read_groundtruth(folder / "groundtruth.txt"), trajectory).ate_rmse_m)
     return float(np.mean(ates))
@@ -235,7 +242,14 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
     source = data.WindowSource(
-        samples, caches, cfg.train.window, inputs, cfg.train.rotation, solver_settings(cfg.model), cfg.data.cache_dir
+        samples,
+        caches,
+        cfg.train.window,
+        inputs,
+        cfg.train.rotation,
+        solver_settings(cfg.model),
+        cfg.data.cache_dir,
+        cfg.model.prior_gyro_gate_deg,
     )
     validation = _validation_data(cfg, split_cfg, inputs)
     if cfg.train.checkpoint == "best_validation" and validation is None:

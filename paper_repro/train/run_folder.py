@@ -67,7 +67,8 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
 
     With ``modality``, only what that network's training reads: its own epochs in place of ``epochs`` and
     ``modality_epochs``, the RGB input only for a network with an RGB encoder, ``fused_init`` only for fused, the
-    motion prior's settings only for a network built with one (:func:`paper_repro.modalities.network_inputs`),
+    motion prior's settings only for a network built with one (:func:`paper_repro.modalities.network_inputs`) and
+    its gyro gate only for one that reads the IMU too,
     ``checkpoint_start`` only where it applies (:func:`scores_start`).
     """
     d = config_to_dict(cfg)
@@ -87,6 +88,8 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
     if modality is not None and PRIOR_INPUT not in network_inputs(modality, cfg.model.motion_prior):
         for key in [k for k in model_cfg if k == "motion_prior" or k.startswith("prior_")]:  # the prior's settings
             model_cfg.pop(key)
+    if modality is not None and "imu" not in network_inputs(modality, cfg.model.motion_prior):
+        model_cfg.pop("prior_gyro_gate_deg", None)  # the gyro gate acts only where the IMU is read (fused)
     return {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
 
 

@@ -1,0 +1,110 @@
+"""Choose the fused network's gyro gate (``model.prior_gyro_gate_deg``) on sequences never trained or tested on.
+
+    python tools/gyro_gate_probe.py --experiment experiments/study.toml --out results/study/selection/gyro_gate \\
+        --gates 0 4 6 8 10 15 sel_fr1_fast1 sel_fr1_fast2 sel_fr1_fast3 sel_fr2_fast1 sel_fr2_fast2 sel_fr3_fast1 \\
+        val_fr1_desk2 val_fr2_coke
+
+For each sequence its priors are solved as the networks get them (:func:`paper_repro.report.probe.probe_priors`)
+and put through the gate at each ``--gates`` threshold (:func:`paper_repro.data.gyro_gate.sequence_gate`, the IMU
+samples the fused network gets; 0 is no gate). Each gated prior is chained into a trajectory and scored
+(:func:`paper_repro.budget.trajectory_scores`), and the flags are counted against the pairs whose prior is more
+than ``--failed-mm`` off: caught failures and false alarms. The threshold with the least mean ATE over the
+sequences is the one to adopt; ``gyro_gate.json`` holds every figure. The ``sel_*`` sequences are fast generated
+motion in rooms of their own (``tools/gate_selection_sequences.py``); never point this at a test sequence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from paper_repro import geometry
+from paper_repro.bench.machine import machine_info
+from paper_repro.budget import trajectory_scores, zero_motion_scores
+from paper_repro.config import load_experiment
+from paper_repro.data.gyro_gate import sequence_gate
+from paper_repro.report.probe import print_scores, probe_priors, probe_report, write_report
+from paper_repro.tum.files import Trajectory, read_groundtruth
+from paper_repro.tum.layout import sequence_dir
+
+
+def _label(threshold: float) -> str:
+    return "no gate" if threshold <= 0 else f"gate {threshold:g} deg"
+
+
+def run_sequence(cfg, name: str, gates: list[float], failed_mm: float) -> dict:
+    probed = probe_priors(cfg, name)
+    frames, s, same = probed.frames, probed.samples, probed.same_segment
+    gt = read_groundtruth(sequence_dir(cfg.data.root, name) / "groundtruth.txt")
+    true = geometry.relative_poses(frames.frame_poses)
+    error_mm = 1e3 * np.linalg.norm(
+        (geometry.invert(true) @ geometry.vector_to_pose(probed.motion.astype(np.float64), "rotvec"))[:, :3, 3], axis=1
+    )
+    failed = same & (error_mm > failed_mm)
+    out: dict = {"pairs": int(same.sum()), "failed_pairs": int(failed.sum())}
+    # The training samples' pairs (the IMU the fused network gets) in the indices of the probed frames.
+    stamps = np.asarray(frames.frame_stamps_s)
+    first = np.searchsorted(stamps, s.frame_stamps_s[s.pair_first])
+    ok = first < len(stamps) - 1
+    ok[ok] &= np.isclose(stamps[first[ok]], s.frame_stamps_s[s.pair_first[ok]], rtol=0, atol=1e-6)
+    ok[ok] &= np.isclose(stamps[first[ok] + 1], s.frame_stamps_s[s.pair_first[ok] + 1], rtol=0, atol=1e-6)
+    first = first[ok]
+    for threshold in gates:
+        motion, flagged = sequence_gate(
+            frames.frame_stamps_s, frames.frame_segment, first, s.pair_imu[ok], probed.motion, threshold
+        )
+        relative = geometry.vector_to_pose(motion.astype(np.float64), "rotvec")
+        relative[~same] = np.eye(4)
+        est = Trajectory.from_poses(frames.frame_stamps_s, geometry.integrate_relative(relative))
+        gated_mm = 1e3 * np.linalg.norm((geometry.invert(true) @ relative)[:, :3, 3], axis=1)
+        out[_label(threshold)] = {
+            **trajectory_scores(gt, est, decomposed=False),
+            "flagged": int(flagged.sum()),
+            "flagged_failed": int((flagged & failed).sum()),
+            "flagged_good": int((flagged & ~failed).sum()),
+            "failed_after_gate": int((same & (gated_mm > failed_mm)).sum()),
+        }
+    out["zero motion"] = zero_motion_scores(gt, frames.frame_stamps_s)
+    return out
+
+
+def _extra(m: dict) -> str:
+    if "flagged" not in m:
+        return ""
+    return (
+        f"; flagged {m['flagged']} ({m['flagged_failed']} failed, {m['flagged_good']} good), "
+        f"{m['failed_after_gate']} failed after"
+    )
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--experiment", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--gates", type=float, nargs="+", default=[0.0, 4.0, 6.0, 8.0, 10.0, 15.0])
+    parser.add_argument("--failed-mm", type=float, default=50.0, help="a prior this far off counts as failed")
+    parser.add_argument("sequences", nargs="+")
+    args = parser.parse_args(argv)
+    cfg = load_experiment(args.experiment)
+    report = probe_report(args.experiment, cfg, machine_info(), gates=args.gates, failed_mm=args.failed_mm)
+    for name in args.sequences:
+        r = report["sequences"][name] = run_sequence(cfg, name, args.gates, args.failed_mm)
+        print(f"{name}: {r['pairs']} pairs, {r['failed_pairs']} failed", flush=True)
+        print_scores(name, r, 14, _extra)
+    mean = {
+        _label(g): float(np.mean([report["sequences"][n][_label(g)]["ate_rmse_m"] for n in args.sequences]))
+        for g in args.gates
+    }
+    report["mean_ate_rmse_m"] = mean
+    report["least_mean_ate"] = min(mean, key=mean.get)
+    for label, ate in mean.items():
+        print(f"mean ATE over {len(args.sequences)} sequences, {label}: {ate:.4f} m", flush=True)
+    print(f"least mean ATE: {report['least_mean_ate']}; wrote {write_report(args.out, 'gyro_gate.json', report)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
