@@ -25,3 +25,14 @@ def test_toward_gyro_moves_only_the_listed_rotations_along_the_geodesic(rng):
     own = Rotation.from_matrix(relative[pairs, :3, :3])
     to_half, to_gyro = own.inv() * Rotation.from_matrix(half[pairs, :3, :3]), own.inv() * gyro
     np.testing.assert_allclose(2 * to_half.magnitude(), to_gyro.magnitude(), atol=1e-12)  # halfway
+
+
+def test_the_gate_probe_maps_sample_pairs_onto_the_probed_frames():
+    """tools/gyro_gate_probe.py: a sample pair whose frames are consecutive probed frames gets their index; one
+    whose frames are not there, or not consecutive there, is left out."""
+    tool = load_tool("gyro_gate_probe")
+    frames = np.array([0.0, 0.1, 0.2, 0.3, 0.5, 0.6])  # frame 0.4 missing
+    samples = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7])
+    first, ok = tool.pairs_in_frames(frames, samples, np.array([0, 1, 2, 3, 4, 5]))
+    assert ok.tolist() == [True, True, False, False, True, False]
+    assert first.tolist() == [1, 2, 4]

@@ -35,6 +35,21 @@ def _label(threshold: float) -> str:
     return "no gate" if threshold <= 0 else f"gate {threshold:g} deg"
 
 
+def pairs_in_frames(
+    frame_stamps_s: np.ndarray, sample_stamps_s: np.ndarray, pair_first: np.ndarray, tolerance_s: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """(first, ok): the sample pairs (frames ``pair_first`` and ``pair_first + 1`` of ``sample_stamps_s``) as
+    indices into ``frame_stamps_s``, for those of them (``ok``) whose two frames are consecutive frames there."""
+    stamps = np.asarray(frame_stamps_s, dtype=np.float64)
+    a = np.asarray(sample_stamps_s, dtype=np.float64)[pair_first]
+    b = np.asarray(sample_stamps_s, dtype=np.float64)[np.asarray(pair_first) + 1]
+    first = np.searchsorted(stamps, a - tolerance_s)
+    ok = first < len(stamps) - 1
+    ok[ok] &= np.abs(stamps[first[ok]] - a[ok]) <= tolerance_s
+    ok[ok] &= np.abs(stamps[first[ok] + 1] - b[ok]) <= tolerance_s
+    return first[ok], ok
+
+
 def run_sequence(cfg, name: str, gates: list[float], failed_mm: float) -> dict:
     probed = probe_priors(cfg, name)
     frames, s, same = probed.frames, probed.samples, probed.same_segment
@@ -45,13 +60,7 @@ def run_sequence(cfg, name: str, gates: list[float], failed_mm: float) -> dict:
     )
     failed = same & (error_mm > failed_mm)
     out: dict = {"pairs": int(same.sum()), "failed_pairs": int(failed.sum())}
-    # The training samples' pairs (the IMU the fused network gets) in the indices of the probed frames.
-    stamps = np.asarray(frames.frame_stamps_s)
-    first = np.searchsorted(stamps, s.frame_stamps_s[s.pair_first])
-    ok = first < len(stamps) - 1
-    ok[ok] &= np.isclose(stamps[first[ok]], s.frame_stamps_s[s.pair_first[ok]], rtol=0, atol=1e-6)
-    ok[ok] &= np.isclose(stamps[first[ok] + 1], s.frame_stamps_s[s.pair_first[ok] + 1], rtol=0, atol=1e-6)
-    first = first[ok]
+    first, ok = pairs_in_frames(frames.frame_stamps_s, s.frame_stamps_s, s.pair_first)
     for threshold in gates:
         motion, flagged = sequence_gate(
             frames.frame_stamps_s, frames.frame_segment, first, s.pair_imu[ok], probed.motion, threshold
