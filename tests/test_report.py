@@ -255,8 +255,15 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
     assert deviations[0].startswith('data.rgb_input = "flow": ') and "optical flow" in deviations[0]
     study = load_experiment(REPO / "experiments" / "study.toml")
     study_deviations = [d.split(" = ")[0] for d in method_deviations(study)]
-    assert study_deviations == ["data.rgb_input", "train.fused_init", "model.motion_prior", "train.checkpoint_start"]
+    assert study_deviations == [
+        "data.rgb_input",
+        "train.fused_init",
+        "model.motion_prior",
+        "model.prior_gyro_gate_deg",
+        "train.checkpoint_start",
+    ]
     assert "train.checkpoint_start = true: " in method_deviations(study)[-1]
+    assert method_deviations(study)[3].startswith("model.prior_gyro_gate_deg = 4: the fused network's prior")
     entries = [_entry("s", "synth_fr2_desk", "fused", 0, 0.2, "synthetic")]
     rows = build_rows(_record(entries))
     plain = render_markdown(_record(entries), rows, "m.json")

@@ -2,7 +2,7 @@
 
 Each selectable deviation (REPRODUCE.md section 7) is a config choice whose schema default is the paper's:
 the RGB input, where fusion happens, where the fused network starts, pairs of frames further apart, a motion prior
-the networks correct, and keeping a network's start.
+the networks correct, the gyro gate on it, and keeping a network's start.
 """
 
 from __future__ import annotations
@@ -20,6 +20,10 @@ _DESCRIPTIONS = {
     ("model", "motion_prior"): (
         "the RGB-D and fused networks correct each pair's least-squares motion from its flow and depth, "
         "not predict the whole motion"
+    ),
+    ("model", "prior_gyro_gate_deg"): (
+        "the fused network's prior is checked against the gyro: a pair whose prior turns more than this many "
+        "degrees from the gyro's rotation takes the gyro's rotation and its neighbours' translation"
     ),
     ("train", "checkpoint_start"): (
         "a network started from trained ones keeps its starting weights unless training lowers its validation ATE"
@@ -47,6 +51,8 @@ def method_deviations(cfg: ExperimentConfig) -> list[str]:
             key = f"train.augment.{name}" if section == "augment" else f"{section}.{name}"
             if isinstance(value, bool):
                 shown = str(value).lower()
+            elif isinstance(value, int | float):
+                shown = f"{value:g}"
             else:
                 shown = f'"{value}"' if isinstance(value, str) else str(list(value))
             lines.append(f"{key} = {shown}: {text}")
