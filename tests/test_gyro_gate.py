@@ -135,6 +135,19 @@ def test_windows_of_a_fused_source_carry_the_gated_prior_and_its_inverse(desk, t
     np.testing.assert_allclose(w1[PRIOR][:, 3:], gyro, rtol=1e-5, atol=1e-7)
     inverse = geometry.invert(geometry.vector_to_pose(w1[PRIOR].astype(np.float64), "rotvec"))
     np.testing.assert_allclose(w1[REVERSE_PRIOR], geometry.pose_to_vector(inverse, "rotvec"), rtol=1e-5, atol=1e-6)
+    # Prediction: a pair whose IMU window holds samples filled across a ground-truth gap never judges its prior.
+    p = data.load_prediction_samples(desk, cfg, name="freiburg1_desk", with_imu=True)
+    bridged = np.zeros(p.n_pairs, bool)
+    bridged[0] = True
+    p = dataclasses.replace(p, pair_imu_bridged=bridged)
+    pc = data.frame_cache_of(p, cfg)
+    inputs = ("rgb", "depth", "imu", PRIOR)
+    w3 = data.WindowSource([p], [pc], 2, inputs, prior_solver=solver, prior_gyro_gate_deg=1e-3).window_arrays(
+        0, 0, reverse_flow=False
+    )
+    w4 = data.WindowSource([p], [pc], 2, inputs, prior_solver=solver).window_arrays(0, 0, reverse_flow=False)
+    np.testing.assert_array_equal(w3[PRIOR][0], w4[PRIOR][0])  # bridged: kept
+    assert not np.array_equal(w3[PRIOR][1], w4[PRIOR][1])  # the file's own samples: gated
 
 
 def test_the_gate_is_a_fused_setting_checked_in_the_config_and_the_model(tmp_path):

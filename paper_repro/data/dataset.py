@@ -133,9 +133,15 @@ class WindowSource:
         object.__setattr__(self, "_priors", priors)
 
     def _gated(self, s: SequenceSamples, forward: np.ndarray, reverse: np.ndarray | None):
-        """A sequence's (forward, reverse) priors through the gyro gate; a flagged pair's reverse is its inverse."""
+        """A sequence's (forward, reverse) priors through the gyro gate; a flagged pair's reverse is its inverse.
+        Only the IMU file's own samples judge a prior: a prediction pair whose window holds samples filled across
+        a ground-truth gap (``pair_imu_bridged``, an interpolated motion) is never flagged."""
+        imu = s.pair_imu
+        bridged = getattr(s, "pair_imu_bridged", None)
+        if bridged is not None and np.any(bridged):
+            imu = np.where(np.asarray(bridged)[:, None, None], np.float32(np.nan), imu)
         gated, flagged = sequence_gate(
-            s.frame_stamps_s, s.frame_segment, s.pair_first, s.pair_imu, forward, self.prior_gyro_gate_deg
+            s.frame_stamps_s, s.frame_segment, s.pair_first, imu, forward, self.prior_gyro_gate_deg
         )
         if flagged.any():
             _logger.info(
