@@ -9,7 +9,9 @@ and put through the gate at each ``--gates`` threshold (:func:`paper_repro.data.
 samples the fused network gets; 0 is no gate). Each gated prior is chained into a trajectory and scored
 (:func:`paper_repro.budget.trajectory_scores`), and the flags are counted against the pairs whose prior is more
 than ``--failed-mm`` off: caught failures and false alarms. The threshold with the least mean ATE over the
-sequences is the one to adopt; ``gyro_gate.json`` holds every figure. The ``sel_*`` sequences are fast generated
+sequences is the one to adopt; ``gyro_gate.json`` holds every figure. ``--translation-gates`` adds a check of each
+pair's translation against its neighbours' after the gyro gate at ``--after-deg`` (:func:`translation_outliers`,
+not adopted) and writes ``gyro_gate_translation.json`` instead. The ``sel_*`` sequences are fast generated
 motion in rooms of their own (``tools/gate_selection_sequences.py``); never point this at a test sequence.
 """
 
@@ -31,6 +33,40 @@ from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.layout import sequence_dir
 
 
+def translation_outliers(
+    prior: np.ndarray, threshold_m: float, contiguous: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A check the gate could add, measured here and not adopted (selection README, "A gyro gate").
+
+    (checked prior, flagged): each pair's translation against the mean of its two neighbours' (constant velocity
+    across 0.1 s steps), the worst pair more than ``threshold_m`` from it flagged and its translation replaced by
+    that mean, then the next worst, until none is; pairs at the end of a run of neighbours are never flagged (one
+    neighbour says nothing about a change of velocity; an outlier there pulls its neighbour's check instead).
+    Rotations are kept. ``threshold_m <= 0`` flags nothing."""
+    prior = np.asarray(prior)
+    n = len(prior)
+    contiguous = np.asarray(contiguous, dtype=bool)
+    if contiguous.shape != (max(n - 1, 0),):
+        raise ValueError(f"contiguous needs one entry per neighbouring pair ({n - 1}). Received: {contiguous.shape}")
+    flagged = np.zeros(n, dtype=bool)
+    out = prior.astype(np.float64)
+    if threshold_m <= 0 or n < 3:
+        return out.astype(prior.dtype), flagged
+    inner = np.zeros(n, dtype=bool)
+    inner[1:-1] = contiguous[:-1] & contiguous[1:]  # both neighbours in the same run
+    t = out[:, :3]
+    while True:
+        mean = np.zeros_like(t)
+        mean[1:-1] = 0.5 * (t[:-2] + t[2:])
+        deviation = np.where(inner & ~flagged, np.linalg.norm(t - mean, axis=1), 0.0)
+        i = int(np.argmax(deviation))
+        if deviation[i] <= threshold_m:
+            break
+        t[i] = mean[i]
+        flagged[i] = True
+    return out.astype(prior.dtype), flagged
+
+
 def _label(threshold: float) -> str:
     return "no gate" if threshold <= 0 else f"gate {threshold:g} deg"
 
@@ -50,7 +86,9 @@ def pairs_in_frames(
     return first[ok], ok
 
 
-def run_sequence(cfg, name: str, gates: list[float], failed_mm: float) -> dict:
+def run_sequence(
+    cfg, name: str, gates: list[float], failed_mm: float, translation_gates: list[float], after_deg: float
+) -> dict:
     probed = probe_priors(cfg, name)
     frames, s, same = probed.frames, probed.samples, probed.same_segment
     gt = read_groundtruth(sequence_dir(cfg.data.root, name) / "groundtruth.txt")
@@ -76,6 +114,25 @@ def run_sequence(cfg, name: str, gates: list[float], failed_mm: float) -> dict:
             "flagged_good": int((flagged & ~failed).sum()),
             "failed_after_gate": int((same & (gated_mm > failed_mm)).sum()),
         }
+    # The translation check on top of the gyro gate at after_deg: each threshold in mm.
+    gated, _ = sequence_gate(
+        frames.frame_stamps_s, frames.frame_segment, first, s.pair_imu[ok], probed.motion, after_deg
+    )
+    segment = np.asarray(frames.frame_segment)
+    in_segment = segment[1:] == segment[:-1]
+    for threshold_mm in translation_gates:
+        motion, flagged = translation_outliers(gated, threshold_mm / 1e3, in_segment[:-1] & in_segment[1:])
+        relative = geometry.vector_to_pose(motion.astype(np.float64), "rotvec")
+        relative[~same] = np.eye(4)
+        est = Trajectory.from_poses(frames.frame_stamps_s, geometry.integrate_relative(relative))
+        gated_mm = 1e3 * np.linalg.norm((geometry.invert(true) @ relative)[:, :3, 3], axis=1)
+        out[f"gate {after_deg:g} deg + translation {threshold_mm:g} mm"] = {
+            **trajectory_scores(gt, est, decomposed=False),
+            "flagged": int(flagged.sum()),
+            "flagged_failed": int((flagged & failed).sum()),
+            "flagged_good": int((flagged & ~failed).sum()),
+            "failed_after_gate": int((same & (gated_mm > failed_mm)).sum()),
+        }
     out["zero motion"] = zero_motion_scores(gt, frames.frame_stamps_s)
     return out
 
@@ -95,23 +152,31 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--gates", type=float, nargs="+", default=[0.0, 4.0, 6.0, 8.0, 10.0, 15.0])
     parser.add_argument("--failed-mm", type=float, default=50.0, help="a prior this far off counts as failed")
+    parser.add_argument(
+        "--translation-gates", type=float, nargs="*", default=[], help="mm: the translation check after --after-deg"
+    )
+    parser.add_argument("--after-deg", type=float, default=4.0, help="the gyro gate the translation check follows")
     parser.add_argument("sequences", nargs="+")
     args = parser.parse_args(argv)
     cfg = load_experiment(args.experiment)
     report = probe_report(args.experiment, cfg, machine_info(), gates=args.gates, failed_mm=args.failed_mm)
     for name in args.sequences:
-        r = report["sequences"][name] = run_sequence(cfg, name, args.gates, args.failed_mm)
+        r = report["sequences"][name] = run_sequence(
+            cfg, name, args.gates, args.failed_mm, args.translation_gates, args.after_deg
+        )
         print(f"{name}: {r['pairs']} pairs, {r['failed_pairs']} failed", flush=True)
-        print_scores(name, r, 14, _extra)
+        print_scores(name, r, 36, _extra)
+    labels = [_label(g) for g in args.gates]
+    labels += [f"gate {args.after_deg:g} deg + translation {t:g} mm" for t in args.translation_gates]
     mean = {
-        _label(g): float(np.mean([report["sequences"][n][_label(g)]["ate_rmse_m"] for n in args.sequences]))
-        for g in args.gates
+        label: float(np.mean([report["sequences"][n][label]["ate_rmse_m"] for n in args.sequences])) for label in labels
     }
     report["mean_ate_rmse_m"] = mean
     report["least_mean_ate"] = min(mean, key=mean.get)
     for label, ate in mean.items():
         print(f"mean ATE over {len(args.sequences)} sequences, {label}: {ate:.4f} m", flush=True)
-    print(f"least mean ATE: {report['least_mean_ate']}; wrote {write_report(args.out, 'gyro_gate.json', report)}")
+    filename = "gyro_gate_translation.json" if args.translation_gates else "gyro_gate.json"
+    print(f"least mean ATE: {report['least_mean_ate']}; wrote {write_report(args.out, filename, report)}")
     return 0
 
 
