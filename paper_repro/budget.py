@@ -37,7 +37,7 @@ from paper_repro.geometry import (
     relative_poses,
     rotation_angle_rad,
 )
-from paper_repro.imu import imu_window_indices
+from paper_repro.imu import chained_gyro, imu_window_indices
 from paper_repro.tum.files import IMUData, Trajectory
 
 SQRT3 = math.sqrt(3.0)  # rms norm of a 3-vector of independent unit-variance components
@@ -137,10 +137,7 @@ def gyro_relative_rotations(
     indices, covered = imu_window_indices(imu, stamps[:-1], stamps[1:], samples_per_step)
     pairs = np.flatnonzero(covered)
     dt = (stamps[pairs + 1] - stamps[pairs]) / samples_per_step
-    steps = Rotation.identity(len(pairs))
-    for k in range(samples_per_step):
-        steps = steps * Rotation.from_rotvec(imu.gyro_radps[indices[pairs, k]] * dt[:, None])
-    return steps, pairs
+    return chained_gyro(imu.gyro_radps[indices[pairs]], dt), pairs
 
 
 def with_rotations(reference: Trajectory, rotations: Rotation, pairs: np.ndarray) -> Trajectory:

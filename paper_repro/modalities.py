@@ -39,3 +39,10 @@ def network_inputs(modality: str, motion_prior: str = "none") -> tuple[str, ...]
     if motion_prior != "none" and {"rgb", "depth"} <= set(inputs):
         return (*inputs, PRIOR_INPUT)
     return inputs
+
+
+def gate_applies(modality: str, motion_prior: str) -> bool:
+    """Whether ``model.prior_gyro_gate_deg`` acts on ``modality``'s network: one that reads a motion prior and
+    the IMU (fused)."""
+    inputs = network_inputs(modality, motion_prior)
+    return PRIOR_INPUT in inputs and "imu" in inputs

@@ -27,7 +27,7 @@ from paper_repro import geometry
 from paper_repro.bench.machine import machine_info
 from paper_repro.budget import trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
-from paper_repro.data.gyro_gate import sequence_gate
+from paper_repro.data.gyro_gate import check_links, segment_links, sequence_gate
 from paper_repro.report.probe import print_scores, probe_priors, probe_report, write_report
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.layout import sequence_dir
@@ -45,9 +45,7 @@ def translation_outliers(
     Rotations are kept. ``threshold_m <= 0`` flags nothing."""
     prior = np.asarray(prior)
     n = len(prior)
-    contiguous = np.asarray(contiguous, dtype=bool)
-    if contiguous.shape != (max(n - 1, 0),):
-        raise ValueError(f"contiguous needs one entry per neighbouring pair ({n - 1}). Received: {contiguous.shape}")
+    contiguous = check_links(contiguous, n)
     flagged = np.zeros(n, dtype=bool)
     out = prior.astype(np.float64)
     if threshold_m <= 0 or n < 3:
@@ -69,6 +67,10 @@ def translation_outliers(
 
 def _label(threshold: float) -> str:
     return "no gate" if threshold <= 0 else f"gate {threshold:g} deg"
+
+
+def _translation_label(after_deg: float, threshold_mm: float) -> str:
+    return f"{_label(after_deg)} + translation {threshold_mm:g} mm"
 
 
 def pairs_in_frames(
@@ -93,46 +95,41 @@ def run_sequence(
     frames, s, same = probed.frames, probed.samples, probed.same_segment
     gt = read_groundtruth(sequence_dir(cfg.data.root, name) / "groundtruth.txt")
     true = geometry.relative_poses(frames.frame_poses)
-    error_mm = 1e3 * np.linalg.norm(
-        (geometry.invert(true) @ geometry.vector_to_pose(probed.motion.astype(np.float64), "rotvec"))[:, :3, 3], axis=1
-    )
-    failed = same & (error_mm > failed_mm)
+
+    def error_mm(relative: np.ndarray) -> np.ndarray:  # each pair's translation error against the truth
+        return 1e3 * np.linalg.norm((geometry.invert(true) @ relative)[:, :3, 3], axis=1)
+
+    failed = same & (error_mm(geometry.vector_to_pose(probed.motion.astype(np.float64), "rotvec")) > failed_mm)
+
+    def scores(motion: np.ndarray, flagged: np.ndarray) -> dict:  # the gated prior chained, scored, its flags
+        relative = geometry.vector_to_pose(motion.astype(np.float64), "rotvec")
+        relative[~same] = np.eye(4)
+        est = Trajectory.from_poses(frames.frame_stamps_s, geometry.integrate_relative(relative))
+        return {
+            **trajectory_scores(gt, est, decomposed=False),
+            "flagged": int(flagged.sum()),
+            "flagged_failed": int((flagged & failed).sum()),
+            "flagged_good": int((flagged & ~failed).sum()),
+            "failed_after_gate": int((same & (error_mm(relative) > failed_mm)).sum()),
+        }
+
     out: dict = {"pairs": int(same.sum()), "failed_pairs": int(failed.sum())}
     first, ok = pairs_in_frames(frames.frame_stamps_s, s.frame_stamps_s, s.pair_first)
-    for threshold in gates:
-        motion, flagged = sequence_gate(
-            frames.frame_stamps_s, frames.frame_segment, first, s.pair_imu[ok], probed.motion, threshold
+
+    def gated(threshold_deg: float) -> tuple[np.ndarray, np.ndarray]:
+        return sequence_gate(
+            frames.frame_stamps_s, frames.frame_segment, first, s.pair_imu[ok], probed.motion, threshold_deg
         )
-        relative = geometry.vector_to_pose(motion.astype(np.float64), "rotvec")
-        relative[~same] = np.eye(4)
-        est = Trajectory.from_poses(frames.frame_stamps_s, geometry.integrate_relative(relative))
-        gated_mm = 1e3 * np.linalg.norm((geometry.invert(true) @ relative)[:, :3, 3], axis=1)
-        out[_label(threshold)] = {
-            **trajectory_scores(gt, est, decomposed=False),
-            "flagged": int(flagged.sum()),
-            "flagged_failed": int((flagged & failed).sum()),
-            "flagged_good": int((flagged & ~failed).sum()),
-            "failed_after_gate": int((same & (gated_mm > failed_mm)).sum()),
-        }
+
+    for threshold in gates:
+        out[_label(threshold)] = scores(*gated(threshold))
     # The translation check on top of the gyro gate at after_deg: each threshold in mm.
-    gated, _ = sequence_gate(
-        frames.frame_stamps_s, frames.frame_segment, first, s.pair_imu[ok], probed.motion, after_deg
-    )
-    segment = np.asarray(frames.frame_segment)
-    in_segment = segment[1:] == segment[:-1]
+    after, _ = gated(after_deg)
+    links = segment_links(frames.frame_segment, len(after))
     for threshold_mm in translation_gates:
-        motion, flagged = translation_outliers(gated, threshold_mm / 1e3, in_segment[:-1] & in_segment[1:])
-        relative = geometry.vector_to_pose(motion.astype(np.float64), "rotvec")
-        relative[~same] = np.eye(4)
-        est = Trajectory.from_poses(frames.frame_stamps_s, geometry.integrate_relative(relative))
-        gated_mm = 1e3 * np.linalg.norm((geometry.invert(true) @ relative)[:, :3, 3], axis=1)
-        out[f"gate {after_deg:g} deg + translation {threshold_mm:g} mm"] = {
-            **trajectory_scores(gt, est, decomposed=False),
-            "flagged": int(flagged.sum()),
-            "flagged_failed": int((flagged & failed).sum()),
-            "flagged_good": int((flagged & ~failed).sum()),
-            "failed_after_gate": int((same & (gated_mm > failed_mm)).sum()),
-        }
+        out[_translation_label(after_deg, threshold_mm)] = scores(
+            *translation_outliers(after, threshold_mm / 1e3, links)
+        )
     out["zero motion"] = zero_motion_scores(gt, frames.frame_stamps_s)
     return out
 
@@ -167,7 +164,7 @@ def main(argv: list[str]) -> int:
         print(f"{name}: {r['pairs']} pairs, {r['failed_pairs']} failed", flush=True)
         print_scores(name, r, 36, _extra)
     labels = [_label(g) for g in args.gates]
-    labels += [f"gate {args.after_deg:g} deg + translation {t:g} mm" for t in args.translation_gates]
+    labels += [_translation_label(args.after_deg, t) for t in args.translation_gates]
     mean = {
         label: float(np.mean([report["sequences"][n][label]["ate_rmse_m"] for n in args.sequences])) for label in labels
     }

@@ -19,12 +19,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from paper_repro import geometry
 from paper_repro.bench.machine import machine_info
 from paper_repro.budget import gyro_relative_rotations
 from paper_repro.config import load_experiment
+from paper_repro.data.gyro_gate import gyro_disagreement_deg
 from paper_repro.imu import IMU_FILE, imu_samples_per_step
 from paper_repro.report.probe import probe_priors, probe_report, write_report
 from paper_repro.tum.files import read_imu
@@ -45,7 +45,7 @@ def run_sequence(cfg, name: str, failed_mm: float) -> dict:
         read_imu(sequence_dir(cfg.data.root, name) / IMU_FILE), np.asarray(frames.frame_stamps_s), samples_per_step
     )
     disagreement = np.full(len(prior), np.nan)
-    disagreement[covered] = np.degrees((gyro.inv() * Rotation.from_matrix(prior[covered, :3, :3])).magnitude())
+    disagreement[covered] = gyro_disagreement_deg(probed.motion[covered], gyro.as_rotvec())
     failed = (error_mm > failed_mm) & probed.same_segment  # a pair across a gap is no motion, not a failure
     good = ~failed & probed.same_segment & np.isfinite(disagreement)
     return {

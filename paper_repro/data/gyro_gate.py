@@ -14,24 +14,21 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from paper_repro.imu import chained_gyro
+
 GYRO_CHANNELS = slice(3, 6)  # [accel m/s^2, gyro rad/s] per IMU sample
 
 
 def gyro_rotvecs(pair_imu: np.ndarray, pair_dt_s: np.ndarray) -> np.ndarray:
     """(P, 3) rotation vector (rad) of each pair from its (P, S, 6) IMU samples alone: the S gyro samples, each
-    held for ``pair_dt_s / S``, chained in time order (the rectangle rule of
-    :func:`paper_repro.budget.gyro_relative_rotations`). NaN rows where a pair has no (finite) samples."""
+    held for ``pair_dt_s / S``, chained in time order (:func:`paper_repro.imu.chained_gyro`). NaN rows where a
+    pair has no (finite) samples."""
     imu = np.asarray(pair_imu, dtype=np.float64)
-    p, s = imu.shape[:2]
-    out = np.full((p, 3), np.nan)
+    out = np.full((len(imu), 3), np.nan)
     ok = np.isfinite(imu).all(axis=(1, 2)) & np.isfinite(pair_dt_s)
-    if not ok.any():
-        return out
-    dt = (np.asarray(pair_dt_s, dtype=np.float64)[ok] / s)[:, None]
-    steps = Rotation.identity(int(ok.sum()))
-    for k in range(s):
-        steps = steps * Rotation.from_rotvec(imu[ok, k, GYRO_CHANNELS] * dt)
-    out[ok] = steps.as_rotvec()
+    if ok.any():
+        dt = np.asarray(pair_dt_s, dtype=np.float64)[ok] / imu.shape[1]
+        out[ok] = chained_gyro(imu[ok][:, :, GYRO_CHANNELS], dt).as_rotvec()
     return out
 
 
@@ -46,6 +43,22 @@ def gyro_disagreement_deg(prior: np.ndarray, gyro_rotvec: np.ndarray) -> np.ndar
     return out
 
 
+def check_links(contiguous: np.ndarray, n: int) -> np.ndarray:
+    """``contiguous`` as a bool array, checked to hold one entry per neighbouring pair of ``n`` pairs."""
+    contiguous = np.asarray(contiguous, dtype=bool)
+    if contiguous.shape != (max(n - 1, 0),):
+        raise ValueError(f"contiguous needs one entry per neighbouring pair ({n - 1}). Received: {contiguous.shape}")
+    return contiguous
+
+
+def segment_links(frame_segment: np.ndarray, n: int) -> np.ndarray:
+    """(n - 1,) whether frame pairs k and k + 1 (frames k..k + 2) lie in one gap-free segment: the
+    ``contiguous`` of the first ``n`` frame pairs of a sequence with these frame segment ids."""
+    segment = np.asarray(frame_segment)
+    in_segment = segment[1 : n + 1] == segment[:n]  # frame pair k lies in one segment
+    return in_segment[:-1] & in_segment[1:]
+
+
 def gate_priors(
     prior: np.ndarray, gyro_rotvec: np.ndarray, threshold_deg: float, contiguous: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -57,9 +70,7 @@ def gate_priors(
     gap-free segment, consecutive frames). ``threshold_deg <= 0`` flags nothing. Same dtype out."""
     prior = np.asarray(prior)
     n = len(prior)
-    contiguous = np.asarray(contiguous, dtype=bool)
-    if contiguous.shape != (max(n - 1, 0),):
-        raise ValueError(f"contiguous needs one entry per neighbouring pair ({n - 1}). Received: {contiguous.shape}")
+    contiguous = check_links(contiguous, n)
     flagged = np.zeros(n, dtype=bool)
     if threshold_deg <= 0 or n == 0:
         return prior.copy(), flagged
@@ -92,13 +103,8 @@ def sequence_gate(
     ``k``, ``k + 1``) checked against the gyro of the sample pair whose ``pair_first`` is ``k`` (its ``pair_imu``);
     frame pairs without one are never flagged. Neighbours are frame pairs inside one segment."""
     stamps = np.asarray(frame_stamps_s, dtype=np.float64)
-    segment = np.asarray(frame_segment)
     n = len(prior)
     first = np.asarray(pair_first, dtype=np.int64)
     gyro = np.full((n, 3), np.nan)
-    inside = first < n
-    first = first[inside]
-    gyro[first] = gyro_rotvecs(np.asarray(pair_imu)[inside], stamps[first + 1] - stamps[first])
-    in_segment = segment[1 : n + 1] == segment[:n]  # frame pair k lies in one segment
-    contiguous = in_segment[:-1] & in_segment[1:]
-    return gate_priors(prior, gyro, threshold_deg, contiguous)
+    gyro[first] = gyro_rotvecs(pair_imu, stamps[first + 1] - stamps[first])
+    return gate_priors(prior, gyro, threshold_deg, segment_links(frame_segment, n))

@@ -32,6 +32,7 @@ from paper_repro.imu.synthesis import (
 )
 from paper_repro.imu.windows import (
     IMUWindowError,
+    chained_gyro,
     imu_covers,
     imu_samples_per_step,
     imu_window,
@@ -54,6 +55,7 @@ __all__ = [
     "add_noise",
     "bridge_gaps",
     "bridge_rng",
+    "chained_gyro",
     "fit_segment",
     "fit_trajectory",
     "gap_free_segments",

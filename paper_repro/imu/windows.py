@@ -131,6 +131,18 @@ def integrate_imu(
     return rotations, velocity, position
 
 
+def chained_gyro(gyro_radps: np.ndarray, sample_dt_s: np.ndarray) -> Rotation:
+    """(P,) rotation over each of P windows of S gyro samples ((P, S, 3), rad/s), each sample held for its
+    window's ``sample_dt_s`` ((P,) s) and the steps chained in time order (the rectangle rule): the rotation a
+    network's S samples of a frame pair give."""
+    gyro = np.asarray(gyro_radps, dtype=np.float64)
+    dt = np.asarray(sample_dt_s, dtype=np.float64)[:, None]
+    steps = Rotation.identity(len(gyro))
+    for k in range(gyro.shape[1]):
+        steps = steps * Rotation.from_rotvec(gyro[:, k] * dt)
+    return steps
+
+
 def imu_samples_per_step(imu_rate_hz: float, frame_rate_hz: float) -> int:
     """IMU samples per frame interval, ``round(imu_rate_hz / frame_rate_hz)`` (the paper: 100 / 10 = 10).
 

@@ -36,7 +36,14 @@ import numpy as np
 from paper_repro.data.prior import check_solver_settings, solver_settings
 from paper_repro.errors import ModelError
 from paper_repro.imu.windows import imu_samples_per_step
-from paper_repro.modalities import MODALITIES, MODALITY_INPUTS, MOTION_PRIORS, PRIOR_INPUT, network_inputs
+from paper_repro.modalities import (
+    MODALITIES,
+    MODALITY_INPUTS,
+    MOTION_PRIORS,
+    PRIOR_INPUT,
+    gate_applies,
+    network_inputs,
+)
 from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBDEncoder, RGBEncoder, conv_layer_specs
 from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
@@ -164,7 +171,7 @@ class OdometryModel(PaperModel):
         prior_gyro_gate_deg = float(prior_gyro_gate_deg)
         if not (np.isfinite(prior_gyro_gate_deg) and prior_gyro_gate_deg >= 0):
             raise ModelError(f"prior_gyro_gate_deg must be >= 0. Received: prior_gyro_gate_deg={prior_gyro_gate_deg!r}")
-        if prior_gyro_gate_deg > 0 and (prior_solver is None or "imu" not in MODALITY_INPUTS[modality]):
+        if prior_gyro_gate_deg > 0 and not gate_applies(modality, motion_prior):
             raise ModelError(
                 "prior_gyro_gate_deg checks the motion prior against the gyro; it needs a prior and the IMU "
                 f"(fused). Received: modality={modality!r}, motion_prior={motion_prior!r}, "
@@ -381,7 +388,7 @@ def build_model(
         rgb_input=rgb_input,
         motion_prior=model_cfg.motion_prior if prior_applies(model_cfg.motion_prior, modality) else "none",
         prior_solver=solver_settings(model_cfg),
-        prior_gyro_gate_deg=model_cfg.prior_gyro_gate_deg if gate_applies(model_cfg.motion_prior, modality) else 0.0,
+        prior_gyro_gate_deg=model_cfg.prior_gyro_gate_deg if gate_applies(modality, model_cfg.motion_prior) else 0.0,
         dtype=model_cfg.dtype_policy,
     )
 
@@ -389,11 +396,6 @@ def build_model(
 def prior_applies(motion_prior: str, modality: str) -> bool:
     """Whether ``model.motion_prior`` builds ``modality``'s network with a prior (rgbd and fused: flow and depth)."""
     return PRIOR_INPUT in network_inputs(modality, motion_prior)
-
-
-def gate_applies(motion_prior: str, modality: str) -> bool:
-    """Whether ``model.prior_gyro_gate_deg`` acts on ``modality``'s network (a prior and the IMU: fused)."""
-    return prior_applies(motion_prior, modality) and "imu" in network_inputs(modality, motion_prior)
 
 
 def _statistic(value: Any, name: str, shape: tuple[int, ...], positive: bool = False) -> np.ndarray:

@@ -83,6 +83,20 @@ def _augments(aug) -> bool:
     return any(getattr(aug, f.name) for f in dataclasses.fields(aug) if f.name != "frame_steps")
 
 
+def _window_source(cfg: ExperimentConfig, samples, caches, inputs: tuple[str, ...]) -> data.WindowSource:
+    """The training windows' source of ``samples``: the config's window, rotation, prior solver, cache and gate."""
+    return data.WindowSource(
+        samples,
+        caches,
+        cfg.train.window,
+        inputs,
+        cfg.train.rotation,
+        solver_settings(cfg.model),
+        cfg.data.cache_dir,
+        cfg.model.prior_gyro_gate_deg,
+    )
+
+
 def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     """(dataset, steps, windows) over the split's validation sequences, in order, no augmentation; or None.
 
@@ -98,16 +112,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
     steps = len(windows) // batch
-    source = data.WindowSource(
-        samples,
-        caches,
-        cfg.train.window,
-        inputs,
-        cfg.train.rotation,
-        solver_settings(cfg.model),
-        cfg.data.cache_dir,
-        cfg.model.prior_gyro_gate_deg,
-    )
+    source = _window_source(cfg, samples, caches, inputs)
     order = np.arange(steps * batch)
     return make_dataset(source, windows, order, batch, cfg.train.prefetch), steps, len(windows)
 
@@ -241,16 +246,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
-    source = data.WindowSource(
-        samples,
-        caches,
-        cfg.train.window,
-        inputs,
-        cfg.train.rotation,
-        solver_settings(cfg.model),
-        cfg.data.cache_dir,
-        cfg.model.prior_gyro_gate_deg,
-    )
+    source = _window_source(cfg, samples, caches, inputs)
     validation = _validation_data(cfg, split_cfg, inputs)
     if cfg.train.checkpoint == "best_validation" and validation is None:
         raise PaperReproError(

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from paper_repro.config import ExperimentConfig, config_to_dict, load_experiment
 from paper_repro.errors import PaperReproError
-from paper_repro.modalities import PRIOR_INPUT, network_inputs
+from paper_repro.modalities import PRIOR_INPUT, gate_applies, network_inputs
 from paper_repro.train.networks import pretrained_sources
 
 # What a run folder holds (see the paper_repro.train docstring); train --force deletes only folders holding
@@ -88,8 +88,8 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
     if modality is not None and PRIOR_INPUT not in network_inputs(modality, cfg.model.motion_prior):
         for key in [k for k in model_cfg if k == "motion_prior" or k.startswith("prior_")]:  # the prior's settings
             model_cfg.pop(key)
-    if modality is not None and "imu" not in network_inputs(modality, cfg.model.motion_prior):
-        model_cfg.pop("prior_gyro_gate_deg", None)  # the gyro gate acts only where the IMU is read (fused)
+    if modality is not None and not gate_applies(modality, cfg.model.motion_prior):
+        model_cfg.pop("prior_gyro_gate_deg", None)  # the gyro gate acts only on the fused network
     return {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
 
 
