@@ -246,6 +246,9 @@ def test_stream_relative_replays_predict_relative(tiny, rng):
     expected = predict_relative(model, source, 0, 7, batch_size=4)
     np.testing.assert_allclose(predict_relative(network, source, 0, 7, batch_size=4), expected, rtol=RTOL, atol=ATOL)
     np.testing.assert_allclose(stream_relative(network, source, 0, 7), expected, rtol=RTOL, atol=ATOL)
+    # Pipelined: a reset at each window's first pair, the pair pending from the window before keeping its state.
+    piped = stream_relative(network, source, 0, 7, pipelined=True)
+    np.testing.assert_allclose(piped, expected, rtol=RTOL, atol=ATOL)
     # A stream that never resets is another function (the network was trained on windows from zero state).
     stream = StreamingOdometry(network)
     carried = np.concatenate([stream({k: v[t : t + 1] for k, v in source.arrays.items()}) for t in range(29)])
@@ -339,7 +342,7 @@ def test_a_step_function_per_batch_size_with_static_shapes(tiny, rng):
     both, _ = network.step(pair, network.initial_state(2))
     one, _ = network.step({k: v[:1] for k, v in pair.items()}, network.initial_state(1))
     np.testing.assert_allclose(np.asarray(both)[:1], np.asarray(one), rtol=RTOL, atol=ATOL)
-    assert set(network._step_fns) == {1, 2}
+    assert set(network._step_fns) == {("step", 1), ("step", 2)}
     spec = network.step_function(2).input_signature[0]["rgb"]
     assert tuple(spec.shape) == (2, 32, 48, 6)  # every dimension static
 
@@ -401,3 +404,81 @@ def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys,
     assert len(f32) == len(bf16) >= 3
     np.testing.assert_array_equal(f32.timestamps_s, bf16.timestamps_s)
     np.testing.assert_allclose(bf16.positions_xyz_m, f32.positions_xyz_m, atol=0.02 * np.abs(f32.positions_xyz_m).max())
+
+
+# --------------------------------------------------------------------------------------------------------
+# Pipelined streaming: pair t's encoders beside pair t - 1's pose LSTM, the same poses one call later
+
+
+@pytest.mark.parametrize(("modality", "prior"), [("fused", None), ("rgb", None), ("fused", "flow_depth")])
+def test_pipelined_stream_gives_the_plain_streams_poses_one_call_later(tiny, rng, modality, prior):
+    changes = {"motion_prior": prior, "rgbd_fusion": "late"} if prior else {}
+    model = _model(tiny, modality, rgb_input="flow" if prior else "frames", **changes)
+    network = InferenceNetwork(model, "float32")
+    x = _inputs(rng, modality, 10)
+    if prior:
+        x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
+        x["prior"] = rng.normal(0, 0.02, (2, 10, 6)).astype(np.float32)
+    pairs = [{k: v[:, t] for k, v in x.items()} for t in range(10)]
+    plain = StreamingOdometry(network, batch_size=2, reset_every=4)
+    expected = np.stack([plain(p) for p in pairs], axis=1)
+    piped = StreamingOdometry(network, batch_size=2, reset_every=4, pipelined=True)
+    out = [piped(p) for p in pairs]
+    assert out[0] is None  # nothing is pending before the first pair
+    poses = np.stack([*out[1:], piped.flush()], axis=1)
+    np.testing.assert_allclose(poses, expected, rtol=RTOL, atol=ATOL)
+    for a, b in zip(piped.state, plain.state, strict=True):  # the state after the last pair is the plain stream's
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+    assert piped.flush() is None and plain.flush() is None  # nothing left pending
+    # The first 4 poses are the Keras model's window (reset_every = 4 pairs from zero state).
+    np.testing.assert_allclose(poses[:, :4], _keras(model, {k: v[:, :4] for k, v in x.items()}), rtol=RTOL, atol=ATOL)
+
+
+def test_pipelined_reset_applies_to_the_next_pair_not_the_pending_one(tiny, rng):
+    """reset() between pairs: the pair still pending keeps its segment's state, the next one starts fresh."""
+    model = _model(tiny, "fused")
+    network = InferenceNetwork(model, "float32")
+    x = _inputs(rng, "fused", 6, batch=1)
+    pairs = [{k: v[:, t] for k, v in x.items()} for t in range(6)]
+    piped = StreamingOdometry(network, pipelined=True)
+    out = [piped(p) for p in pairs[:3]]
+    piped.reset()
+    out += [piped(p) for p in pairs[3:]] + [piped.flush()]
+    poses = np.concatenate(out[1:])
+    expected = np.concatenate([_keras(model, {k: v[:, s : s + 3] for k, v in x.items()})[0] for s in (0, 3)])
+    np.testing.assert_allclose(poses, expected, rtol=RTOL, atol=ATOL)
+
+
+def test_pipelined_step_is_one_traced_function_of_both_halves(tiny, rng):
+    model = _model(tiny, "fused")
+    network = InferenceNetwork(model, "bfloat16")
+    pair = {k: v[:, 0] for k, v in _inputs(rng, "fused", 1).items()}
+    pending = network.pending(pair)
+    assert len(pending) == 1 and pending[0].dtype == tf.bfloat16  # the features, in the compute dtype
+    assert tuple(pending[0].shape) == (2, network._pose_lstm[0].inputs)
+    fn = network.pipelined_step_function(2)
+    assert network.pipelined_step_function(2) is fn  # traced once per batch size
+    pose, nxt, state = fn(network._as_inputs(pair), pending, network.initial_state(2))
+    want, want_state = network.step(pair, network.initial_state(2))
+    np.testing.assert_array_equal(pose, want)  # the same operations on the same values
+    np.testing.assert_array_equal(nxt[0], pending[0])
+    for a, b in zip(state, want_state, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_zero_head_means_the_output_is_the_prior(tiny, rng):
+    """make bench's bf16 section marks such a network: its ATE is the same in every dtype by construction."""
+    from paper_repro.bench.accuracy import output_is_prior
+
+    model = _model(tiny, "fused", rgb_input="flow", motion_prior="flow_depth")
+    assert not output_is_prior(model)
+    head = model.get_layer("pose_head")
+    head.kernel.assign(np.zeros(head.kernel.shape, np.float32))
+    head.bias.assign(np.zeros(head.bias.shape, np.float32))
+    assert output_is_prior(model)
+    x = _inputs(rng, "fused", 3)
+    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
+    x["prior"] = rng.normal(0, 0.02, (2, 3, 6)).astype(np.float32)
+    f32 = InferenceNetwork(model, "float32").windowed(x).numpy()
+    bf16 = InferenceNetwork(model, "bfloat16").windowed(x).numpy()
+    np.testing.assert_array_equal(f32, bf16)  # the LSTM's weights and the dtype do not reach the output

@@ -35,7 +35,11 @@ Two modes, each a ``tf.function`` with a fixed input signature (batch ``None``):
   layer) -> the pair's pose ``(B, 6)`` and the new state. :class:`StreamingOdometry` carries the state from
   pair to pair. Stepping through ``T`` pairs from :meth:`InferenceNetwork.initial_state` gives the windowed
   (and Keras) output of those ``T`` pairs; what a stream over a whole sequence equals depends on where the
-  state is reset (:class:`StreamingOdometry`).
+  state is reset (:class:`StreamingOdometry`). :meth:`InferenceNetwork.pipelined_step_function` is the same
+  step split in two halves (the encoders, :meth:`~InferenceNetwork.pending_function`; the pose LSTM and head,
+  :meth:`~InferenceNetwork.pending_pose_function`) and run one pair apart in one call: pair ``t``'s encoders
+  beside pair ``t - 1``'s pose LSTM, so the memory-bound projection can overlap the convolutions
+  (``StreamingOdometry(pipelined=True)``, one frame of latency).
 """
 
 from __future__ import annotations
@@ -144,7 +148,7 @@ class InferenceNetwork:
                 f"{model.name}: pose_lstm_1 takes {self._pose_lstm[0].inputs} features, the encoders give {n_features}"
             )
         self._windowed_fns: dict[int, Any] = {}
-        self._step_fns: dict[int, Any] = {}
+        self._step_fns: dict[tuple[str, int], Any] = {}  # (kind, batch) -> traced streaming function
 
     def set_jit_compile(self, jit_compile: bool) -> None:
         """Trace the functions again, with XLA (``True``) or as plain graphs, on their next call."""
@@ -284,16 +288,34 @@ class InferenceNetwork:
         batch, steps = tf.shape(first)[0], first.shape[1]
         folded = {k: tf.reshape(inputs[k], (-1, *self._input_shape(k))) for k in self.input_names}
         x = self._features(folded)
-        x = tf.reshape(x, (batch, steps, x.shape[-1]))
+        prior = inputs[PRIOR_INPUT] if self._prior_mean is not None else None
+        return self._poses(tf.reshape(x, (batch, steps, x.shape[-1])), prior, state)
+
+    def _poses(self, x: tf.Tensor, prior: tf.Tensor | None, state: tuple[tf.Tensor, ...]):
+        """Features ``(B, T, F)`` (compute dtype), the prior's motion ``(B, T, 6)`` (or ``None``) and the pose LSTM
+        state -> poses ``(B, T, 6)`` and the new state: the stacked pose LSTM and the head."""
+        batch, steps = tf.shape(x)[0], x.shape[1]
         new_state = []
         for i, lstm in enumerate(self._pose_lstm):
             x, h, c = self._lstm_layer(lstm, x, state[2 * i], state[2 * i + 1])
             new_state += [h, c]
         hidden = tf.reshape(tf.cast(x, tf.float32), (-1, self._pose_lstm[-1].units))
         pose = (tf.matmul(hidden, self._head_kernel) + self._head_bias) * self._pose_std + self._pose_mean
-        if self._prior_mean is not None:
-            pose = pose + tf.reshape(inputs[PRIOR_INPUT], (-1, POSE_SIZE))
+        if prior is not None:
+            pose = pose + tf.reshape(prior, (-1, POSE_SIZE))
         return tf.reshape(pose, (batch, steps, 6)), tuple(new_state)
+
+    def _pending(self, pair: Mapping[str, tf.Tensor]) -> tuple[tf.Tensor, ...]:
+        """One frame pair ``{name: (B, ...)}`` -> what its pose LSTM step needs: its features ``(B, F)`` (compute
+        dtype) and, with a motion prior, the prior's motion ``(B, 6)``."""
+        features = self._features(pair)
+        return (features, pair[PRIOR_INPUT]) if self._prior_mean is not None else (features,)
+
+    def _pending_pose(self, pending: tuple[tf.Tensor, ...], state: tuple[tf.Tensor, ...]):
+        """:meth:`_pending`'s output and the state -> the pair's pose ``(B, 6)`` and the new state."""
+        prior = pending[1][:, None] if len(pending) > 1 else None
+        poses, new_state = self._poses(pending[0][:, None], prior, state)
+        return poses[:, 0], new_state
 
     # ----------------------------------------------------------------------------------------------------
     # The two modes
@@ -320,20 +342,61 @@ class InferenceNetwork:
         """The traced streaming step for ``batch`` streams: ``({name: (batch, ...)}, state) -> (pose (batch, 6),
         state)``. One traced function per batch size, with every shape static: on the 2-core AMX Xeon the
         paper's fused network steps ~8 % faster than with the batch left open (REPRODUCE.md section 8)."""
+
+        def step(pair, state):
+            poses, new_state = self._forward({k: v[:, None] for k, v in pair.items()}, state)
+            return poses[:, 0], new_state
+
+        return self._traced("step", batch, step, ("pair", "state"))
+
+    def pipelined_step_function(self, batch: int = 1):
+        """The traced pipelined streaming step: ``(pair t, pending t-1, state) -> (pose of pair t-1, pending t,
+        state)``, where pending is what :meth:`pending_function` gives. The encoders of pair ``t`` and the pose
+        LSTM of pair ``t - 1`` do not depend on each other, so TensorFlow's executor may run them at once: the
+        memory-bound LSTM input projection beside the compute-bound convolutions. The poses are the step's
+        (the same operations on the same values), each one call later."""
+
+        def pipelined(pair, pending, state):
+            pose, new_state = self._pending_pose(pending, state)
+            return pose, self._pending(pair), new_state
+
+        return self._traced("pipelined", batch, pipelined, ("pair", "pending", "state"))
+
+    def pending_function(self, batch: int = 1):
+        """The traced first half of a step: ``{name: (batch, ...)} -> pending`` (the pair's features and, with a
+        motion prior, its prior's motion)."""
+
+        def pending(pair):  # a function of its own per trace: tf.function of a bound method warns of retracing
+            return self._pending(pair)
+
+        return self._traced("pending", batch, pending, ("pair",))
+
+    def pending_pose_function(self, batch: int = 1):
+        """The traced second half of a step: ``(pending, state) -> (pose (batch, 6), state)``."""
+
+        def pending_pose(pending, state):
+            return self._pending_pose(pending, state)
+
+        return self._traced("pending_pose", batch, pending_pose, ("pending", "state"))
+
+    def _traced(self, kind: str, batch: int, fn, arguments: tuple[str, ...]):
         if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
             raise ModelError(f"batch must be a positive integer. Received: batch={batch!r}")
-        if batch not in self._step_fns:
-            signature = [
-                {k: self._spec(k, batch=batch) for k in self.input_names},
-                tuple(tf.TensorSpec((batch, u), tf.float32) for u in self.state_units for _ in range(2)),
-            ]
+        if (kind, batch) not in self._step_fns:
+            specs = {
+                "pair": {k: self._spec(k, batch=batch) for k in self.input_names},
+                "pending": self._pending_spec(batch),
+                "state": tuple(tf.TensorSpec((batch, u), tf.float32) for u in self.state_units for _ in range(2)),
+            }
+            signature = [specs[name] for name in arguments]
+            self._step_fns[kind, batch] = tf.function(fn, input_signature=signature, jit_compile=self.jit_compile)
+        return self._step_fns[kind, batch]
 
-            def step(pair, state):
-                poses, new_state = self._forward({k: v[:, None] for k, v in pair.items()}, state)
-                return poses[:, 0], new_state
-
-            self._step_fns[batch] = tf.function(step, input_signature=signature, jit_compile=self.jit_compile)
-        return self._step_fns[batch]
+    def _pending_spec(self, batch: int) -> tuple[tf.TensorSpec, ...]:
+        features = tf.TensorSpec((batch, self._pose_lstm[0].inputs), self.compute_dtype)
+        if self._prior_mean is None:
+            return (features,)
+        return (features, tf.TensorSpec((batch, POSE_SIZE), tf.float32))
 
     def _as_inputs(self, inputs: Mapping[str, Any]) -> dict[str, tf.Tensor]:
         missing = [k for k in self.input_names if k not in inputs]
@@ -360,6 +423,22 @@ class InferenceNetwork:
         inputs = self._as_inputs(pair)
         return self.step_function(int(inputs[self.input_names[0]].shape[0]))(inputs, tuple(state))
 
+    def pending(self, pair: Mapping[str, Any]) -> tuple[tf.Tensor, ...]:
+        """One frame pair ``{name: (B, ...)}`` -> its pending pose-LSTM input (:meth:`pending_function`)."""
+        inputs = self._as_inputs(pair)
+        return self.pending_function(int(inputs[self.input_names[0]].shape[0]))(inputs)
+
+    def pending_pose(self, pending: tuple[tf.Tensor, ...], state: tuple[tf.Tensor, ...]) -> tuple[tf.Tensor, tuple]:
+        """A pending pair and the state -> its pose ``(B, 6)`` and the next state (:meth:`pending_pose_function`)."""
+        return self.pending_pose_function(int(pending[0].shape[0]))(tuple(pending), tuple(state))
+
+    def pipelined_step(self, pair: Mapping[str, Any], pending: tuple[tf.Tensor, ...], state: tuple[tf.Tensor, ...]):
+        """Pair ``t``, pair ``t - 1`` pending and the state -> pair ``t - 1``'s pose, pair ``t`` pending, the next
+        state (:meth:`pipelined_step_function`)."""
+        inputs = self._as_inputs(pair)
+        fn = self.pipelined_step_function(int(inputs[self.input_names[0]].shape[0]))
+        return fn(inputs, tuple(pending), tuple(state))
+
 
 class StreamingOdometry:
     """One frame pair per call, the pose LSTM state carried from the previous pair (what a robot at 10 Hz runs).
@@ -368,6 +447,10 @@ class StreamingOdometry:
         network: an :class:`InferenceNetwork`.
         batch_size: independent streams run together (1 for a robot).
         reset_every: reset the state to zeros every ``reset_every`` pairs; ``None`` carries it for ever.
+        pipelined: run pair ``t``'s encoders and pair ``t - 1``'s pose LSTM in one call
+            (:meth:`InferenceNetwork.pipelined_step_function`). A call then returns the pose of the pair before
+            (``None`` on the first call after :meth:`flush`), one frame later (100 ms at 10 Hz); :meth:`flush`
+            returns the last one. The poses are those of the plain stream.
 
     What a stream equals:
 
@@ -382,7 +465,14 @@ class StreamingOdometry:
       the network was trained on (windows of ``train.window`` pairs from a zero state).
     """
 
-    def __init__(self, network: InferenceNetwork, *, batch_size: int = 1, reset_every: int | None = None):
+    def __init__(
+        self,
+        network: InferenceNetwork,
+        *,
+        batch_size: int = 1,
+        reset_every: int | None = None,
+        pipelined: bool = False,
+    ):
         if reset_every is not None and (isinstance(reset_every, bool) or not isinstance(reset_every, int)):
             raise ModelError(f"reset_every must be a positive integer or None. Received: {reset_every!r}")
         if reset_every is not None and reset_every < 1:
@@ -390,17 +480,49 @@ class StreamingOdometry:
         self.network = network
         self.batch_size = batch_size
         self.reset_every = reset_every
-        self.reset()
+        self.pipelined = bool(pipelined)
+        self._pending: tuple[tuple[tf.Tensor, ...], bool] | None = None  # pipelined: a pair's input, fresh start
+        self.state = network.initial_state(batch_size)
+        self.pairs_since_reset = 0
+        self._fresh = True
 
     def reset(self) -> None:
-        """Start again from the zero state (a new segment)."""
-        self.state = self.network.initial_state(self.batch_size)
-        self.pairs_since_reset = 0
+        """Start the next pair from the zero state (a new segment). A pair still pending (pipelined) keeps the
+        state of the segment it belongs to."""
+        self._fresh = True
 
-    def __call__(self, pair: Mapping[str, Any]) -> np.ndarray:
-        """The pose ``(B, 6)`` of one frame pair ``{name: (B, ...)}``; the state moves on one pair."""
+    def _starts_fresh(self) -> bool:
+        """Whether the pair now arriving starts from the zero state (a reset, or ``reset_every`` pairs since one)."""
         if self.reset_every is not None and self.pairs_since_reset == self.reset_every:
-            self.reset()
-        pose, self.state = self.network.step(pair, self.state)
-        self.pairs_since_reset += 1
+            self._fresh = True
+        fresh, self._fresh = self._fresh, False
+        self.pairs_since_reset = 1 if fresh else self.pairs_since_reset + 1
+        return fresh
+
+    def _state_for(self, fresh: bool) -> tuple[tf.Tensor, ...]:
+        return self.network.initial_state(self.batch_size) if fresh else self.state
+
+    def __call__(self, pair: Mapping[str, Any]) -> np.ndarray | None:
+        """The pose ``(B, 6)`` of one frame pair ``{name: (B, ...)}`` (pipelined: of the pair before, or
+        ``None`` when there is none); the state moves on one pair."""
+        fresh = self._starts_fresh()
+        if not self.pipelined:
+            pose, self.state = self.network.step(pair, self._state_for(fresh))
+            return pose.numpy()
+        if self._pending is None:
+            self._pending = (self.network.pending(pair), fresh)
+            return None
+        pending, pending_fresh = self._pending
+        pose, next_pending, self.state = self.network.pipelined_step(pair, pending, self._state_for(pending_fresh))
+        self._pending = (next_pending, fresh)
+        return pose.numpy()
+
+    def flush(self) -> np.ndarray | None:
+        """Pipelined: the pose of the pair still pending (``None`` if there is none, and always when not
+        pipelined, where no pair waits)."""
+        if self._pending is None:
+            return None
+        pending, fresh = self._pending
+        pose, self.state = self.network.pending_pose(pending, self._state_for(fresh))
+        self._pending = None
         return pose.numpy()

@@ -6,6 +6,8 @@ The network runs under a dtype policy (:func:`inference_policy`, :func:`inferenc
 
 from __future__ import annotations
 
+from collections import deque
+
 import keras
 import numpy as np
 import tensorflow as tf
@@ -109,25 +111,39 @@ def inference_model(model, policy: str):
     return model
 
 
-def stream_relative(network, source, samples_index: int, window: int, pairs: np.ndarray | None = None) -> np.ndarray:
+def stream_relative(
+    network, source, samples_index: int, window: int, pairs: np.ndarray | None = None, *, pipelined: bool = False
+) -> np.ndarray:
     """:func:`predict_relative`'s result computed in the streaming mode, one frame pair per call.
 
     ``network`` is an :class:`~paper_repro.models.InferenceNetwork`. The state is reset at the first pair of each
     of prediction's windows (:meth:`~paper_repro.data.SequenceSamples.cover_windows`), so the poses are those of
     :func:`predict_relative` (to float32 rounding): a stream that resets every ``window`` pairs, except that
     a segment's last window, moved back to end on the segment's last pair, is streamed again from its start.
+    ``pipelined``: the stream runs each pair's encoders beside the previous pair's pose LSTM
+    (``StreamingOdometry(pipelined=True)``); the same poses, each one call later.
     """
     samples = source.samples[samples_index]
     out = np.full((samples.n_pairs, 6), np.nan)
     wanted = np.ones(samples.n_pairs, dtype=bool) if pairs is None else np.asarray(pairs, dtype=bool)
-    stream = StreamingOdometry(network)
+    stream = StreamingOdometry(network, pipelined=pipelined)
+    owed: deque[int | None] = deque()  # the pairs whose poses the stream still owes, in order (None: not kept)
     for start, length, new in samples.cover_windows(window, wanted):
         arrays = source.window_arrays(samples_index, start, length, reverse_flow=False)
         stream.reset()
         for t in range(length):
+            owed.append(start + t if t >= length - new else None)
             pose = stream({k: np.asarray(arrays[k][t : t + 1], dtype=np.float32) for k in source.inputs})
-            if t >= length - new:
-                out[start + t] = pose[0]
-    if np.isnan(out[wanted]).any():
+            _keep(out, owed, pose)
+    _keep(out, owed, stream.flush())
+    if owed or np.isnan(out[wanted]).any():
         raise AssertionError("cover_windows left pairs without a prediction")
     return out
+
+
+def _keep(out: np.ndarray, owed: deque[int | None], pose: np.ndarray | None) -> None:
+    """A stream's pose (``None``: held back by a pipelined stream) belongs to the first pair still owed."""
+    if pose is not None:
+        index = owed.popleft()
+        if index is not None:
+            out[index] = pose[0]
