@@ -88,6 +88,10 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
     }
     for dtype, peak in record["matmul_peak"].items():  # the better of the peaks before and after the timing
         assert peak["gflops"] == max(peak["gflops_before"], peak["gflops_after"]) > 0, dtype
+        # each the faster of the matmul and the convolution probe, which says which
+        assert peak["gflops"] == max(peak["matmul_gflops"], peak["conv2d"]["gflops"]), dtype
+        assert peak["probe"] == ("conv2d" if peak["conv2d"]["gflops"] > peak["matmul_gflops"] else "matmul")
+        assert peak["matmul_gflops"] == max(peak["gflops_by_size"].values()) and peak["conv2d"]["shape"] == [8, 8, 16]
     bw = record["memory_bandwidth"]
     assert bw["gbs"] == max(bw["gbs_before"], bw["gbs_after"]) > 0
     for mode, pairs in (("streaming", 1), ("windowed", 3)):
@@ -97,9 +101,14 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
                 peak = record["matmul_peak"][row["peak_dtype"]]["gflops"]
                 assert row["limit_compute_pairs_per_s"] == pytest.approx(peak * 1e9 / row["flop_per_pair"])
         assert (section["modality"], section["image"], section["pairs_per_call"]) == ("fused", [48, 32], pairs)
-        assert {(r["dtype"], r["layout"], r["variant"]) for r in section["rows"]} == {
-            (d, lay, v) for d in ("float32", "bfloat16") for lay in ("ab", "ba") for v in ("graph", "xla")
-        }
+        pipelined = (False, True) if mode == "streaming" else (None,)  # streaming: plain and pipelined
+        assert sorted((r["dtype"], r["layout"], r["variant"], r.get("pipelined")) for r in section["rows"]) == sorted(
+            (d, lay, v, p)
+            for d in ("float32", "bfloat16")
+            for lay in ("ab", "ba")
+            for v in ("graph", "xla")
+            for p in pipelined
+        )
         for row in section["rows"]:
             if "error" in row:  # XLA may refuse an op on some backends: recorded, not raised
                 continue
@@ -122,6 +131,8 @@ def test_streaming_windowed_and_training_sections_run_on_a_tiny_network(tmp_path
         assert bf16["weight_bytes_per_call"] < 0.6 * f32["weight_bytes_per_call"]  # bf16 variables
         assert section["choice"]["dtype"] in ("float32", "bfloat16") and "fastest" in section["choice"]["why"]
     assert record["windowed"]["rows"][0]["max_abs_diff_vs_keras"] < 1e-5  # float32 graph: the Keras function
+    piped = next(r for r in record["streaming"]["rows"] if r["pipelined"] and r["dtype"] == "float32")
+    assert piped["max_relative_diff_vs_float32"] < 1e-5  # the plain step's poses, one call later
     training = record["train_bf16"]
     assert training["steps"] == 3 and not training["profiles_changed"]
     for policy in ("float32", "mixed_bfloat16"):

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import gc
-from collections.abc import Callable
 from typing import Any
 
 import keras
@@ -58,7 +57,7 @@ def bench_inference(cfg: ExperimentConfig, modalities, *, repeats: int, peaks: d
                 )
                 log(
                     f"  inference {modality:5s} {policy:14s} {mode:5s}: {fps:8.2f} frame pairs/s "
-                    f"({achieved:.1f} GFLOP/s, {achieved / peak:.0%} of the matmul peak)"
+                    f"({achieved:.1f} GFLOP/s, {achieved / peak:.0%} of the compute peak)"
                 )
             del model
             keras.backend.clear_session()
@@ -88,6 +87,7 @@ def bench_inference_modes(
     dtypes: tuple[str, ...] = ("float32", "bfloat16"),
     layouts: tuple[str, ...] = ("ab", "ba"),
     variants: tuple[str, ...] = ("graph", "xla"),
+    pipelined: tuple[bool, ...] = (False, True),
     repeats: int,
     peaks: dict,
     bandwidth: dict,
@@ -95,6 +95,8 @@ def bench_inference_modes(
     """Streaming (one pair per call, state carried) and windowed (``steps`` pairs per call) frame pairs/s of
     ``modality`` at ``cfg``'s size, batch 1, for each dtype, LSTM weight layout
     (:data:`~paper_repro.models.inference.WEIGHT_LAYOUTS`) and variant (traced graph, XLA), with rooflines.
+    Streaming is timed plain and ``pipelined`` (pair ``t``'s encoders beside pair ``t - 1``'s pose LSTM in one
+    call, :meth:`~paper_repro.models.InferenceNetwork.pipelined_step_function`).
 
     One Keras model (random weights) is built; each :class:`~paper_repro.models.InferenceNetwork` casts its
     weights once and is dropped after its figures. Correctness rides along: every variant's poses on a probe
@@ -122,39 +124,21 @@ def bench_inference_modes(
         network = InferenceNetwork(model, dtype, weight_layout=layout)
         for variant in variants:
             network.set_jit_compile(variant == "xla")
-            for mode in modes:
+            for mode, piped in ((m, p) for m in modes for p in (pipelined if m == "streaming" else (False,))):
                 row: dict[str, Any] = {"dtype": dtype, "layout": layout, "variant": variant, "peak_dtype": dtype}
-                call: Callable[[], object]
+                if mode == "streaming":
+                    row["pipelined"] = piped
                 try:
-                    if mode == "streaming":
-                        step = network.step_function(1)
-                        state = [network.initial_state(1)]
-
-                        def call_streaming(step=step, state=state):
-                            pose, state[0] = step(pair, state[0])
-                            pose.numpy()
-
-                        call = call_streaming
-
-                        probe = step(pair, network.initial_state(1))[0].numpy()
-                    else:
-                        fn = network.windowed_function(steps)
-
-                        def call_windowed(fn=fn):
-                            fn(window).numpy()
-
-                        call = call_windowed
-
-                        probe = fn(window).numpy()
-                        if (dtype, layout, variant) == ("float32", "ab", "graph"):
-                            row["max_abs_diff_vs_keras"] = float(np.abs(probe - keras_poses).max())
+                    call, probe = _mode_call(network, mode, piped, pair, window, steps)
+                    if (mode, dtype, layout, variant) == ("windowed", "float32", "ab", "graph"):
+                        row["max_abs_diff_vs_keras"] = float(np.abs(probe - keras_poses).max())
                     t = timed(call, warmup=2, repeats=repeats)
                 except Exception as e:  # XLA may not support an op on this backend: record, don't fail
                     row["error"] = f"{type(e).__name__}: {str(e)[:200]}"
                     out[mode]["rows"].append(row)
-                    log(f"  {mode} {dtype} {layout} {variant}: {row['error']}")
+                    log(f"  {mode} {_label(row)}: {row['error']}")
                     continue
-                references.setdefault(mode, probe)  # the first variant: float32, Keras' layout, graph
+                references.setdefault(mode, probe)  # the first variant: float32, Keras' layout, graph, not pipelined
                 pairs = out[mode]["pairs_per_call"]
                 row.update(
                     {
@@ -169,9 +153,8 @@ def bench_inference_modes(
                 with_roofline(row, peaks, bandwidth)
                 out[mode]["rows"].append(row)
                 log(
-                    f"  {mode:9s} {modality} {dtype:8s} {layout} {variant:5s}: {row['frame_pairs_per_s']:7.2f} "
-                    f"frame pairs/s, {row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit "
-                    f"{row['limit_pairs_per_s']:.2f}"
+                    f"  {mode:9s} {modality} {_label(row):24s}: {row['frame_pairs_per_s']:7.2f} frame pairs/s, "
+                    f"{row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit {row['limit_pairs_per_s']:.2f}"
                 )
         del network
         gc.collect()
@@ -182,6 +165,38 @@ def bench_inference_modes(
     return out
 
 
+def _mode_call(network: InferenceNetwork, mode: str, piped: bool, pair: dict, window: dict, steps: int):
+    """The timed call of one mode (its result fetched) and its poses on the probe input from the zero state."""
+    if mode == "windowed":
+        fn = network.windowed_function(steps)
+        return (lambda: fn(window).numpy()), fn(window).numpy()
+    zero = network.initial_state(1)
+    if not piped:
+        step = network.step_function(1)
+        state = [zero]
+
+        def call_streaming():
+            pose, state[0] = step(pair, state[0])
+            pose.numpy()
+
+        return call_streaming, step(pair, zero)[0].numpy()
+    # Pipelined: each call runs pair t's encoders and pair t - 1's pose LSTM; the probe is the pair's own pose
+    # (pending from the pair itself, from the zero state), which is what the plain step gives.
+    pipe = network.pipelined_step_function(1)
+    pending = network.pending_function(1)(pair)
+    carried = [pending, zero]
+
+    def call_pipelined():
+        pose, carried[0], carried[1] = pipe(pair, carried[0], carried[1])
+        pose.numpy()
+
+    return call_pipelined, pipe(pair, pending, zero)[0].numpy()
+
+
+def _label(row: dict) -> str:
+    return f"{row['dtype']} {row['layout']} {row['variant']}" + (" pipelined" if row.get("pipelined") else "")
+
+
 def _choose(rows: list[dict]) -> dict | None:
     """The fastest variant whose poses are within :data:`POSE_TOLERANCE` of float32's, and why."""
     ok = [r for r in rows if "frame_pairs_per_s" in r and r["max_relative_diff_vs_float32"] <= POSE_TOLERANCE]
@@ -189,13 +204,11 @@ def _choose(rows: list[dict]) -> dict | None:
         return None
     best = max(ok, key=lambda r: r["frame_pairs_per_s"])
     others = ", ".join(
-        f"{r['dtype']} {r['layout']} {r['variant']} {r['frame_pairs_per_s']:.2f}"
-        if "frame_pairs_per_s" in r
-        else f"{r['dtype']} {r['layout']} {r['variant']} failed"
+        f"{_label(r)} {r['frame_pairs_per_s']:.2f}" if "frame_pairs_per_s" in r else f"{_label(r)} failed"
         for r in rows
         if r is not best
     )
-    return {
+    choice = {
         "dtype": best["dtype"],
         "layout": best["layout"],
         "variant": best["variant"],
@@ -203,3 +216,6 @@ def _choose(rows: list[dict]) -> dict | None:
         "why": f"fastest of the variants within {POSE_TOLERANCE:.0%} of float32's poses "
         f"(max relative difference {best['max_relative_diff_vs_float32']:.2g}); the others: {others} frame pairs/s",
     }
+    if "pipelined" in best:
+        choice["pipelined"] = best["pipelined"]
+    return choice

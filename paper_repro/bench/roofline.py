@@ -1,6 +1,6 @@
-"""FLOP counts, the measured matmul peaks and memory bandwidth, oneDNN's kernels, and the roofline limit of a
-figure (``min(peak / FLOPs per pair, bandwidth / weight bytes per pair)``, and the bound of the two phases run
-one after the other)."""
+"""FLOP counts, the measured compute peaks (matmul and convolution) and memory bandwidth, oneDNN's kernels, and
+the roofline limit of a figure (``min(peak / FLOPs per pair, bandwidth / weight bytes per pair)``, and the bound
+of the two phases run one after the other)."""
 
 from __future__ import annotations
 
@@ -57,6 +57,35 @@ def matmul_peak_gflops(dtype: str, *, sizes: tuple[int, ...], repeats: int) -> d
         median_by_size[str(n)] = 2 * n**3 / t["median_s"] / 1e9
     best = max(by_size, key=by_size.__getitem__)
     return {"gflops": by_size[best], "n": int(best), "gflops_by_size": by_size, "median_gflops_by_size": median_by_size}
+
+
+def conv_peak_gflops(dtype: str, *, shape: tuple[int, int, int], repeats: int) -> dict:
+    """Measured GFLOP/s of a 3x3 "same" convolution, ``shape`` = (height, width, channels) in and out, batch 1, in
+    ``dtype`` (the fastest run; the median beside it). The paper's conv3_2 at 640x448 is (56, 80, 256)."""
+    h, w, c = shape
+    x = tf.cast(tf.random.stateless_normal((1, h, w, c), seed=(11, 12)), dtype)
+    k = tf.cast(tf.random.stateless_normal((3, 3, c, c), seed=(13, 14)), dtype)
+    step = tf.function(lambda x=x, k=k: tf.nn.conv2d(x, k, 1, "SAME")[0, 0, 0, 0])
+    t = timed(fetched(step), warmup=2, repeats=repeats)
+    flop = 2 * h * w * c * c * 9
+    return {"gflops": flop / t["min_s"] / 1e9, "median_gflops": flop / t["median_s"] / 1e9, "shape": [h, w, c]}
+
+
+def compute_peak_gflops(dtype: str, *, sizes: tuple[int, ...], conv_shape: tuple[int, int, int], repeats: int) -> dict:
+    """The machine's practical compute peak in ``dtype``: the faster of :func:`matmul_peak_gflops` and
+    :func:`conv_peak_gflops` (``probe`` says which). On the 2-core AVX2 EPYC oneDNN's convolutions ran faster than
+    its n x n matmuls (the fused network at 131 GFLOP/s against a 125 GFLOP/s matmul peak), so a matmul-only
+    peak put figures above their limit."""
+    peak = matmul_peak_gflops(dtype, sizes=sizes, repeats=repeats)
+    conv = conv_peak_gflops(dtype, shape=conv_shape, repeats=repeats)
+    matmul = peak["gflops"]
+    return {
+        **peak,
+        "gflops": max(matmul, conv["gflops"]),
+        "matmul_gflops": matmul,
+        "conv2d": conv,
+        "probe": "conv2d" if conv["gflops"] > matmul else "matmul",
+    }
 
 
 def nominal_peak_gflops() -> float | None:
@@ -155,7 +184,7 @@ def onednn_kernels(timeout_s: float = 300) -> dict:
 def roofline(
     *, flop_per_pair: float, weight_bytes_per_call: float, pairs_per_call: int, peak_gflops: float, bandwidth_gbs: float
 ) -> dict:
-    """The frame pairs per second the machine allows: compute at the matmul peak, weight reads at the bandwidth.
+    """The frame pairs per second the machine allows: compute at the compute peak, weight reads at the bandwidth.
 
     ``limit = min(peak / FLOPs per pair, bandwidth / weight bytes per pair)`` with weight bytes per pair =
     weight bytes per call / pairs per call (each call reads every weight once). Activations are not counted.
@@ -164,7 +193,8 @@ def roofline(
     ``1 / (FLOPs / peak + weight bytes / bandwidth)``: one call of the streaming mode, whose pose LSTM
     (memory-bound, its input projection is a matrix-vector product) waits for the convolutions
     (compute-bound). ``min`` assumes they overlap perfectly, which a single stream can only approach by
-    pipelining consecutive pairs.
+    pipelining consecutive pairs (``StreamingOdometry(pipelined=True)``; on 2 cores the two phases share them,
+    so a pipelined call still sits between the two bounds).
     """
     compute = peak_gflops * 1e9 / flop_per_pair
     memory = bandwidth_gbs * 1e9 * pairs_per_call / weight_bytes_per_call if weight_bytes_per_call else float("inf")

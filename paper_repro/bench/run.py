@@ -15,7 +15,7 @@ from paper_repro.bench.inference import INFERENCE_MODES, bench_inference, bench_
 from paper_repro.bench.machine import machine_info
 from paper_repro.bench.pipeline import bench_pipeline, bench_renderer, with_data
 from paper_repro.bench.roofline import (
-    matmul_peak_gflops,
+    compute_peak_gflops,
     memory_bandwidth_gbs,
     nominal_peak_gflops,
     onednn_kernels,
@@ -65,14 +65,17 @@ def run_bench(
     inference_sections = {"inference", *INFERENCE_MODES} & set(sections)
     measure_peak = "training" in sections or bool(inference_sections) or "matmul_peak" not in record
     peak_sizes = (128, 256) if small else (1024, 2048, 4096)
+    conv_shape = (8, 8, 16) if small else (56, 80, 256)  # the paper's conv3_2 at 640x448
+
+    def peak(dtype: str) -> dict:
+        return compute_peak_gflops(dtype, sizes=peak_sizes, conv_shape=conv_shape, repeats=repeats)
+
     bandwidth_mib = 16 if small else 1024
     if measure_peak:  # the denominator of every fraction_of_peak; measured again after the timed sections
-        record["matmul_peak"] = {
-            dtype: matmul_peak_gflops(dtype, sizes=peak_sizes, repeats=repeats) for dtype in ("float32", "bfloat16")
-        }
+        record["matmul_peak"] = {dtype: peak(dtype) for dtype in ("float32", "bfloat16")}
     record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
     for dtype, r in record["matmul_peak"].items():
-        log(f"  matmul peak {dtype}: {r['gflops']:.1f} GFLOP/s (n = {r['n']})")
+        log(f"  compute peak {dtype}: {r['gflops']:.1f} GFLOP/s ({_peak_text(r)})")
     measure_bandwidth = bool(inference_sections) or "memory_bandwidth" not in record
     if measure_bandwidth:  # the roofline's other denominator
         record["memory_bandwidth"] = memory_bandwidth_gbs(size_mib=bandwidth_mib, repeats=repeats)
@@ -102,8 +105,8 @@ def run_bench(
     # the timed sections, so no figure is judged against a moment when the host was slow.
     if measure_peak:
         for dtype, first in record["matmul_peak"].items():
-            last = matmul_peak_gflops(dtype, sizes=peak_sizes, repeats=repeats)
-            record["matmul_peak"][dtype] = _better(first, last, "gflops", f"matmul peak {dtype}")
+            last = peak(dtype)
+            record["matmul_peak"][dtype] = _better(first, last, "gflops", f"compute peak {dtype}")
     if measure_bandwidth and inference_sections:
         last = memory_bandwidth_gbs(size_mib=bandwidth_mib, repeats=repeats)
         record["memory_bandwidth"] = _better(record["memory_bandwidth"], last, "gbs", "memory bandwidth")
@@ -145,6 +148,12 @@ def run_bench(
     return record
 
 
+def _peak_text(r: dict) -> str:
+    if "conv2d" not in r:  # a record from before the convolution probe
+        return f"matmul n = {r['n']}"
+    return f"matmul n = {r['n']}: {r['matmul_gflops']:.1f}; 3x3 convolution: {r['conv2d']['gflops']:.1f}"
+
+
 def _better(first: dict, last: dict, key: str, what: str) -> dict:
     """The better of two measurements of a limit (``key`` its figure), with both figures kept beside it."""
     best = max(first, last, key=lambda r: r[key])
@@ -153,7 +162,7 @@ def _better(first: dict, last: dict, key: str, what: str) -> dict:
 
 
 def _set_fractions_of_peak(record: dict, sections: set[str]) -> None:
-    """The figures of ``sections`` (measured in this run) as fractions of the record's matmul peak (bf16 rows
+    """The figures of ``sections`` (measured in this run) as fractions of the record's compute peak (bf16 rows
     against the bf16 peak), and each inference figure's roofline where the record has the memory bandwidth.
     Sections kept from an earlier run keep the fractions of the peak measured with them."""
     peaks = {dtype: r["gflops"] for dtype, r in record["matmul_peak"].items()}

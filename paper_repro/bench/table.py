@@ -14,14 +14,15 @@ def format_table(record: dict) -> str:
     if m.get("cpu_flags") is not None:
         lines.append(f"cpu: {m.get('lscpu_model_name', m['cpu'])}; flags: {' '.join(m['cpu_flags']) or 'none of note'}")
     for dtype, r in record["matmul_peak"].items():
-        lines.append(f"matmul peak {dtype:9s} {r['gflops']:8.1f} GFLOP/s")
+        lines.append(f"compute peak {dtype:9s} {r['gflops']:8.1f} GFLOP/s ({r.get('probe', 'matmul')})")
     if record.get("memory_bandwidth"):
         bw = record["memory_bandwidth"]
         lines.append(f"memory bandwidth {bw['gbs']:8.1f} GB/s ({bw['probe']})")
     if record.get("onednn"):
         o = record["onednn"]
         lines.append(f"oneDNN: {o.get('isa')}; bf16 kernels on AMX: {o.get('bf16_uses_amx')}")
-    lines.append("inference, batch 1, one step (frame pairs/s, fraction of the matmul peak):")
+    if record.get("inference"):
+        lines.append("inference, batch 1, one step (frame pairs/s, fraction of the compute peak):")
     for r in record.get("inference", []):
         tag = f"{r.get('profile', 'paper'):5s} {r['modality']:5s} {r['policy']:14s} {r['mode']:5s}"
         if "error" in r:
@@ -40,15 +41,18 @@ def format_table(record: dict) -> str:
             f"{section['pairs_per_call']} pair(s) per call, weights cast once (frame pairs/s, fraction of the limit):"
         )
         for r in section["rows"]:
-            tag = f"{r['dtype']:8s} {r['layout']} {r['variant']:5s}"
+            tag = f"{r['dtype']:8s} {r['layout']} {r['variant']:5s}" + (" pipelined" if r.get("pipelined") else "")
             if "error" in r:
                 lines.append(f"  {tag}  error: {r['error'][:60]}")
             else:
                 lines.append(f"  {tag} {r['frame_pairs_per_s']:9.2f}" + _limit_text(r))
         if section.get("choice"):
             c = section["choice"]
-            lines.append(f"  choice: {c['dtype']} {c['layout']} {c['variant']}")
-    lines.append("training, one optimizer step at the paper profile:")
+            lines.append(
+                f"  choice: {c['dtype']} {c['layout']} {c['variant']}" + (" pipelined" if c.get("pipelined") else "")
+            )
+    if record.get("training"):
+        lines.append("training, one optimizer step at the paper profile:")
     for r in record.get("training", []):
         if "error" in r:
             lines.append(f"  {r['modality']:5s} error: {r['error']}")
@@ -88,20 +92,26 @@ def format_table(record: dict) -> str:
         lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")
     if record.get("bf16_ate"):
         b = record["bf16_ate"]
-        lines.append(
-            f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}): {b['ate_rmse_m_float32']:.4f} m vs "
-            f"{b['ate_rmse_m_mixed_bfloat16']:.4f} m ({b['relative_difference']:.2%})"
-            + (
-                f", bfloat16 cast once {b['ate_rmse_m_bfloat16']:.4f} m ({b['relative_difference_bfloat16']:.2%})"
-                if "ate_rmse_m_bfloat16" in b
-                else ""
+        for n in b.get("networks", [b]):  # a record from before 2026-12-24: one network, the fused one
+            lines.append(
+                f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}, {n.get('modality', 'fused')}): "
+                f"{n['ate_rmse_m_float32']:.4f} m vs {n['ate_rmse_m_mixed_bfloat16']:.4f} m "
+                f"({n['relative_difference']:.2%})"
+                + (
+                    f", bfloat16 cast once {n['ate_rmse_m_bfloat16']:.4f} m ({n['relative_difference_bfloat16']:.2%})"
+                    if "ate_rmse_m_bfloat16" in n
+                    else ""
+                )
+                + (
+                    f"; metrics.json reports {n['metrics_json_ate_rmse_m']:.4f} m for this model"
+                    if n.get("metrics_json_ate_rmse_m") is not None
+                    else ""
+                )
+                + ("; its output is its prior (zero head): the same in every dtype" if n.get("output_is_prior") else "")
             )
-            + (
-                f"; metrics.json reports {b['metrics_json_ate_rmse_m']:.4f} m for this model"
-                if b.get("metrics_json_ate_rmse_m") is not None
-                else ""
-            )
-        )
+            if n.get("streamed_max_abs_diff_vs_windowed"):
+                diffs = ", ".join(f"{k} {v:.1e}" for k, v in n["streamed_max_abs_diff_vs_windowed"].items())
+                lines.append(f"  streamed against windowed poses (max abs difference): {diffs}")
     return "\n".join(lines)
 
 
