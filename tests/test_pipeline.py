@@ -129,6 +129,18 @@ def test_train_and_predict_every_modality(smoke_root, monkeypatch):
     assert 0 < np.abs(cast.positions_xyz_m - f32.positions_xyz_m).max() < 0.1 * extent
     with pytest.raises(PaperReproError, match="predict.dtype_policy"):
         predict(_cfg(smoke_root, **{"predict.dtype_policy": '"float64"'}), "smoke", "smoke_fr2_desk", "imu")
+    # make bench's bf16 section on these networks: every one measured, its streamed poses the windowed ones.
+    from paper_repro.bench.accuracy import bench_bf16_ate
+
+    record = bench_bf16_ate(cfg)
+    assert record is not None and [n["modality"] for n in record["networks"]] == list(MODALITIES)
+    for n in record["networks"]:
+        assert n["ate_rmse_m_float32"] > 0 and n["relative_difference_bfloat16"] < 0.1, n["modality"]
+        diffs = n["streamed_max_abs_diff_vs_windowed"]
+        assert set(diffs) == {f"{d}_{m}" for d in ("float32", "bfloat16") for m in ("plain", "pipelined")}
+        assert diffs["float32_plain"] < 1e-5 and diffs["float32_pipelined"] < 1e-5, n["modality"]
+        assert not n["output_is_prior"]  # the smoke networks have no motion prior and learned heads
+    assert record["learned"]["modalities"] == list(MODALITIES)
     # train.fused_init = "rgbd": the fused network starts as the trained rgbd run, the IMU's inputs at zero
     import paper_repro.models
 

@@ -226,6 +226,38 @@ def test_bench_table_shows_every_section():
         "(0.50%)",
     ):
         assert expected in text, expected
+    # Since 2026-12-24 the section has one entry per trained network, each saying whether its output is its prior.
+    record["bf16_ate"] = {
+        "experiment": "demo",
+        "sequence": "s",
+        "networks": [
+            {
+                "modality": modality,
+                "ate_rmse_m_float32": 0.2,
+                "ate_rmse_m_mixed_bfloat16": 0.2,
+                "ate_rmse_m_bfloat16": 0.2 * (1 + diff),
+                "relative_difference": 0.0,
+                "relative_difference_bfloat16": diff,
+                "output_is_prior": prior,
+                "streamed_max_abs_diff_vs_windowed": {"float32_pipelined": 2.5e-7},
+            }
+            for modality, diff, prior in (("rgb", 0.004, False), ("fused", 0.0, True))
+        ],
+    }
+    text = format_table(record)
+    for expected in (
+        "s, rgb): 0.2000 m",
+        "(0.40%)",
+        "s, fused)",
+        "its output is its prior",
+        "float32_pipelined 2.5e-07",
+    ):
+        assert expected in text, expected
+    assert text.count("its output is its prior") == 1
+    # A record of some sections only (paper-repro bench --sections bf16 into a new file) shows no empty headings.
+    partial = {k: record[k] for k in ("machine", "matmul_peak", "bf16_ate")}
+    assert "inference, batch 1" not in format_table(partial) and "training, one" not in format_table(partial)
+    assert "inference, batch 1" in text and "training, one" in text
 
 
 @pytest.mark.parametrize("experiment", ["demo", "study"])
