@@ -22,7 +22,7 @@ from paper_repro.atomic import atomic_output_path
 from paper_repro.data.frame_cache import FrameCache
 from paper_repro.data.gyro_gate import sequence_gate
 from paper_repro.data.prior import check_solver_settings, motions_from_flow
-from paper_repro.data.samples import SequenceSamples, pair_targets
+from paper_repro.data.samples import PredictionSamples, SequenceSamples, pair_targets
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
 from paper_repro.tum.layout import sequence_camera
 
@@ -137,9 +137,8 @@ class WindowSource:
         Only the IMU file's own samples judge a prior: a prediction pair whose window holds samples filled across
         a ground-truth gap (``pair_imu_bridged``, an interpolated motion) is never flagged."""
         imu = s.pair_imu
-        bridged = getattr(s, "pair_imu_bridged", None)
-        if bridged is not None and np.any(bridged):
-            imu = np.where(np.asarray(bridged)[:, None, None], np.float32(np.nan), imu)
+        if isinstance(s, PredictionSamples) and s.pair_imu_bridged.any():  # training samples are never bridged
+            imu = np.where(s.pair_imu_bridged[:, None, None], np.float32(np.nan), imu)
         gated, flagged = sequence_gate(
             s.frame_stamps_s, s.frame_segment, s.pair_first, imu, forward, self.prior_gyro_gate_deg
         )
