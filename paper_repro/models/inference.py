@@ -365,19 +365,11 @@ class InferenceNetwork:
     def pending_function(self, batch: int = 1):
         """The traced first half of a step: ``{name: (batch, ...)} -> pending`` (the pair's features and, with a
         motion prior, its prior's motion)."""
-
-        def pending(pair):  # a function of its own per trace: tf.function of a bound method warns of retracing
-            return self._pending(pair)
-
-        return self._traced("pending", batch, pending, ("pair",))
+        return self._traced("pending", batch, self._pending, ("pair",))
 
     def pending_pose_function(self, batch: int = 1):
         """The traced second half of a step: ``(pending, state) -> (pose (batch, 6), state)``."""
-
-        def pending_pose(pending, state):
-            return self._pending_pose(pending, state)
-
-        return self._traced("pending_pose", batch, pending_pose, ("pending", "state"))
+        return self._traced("pending_pose", batch, self._pending_pose, ("pending", "state"))
 
     def _traced(self, kind: str, batch: int, fn, arguments: tuple[str, ...]):
         if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
