@@ -12,7 +12,7 @@ from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.imu import SequenceIMUSummary, write_sequence_imu
 from paper_repro.motion import write_motions
-from paper_repro.synth import SynthResult, load_texture_photos, synthesize_experiment
+from paper_repro.synth import SynthResult, load_texture_pools, synthesize_experiment
 from paper_repro.tum.download import download_sequence
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.tum.sequences import get_sequence
@@ -50,7 +50,7 @@ def prepare_experiment(
         check_synthetic_sources(cfg)
         for path in write_motions(cfg.synth):
             _logger.info(f"{path}: generated motion")
-        synthesize_experiment(cfg.synth, load_texture_photos(cfg.synth.textures), report=report_synth)
+        synthesize_experiment(cfg.synth, load_texture_pools(cfg.synth), report=report_synth)
     elif cfg.data.source == "tum":
         for name in names:
             download_sequence(get_sequence(name), cfg.data.root, progress=sys.stderr)

@@ -44,11 +44,11 @@ def _overrides(root: Path, **extra) -> list[str]:
 def smoke_root(tmp_path_factory, tum) -> Path:
     """The smoke profile's two synthetic sequences with their IMU, rendered once per test session."""
     from paper_repro.imu import write_sequence_imu
-    from paper_repro.synth import load_texture_photos, synthesize_experiment
+    from paper_repro.synth import load_texture_pools, synthesize_experiment
 
     root = tmp_path_factory.mktemp("smoke")
     cfg = load_experiment(SMOKE, _overrides(root))
-    synthesize_experiment(cfg.synth, load_texture_photos(cfg.synth.textures))
+    synthesize_experiment(cfg.synth, load_texture_pools(cfg.synth))
     for name in cfg.sequence_names():
         write_sequence_imu(root / "data" / name, cfg.imu)
     return root

@@ -16,7 +16,7 @@ from paper_repro.config import ExperimentConfig
 from paper_repro.data.pipeline import make_dataset
 from paper_repro.data.prior import solver_settings
 from paper_repro.modalities import network_inputs
-from paper_repro.synth import load_texture_photos, render_benchmark
+from paper_repro.synth import load_texture_pool, render_benchmark
 
 # --------------------------------------------------------------------------------------------------------
 # Input pipeline
@@ -72,7 +72,7 @@ def with_data(paper_cfg: ExperimentConfig, demo_cfg: ExperimentConfig) -> Experi
 def bench_renderer(cfg: ExperimentConfig, *, frames: int, repeats: int) -> dict:
     """Median frames/s of ``repeats`` renders of ``frames`` frames (after one short warm-up render)."""
     entry = cfg.synth.sequences[0]
-    photos = load_texture_photos(cfg.synth.textures)
+    photos = load_texture_pool(cfg.synth, entry.role)
 
     def once(n: int) -> dict:
         return render_benchmark(entry.trajectory, entry.camera, cfg.synth, photos, n, start_s=entry.start_s)

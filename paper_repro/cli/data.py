@@ -112,6 +112,13 @@ def add_synth(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=positive_float, help="seconds to render (default: to the trajectory's end)")
     p.add_argument("--rate", type=positive_float, help="frames per second (default: synth.rate_hz, 30)")
     p.add_argument("--seed", type=non_negative_int, help="seed of the room, textures and noise (default: synth.seed)")
+    p.add_argument(
+        "--texture-pool",
+        choices=["train", "validation", "test"],
+        default="test",
+        help="one sequence: the synth.texture_pools pool its room is textured from (default: test, for sequences "
+        "that evaluate; with --experiment alone each sequence takes the pool of its role)",
+    )
     p.add_argument("--force", action="store_true", help="replace existing output folders")
     p.set_defaults(run=_run_synth)
 
@@ -130,7 +137,7 @@ def print_synth(name: str, result: SynthResult) -> None:
 def _run_synth(args: argparse.Namespace) -> int:
     import time
 
-    from paper_repro.synth import load_texture_photos, synthesize_experiment, synthesize_sequence
+    from paper_repro.synth import load_texture_pool, load_texture_pools, synthesize_experiment, synthesize_sequence
 
     single = args.trajectory is not None or args.out is not None
     if single and (args.trajectory is None or args.out is None or args.camera is None):
@@ -139,7 +146,6 @@ def _run_synth(args: argparse.Namespace) -> int:
         raise PaperReproError("expected --experiment FILE, or --trajectory, --out and --camera for one sequence")
     config = load_config(args).synth
     started = time.perf_counter()
-    photos = load_texture_photos(config.textures)
     if single:
         out = args.out.resolve()  # now: "--out ." may be the folder replaced (the working folder goes with it)
         result = synthesize_sequence(
@@ -147,7 +153,7 @@ def _run_synth(args: argparse.Namespace) -> int:
             out,
             args.camera,
             config,
-            photos,
+            load_texture_pool(config, args.texture_pool),
             start_s=args.start,
             duration_s=args.duration,
             rate_hz=args.rate,
@@ -156,7 +162,7 @@ def _run_synth(args: argparse.Namespace) -> int:
         )
         print_synth(out.name, result)
         return 0
-    results = synthesize_experiment(config, photos, force=args.force, report=print_synth)
+    results = synthesize_experiment(config, load_texture_pools(config), force=args.force, report=print_synth)
     made = [r for r in results if not r.reused]
     if made:
         frames = sum(r.n_frames for r in made)

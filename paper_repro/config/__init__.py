@@ -84,6 +84,7 @@ from paper_repro.config.schema import (
     SynthSceneConfig,
     SynthSensorConfig,
     SynthSequenceConfig,
+    SynthTexturePoolsConfig,
     TrainConfig,
 )
 
@@ -121,6 +122,7 @@ __all__ = [
     "SynthSequenceConfig",
     "SynthSceneConfig",
     "SynthSensorConfig",
+    "SynthTexturePoolsConfig",
     "MotionConfig",
     "SynthConfig",
     "SplitConfig",

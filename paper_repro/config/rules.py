@@ -14,9 +14,10 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from paper_repro.config.schema import ExperimentConfig
+from paper_repro.config.schema import ExperimentConfig, legacy_texture_pools
 from paper_repro.errors import ConfigError
 from paper_repro.modalities import MODALITIES
+from paper_repro.texture_pools import check_pool_ids
 
 
 @dataclasses.dataclass(frozen=True)
@@ -267,4 +268,6 @@ def check_experiment(config: ExperimentConfig, path: Path) -> ExperimentConfig:
         for i, name in enumerate(names):
             if name in names[:i]:
                 raise ConfigError(path, f"synth.{what}[{i}].name {name!r} is used twice; names must be unique")
+    if config.synth.texture_pools != legacy_texture_pools():  # a config of before the pools: `check` refuses it
+        check_pool_ids(config.synth.texture_pools, path)
     return config

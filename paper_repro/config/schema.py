@@ -129,8 +129,8 @@ class SynthSceneConfig:
     clearance_m: float  # furniture keeps at least this distance from every camera position
     furniture_distance_m: tuple[float, ...]  # [min, max] distance along a view ray where furniture is put
     texel_m: float  # finest texture resolution on a surface
-    photo_tile_m: tuple[float, ...]  # [min, max] width one TUM photo covers on a surface
-    photo_fraction: float  # share of surfaces textured with TUM photos (the rest procedural)
+    photo_tile_m: tuple[float, ...]  # [min, max] width one pool image covers on a surface
+    photo_fraction: float  # share of surfaces textured with images of the room's texture pool (the rest procedural)
     ambient: float  # light baked into textures: ambient share, the rest from ceiling lights
     mip_bias: float  # texture level offset (+1 = one octave blurrier than the pixel footprint)
 
@@ -167,11 +167,29 @@ class MotionConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class SynthTexturePoolsConfig:
+    """Image ids of the disjoint pools that texture training, validation and test rooms (paper_repro.texture_pools):
+    ``skimage:NAME`` (bundled with scikit-image), ``tum:PATTERN`` (a glob under synth.textures, an opt-in that
+    ``paper-repro check`` refuses for frames of test sequences) or ``file:PATH``."""
+
+    train: tuple[str, ...]
+    validation: tuple[str, ...]
+    test: tuple[str, ...]
+
+
+def legacy_texture_pools() -> SynthTexturePoolsConfig:
+    # Resolved configs written before [synth.texture_pools] existed: every room was textured from every TUM frame
+    # under synth.textures, test-sequence frames included (what they rendered; check refuses it).
+    every_frame = ("tum:*/rgb/*.png",)
+    return SynthTexturePoolsConfig(every_frame, every_frame, every_frame)
+
+
+@dataclasses.dataclass(frozen=True)
 class SynthConfig:
     root: str
     rate_hz: float
     seed: int
-    textures: str  # folder searched for real TUM colour frames (*/rgb/*.png)
+    textures: str  # folder searched by the tum: ids of texture_pools (TUM colour frames, */rgb/*.png)
     max_gap_s: float  # a ground-truth gap longer than this inside a requested span is an error
     workers: int  # processes rendering and encoding frames
     png_compression: int  # zlib level of the written PNGs (1 = fast)
@@ -179,6 +197,8 @@ class SynthConfig:
     sensor: SynthSensorConfig
     sequences: tuple[SynthSequenceConfig, ...]
     motions: tuple[MotionConfig, ...] = ()
+    # The pool of each role: a sequence's room is textured from the pool of its role (synth.sequences[].role).
+    texture_pools: SynthTexturePoolsConfig = dataclasses.field(default_factory=legacy_texture_pools)
 
 
 @dataclasses.dataclass(frozen=True)

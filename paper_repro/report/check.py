@@ -10,6 +10,9 @@ recomputable from the files it names, and the learned result beats the trivial o
 3. on every synthetic test sequence the fused network's ATE (median over seeds) is below zero motion's;
 4. the OpenCV baseline's ATE is under ``check.opencv_max_ate_m`` (a bound justified in the config).
 
+Both first check the splits (:func:`check_splits`: no test trajectory trains or validates) and, for synthetic data,
+the texture pools (:func:`check_pools`: disjoint, no frame of a test sequence).
+
 ``check_committed`` (on a fresh clone, no data needed): the committed ``results/<experiment>/metrics.json``
 is recomputable from the committed trajectory files and the ground-truth rows it names in ``../shared``.
 Each check prints one line; any failure raises :class:`CheckFailed`.
@@ -27,13 +30,14 @@ import numpy as np
 from paper_repro.atomic import sha256_file
 from paper_repro.calibration import calibration_path
 from paper_repro.config import ExperimentConfig
-from paper_repro.errors import PaperReproError
+from paper_repro.errors import ConfigError, PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.motion import motion_path, motion_trajectory
 from paper_repro.paths import method_modality, results_dir, shipped_run_dir, weights_dir
 from paper_repro.report.metrics import rows_between, rows_sha256
 from paper_repro.report.record import read_metrics
 from paper_repro.report.table2 import build_rows, render_markdown
+from paper_repro.texture_pools import TexturePoolError, check_texture_pools
 from paper_repro.tum.files import TIMESTAMP_FORMAT, Trajectory, read_data_lines, read_groundtruth, read_trajectory
 from paper_repro.weights import verify_manifest
 
@@ -140,6 +144,18 @@ def check_splits(cfg: ExperimentConfig) -> None:
         + (" and no ground-truth row" if cfg.data.source == "synthetic" else "")
         + f" with the {len(used)} training and validation sequence(s)",
     )
+    if cfg.data.source == "synthetic":
+        check_pools(cfg)
+
+
+def check_pools(cfg: ExperimentConfig) -> None:
+    """The texture pools of training, validation and test rooms share no image (id, scene or decoded pixels) and
+    hold no frame of a test sequence (paper_repro.texture_pools.check_texture_pools)."""
+    try:
+        summary = check_texture_pools(cfg)
+    except (TexturePoolError, ConfigError) as e:
+        raise CheckFailed(str(e)) from None
+    _logger.info("ok: %s", summary)
 
 
 def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:

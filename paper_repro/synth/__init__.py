@@ -5,7 +5,8 @@ The pipeline, one module per step, each pure and seeded except the writer:
 - :mod:`~paper_repro.synth.plan`: colour and depth stamps on a ``rate_hz`` grid (with ~1 ms jitter, depth a
   few ms after colour, as TUM's Kinect recordings have them) and the ground truth interpolated at each;
 - :mod:`~paper_repro.synth.layout`: a room with furniture around the span's camera path;
-- :mod:`~paper_repro.synth.textures`: procedural or photo textures with baked lighting, as mip pyramids;
+- :mod:`~paper_repro.synth.textures`: procedural or photo textures with baked lighting, as mip pyramids, the
+  photos from the texture pool of the sequence's role (:mod:`paper_repro.texture_pools`);
 - :mod:`~paper_repro.synth.scene`: the :class:`Scene` the two make, drawn from the seed;
 - :mod:`~paper_repro.synth.render`: exact ideal depth and colour through a pinhole camera;
 - :mod:`~paper_repro.synth.sensor`: the Kinect-like sensor model;
@@ -28,6 +29,7 @@ from paper_repro.synth.plan import FramePlan, SynthError, plan_frames
 from paper_repro.synth.scene import Scene, build_scene, scene_for
 from paper_repro.synth.textures import TexturePhotos, load_texture_photos
 from paper_repro.synth.writer import RENDERER_VERSION, SynthResult, synthesize_sequence
+from paper_repro.texture_pools import load_texture_pool, load_texture_pools
 
 __all__ = [
     "RENDERER_VERSION",
@@ -40,6 +42,8 @@ __all__ = [
     "build_scene",
     "frame_file",
     "load_texture_photos",
+    "load_texture_pool",
+    "load_texture_pools",
     "plan_frames",
     "render_benchmark",
     "render_frame_pngs",

@@ -1,9 +1,10 @@
-"""Every synthetic sequence an experiment lists (``synth.sequences``), each with its own seed."""
+"""Every synthetic sequence an experiment lists (``synth.sequences``), each with its own seed and its role's
+texture pool."""
 
 from __future__ import annotations
 
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -21,23 +22,31 @@ def sequence_seed(seed: int, name: str) -> int:
 
 def synthesize_experiment(
     config: SynthConfig,
-    photos: TexturePhotos,
+    photos: Mapping[str, TexturePhotos] | TexturePhotos,
     *,
     force: bool = False,
     report: Callable[[str, SynthResult], None] | None = None,
 ) -> list[SynthResult]:
     """Render every entry of ``config.sequences`` into ``config.root/<name>/`` (seed per name, see
-    :func:`sequence_seed`); ``report(name, result)`` is called after each."""
+    :func:`sequence_seed`), its room textured from the pool of its role (``photos[entry.role]``, from
+    :func:`paper_repro.texture_pools.load_texture_pools`; one :class:`TexturePhotos` textures every room);
+    ``report(name, result)`` is called after each."""
     if not config.sequences:
         raise SynthError("the experiment lists no synthetic sequences (synth.sequences is empty)")
     results = []
     for entry in config.sequences:
+        if isinstance(photos, TexturePhotos):
+            pool = photos
+        elif entry.role in photos:
+            pool = photos[entry.role]
+        else:
+            raise SynthError(f"synth.sequences {entry.name!r}: no texture pool for its role {entry.role!r}")
         result = synthesize_sequence(
             entry.trajectory,
             Path(config.root) / entry.name,
             entry.camera,
             config,
-            photos,
+            pool,
             start_s=entry.start_s,
             duration_s=entry.duration_s,
             seed=sequence_seed(config.seed, entry.name),

@@ -1,11 +1,11 @@
-"""Face textures: procedural indoor materials or crops of real TUM colour frames, lit by ceiling lamps, as mip pyramids.
+"""Face textures: procedural indoor materials or crops of texture-pool images, lit by ceiling lamps, as mip pyramids.
 
-Pure and seeded, apart from :func:`load_texture_photos`, which reads the photos.
+Pure and seeded, apart from :func:`load_texture_photos`, which reads a folder of TUM colour frames. The pools of
+images that texture training, validation and test rooms are :mod:`paper_repro.texture_pools`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -13,21 +13,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from paper_repro.texture_pools import TexturePhotos
 from paper_repro.tum.images import load_rgb
 
 MAX_TEXTURE_PX = 2048  # the longest side of a face texture; larger faces get coarser texels
 
 
-@dataclasses.dataclass(frozen=True)
-class TexturePhotos:
-    """Real colour frames used as textures: ``names`` relative to the folder searched, (H, W, 3) uint8 RGB."""
-
-    names: tuple[str, ...]
-    images: tuple[np.ndarray, ...]
-
-
 def load_texture_photos(root: str | os.PathLike) -> TexturePhotos:
-    """Every ``<root>/*/rgb/*.png``, sorted by name (the order feeds the seeded draws)."""
+    """Every ``<root>/*/rgb/*.png``, sorted by name (the order feeds the seeded draws), outside any pool (tools and
+    tests; experiments texture their rooms from :func:`paper_repro.texture_pools.load_texture_pools`)."""
     root = Path(root)
     paths = sorted(root.glob("*/rgb/*.png"))
     return TexturePhotos(tuple(p.relative_to(root).as_posix() for p in paths), tuple(load_rgb(p) for p in paths))
@@ -108,7 +102,7 @@ def _procedural(rng: np.random.Generator, rows: int, cols: int, texel_m: float) 
 def _photo_texture(
     rng: np.random.Generator, photos: Sequence[np.ndarray], rows: int, cols: int, texel_m: float, tile_m: float
 ) -> np.ndarray:
-    """(rows, cols, 3) float32: a random crop of a TUM frame, colour-jittered, mirror-tiled at ``tile_m`` wide."""
+    """(rows, cols, 3) float32: a random crop of a pool image, colour-jittered, mirror-tiled at ``tile_m`` wide."""
     photo = photos[int(rng.integers(len(photos)))]
     h, w = photo.shape[:2]
     scale = rng.uniform(0.5, 1.0)

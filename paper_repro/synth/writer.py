@@ -8,7 +8,7 @@ sensor model (:mod:`~paper_repro.synth.frames`) and writes, in TUM's layout::
     depth/<stamp>.png   640x480 uint16, 5000 per metre, 0 = no measurement
     rgb.txt depth.txt   TUM frame lists
     groundtruth.txt     the input trajectory's rows over the rendered span
-    synth.json          camera intrinsics, seed, source, span, renderer config, scene summary
+    synth.json          camera intrinsics, seed, source, span, renderer config, texture pool, scene summary
 
 The folder is written under a temporary name and renamed when complete, so an interrupted run leaves
 nothing that looks finished. An existing folder whose ``synth.json`` records the same parameters is
@@ -99,7 +99,7 @@ def _parameters(
         "png_compression": config.png_compression,
         "scene": config_to_dict(config.scene),
         "sensor": config_to_dict(config.sensor),
-        "textures": list(photos.names),
+        "texture_pool": photos.describe(),  # the pool's name and its images' ids and pixel sha256
     }
 
 
@@ -162,9 +162,13 @@ def synthesize_sequence(
     rate_hz = config.rate_hz if rate_hz is None else float(rate_hz)
     seed = config.seed if seed is None else int(seed)
     if config.scene.photo_fraction > 0 and not photos.images:
+        where = (
+            f"synth.texture_pools.{photos.pool} is empty; list images in it (e.g. 'skimage:astronaut')"
+            if photos.pool
+            else f"expected TUM colour frames at {config.textures}/*/rgb/*.png (synth.textures)"
+        )
         raise SynthError(
-            f"no texture photos: expected TUM colour frames at {config.textures}/*/rgb/*.png (synth.textures), "
-            "or set synth.scene.photo_fraction = 0 for procedural textures only"
+            f"no texture photos: {where}, or set synth.scene.photo_fraction = 0 for procedural textures only"
         )
     trajectory = read_groundtruth(trajectory_path)
     params = _parameters(trajectory_path, camera, start_s, duration_s, rate_hz, seed, config, photos)
@@ -266,6 +270,7 @@ def _synthesize_locked(
             "n_frames": len(plan),
             "span_s": [round(float(plan.rgb_stamps_s[0]), 6), round(float(plan.depth_stamps_s[-1]), 6)],
             "scene": scene.describe(),
+            "texture_pool": {"name": photos.pool or None, "images": list(photos.names)},
         }
         # Written last: a folder with synth.json is complete.
         atomic_write_text(tmp / SYNTH_METADATA, json.dumps(metadata, indent=1) + "\n")
