@@ -88,8 +88,10 @@ calibrate: $(STAMP)  ## gains of the networks of calibrate.modalities fitted on 
 predict: $(STAMP)  ## trajectories of every trained network on the test sequences -> results/$(EXP)/trajectories/
 	$(CLI) predict --experiment $(CONFIG)
 
-baselines: $(STAMP)  ## OpenCV RGB-D odometry and zero-motion trajectories on the test sequences
+baselines: $(STAMP)  ## the classical baselines (OpenCV RGB-D odometry, flow-depth least squares with and without the gyro gate) and zero motion on the test sequences
 	$(CLI) baseline opencv --experiment $(CONFIG)
+	$(CLI) baseline flow_depth --experiment $(CONFIG)
+	$(CLI) baseline flow_depth_gyro --experiment $(CONFIG)
 	$(CLI) baseline zero --experiment $(CONFIG)
 
 # --- reports ------------------------------------------------------------------------------------------

@@ -147,8 +147,15 @@ def _entry(method, seed, ate):
 
 
 def test_table2_shows_calibrated_columns_only_where_metrics_have_them():
-    raw = [_entry("fused", 0, 0.3), _entry("fused", 1, 0.5), _entry("zero", None, 0.9)]
+    from paper_repro.config import load_experiment
+    from paper_repro.methods import config_mapping, methods_record
+
+    from .conftest import REPO
+
+    paper = config_mapping(load_experiment(REPO / "experiments" / "paper.toml"))  # the paper's networks
+    raw = [_entry("fused", 0, 0.3), _entry("fused", 1, 0.5), _entry("rgbd", 0, 0.4), _entry("zero", None, 0.9)]
     record = {"version": 1, "experiment": "x", "data_source": "synthetic", "max_diff_s": 0.02, "entries": raw}
+    record["methods"] = methods_record(["fused", "rgbd", "zero", "fused_cal"], paper)
     md = render_markdown(record, build_rows(record), "m.json")
     assert "gains fitted on validation" not in md and "fused_cal_median_m" not in render_csv(build_rows(record))
     record["entries"] = [*raw, _entry("fused_cal", 0, 0.1), _entry("fused_cal", 1, 0.2)]
@@ -156,11 +163,10 @@ def test_table2_shows_calibrated_columns_only_where_metrics_have_them():
     md = render_markdown(record, rows, "m.json")
     head = next(line for line in md.splitlines() if line.startswith("| Sequence"))
     titles = [c.strip() for c in head.strip("|").split("|")]
-    # after the five learned columns, before the baselines
-    assert (
-        titles.index("RGB-D + IMU (fused), gains fitted on validation (measured)")
-        == titles.index("RGB-D (measured)") + 1
-    )
+    # a deviation variant: after the learned columns, before the baselines
+    cal = titles.index("RGB-D + IMU (fused), gains fitted on validation (deviation)")
+    assert cal == titles.index("RGB-D (learned)") + 1 and cal + 1 == titles.index("Zero motion (no estimate)")
     assert "0.150 [0.100–0.200]" in md and "never the test ones" in md
-    assert "RGB-D + IMU (fused), gains fitted on validation (0.150 m)" in md  # the ranking names it best
+    # the ranking of the learned networks leaves it out: it is not the paper's network
+    assert "RGB-D + IMU (fused) (0.400 m)" in md and "gains fitted on validation (0.150 m)" not in md
     assert "fused_cal_median_m" in render_csv(rows)

@@ -303,7 +303,26 @@ def test_metrics_json_entries_are_the_files_metrics(tmp_path, tum, rng):
     other[:, :3, 3] += rng.normal(0, 0.02, (len(gt), 3)) * np.array([1.0, 0.0, 0.0])
     _write_tum(folder / "zero.txt", stamps, other)
     record = json.loads(evaluate_all(cfg).read_text())
-    assert set(record) == {"version", "experiment", "data_source", "config", "max_diff_s", "deviations", "entries"}
+    assert set(record) == {
+        "version",
+        "experiment",
+        "data_source",
+        "config",
+        "max_diff_s",
+        "deviations",
+        "methods",
+        "entries",
+    }
+    # what each method is: the base profile's fused network is the paper's; zero motion a baseline
+    assert (
+        record["methods"]["fused"]["group"].startswith("learned")
+        and record["methods"]["fused"]["classical_inputs"] == []
+    )
+    assert record["methods"]["zero"] == {
+        "title": "Zero motion (no estimate)",
+        "group": "classical baselines",
+        "classical_inputs": [],
+    }
     assert record["version"] == 1 and record["experiment"] == "wiring" and record["data_source"] == "tum"
     assert record["max_diff_s"] == 0.03 and record["config"] == str(results / "wiring" / "config.toml")
     gt_rows = [line for line in (seq / "groundtruth.txt").read_text().splitlines() if not line.startswith("#")]

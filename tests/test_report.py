@@ -33,12 +33,24 @@ def _entry(split, sequence, method, seed, ate, source="tum"):
     }
 
 
-def _record(entries):
+def _paper_networks() -> dict:
+    from paper_repro.config import load_experiment
+    from paper_repro.methods import config_mapping
+
+    return config_mapping(load_experiment(REPO / "experiments" / "paper.toml"))
+
+
+def _record(entries, config: dict | None = None):
+    """A metrics.json record of ``entries`` whose networks are those of ``config`` (default: the paper's)."""
+    from paper_repro.methods import methods_record
+
+    methods = dict.fromkeys(e["method"] for e in entries)
     return {
         "version": 1,
         "experiment": "x",
         "data_source": entries[0]["data_source"],
         "max_diff_s": 0.02,
+        "methods": methods_record(methods, _paper_networks() if config is None else config),
         "entries": entries,
     }
 
@@ -59,7 +71,7 @@ def test_table2_medians_over_seeds_and_quoted_columns():
     assert rows[0]["rgb"] is None
     md = render_markdown(record, rows, "results/x/metrics.json")
     assert "| fr1/room (TUM, split fr1) | 0.043 | 0.087 | 0.047 | 0.056 | 0.200 [0.100–0.300] |" in md
-    assert "(quoted [q1])" in md and "(measured)" in md and "0.053 m on fr1/room" in md
+    assert "(quoted [q1])" in md and "RGB-D + IMU (fused) (learned)" in md and "0.053 m on fr1/room" in md
     table = list(csv.DictReader(io.StringIO(render_csv(rows))))
     assert table[0]["fused_median_m"] == "0.200000" and table[0]["fused_n"] == "3"
     assert table[0]["quoted_dvo_slam_m"] == "0.043"
@@ -265,6 +277,8 @@ def test_table2_of_the_committed_results_regenerates_byte_for_byte(tmp_path, mon
     results = REPO / "results" / experiment
     if not (results / "metrics.json").is_file():
         pytest.skip(f"no committed results/{experiment}")
+    if "methods" not in json.loads((results / "metrics.json").read_text()):
+        pytest.skip(f"results/{experiment} predates the honest columns (metrics.json without 'methods'): regenerate")
     monkeypatch.chdir(REPO)  # the committed tables name metrics.json by its path relative to the repository
     for path in write_table2(Path("results") / experiment / "metrics.json", tmp_path):
         assert path.read_bytes() == (results / path.name).read_bytes(), path.name
@@ -274,9 +288,10 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
     import dataclasses
 
     from paper_repro.config import load_experiment, method_deviations
+    from paper_repro.config.deviations import DEVIATIONS, paper_profile
 
     paper = load_experiment(REPO / "experiments" / "paper.toml")
-    assert method_deviations(paper) == []
+    assert method_deviations(paper) == [] and method_deviations(paper_profile()) == []
     flow = dataclasses.replace(
         paper,
         data=dataclasses.replace(paper.data, rgb_input="flow"),
@@ -285,17 +300,28 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
     deviations = method_deviations(flow)
     assert [d.split(" = ")[0] for d in deviations] == ["data.rgb_input", "train.fused_init"]
     assert deviations[0].startswith('data.rgb_input = "flow": ') and "optical flow" in deviations[0]
+    # The study's learned networks: the scale and the training recipe, every one named; no classical input left
     study = load_experiment(REPO / "experiments" / "study.toml")
-    study_deviations = [d.split(" = ")[0] for d in method_deviations(study)]
-    assert study_deviations == [
-        "data.rgb_input",
-        "train.fused_init",
-        "model.motion_prior",
-        "model.prior_gyro_gate_deg",
-        "train.checkpoint_start",
-    ]
-    assert "train.checkpoint_start = true: " in method_deviations(study)[-1]
-    assert method_deviations(study)[3].startswith("model.prior_gyro_gate_deg = 4: the fused network's prior")
+    keys = [d.split(" = ")[0] for d in method_deviations(study)]
+    for key in (
+        "data.image_height x data.image_width",
+        "model.rgb_layers",
+        "train.epochs",
+        "train.checkpoint",
+        "train.augment",
+        "train.window_stride",
+        "calibrate.modalities",
+    ):
+        assert key in keys, key
+    assert not {"data.rgb_input", "model.motion_prior", "model.prior_gyro_gate_deg", "train.fused_init"} & set(keys)
+    lines = dict(d.split(": ", 1) for d in method_deviations(study))
+    assert "not the paper's 448x640" in lines["data.image_height x data.image_width = 64x96"]
+    assert "not the paper's 200" in lines["train.epochs = 8"]
+    assert "train.window_stride = 2, fr3 = 4" in lines
+    # every entry names its setting once; a pretrained encoder is one of them
+    assert len({d.key for d in DEVIATIONS}) == len(DEVIATIONS) and "train.pretrained_encoders" in {
+        d.key for d in DEVIATIONS
+    }
     entries = [_entry("s", "synth_fr2_desk", "fused", 0, 0.2, "synthetic")]
     rows = build_rows(_record(entries))
     plain = render_markdown(_record(entries), rows, "m.json")

@@ -152,8 +152,18 @@ def _run_unseen(args: argparse.Namespace) -> int:
 
 
 def add_baseline(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("baseline", help="baseline trajectories: OpenCV RGB-D odometry or zero motion")
-    p.add_argument("name", choices=("opencv", "zero"), help="which baseline")
+    from paper_repro.methods import BASELINE_DESCRIPTIONS, BASELINES
+
+    p = sub.add_parser(
+        "baseline",
+        help="classical baseline trajectories (no learning): OpenCV RGB-D odometry, flow-depth least squares "
+        "with or without the gyro gate, or zero motion",
+    )
+    p.add_argument(
+        "name",
+        choices=BASELINES,
+        help="which baseline: " + "; ".join(f"{n}: {BASELINE_DESCRIPTIONS[n]}" for n in BASELINES),
+    )
     add_experiment_args(p)
     p.add_argument("--split", action="append", help="split name (repeatable; default: every split)")
     p.add_argument("--sequence", action="append", help="test sequence (repeatable; default: the split's test set)")

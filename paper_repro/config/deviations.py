@@ -1,59 +1,205 @@
-"""The paper's method choices an experiment departs from, in words, for the reports (Table II's header).
+"""The paper's method choices an experiment departs from, in words, for the reports (Table II's header, csv, tex).
 
-Each selectable deviation (REPRODUCE.md section 7) is a config choice whose schema default is the paper's:
-the RGB input, where fusion happens, where the fused network starts, pairs of frames further apart, a motion prior
-the networks correct, the gyro gate on it, and keeping a network's start.
+Every setting of the learned networks that differs from the paper's profile (``experiments/base.toml``: the paper's
+values, and its own choices where the paper is silent) is one line of :data:`DEVIATIONS`: the scale (resolution,
+CNN widths, LSTM sizes), the training (epochs, batch, window and its stride, the checkpoint rule, augmentation,
+pretrained encoders), calibration, and the selectable deviations of REPRODUCE.md section 7 (the RGB input, where
+fusion happens, where the fused network starts, pairs of frames further apart, a motion prior the networks correct,
+the gyro gate on it, keeping a network's start). A new deviation is one more entry there.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
-from paper_repro.config.schema import AugmentConfig, DataConfig, ExperimentConfig, ModelConfig, TrainConfig
+from paper_repro.config.schema import ExperimentConfig
 
-# (section, field) -> what the deviation does, told to a reader of Table II
-_DESCRIPTIONS = {
-    ("data", "rgb_input"): "the RGB network sees the optical flow of each frame pair, not the two frames",
-    ("model", "rgbd_fusion"): "RGB and depth are stacked into one CNN, not joined after two",
-    ("train", "fused_init"): "the fused network starts as the trained RGB-D network, not from the single encoders",
-    ("augment", "frame_steps"): "training pairs also span frames further apart than consecutive",
-    ("model", "motion_prior"): (
+PAPER_PROFILE = Path(__file__).resolve().parents[2] / "experiments" / "base.toml"
+
+
+class Shown(str):
+    """A value shown as it is (not quoted as a TOML string)."""
+
+
+def _layers(layers) -> Any:
+    return Shown(str([layer.channels for layer in layers]))
+
+
+def _stride(c: ExperimentConfig) -> Any:
+    splits = {n: s.window_stride for n, s in c.splits.items() if s.window_stride}
+    return Shown(f"{c.train.window_stride}" + "".join(f", {n} = {v}" for n, v in splits.items()))
+
+
+def _augment(c: ExperimentConfig) -> Any:
+    a = c.train.augment
+    names = ("flip_prob", "reverse_prob", "brightness", "contrast", "color", "noise_sigma")
+    return Shown(", ".join(f"{n} {getattr(a, n):g}" for n in names if getattr(a, n)) or "none")
+
+
+@dataclasses.dataclass(frozen=True)
+class Deviation:
+    key: str  # the setting(s), as a reader finds them in the config
+    value: Callable[[ExperimentConfig], Any]  # its value in an experiment; the paper profile's is the reference
+    text: str  # what it means; "{paper}" is the paper profile's value
+
+
+# One entry per setting of the learned networks a reader of Table II must know differs from the paper's.
+DEVIATIONS: tuple[Deviation, ...] = (
+    Deviation(
+        "data.image_height x data.image_width",
+        lambda c: Shown(f"{c.data.image_height}x{c.data.image_width}"),
+        "the networks' frames (height x width), not the paper's {paper}",
+    ),
+    Deviation(
+        "model.rgb_layers",
+        lambda c: _layers(c.model.rgb_layers),
+        "the RGB CNN's channels per layer, not Table I's {paper}",
+    ),
+    Deviation(
+        "model.depth_layers",
+        lambda c: _layers(c.model.depth_layers),
+        "the depth CNN's channels per layer, not the paper profile's {paper}",
+    ),
+    Deviation(
+        "model.feature_reduction",
+        lambda c: c.model.feature_reduction,
+        "conv6 reduced this way into the LSTM, not {paper} (DeepVO's)",
+    ),
+    Deviation(
+        "model.batch_norm",
+        lambda c: c.model.batch_norm,
+        "batch normalisation after each convolution: not the paper's {paper}",
+    ),
+    Deviation(
+        "model.imu_lstm_units x layers",
+        lambda c: Shown(f"{c.model.imu_lstm_units}x{c.model.imu_lstm_layers}"),
+        "the IMU LSTM, not the paper profile's {paper} (the paper gives no size)",
+    ),
+    Deviation(
+        "model.pose_lstm_units x layers",
+        lambda c: Shown(f"{c.model.pose_lstm_units}x{c.model.pose_lstm_layers}"),
+        "the pose LSTM, not DeepVO's {paper} (the paper gives no size)",
+    ),
+    Deviation("model.dropout", lambda c: c.model.dropout, "dropout rate, not DeepVO's {paper}"),
+    Deviation("train.epochs", lambda c: c.train.epochs, "training epochs, not the paper's {paper}"),
+    Deviation(
+        "train.modality_epochs",
+        lambda c: Shown("{ " + ", ".join(f"{k} = {v}" for k, v in c.train.modality_epochs.items()) + " }"),
+        "per-network epochs where they differ from train.epochs",
+    ),
+    Deviation("train.learning_rate", lambda c: c.train.learning_rate, "Adam's learning rate, not the paper's {paper}"),
+    Deviation(
+        "train.batch_size",
+        lambda c: c.train.batch_size,
+        "windows per batch, not the paper profile's {paper} (the paper is silent)",
+    ),
+    Deviation(
+        "train.window",
+        lambda c: c.train.window,
+        "frame pairs per training window, not the paper profile's {paper} (the paper is silent)",
+    ),
+    Deviation(
+        "train.window_stride",
+        _stride,
+        "training windows start this many pairs apart (per split where set), not every {paper}",
+    ),
+    Deviation(
+        "train.rotation_weight",
+        lambda c: c.train.rotation_weight,
+        "the rotation term's weight in the loss, not the paper profile's {paper} (the paper is silent)",
+    ),
+    Deviation(
+        "train.checkpoint",
+        lambda c: c.train.checkpoint,
+        "the checkpoint of least validation loss is kept, not the last epoch's (the paper trains its epochs through)",
+    ),
+    Deviation(
+        "train.checkpoint_start",
+        lambda c: c.train.checkpoint_start,
+        "a network started from trained ones keeps its starting weights unless training lowers its validation ATE",
+    ),
+    Deviation(
+        "train.augment",
+        _augment,
+        "training-time augmentation (mirror, time reversal, photometric; the paper mentions {paper})",
+    ),
+    Deviation(
+        "train.augment.frame_steps",
+        lambda c: c.train.augment.frame_steps,
+        "training pairs also span frames further apart than consecutive",
+    ),
+    Deviation(
+        "train.pretrained_encoders",
+        lambda c: getattr(c.train, "pretrained_encoders", ()),
+        "these encoders start from pretrained weights (paper-repro pretrain), not random ones",
+    ),
+    Deviation(
+        "calibrate.modalities",
+        lambda c: c.calibrate.modalities,
+        "these networks' per-pair motion is also divided by gains fitted on validation "
+        "(the _cal columns, beside the raw ones)",
+    ),
+    Deviation(
+        "data.rgb_input",
+        lambda c: c.data.rgb_input,
+        "the RGB network sees the optical flow of each frame pair, not the two frames",
+    ),
+    Deviation(
+        "model.rgbd_fusion",
+        lambda c: c.model.rgbd_fusion,
+        "RGB and depth are stacked into one CNN, not joined after two",
+    ),
+    Deviation(
+        "train.fused_init",
+        lambda c: c.train.fused_init,
+        "the fused network starts as the trained RGB-D network, not from the single encoders",
+    ),
+    Deviation(
+        "model.motion_prior",
+        lambda c: c.model.motion_prior,
         "the RGB-D and fused networks correct each pair's least-squares motion from its flow and depth, "
-        "not predict the whole motion"
+        "not predict the whole motion",
     ),
-    ("model", "prior_gyro_gate_deg"): (
+    Deviation(
+        "model.prior_gyro_gate_deg",
+        lambda c: c.model.prior_gyro_gate_deg if c.model.motion_prior != "none" else 0.0,
         "the fused network's prior is checked against the gyro: a pair whose prior turns more than this many "
-        "degrees from the gyro's rotation takes the gyro's rotation and its neighbours' translation"
+        "degrees from the gyro's rotation takes the gyro's rotation and its neighbours' translation",
     ),
-    ("train", "checkpoint_start"): (
-        "a network started from trained ones keeps its starting weights unless training lowers its validation ATE"
-    ),
-}
-_SCHEMAS = {"data": DataConfig, "model": ModelConfig, "train": TrainConfig, "augment": AugmentConfig}
+)
 
 
-def _paper_value(section: str, name: str):
-    field = next(f for f in dataclasses.fields(_SCHEMAS[section]) if f.name == name)
-    return field.default
+@functools.lru_cache(maxsize=1)
+def paper_profile() -> ExperimentConfig:
+    """The paper's profile, every deviation's reference (``experiments/base.toml``)."""
+    from paper_repro.config.loader import load_experiment
+
+    return load_experiment(PAPER_PROFILE)
 
 
-def _value(cfg: ExperimentConfig, section: str, name: str):
-    holder = cfg.train.augment if section == "augment" else getattr(cfg, section)
-    return getattr(holder, name)
+def _shown(value) -> str:
+    if isinstance(value, Shown):
+        return str(value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int | float):
+        return f"{value:g}"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return str(list(value))
 
 
 def method_deviations(cfg: ExperimentConfig) -> list[str]:
-    """One line per paper method choice ``cfg`` departs from: the setting, its value, and what it does."""
+    """One line per setting of the learned networks where ``cfg`` departs from the paper's profile: the setting,
+    its value, and what it does (:data:`DEVIATIONS`)."""
+    paper = paper_profile()
     lines = []
-    for (section, name), text in _DESCRIPTIONS.items():
-        value, paper = _value(cfg, section, name), _paper_value(section, name)
-        if value != paper:
-            key = f"train.augment.{name}" if section == "augment" else f"{section}.{name}"
-            if isinstance(value, bool):
-                shown = str(value).lower()
-            elif isinstance(value, int | float):
-                shown = f"{value:g}"
-            else:
-                shown = f'"{value}"' if isinstance(value, str) else str(list(value))
-            lines.append(f"{key} = {shown}: {text}")
+    for d in DEVIATIONS:
+        value, reference = d.value(cfg), d.value(paper)
+        if value != reference:
+            lines.append(f"{d.key} = {_shown(value)}: {d.text.format(paper=_shown(reference))}")
     return lines

@@ -284,6 +284,26 @@ class PredictConfig:
 @dataclasses.dataclass(frozen=True)
 class BaselineConfig:
     opencv_rate_hz: float  # frame rate of the OpenCV odometry baseline (10 = the networks' frames; 30 = all)
+    # The classical flow-depth baselines (paper_repro.baselines, "flow_depth" and "flow_depth_gyro"; no learning):
+    # DIS optical flow of each 10 Hz pair on the full frames (flow_* as data.flow_*), resized to
+    # flow_depth_image_height x flow_depth_image_width, each pair's motion solved from it and the first frame's depth
+    # by least squares (prior_* as model.prior_*: paper_repro.data.prior, paper_repro.data.flow.warp_refined_flow);
+    # "flow_depth_gyro" then puts each pair through the gyro gate at gyro_gate_deg (paper_repro.data.gyro_gate).
+    # Resolved configs written before the keys existed load with these defaults (base.toml's).
+    flow_depth_image_height: int = 64
+    flow_depth_image_width: int = 96
+    flow_preset: FlowPreset = "medium"
+    flow_finest_scale: int | None = None
+    flow_gradient_iterations: int | None = None
+    flow_refinement_iterations: int | None = None
+    prior_min_depth_m: float = 0.1
+    prior_border_px: int = 3
+    prior_reweights: int = 3
+    prior_residual_floor_px: float = 0.3
+    prior_iterations: int = 16
+    prior_warps: int = 1
+    prior_warp_finest_scale: int | None = None
+    gyro_gate_deg: float = 4.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -304,6 +324,9 @@ class Figure5Config:
 @dataclasses.dataclass(frozen=True)
 class CheckConfig:
     opencv_max_ate_m: float  # reproduce-check: the OpenCV baseline's ATE must stay below this
+    # Whether the fused network's ATE (median over seeds) must be below zero motion's on every synthetic test
+    # sequence (a failure if not); false: the comparison is reported as a line only.
+    require_fused_below_zero: bool = False
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,6 +17,7 @@ from paper_repro.calibration import calibrated_trajectory, read_model_calibratio
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.memory import release_memory
+from paper_repro.methods import network_description, read_network_config
 from paper_repro.modalities import MODALITIES, check_modality
 from paper_repro.models import OdometryModel  # importing paper_repro.models registers its layers for load_model
 from paper_repro.paths import calibrated_method, method_name, trajectory_dir
@@ -81,6 +82,8 @@ def predict(
     model_sha = sha256_file(mp)
     source_lines = [f"data source {cfg.data.source}", f"inference dtype policy {policy}"]
     of = f"of {sequence} by the {modality} network (seed {seed}), experiment {cfg.name}"
+    what = network_description(modality, read_network_config(model_config_path(mp)))
+    source_lines = [what, *source_lines]
     write_prediction(path, prediction, [f"estimated trajectory {of}", f"model {mp} sha256 {model_sha}", *source_lines])
     print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
     if modality in cfg.calibrate.modalities:
@@ -232,6 +235,7 @@ def run_odometry(
     header = [
         f"estimated trajectory of {folder} by the {model.modality} network {model_file}",
         f"model sha256 {model_sha}, config {config_file}",
+        network_description(model.modality, read_network_config(config_file)),
         f"inference dtype policy {policy}",
     ]
     if calibrated:

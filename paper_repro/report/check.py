@@ -7,14 +7,19 @@ recomputable from the files it names, and the learned result beats the trivial o
    trajectory exist and parse;
 2. every metrics.json entry agrees with the ATE recomputed from its trajectory and ground truth files,
    whose sha256 must match;
-3. on every synthetic test sequence the fused network's ATE (median over seeds) is below zero motion's;
-4. the OpenCV baseline's ATE is under ``check.opencv_max_ate_m`` (a bound justified in the config).
+3. the fused network's ATE (median over seeds) against zero motion's on every synthetic test sequence: a failure
+   where it is not below only if ``check.require_fused_below_zero`` (a report line otherwise);
+4. the OpenCV baseline's ATE is under ``check.opencv_max_ate_m`` (a bound justified in the config);
+5. honest columns (:func:`check_network_columns`): every network Table II shows as learned has no classical
+   input in the config beside it (:func:`paper_repro.methods.is_pure_network`), the seeds of each learned
+   column give different trajectories, and the fused network's differ from the RGB-D network's of the same seed.
 
 Both first check the splits (:func:`check_splits`: no test trajectory trains or validates) and, for synthetic data,
 the texture pools (:func:`check_pools`: disjoint, no frame of a test sequence).
 
 ``check_committed`` (on a fresh clone, no data needed): the committed ``results/<experiment>/metrics.json``
-is recomputable from the committed trajectory files and the ground-truth rows it names in ``../shared``.
+is recomputable from the committed trajectory files and the ground-truth rows it names in ``../shared``, and
+checks 3-5 hold for it.
 Each check prints one line; any failure raises :class:`CheckFailed`.
 """
 
@@ -32,11 +37,12 @@ from paper_repro.calibration import calibration_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import ConfigError, PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.methods import GROUP_LEARNED, LEARNED_TITLES, classical_inputs, read_network_config
 from paper_repro.motion import motion_path, motion_trajectory
-from paper_repro.paths import method_modality, results_dir, shipped_run_dir, weights_dir
+from paper_repro.paths import method_modality, results_dir, run_dir, shipped_run_dir, weights_dir
 from paper_repro.report.metrics import rows_between, rows_sha256
 from paper_repro.report.record import read_metrics
-from paper_repro.report.table2 import build_rows, render_markdown
+from paper_repro.report.table2 import build_rows, method_info, render_markdown
 from paper_repro.texture_pools import TexturePoolError, check_texture_pools
 from paper_repro.tum.files import TIMESTAMP_FORMAT, Trajectory, read_data_lines, read_groundtruth, read_trajectory
 from paper_repro.weights import verify_manifest
@@ -83,13 +89,134 @@ def check_claims(cfg: ExperimentConfig, record: dict) -> None:
         if fused is None or zero is None or opencv is None:
             raise CheckFailed(f"{split}/{sequence}: metrics.json lacks fused, zero or opencv")
         if record["data_source"] == "synthetic":
-            require(
-                fused < zero, f"{split}/{sequence}: fused ATE {fused:.4f} m is not below zero motion's {zero:.4f} m"
-            )
-            _logger.info("ok: %s", f"{split}/{sequence}: fused ATE {fused:.4f} m < zero motion {zero:.4f} m")
+            below = fused < zero
+            text = f"fused ATE {fused:.4f} m {'<' if below else 'is not below'} zero motion's {zero:.4f} m"
+            if cfg.check.require_fused_below_zero:
+                require(below, f"{split}/{sequence}: {text} (check.require_fused_below_zero)")
+                _logger.info("ok: %s", f"{split}/{sequence}: {text}")
+            else:  # the paper's networks at a profile's size need not beat it: reported, not required
+                _logger.info("report: %s", f"{split}/{sequence}: {text} (not required: check.require_fused_below_zero)")
+        for name in ("flow_depth", "flow_depth_gyro"):
+            ate = _median_ate(entries, split, sequence, name)
+            if ate is not None:
+                _logger.info("report: %s", f"{split}/{sequence}: classical baseline {name} ATE {ate:.4f} m")
         bound = cfg.check.opencv_max_ate_m
         require(opencv < bound, f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m exceeds the bound {bound} m")
         _logger.info("ok: %s", f"{split}/{sequence}: OpenCV baseline ATE {opencv:.4f} m < bound {bound} m")
+
+
+# --------------------------------------------------------------------------------------------------------
+# Honest columns: a learned column is the paper's network, learned
+
+SAME_TRAJECTORY_TOL = 1e-6  # positions (m) and quaternion components closer than this everywhere: the same estimate
+
+
+def network_config_path(cfg: ExperimentConfig, record: dict, split: str, modality: str, seed: int) -> Path:
+    """The config of the network behind a trajectory: the ``config.toml`` beside the shipped model (where the
+    experiment ships weights), else beside the trained one, else the resolved experiment config metrics.json names."""
+    for folder in (shipped_run_dir(cfg, split, modality, seed), run_dir(cfg, split, modality, seed)):
+        if (folder / "config.toml").is_file():
+            return folder / "config.toml"
+    return Path(record.get("config") or results_dir(cfg) / "config.toml")
+
+
+def network_purity_problems(record: dict, configs: dict[tuple[str, str, int], tuple[Path, dict | None]]) -> list[str]:
+    """What is wrong with the learned columns' networks: one line per network run that Table II shows under a
+    learned name (:func:`paper_repro.report.table2.method_info`) whose config (``configs``: (split, modality, seed)
+    -> (path, parsed config or None)) feeds it a classical part, or cannot be read."""
+    info = method_info(record)
+    problems = []
+    for entry in record["entries"]:
+        method, seed = entry["method"], entry["seed"]
+        if seed is None or method not in LEARNED_TITLES or info[method]["group"] != GROUP_LEARNED:
+            continue
+        path, config = configs[(entry["split"], method, seed)]
+        where = f"{entry['split']}/{entry['sequence']}/{method}-seed{seed}"
+        if config is None:
+            problems.append(f"{where}: shown as learned, but its network config {path} cannot be read")
+            continue
+        parts = classical_inputs(config, method)
+        if parts:
+            problems.append(
+                f"{where}: shown as learned ({info[method]['title']}), but its network config {path} feeds it a "
+                f"classical part: {'; '.join(parts)}"
+            )
+    return problems
+
+
+def same_trajectory(a: Trajectory, b: Trajectory, tol: float = SAME_TRAJECTORY_TOL) -> bool:
+    """Whether two estimates are pose for pose the same (same stamps, positions and orientations within ``tol``)."""
+    if len(a) != len(b) or not np.array_equal(a.timestamps_s, b.timestamps_s):
+        return False
+    return bool(
+        np.abs(a.positions_xyz_m - b.positions_xyz_m).max(initial=0.0) <= tol
+        and np.abs(a.quats_xyzw - b.quats_xyzw).max(initial=0.0) <= tol
+    )
+
+
+def identical_learned_trajectories(record: dict, read=read_trajectory) -> list[str]:
+    """One line per pair of learned-column trajectories that are pose for pose the same: two seeds of one network
+    on one sequence, or the fused and the RGB-D network of one seed (a learned column that learned nothing of its
+    own). ``read``: path -> :class:`Trajectory`."""
+    info = method_info(record)
+    learned = [
+        e
+        for e in record["entries"]
+        if e["seed"] is not None and e["method"] in LEARNED_TITLES and info[e["method"]]["group"] == GROUP_LEARNED
+    ]
+    cache: dict[str, Trajectory] = {}
+
+    def traj(e: dict) -> Trajectory:
+        if e["trajectory"] not in cache:
+            cache[e["trajectory"]] = read(e["trajectory"])
+        return cache[e["trajectory"]]
+
+    problems = []
+    groups: dict[tuple, list[dict]] = {}
+    for e in learned:
+        groups.setdefault((e["split"], e["sequence"], e["method"]), []).append(e)
+    for (split, sequence, method), runs in groups.items():
+        for i, a in enumerate(runs):
+            for b in runs[i + 1 :]:
+                if same_trajectory(traj(a), traj(b)):
+                    problems.append(
+                        f"{split}/{sequence}: {method} seeds {a['seed']} and {b['seed']} give the same trajectory "
+                        "pose for pose (the network's own weights change nothing)"
+                    )
+    by_seed = {(e["split"], e["sequence"], e["method"], e["seed"]): e for e in learned}
+    for (split, sequence, method, seed), fused in by_seed.items():
+        rgbd = by_seed.get((split, sequence, "rgbd", seed))
+        if method == "fused" and rgbd is not None and same_trajectory(traj(fused), traj(rgbd)):
+            problems.append(
+                f"{split}/{sequence}: the fused and the RGB-D network of seed {seed} give the same trajectory pose "
+                "for pose (the IMU changes nothing)"
+            )
+    return problems
+
+
+def check_network_columns(cfg: ExperimentConfig, record: dict) -> None:
+    """Check 5 (module doc): the learned columns are the paper's networks, and learned. A network shown as a
+    deviation variant is reported, not failed."""
+    info = method_info(record)
+    configs = {}
+    for e in record["entries"]:
+        if e["seed"] is not None and e["method"] in LEARNED_TITLES:
+            key = (e["split"], e["method"], e["seed"])
+            if key not in configs:
+                path = network_config_path(cfg, record, *key)
+                configs[key] = (path, read_network_config(path))
+    problems = network_purity_problems(record, configs) + identical_learned_trajectories(record)
+    if problems:
+        raise CheckFailed(f"{len(problems)} learned-column problem(s); the first: {problems[0]}")
+    learned = sorted({m for m, i in info.items() if i["group"] == GROUP_LEARNED})
+    variants = sorted(i["title"] for m, i in info.items() if m in LEARNED_TITLES and i["group"] != GROUP_LEARNED)
+    _logger.info(
+        "ok: %s",
+        f"learned columns {', '.join(learned) or '(none)'}: the networks of all {len(configs)} runs read no classical "
+        "input (their config.toml), no two seeds and no fused/RGB-D pair of one seed give the same trajectory",
+    )
+    if variants:
+        _logger.info("report: %s", f"shown as deviation variants, not as learned: {'; '.join(variants)}")
 
 
 def _synthetic_rows(cfg: ExperimentConfig, name: str) -> set[str]:
@@ -226,3 +353,4 @@ def check_committed(cfg: ExperimentConfig) -> None:
         "trajectories and the ground truth rows in ../shared; table2.md is exactly the table it gives",
     )
     check_claims(cfg, record)
+    check_network_columns(cfg, record)

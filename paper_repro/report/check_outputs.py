@@ -1,4 +1,4 @@
-"""``check_experiment``: checks 1-4 of :mod:`paper_repro.report.check` on an experiment's outputs after a full run,
+"""``check_experiment``: checks 1-5 of :mod:`paper_repro.report.check` on an experiment's outputs after a full run,
 the artifacts included (OpenCV reads the figure, trimesh the point clouds).
 
 Apart from :mod:`~paper_repro.report.check` so that ``check --committed`` (a fresh clone, no data) loads
@@ -16,7 +16,14 @@ import trimesh
 
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.paths import results_dir
-from paper_repro.report.check import CheckFailed, check_claims, check_splits, recompute, require
+from paper_repro.report.check import (
+    CheckFailed,
+    check_claims,
+    check_network_columns,
+    check_splits,
+    recompute,
+    require,
+)
 from paper_repro.report.record import read_metrics
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 
@@ -28,7 +35,7 @@ def check_artifacts(out: Path, record: dict) -> None:
         require((out / name).is_file(), f"{out / name}: missing")
     require("Table II" in (out / "table2.md").read_text(), f"{out / 'table2.md'}: no Table II heading")
     with open(out / "table2.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))  # "#": the notes above
     require(len(rows) >= 1 and "fused_median_m" in rows[0], f"{out / 'table2.csv'}: expected rows with fused_median_m")
     require(r"\begin{tabular}" in (out / "table2.tex").read_text(), f"{out / 'table2.tex'}: no tabular")
     image = cv2.imread(str(out / "figure5.png"))
@@ -51,7 +58,7 @@ def check_artifacts(out: Path, record: dict) -> None:
 
 
 def check_experiment(cfg: ExperimentConfig) -> None:
-    """Checks 1-4 of the module docstring on the experiment's outputs under results/."""
+    """Checks 1-5 of the module docstring on the experiment's outputs under results/."""
     check_splits(cfg)
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
@@ -64,3 +71,4 @@ def check_experiment(cfg: ExperimentConfig) -> None:
         recompute(entry, groundtruths[path])
     _logger.info("ok: %s", f"all {len(record['entries'])} metrics.json entries recompute from their trajectory files")
     check_claims(cfg, record)
+    check_network_columns(cfg, record)

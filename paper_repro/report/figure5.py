@@ -19,6 +19,7 @@ from paper_repro.atomic import atomic_output_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import absolute_trajectory_error
+from paper_repro.methods import config_mapping, method_group, method_title
 from paper_repro.paths import method_name, results_dir, trajectory_dir
 from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.report.record import read_metrics
@@ -100,6 +101,9 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
     fig = plt.figure(figsize=(11, 4.6 * len(rows)))
     written = []
     rng = np.random.default_rng(fig_cfg.seed)
+    # What the figure shows, by the name Table II gives it: the paper's network only where it is exactly that
+    title = method_title(fig_cfg.method, config_mapping(cfg))
+    group = method_group(fig_cfg.method, config_mapping(cfg)).split(" (")[0]
     for k, (split, sequence) in enumerate(rows):
         seed = median_seed(cfg, split, sequence, fig_cfg.method)
         path = trajectory_dir(cfg, split, sequence) / f"{method_name(fig_cfg.method, seed)}.txt"
@@ -116,7 +120,7 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
         ply = out / "pointclouds" / f"{sequence}.ply"
         written.append(write_ply(ply, points, colours))
 
-        label = f"{sequence} ({cfg.data.source}), {fig_cfg.method} seed {seed}" + (
+        label = f"{sequence} ({cfg.data.source}), {title}, {group}, seed {seed}" + (
             f" (median of {len(cfg.train.seeds)} seeds)" if len(cfg.train.seeds) > 1 else ""
         )
         ax = fig.add_subplot(len(rows), 2, 2 * k + 1, projection="3d")
@@ -128,7 +132,7 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
             linewidth=1.2,
             label="ground truth",
         )
-        ax.plot(*e.T, color="tab:blue", linewidth=1.6, label=f"estimate ({fig_cfg.method})", zorder=5)
+        ax.plot(*e.T, color="tab:blue", linewidth=1.6, label=f"estimate: {title}", zorder=5)
         _set_equal_3d(ax, np.vstack([g, e]))
         ax.set_title(f"{label}\nATE RMSE {ate.ate_rmse_m:.3f} m over {ate.n_pairs} poses", fontsize=10)
         ax.set_xlabel("x (m)")

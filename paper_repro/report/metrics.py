@@ -1,7 +1,8 @@
 """``evaluate-all``: ATE and RPE of every trajectory file of an experiment -> ``results/<experiment>/metrics.json``.
 
 Trajectory files live at ``results/<experiment>/trajectories/<split>/<sequence>/<method>.txt``; a learned
-method is named ``<modality>-seed<k>``, a baseline by its name (``opencv``, ``zero``). Each entry records the
+method is named ``<modality>-seed<k>``, a baseline by its name (``opencv``, ``flow_depth``, ``flow_depth_gyro``,
+``zero``); ``methods`` records what each is (:func:`paper_repro.methods.methods_record`). Each entry records the
 data source (``tum`` or ``synthetic``), the trajectory file and its sha256, the ground truth used and its
 sha256, so every number can be traced to, and recomputed from, the files it came from. The record's version and
 reader are in :mod:`paper_repro.report.record`.
@@ -19,6 +20,7 @@ from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, method_deviations, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
+from paper_repro.methods import config_mapping, methods_record
 from paper_repro.paths import parse_method, results_dir, trajectory_dir
 from paper_repro.report.record import METRICS_VERSION
 from paper_repro.tum.files import read_data_lines, read_groundtruth, read_trajectory
@@ -109,6 +111,8 @@ def evaluate_all(cfg: ExperimentConfig) -> Path:
         "config": str(out / "config.toml"),
         "max_diff_s": cfg.evaluate.max_diff_s,
         "deviations": method_deviations(cfg),
+        # what each method is: its title, its Table II group and its network's classical parts (paper_repro.methods)
+        "methods": methods_record(dict.fromkeys(e["method"] for e in entries), config_mapping(cfg)),
         "entries": entries,
     }
     return atomic_write_text(out / "metrics.json", json.dumps(record, indent=2) + "\n")
