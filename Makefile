@@ -15,7 +15,7 @@ MIRROR ?=
 
 .DEFAULT_GOAL := help
 .PHONY: help venv test test-fast lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
-        fuse train calibrate predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
+        fuse train pretrain calibrate predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
         study study-report study-from-weights study-unseen generalisation curves budget export-weights rehearse
 
 help:  ## list the targets
@@ -65,10 +65,13 @@ data: $(STAMP)  ## the experiment's sequences (rendered if synthetic, downloaded
 model-summary: $(STAMP)  ## Table I as built and each model's parameter counts -> results/$(EXP)/model_summary.json
 	$(CLI) model-summary --experiment $(CONFIG) --json results/$(EXP)/model_summary.json
 
-train-rgb: $(STAMP)  ## train the RGB network of every split (runs/$(EXP)/<split>/rgb/seed<k>/)
+pretrain: $(STAMP)  ## pretrain the encoders of pretrain.modalities on exact optical flow -> pretrain.out_dir
+	$(CLI) pretrain --experiment $(CONFIG)
+
+train-rgb: $(STAMP) pretrain  ## train the RGB network of every split (runs/$(EXP)/<split>/rgb/seed<k>/)
 	$(CLI) train --experiment $(CONFIG) --modality rgb
 
-train-depth: $(STAMP)  ## train the depth network of every split
+train-depth: $(STAMP) pretrain  ## train the depth network of every split
 	$(CLI) train --experiment $(CONFIG) --modality depth
 
 train-imu: $(STAMP)  ## train the IMU network of every split
@@ -107,7 +110,7 @@ figure5: $(STAMP)  ## Figure 5 -> results/$(EXP)/figure5.{png,pdf} and pointclou
 check: $(STAMP)  ## the reproduction check of $(EXP): artifacts parse, metrics recompute, fused beats zero motion
 	$(CLI) check --experiment $(CONFIG)
 
-pipeline: data train calibrate predict baselines table2 figure5  ## everything, in order, for experiments/$(EXP).toml
+pipeline: data pretrain train calibrate predict baselines table2 figure5  ## everything, in order, for experiments/$(EXP).toml
 
 demo:  ## set-up included: the whole pipeline on the embedded default (synthetic data, CPU-sized networks)
 	@start=$$(date +%s); $(MAKE) --no-print-directory pipeline EXP=demo && \

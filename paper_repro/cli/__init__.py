@@ -42,7 +42,7 @@ from paper_repro.cli.report import (
     add_figure5,
     add_table2,
 )
-from paper_repro.cli.train import add_model_summary, add_train
+from paper_repro.cli.train import add_model_summary, add_pretrain, add_train
 from paper_repro.errors import PaperReproError
 from paper_repro.log import configure_logging
 from paper_repro.native_stderr import held_stderr
@@ -73,6 +73,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_evaluate,
     add_config,
     add_synth,
+    add_pretrain,
     add_train,
     add_predict,
     add_odometry,
@@ -127,6 +128,7 @@ def import_tensorflow_quietly() -> None:
 # The commands that build or run a network: TensorFlow is imported (quietly) before they start.
 TENSORFLOW_COMMANDS = frozenset(
     {
+        "pretrain",
         "train",
         "predict",
         "odometry",

@@ -33,6 +33,32 @@ def _run_train(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# pretrain
+
+
+def add_pretrain(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "pretrain",
+        help="pretrain the encoders of pretrain.modalities on the exact optical flow of the training sequences",
+        description="Writes <modality>_encoder.weights.h5 and a MANIFEST.sha256 into pretrain.out_dir; "
+        "train.pretrained_encoders starts the networks from them. Validation sequences only score; test "
+        "sequences are never read. Resumes after a kill.",
+    )
+    add_experiment_args(p)
+    p.add_argument("--modality", action="append", help="rgb | depth (default: pretrain.modalities)")
+    p.add_argument("--force", action="store_true", help="pretrain again even if the encoder is there")
+    p.set_defaults(run=_run_pretrain)
+
+
+def _run_pretrain(args: argparse.Namespace) -> int:
+    from paper_repro.pretrain.run import pretrain
+
+    cfg = load_config(args)
+    pretrain(cfg, args.modality, force=args.force)
+    return 0
+
+
+# --------------------------------------------------------------------------------------------------------
 # model-summary
 
 

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from paper_repro.config.loader import load_experiment
 from paper_repro.config.schema import ExperimentConfig
 
 PAPER_PROFILE = Path(__file__).resolve().parents[2] / "experiments" / "base.toml"
@@ -176,8 +177,6 @@ DEVIATIONS: tuple[Deviation, ...] = (
 @functools.lru_cache(maxsize=1)
 def paper_profile() -> ExperimentConfig:
     """The paper's profile, every deviation's reference (``experiments/base.toml``)."""
-    from paper_repro.config.loader import load_experiment
-
     return load_experiment(PAPER_PROFILE)
 
 

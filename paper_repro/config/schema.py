@@ -272,6 +272,36 @@ class TrainConfig:
     # starting weights are kept if their validation ATE is not above the best epoch's (training then never leaves
     # such a network worse on the validation trajectories than it started)
     checkpoint_start: bool = False
+    # Encoders of the single-modality networks started from ``paper-repro pretrain``'s weights (``pretrain.out_dir``;
+    # a deviation): "rgb", "depth". Empty (the paper): every network from random weights
+    pretrained_encoders: tuple[str, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class PretrainConfig:
+    """``paper-repro pretrain`` (paper_repro.pretrain): each listed encoder learns the exact optical flow of frame
+    pairs of the training sequences with a FlowNetS-style decoder, before any pose training (a deviation: the
+    paper trains from scratch; DeepVO starts from FlowNetS). ``train.pretrained_encoders`` then starts the
+    single-modality networks' encoders from the weights written to ``out_dir``."""
+
+    modalities: tuple[str, ...]  # encoders pretrained: "rgb" (two stacked frames), "depth" (two depth maps)
+    out_dir: str  # <modality>_encoder.weights.h5, history, summary.json and MANIFEST.sha256
+    frame_steps: tuple[int, ...]  # pairs this many 10 Hz frames apart (larger steps: larger flows)
+    both_ways: bool  # each pair also backwards (the flow back from the second frame's depth)
+    output_stride: int  # the finest flow predicted (FlowNetS: 4)
+    decoder_channels: int  # channels of each up-convolution
+    scale_weights: tuple[float, ...]  # loss weight of each predicted flow, coarse to fine
+    epochs: int
+    batch_size: int
+    learning_rate: float
+    seed: int
+    flip_prob: float  # mirror the pair left-right (flow u negated)
+    brightness: float  # gain drawn from [1 - b, 1 + b] per pair
+    noise_sigma: float  # Gaussian noise per pixel, 8-bit levels (rgb) or this / 255 * 10 m (depth: none if 0)
+
+
+def _no_pretraining() -> PretrainConfig:
+    return PretrainConfig((), "", (1,), False, 4, 32, (1.0,), 0, 1, 1e-3, 0, 0.0, 0.0, 0.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -430,6 +460,8 @@ class ExperimentConfig:
     budget: BudgetConfig = dataclasses.field(default_factory=_no_budget)
     # And those written before [calibrate] existed with no calibration.
     calibrate: CalibrateConfig = dataclasses.field(default_factory=_no_calibration)
+    # And those written before [pretrain] existed with no pretraining.
+    pretrain: PretrainConfig = dataclasses.field(default_factory=_no_pretraining)
     # The file it was loaded from (not a config key: never read from TOML nor written); errors name it.
     path: Path | None = dataclasses.field(default=None, compare=False, repr=False, metadata={INTERNAL: True})
 

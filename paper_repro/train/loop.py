@@ -36,6 +36,7 @@ from paper_repro.memory import release_memory
 from paper_repro.modalities import check_modality, network_inputs
 from paper_repro.paths import run_dir
 from paper_repro.predict.sequence import predict_sequence, prediction_source
+from paper_repro.pretrain.weights import load_pretrained_encoder
 from paper_repro.train.networks import (
     build_experiment_model,
     encoder_sources,
@@ -257,6 +258,10 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     with strategy.scope():
         model = build_experiment_model(cfg, modality)
         models.set_input_statistics(model, **stats)
+        if (
+            modality in cfg.train.pretrained_encoders
+        ):  # train.pretrained_encoders: the encoder from paper-repro pretrain
+            _logger.info(f"started the {modality} encoder from {load_pretrained_encoder(cfg, model, modality)}")
         if sources_of := pretrained_sources(cfg, modality):
             trained = {m: load_trained(cfg, split, m, seed) for m in sources_of}
             sources = {encoder: trained[m] for encoder, m in encoder_sources(cfg, modality).items()}

@@ -90,7 +90,10 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
             model_cfg.pop(key)
     if modality is not None and not gate_applies(modality, cfg.model.motion_prior):
         model_cfg.pop("prior_gyro_gate_deg", None)  # the gyro gate acts only on the fused network
-    return {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
+    settings = {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
+    if modality is None or modality in cfg.train.pretrained_encoders:  # the encoder starts from [pretrain]'s weights
+        settings["pretrain"] = d.get("pretrain", {})
+    return settings
 
 
 def check_same_training(cfg: ExperimentConfig, split: str, out: Path, modality: str | None = None) -> None:
