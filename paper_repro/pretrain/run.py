@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import logging
-import platform
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -22,10 +22,11 @@ import numpy as np
 import tensorflow as tf
 
 from paper_repro import data
-from paper_repro.atomic import atomic_output_path, atomic_write_text, sha256_file
+from paper_repro.atomic import atomic_write_text, sha256_file
+from paper_repro.bench.machine import machine_info
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import AtomicBackupAndRestore
+from paper_repro.keras_training import AtomicBackupAndRestore, partial_path
 from paper_repro.models.encoders import DepthEncoder, RGBEncoder
 from paper_repro.pretrain.flow_net import MaskedEPE, build_flow_network, flow_output_strides
 from paper_repro.pretrain.pairs import FlowPairs, build_flow_pairs, zero_flow_epe_px
@@ -205,13 +206,13 @@ def pretrain_encoder(cfg: ExperimentConfig, modality: str, *, force: bool = Fals
             "epochs": int(p.epochs),
             "resumed_from_epoch": int(initial),
             "seconds_this_process": round(time.monotonic() - start, 1),
-            "cpu": platform.processor() or platform.machine(),
+            "cpu": machine_info()["cpu"],
+            "cores": os.cpu_count(),
             "image_size": [cfg.data.image_height, cfg.data.image_width],
             "output_strides": strides,
         }
     )
-    with atomic_output_path(weights_path) as tmp:
-        encoder.save_weights(str(tmp))
+    save_encoder_weights(encoder, weights_path)
     result["weights_sha256"] = sha256_file(weights_path)
     atomic_write_text(summary_path, json.dumps(result, indent=2) + "\n")
     write_resolved(cfg, out / "config.toml")
@@ -226,6 +227,18 @@ def pretrain_encoder(cfg: ExperimentConfig, modality: str, *, force: bool = Fals
         )
     )
     return result
+
+
+def save_encoder_weights(encoder, path: Path) -> Path:
+    """``encoder``'s weights at ``path`` (``*.weights.h5``), written under Keras' partial name and renamed when
+    complete (Keras refuses a temporary name without the ``.weights.h5`` ending)."""
+    tmp = partial_path(path)
+    try:
+        encoder.save_weights(str(tmp))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
 
 
 def write_manifest(out: Path) -> Path:
