@@ -143,7 +143,7 @@ def test_a_split_may_set_its_own_window_stride():
     from paper_repro.train import window_stride
 
     cfg = load_experiment(EXPERIMENTS / "study.toml")
-    assert cfg.train.window_stride == 2
-    assert window_stride(cfg, "fr1") == 2  # 0: the train section's
-    assert window_stride(cfg, "fr3") == 4
+    assert cfg.train.window_stride == 4
+    assert window_stride(cfg, "fr1") == 4  # 0: the train section's
+    assert window_stride(cfg, "fr3") == 8
     assert window_stride(load_experiment(EXPERIMENTS / "study.toml", ["splits.fr1.window_stride=3"]), "fr1") == 3

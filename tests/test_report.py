@@ -310,14 +310,14 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
         "train.checkpoint",
         "train.augment",
         "train.window_stride",
-        "calibrate.modalities",
+        "train.pretrained_encoders",
     ):
         assert key in keys, key
     assert not {"data.rgb_input", "model.motion_prior", "model.prior_gyro_gate_deg", "train.fused_init"} & set(keys)
     lines = dict(d.split(": ", 1) for d in method_deviations(study))
     assert "not the paper's 448x640" in lines["data.image_height x data.image_width = 64x96"]
     assert "not the paper's 200" in lines["train.epochs = 8"]
-    assert "train.window_stride = 2, fr3 = 4" in lines
+    assert "train.window_stride = 4, fr3 = 8" in lines
     # every entry names its setting once; a pretrained encoder is one of them
     assert len({d.key for d in DEVIATIONS}) == len(DEVIATIONS) and "train.pretrained_encoders" in {
         d.key for d in DEVIATIONS

@@ -23,7 +23,6 @@ import tensorflow as tf
 
 from paper_repro import data
 from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.bench.machine import machine_info
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
 from paper_repro.keras_training import AtomicBackupAndRestore, partial_path
@@ -38,6 +37,15 @@ from paper_repro.tum.layout import sequence_camera, sequence_dir
 _logger = logging.getLogger(__name__)
 
 PRETRAINABLE = ("rgb", "depth")
+
+
+def cpu_model_name() -> str:
+    """The CPU's model name as /proc/cpuinfo gives it ("unknown" elsewhere), to name it beside the time taken."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return "unknown"
+    return next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown")
 
 
 def training_sequence_names(cfg: ExperimentConfig) -> tuple[str, ...]:
@@ -206,7 +214,7 @@ def pretrain_encoder(cfg: ExperimentConfig, modality: str, *, force: bool = Fals
             "epochs": int(p.epochs),
             "resumed_from_epoch": int(initial),
             "seconds_this_process": round(time.monotonic() - start, 1),
-            "cpu": machine_info()["cpu"],
+            "cpu": cpu_model_name(),
             "cores": os.cpu_count(),
             "image_size": [cfg.data.image_height, cfg.data.image_width],
             "output_strides": strides,
