@@ -97,8 +97,10 @@ def test_flow_network_shapes_and_encoder_weights_load_into_the_odometry_network(
     x = np.random.default_rng(0).normal(size=(2, 32, 48, 6)).astype(np.float32)
     ys = [np.concatenate([np.ones((2, h, w, 2)), np.ones((2, h, w, 1))], -1) for h, w in ((4, 6), (8, 12), (16, 24))]
     net.train_on_batch(x, ys)
-    path = tmp_path / "rgb_encoder.weights.h5"
-    encoder.save_weights(str(path))
+    from paper_repro.pretrain.run import save_encoder_weights
+
+    path = save_encoder_weights(encoder, tmp_path / "rgb_encoder.weights.h5")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rgb_encoder.weights.h5"]  # no partial file left
     pose = OdometryModel(
         modality="rgb",
         rgb_layers=layers,
