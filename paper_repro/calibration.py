@@ -30,8 +30,9 @@ from paper_repro.atomic import sha256_file
 from paper_repro.errors import PaperReproError
 from paper_repro.geometry import integrate_relative, pose_to_vector, relative_poses, vector_to_pose
 from paper_repro.tum.files import Trajectory
+from paper_repro.user_files import MODEL_CALIBRATION
 
-CALIBRATION_FILE = "calibration.json"
+CALIBRATION_FILE = MODEL_CALIBRATION  # "calibration.json"
 AXES = ("tx", "ty", "tz", "r1", "r2", "r3")
 CALIBRATION_VERSION = 1
 

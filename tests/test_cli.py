@@ -63,6 +63,7 @@ def test_a_tensorflow_command_error_is_the_only_line_on_stderr(tmp_path):
     (tmp_path / "seq").mkdir()
     env = {k: v for k, v in os.environ.items() if k != "TF_CPP_MIN_LOG_LEVEL"}
     model = tmp_path / "net.keras"
+    model.write_bytes(b"")  # found, but no config beside it (a missing model is named as such: test_user_files.py)
     argv = ["odometry", "--model", str(model), "--sequence", str(tmp_path / "seq"), "--out", str(tmp_path / "e.txt")]
     proc = subprocess.run(
         [sys.executable, "-m", "paper_repro", *argv], capture_output=True, text=True, check=False, env=env

@@ -36,7 +36,10 @@ def _run_bench(args: argparse.Namespace) -> int:
     from paper_repro.bench import SECTIONS
     from paper_repro.bench.run import run_bench
     from paper_repro.bench.table import format_table
+    from paper_repro.user_files import check_output_file, refuse_overwriting_inputs
 
+    check_output_file(args.out)
+    refuse_overwriting_inputs(args.out, [args.paper, args.demo])
     record = run_bench(
         args.paper,
         args.demo,

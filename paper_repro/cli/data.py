@@ -147,7 +147,10 @@ def _run_synth(args: argparse.Namespace) -> int:
     config = load_config(args).synth
     started = time.perf_counter()
     if single:
+        from paper_repro.user_files import refuse_replacing_inputs
+
         out = args.out.resolve()  # now: "--out ." may be the folder replaced (the working folder goes with it)
+        refuse_replacing_inputs(out, [args.trajectory, args.experiment])
         result = synthesize_sequence(
             args.trajectory,
             out,
@@ -234,6 +237,11 @@ def add_imu(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sigma-acc", type=non_negative_float, help="accelerometer noise, m/s^2 per sample (paper: 0.5)")
     p.add_argument("--sigma-gyro", type=non_negative_float, help="gyroscope noise, rad/s per sample (paper: 0.5)")
     p.add_argument("--seed", type=non_negative_int, help="noise seed (config imu.seed)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an imu.txt that paper-repro did not write (without its header: a real recording, say)",
+    )
     p.set_defaults(run=_run_imu)
 
 
@@ -241,16 +249,20 @@ def _run_imu(args: argparse.Namespace) -> int:
     import dataclasses
     import time
 
-    from paper_repro.imu import write_sequence_imu
+    from paper_repro.imu import check_imu_output, write_sequence_imu
 
     if not args.sequence_dirs and args.experiment is None:
         raise PaperReproError("give SEQUENCE_DIR... or --experiment FILE (to do every sequence of the experiment)")
     config = load_config(args)
     flags = {"rate_hz": args.rate, "sigma_acc": args.sigma_acc, "sigma_gyro": args.sigma_gyro, "seed": args.seed}
     imu_config = dataclasses.replace(config.imu, **{k: v for k, v in flags.items() if v is not None})
-    for folder in _imu_sequence_dirs(args, config):
+    folders = _imu_sequence_dirs(args, config)
+    if not args.force:  # every folder checked before any is written
+        for folder in folders:
+            check_imu_output(folder)
+    for folder in folders:
         start = time.perf_counter()
-        s = write_sequence_imu(folder, imu_config)
+        s = write_sequence_imu(folder, imu_config, force=args.force)
         print(
             f"{s.path}: {s.n_samples} samples, {s.covered_s:.1f} s of the ground truth's {s.span_s:.1f} s "
             f"in {s.n_runs} gap-free runs ({time.perf_counter() - start:.1f} s)"

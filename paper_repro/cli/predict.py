@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from paper_repro.cli.common import add_experiment_args, add_split_seed_args, load_config, splits_and_seeds
+from paper_repro.errors import PaperReproError
 
 # --------------------------------------------------------------------------------------------------------
 # predict / odometry / generalisation / unseen
@@ -62,10 +63,21 @@ def add_odometry(sub: argparse._SubParsersAction) -> None:
         "fitted on validation sequences by paper-repro calibrate)",
     )
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out file that paper-repro odometry did not write (never one of the inputs)",
+    )
     p.set_defaults(run=_run_odometry)
 
 
 def _run_odometry(args: argparse.Namespace) -> int:
+    from paper_repro.user_files import check_odometry_output
+
+    if not args.model.is_file():
+        raise PaperReproError(f"{args.model}: no such model file (expected a trained model.keras)")
+    # Before the network loads: --out is not an input, nor a file of someone else's (without --force)
+    check_odometry_output(args.out, args.model, args.sequence, args.experiment, args.fallback_model, force=args.force)
     from paper_repro.predict import run_odometry
 
     run_odometry(
@@ -76,6 +88,7 @@ def _run_odometry(args: argparse.Namespace) -> int:
         overrides=tuple(args.overrides),
         fallback_model_file=args.fallback_model,
         calibrated=args.calibrated,
+        force=args.force,
     )
     return 0
 
@@ -112,6 +125,9 @@ def add_generalisation(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--json", type=Path, help="write the report here (default: results/<experiment>/generalisation.json)"
     )
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing --json file (or the .md beside it) not the kit's"
+    )
     p.set_defaults(run=_run_generalisation)
 
 
@@ -120,6 +136,14 @@ def _run_generalisation(args: argparse.Namespace) -> int:
 
     cfg = load_config(args)
     splits, seeds = splits_and_seeds(cfg, args)
+    if args.json:  # before any network runs
+        from paper_repro.user_files import check_output, has_header_line, has_json_keys
+
+        for path, test, what in (
+            (args.json, has_json_keys("experiment", "metric", "reports", "summary"), "generalisation record"),
+            (args.json.with_suffix(".md"), has_header_line("# Per-frame RPE against zero motion"), "report heading"),
+        ):
+            check_output(path, [args.experiment, cfg.path], test, force=args.force, what=what)
     path, record = write_generalisation(cfg, splits, seeds, args.modality, args.json)
     print(format_generalisation(record))
     print(f"wrote {path}")

@@ -25,14 +25,29 @@ def add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("estimate", type=Path, help="estimated trajectory (TUM format)")
     p.add_argument("--max-diff", type=positive_float, default=0.02, help="association window in seconds (TUM: 0.02)")
     p.add_argument("--json", type=Path, help="also write every metric to this JSON file")
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing --json file that paper-repro did not write"
+    )
     p.set_defaults(run=_run_evaluate)
+
+
+EVALUATE_KEYS = ("groundtruth", "estimate", "ate_rmse_m")  # what every evaluate --json record holds
 
 
 def _run_evaluate(args: argparse.Namespace) -> int:
     from paper_repro.atomic import atomic_write_text
     from paper_repro.evaluate import evaluate_trajectory
     from paper_repro.tum.files import read_groundtruth, read_trajectory
+    from paper_repro.user_files import check_output, has_json_keys
 
+    if args.json:  # before any work: never one of the trajectories read, nor a file of someone else's
+        check_output(
+            args.json,
+            [args.groundtruth, args.estimate],
+            has_json_keys(*EVALUATE_KEYS),
+            force=args.force,
+            what="metrics of paper-repro evaluate",
+        )
     metrics = evaluate_trajectory(read_groundtruth(args.groundtruth), read_trajectory(args.estimate), args.max_diff)
     for key in ("ate_rmse_m", "n_pairs", "rpe_trans_m", "rpe_rot_deg"):
         value = metrics[key]

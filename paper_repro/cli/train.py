@@ -75,6 +75,9 @@ def add_model_summary(sub: argparse._SubParsersAction) -> None:
     add_experiment_args(p)
     p.add_argument("--modality", choices=MODALITIES, help="only this model (default: all of them)")
     p.add_argument("--json", type=Path, help="also write the summary to this JSON file")
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing --json file that paper-repro did not write"
+    )
     p.set_defaults(run=_run_model_summary)
 
 
@@ -85,6 +88,16 @@ def _run_model_summary(args: argparse.Namespace) -> int:
     from paper_repro.models.summary import format_summary, model_summary
 
     config = load_config(args)
+    if args.json:  # before building the networks
+        from paper_repro.user_files import check_output, has_json_keys
+
+        check_output(
+            args.json,
+            [args.experiment, config.path],
+            has_json_keys("input", "encoders", "models"),
+            force=args.force,
+            what="listing of paper-repro model-summary",
+        )
     try:
         summary = model_summary(config, (args.modality,) if args.modality else MODALITIES)
     except ModelError as e:  # the [model] section is inconsistent: name the experiment file

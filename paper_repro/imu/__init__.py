@@ -14,6 +14,7 @@ from paper_repro.imu.sequence import (
     IMU_FILE,
     TUM_ARCHIVE_PREFIX,
     SequenceIMUSummary,
+    check_imu_output,
     sequence_name,
     write_sequence_imu,
 )
@@ -70,5 +71,6 @@ __all__ = [
     "sequence_name",
     "sequence_rng",
     "synthesize_imu",
+    "check_imu_output",
     "write_sequence_imu",
 ]

@@ -9,6 +9,7 @@ from pathlib import Path
 from paper_repro.config import IMUConfig
 from paper_repro.imu.synthesis import gap_free_segments, sequence_rng, synthesize_imu
 from paper_repro.tum.files import read_groundtruth, write_imu
+from paper_repro.user_files import check_output, has_header_line
 
 IMU_FILE = "imu.txt"
 GROUNDTRUTH_FILE = "groundtruth.txt"
@@ -32,19 +33,39 @@ def sequence_name(sequence_dir: str | os.PathLike) -> str:
     return name[len(TUM_ARCHIVE_PREFIX) :] if name.startswith(TUM_ARCHIVE_PREFIX) else name
 
 
-def write_sequence_imu(sequence_dir: str | os.PathLike, config: IMUConfig) -> SequenceIMUSummary:
+IMU_MARK = "IMU synthesised by paper_repro"  # the first header line of every imu.txt the kit writes
+
+
+def check_imu_output(sequence_dir: str | os.PathLike, *, force: bool = False) -> None:
+    """Refuse to write ``imu.txt`` over a file the kit did not write (unless ``force``) or over the ground truth."""
+    folder = Path(sequence_dir)
+    check_output(
+        folder / IMU_FILE,
+        [folder / GROUNDTRUTH_FILE],
+        has_header_line(IMU_MARK),
+        force=force,
+        what=f"'# {IMU_MARK}' header: it may be a real IMU recording; --force replaces it",
+    )
+
+
+def write_sequence_imu(
+    sequence_dir: str | os.PathLike, config: IMUConfig, *, force: bool = False
+) -> SequenceIMUSummary:
     """Synthesise ``imu.txt`` from ``groundtruth.txt`` in ``sequence_dir`` (atomically; same config, same bytes).
 
-    The noise generator is :func:`sequence_rng` of ``config.seed`` and the sequence's name.
+    The noise generator is :func:`sequence_rng` of ``config.seed`` and the sequence's name. An existing
+    ``imu.txt`` without the kit's header (a real IMU recording) is refused unless ``force``; ``groundtruth.txt``
+    reached through a link from ``imu.txt`` is refused always.
     """
     folder = Path(sequence_dir)
     gt_path = folder / GROUNDTRUTH_FILE
+    check_imu_output(folder, force=force)
     trajectory = read_groundtruth(gt_path)
     name = sequence_name(folder)
     imu = synthesize_imu(trajectory, config, sequence_rng(config.seed, name), source=str(gt_path))
     n_runs = len(gap_free_segments(imu.timestamps_s, 1.5 / config.rate_hz))
     header = [
-        f"IMU synthesised by paper_repro from {GROUNDTRUTH_FILE} of {name}",
+        f"{IMU_MARK} from {GROUNDTRUTH_FILE} of {name}",
         "config: "
         + " ".join(
             f"{f.name}={_format_value(getattr(config, f.name))}"

@@ -31,6 +31,7 @@ from paper_repro.predict.sequence import (
 )
 from paper_repro.train.networks import load_trained  # the module, not the package: train imports predict
 from paper_repro.tum.layout import sequence_dir
+from paper_repro.user_files import MODEL_CONFIG, ODOMETRY_MARK, check_odometry_output
 from paper_repro.weights import trained_model_path
 
 
@@ -152,7 +153,7 @@ def load_model_file(path: str | os.PathLike):
 
 def model_config_path(model_file: str | os.PathLike) -> Path:
     """The resolved experiment config written beside a trained model (``config.toml`` of its run folder)."""
-    return Path(model_file).parent / "config.toml"
+    return Path(model_file).parent / MODEL_CONFIG
 
 
 def run_odometry(
@@ -164,6 +165,7 @@ def run_odometry(
     overrides: tuple[str, ...] = (),
     fallback_model_file: str | os.PathLike | None = None,
     calibrated: bool = False,
+    force: bool = False,
 ) -> PredictResult:
     """Run a trained network over any TUM-layout folder and write its trajectory (TUM format) to ``out``.
 
@@ -176,9 +178,16 @@ def run_odometry(
     bridged and handed over. With ``calibrated``, the per-pair motion is divided by the gains of the
     ``calibration.json`` beside the model (:mod:`paper_repro.calibration`, fitted on validation sequences; a
     deviation, so not by default), and the header says so.
+
+    Before any work, ``out`` and its sidecar are checked (:mod:`paper_repro.user_files`): not a folder, not one of
+    the files read (the model, its config and calibration, the sequence's lists, trajectories and frames), and, if
+    they exist, written by the kit (``force`` replaces any other file that is not an input).
     """
-    model_file, folder = Path(model_file), Path(sequence_folder)
+    model_file, folder, out = Path(model_file), Path(sequence_folder), Path(out)
+    if not model_file.is_file():
+        raise PaperReproError(f"{model_file}: no such model file (expected a trained model.keras)")
     config_file = Path(config_file) if config_file is not None else model_config_path(model_file)
+    check_odometry_output(out, model_file, folder, config_file, fallback_model_file, force=force)
     if not config_file.is_file():
         raise PaperReproError(
             f"{config_file}: no experiment config beside the model; "
@@ -233,7 +242,7 @@ def run_odometry(
     prediction = predict_sequence(cfg, model, source, fallback, fallback_name)
     model_sha = sha256_file(model_file)
     header = [
-        f"estimated trajectory of {folder} by the {model.modality} network {model_file}",
+        f"{ODOMETRY_MARK}{folder} by the {model.modality} network {model_file}",
         f"model sha256 {model_sha}, config {config_file}",
         network_description(model.modality, read_network_config(config_file)),
         f"inference dtype policy {policy}",
@@ -248,7 +257,6 @@ def run_odometry(
         traj = calibrated_trajectory(prediction.trajectory, calibration.gains)
         prediction = dataclasses.replace(prediction, trajectory=traj)
         header.append(f"{line} (--calibrated)")
-    out = Path(out)
     write_prediction(out, prediction, header)
     print(f"wrote {out} ({len(prediction.trajectory)} poses)", file=sys.stderr)
     return PredictResult(out, len(prediction.trajectory))

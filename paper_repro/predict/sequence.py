@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from paper_repro.modalities import network_inputs
 from paper_repro.predict.relative import predict_relative, trajectory_from_relative
 from paper_repro.tum.files import Trajectory, write_trajectory
 from paper_repro.tum.layout import sequence_dir
+from paper_repro.user_files import coverage_path
 
 
 def sequence_source(cfg: ExperimentConfig, sequence: str, modality: str):
@@ -166,12 +166,6 @@ def predict_sequence(
 def predicted_trajectory(cfg: ExperimentConfig, model, source, fallback_model=None) -> Trajectory:
     """``model``'s trajectory over the one sequence of ``source``, integrated from the identity."""
     return predict_sequence(cfg, model, source, fallback_model).trajectory
-
-
-def coverage_path(trajectory_path: str | os.PathLike) -> Path:
-    """The sidecar beside a trajectory: ``<method>.coverage.json`` (what was bridged and handed over)."""
-    path = Path(trajectory_path)
-    return path.with_name(f"{path.stem}.coverage.json")
 
 
 def write_prediction(path: Path, prediction: SequencePrediction, header: list[str]) -> None:

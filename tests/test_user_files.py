@@ -1,0 +1,230 @@
+"""Nothing a user owns is overwritten (issue 40): an output never replaces the command's own inputs, an existing
+file the kit did not write is kept unless --force, and a full disk ends in one line naming the path with nothing
+half-written left. REPRODUCE.md section 9 lists these."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+import paper_repro.cli
+from paper_repro.cli import main
+from paper_repro.errors import PaperReproError
+from paper_repro.tum.files import read_groundtruth, write_trajectory
+from paper_repro.user_files import check_odometry_output, refuse_overwriting_inputs
+
+from .conftest import REPO
+
+
+def _one_error_line(capsys, command: str) -> str:
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith(f"paper-repro {command}: error: ")
+    return lines[0]
+
+
+def _snapshot(folder) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture
+def no_tensorflow(monkeypatch):
+    """The odometry refusals come before the network loads: no TensorFlow import needed to show them."""
+    monkeypatch.setattr(paper_repro.cli, "import_tensorflow_quietly", lambda: None)
+
+
+@pytest.fixture
+def odometry_files(tmp_path):
+    """A sequence folder and a run folder as odometry reads them (contents never read: refused before)."""
+    seq = tmp_path / "seq"
+    (seq / "rgb").mkdir(parents=True)
+    (seq / "depth").mkdir()
+    for name in ("groundtruth.txt", "rgb.txt", "depth.txt", "imu.txt"):
+        (seq / name).write_text(f"# {name} of the user\n1.0 0 0 0 0 0 0 1\n")
+    (seq / "rgb" / "1.000000.png").write_bytes(b"\x89PNG frame")
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model.keras").write_bytes(b"PK network")
+    (run / "config.toml").write_text('name = "x"\n')
+    (run / "calibration.json").write_text("{}\n")
+    return tmp_path, seq, run
+
+
+def _odometry(run, seq, out, *extra: str) -> list[str]:
+    return ["odometry", "--model", str(run / "model.keras"), "--sequence", str(seq), "--out", str(out), *extra]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Outputs never replace the command's inputs
+
+
+@pytest.mark.parametrize(
+    "target",
+    [
+        "seq/groundtruth.txt",
+        "seq/rgb.txt",
+        "seq/depth.txt",
+        "seq/imu.txt",
+        "seq/rgb/1.000000.png",
+        "seq/rgb/new.txt",  # inside a frame folder the command reads
+        "run/model.keras",
+        "run/config.toml",
+        "run/calibration.json",
+    ],
+)
+def test_odometry_out_never_replaces_an_input(odometry_files, capsys, no_tensorflow, target):
+    root, seq, run = odometry_files
+    before = _snapshot(root)
+    assert main(_odometry(run, seq, root / target, "--force")) == 2  # --force or not: an input is never replaced
+    line = _one_error_line(capsys, "odometry")
+    assert f"{root / target}: " in line and ("an input of this command" in line or "which this command reads" in line)
+    assert _snapshot(root) == before
+
+
+def test_odometry_out_through_a_link_or_hard_link_is_refused(odometry_files, capsys, no_tensorflow):
+    root, seq, run = odometry_files
+    before = _snapshot(root)
+    (root / "gt-link.txt").symlink_to(seq / "groundtruth.txt")
+    os.link(run / "model.keras", root / "hard.keras")
+    for out in (root / "gt-link.txt", root / "hard.keras"):
+        assert main(_odometry(run, seq, out, "--force")) == 2
+        assert f"{out}: is " in _one_error_line(capsys, "odometry")
+    assert {k: v for k, v in _snapshot(root).items() if k in before} == before
+
+
+def test_odometry_out_a_folder_or_its_sidecar_an_input_is_refused_up_front(odometry_files, capsys, no_tensorflow):
+    root, seq, run = odometry_files
+    before = _snapshot(root)
+    assert main(_odometry(run, seq, root)) == 2
+    assert f"{root}: is a folder; expected the name of a file to write" in _one_error_line(capsys, "odometry")
+    # est.txt's sidecar est.coverage.json would be the user's file given as the experiment config
+    (root / "est.coverage.json").write_text("{}\n")
+    assert main(_odometry(run, seq, root / "est.txt", "--experiment", str(root / "est.coverage.json"))) == 2
+    assert f"{root / 'est.coverage.json'}: is " in _one_error_line(capsys, "odometry")
+    assert not (root / "est.txt").exists() and _snapshot(root) == {**before, "est.coverage.json": b"{}\n"}
+
+
+def test_odometry_missing_model_is_named_as_the_model(odometry_files, capsys, no_tensorflow):
+    root, seq, _ = odometry_files
+    assert main(_odometry(root / "nowhere", seq, root / "est.txt")) == 2
+    assert f"{root / 'nowhere' / 'model.keras'}: no such model file" in _one_error_line(capsys, "odometry")
+
+
+def test_evaluate_json_never_replaces_the_trajectories_it_reads(tmp_path, tum, capsys):
+    gt, est = tmp_path / "gt.txt", tmp_path / "est.txt"
+    gt.write_bytes((tum / "fr1_xyz" / "groundtruth.txt").read_bytes())
+    est.write_bytes(gt.read_bytes())
+    (tmp_path / "link.json").symlink_to(est)
+    before = _snapshot(tmp_path)
+    for target in (gt, est, tmp_path / "link.json"):
+        assert main(["evaluate", str(gt), str(est), "--json", str(target), "--force"]) == 2
+        line = _one_error_line(capsys, "evaluate")
+        assert f"{target}: is " in line and "an input of this command" in line
+        assert capsys.readouterr().out == ""  # refused before any work: no metric printed
+    assert _snapshot(tmp_path) == before
+
+
+def test_synth_out_holding_its_own_trajectory_is_refused(tmp_path, capsys):
+    out = tmp_path / "seq"
+    out.mkdir()
+    (out / "groundtruth.txt").write_text("# the user's\n")
+    argv = ["synth", "--trajectory", str(out / "groundtruth.txt"), "--out", str(out), "--camera", "fr1", "--force"]
+    assert main(argv) == 2
+    assert f"{out}: holds {out / 'groundtruth.txt'}" in _one_error_line(capsys, "synth")
+    assert _snapshot(out) == {"groundtruth.txt": b"# the user's\n"}
+
+
+def test_refuse_overwriting_inputs_refuses_only_inputs_and_what_is_inside_input_folders(tmp_path):
+    frames = tmp_path / "rgb"
+    frames.mkdir()
+    refuse_overwriting_inputs(tmp_path / "est.txt", [None, tmp_path / "gt.txt", frames])  # neither: no error
+    with pytest.raises(PaperReproError, match=r"est\.txt: inside .*rgb, which this command reads"):
+        refuse_overwriting_inputs(frames / "sub" / "est.txt", [frames])
+    with pytest.raises(PaperReproError, match=r"gt\.txt: is .*gt\.txt, an input of this command"):
+        refuse_overwriting_inputs(tmp_path / "x" / ".." / "gt.txt", [tmp_path / "gt.txt"])  # missing: by name
+
+
+# --------------------------------------------------------------------------------------------------------
+# An existing file the kit did not write is kept unless --force
+
+
+def test_evaluate_json_keeps_a_foreign_file_unless_force(tmp_path, tum, capsys):
+    gt = str(tum / "fr1_xyz" / "groundtruth.txt")
+    mine = tmp_path / "notes.json"
+    mine.write_text('{"my": "notes"}\n')
+    assert main(["evaluate", gt, gt, "--json", str(mine)]) == 2
+    line = _one_error_line(capsys, "evaluate")
+    assert f"{mine}: exists and was not written by paper-repro" in line and "--force" in line
+    assert mine.read_text() == '{"my": "notes"}\n'
+    assert main(["evaluate", gt, gt, "--json", str(mine), "--force"]) == 0
+    assert '"ate_rmse_m"' in mine.read_text()
+    assert main(["evaluate", gt, gt, "--json", str(mine)]) == 0  # now the kit's: replaced without --force
+
+
+def test_odometry_keeps_a_foreign_file_and_replaces_its_own(odometry_files, capsys, no_tensorflow):
+    root, seq, run = odometry_files
+    mine = root / "existing.txt"
+    mine.write_text("1.0 0 0 0 0 0 0 1\n")
+    assert main(_odometry(run, seq, mine)) == 2
+    assert f"{mine}: exists and was not written by paper-repro" in _one_error_line(capsys, "odometry")
+    assert mine.read_text() == "1.0 0 0 0 0 0 0 1\n"
+    check_odometry_output(mine, run / "model.keras", seq, force=True)  # --force: replaced (not an input)
+    ours = root / "ours.txt"
+    ours.write_text(f"# estimated trajectory of {seq} by the rgbd network x\n1.0 0 0 0 0 0 0 1\n")
+    check_odometry_output(ours, run / "model.keras", seq)  # the kit's own: replaced without --force
+    (root / "ours.coverage.json").write_text("[1, 2]\n")  # but its sidecar is someone else's
+    with pytest.raises(PaperReproError, match=r"ours\.coverage\.json: exists and was not written"):
+        check_odometry_output(ours, run / "model.keras", seq)
+
+
+def _short_sequence(tum, folder):
+    gt = read_groundtruth(tum / "fr1_xyz" / "groundtruth.txt")
+    folder.mkdir()
+    write_trajectory(folder / "groundtruth.txt", gt.slice(slice(0, 300)))
+    return folder
+
+
+def test_imu_keeps_a_real_recording_unless_force(tmp_path, tum, capsys):
+    seq = _short_sequence(tum, tmp_path / "seq")
+    recording = "# my phone's IMU\n1.0 0 0 9.81 0 0 0\n"
+    (seq / "imu.txt").write_text(recording)
+    assert main(["imu", str(seq)]) == 2
+    line = _one_error_line(capsys, "imu")
+    assert f"{seq / 'imu.txt'}: exists and was not written by paper-repro" in line and "--force" in line
+    assert (seq / "imu.txt").read_text() == recording
+    assert main(["imu", str(seq), "--force"]) == 0
+    ours = (seq / "imu.txt").read_text()
+    assert ours.startswith("# IMU synthesised by paper_repro")
+    assert main(["imu", str(seq), "--seed", "3"]) == 0  # the kit's own: replaced without --force
+    assert (seq / "imu.txt").read_text() != ours
+
+
+def test_imu_checks_every_folder_before_writing_any(tmp_path, tum, capsys):
+    first = _short_sequence(tum, tmp_path / "a")
+    second = _short_sequence(tum, tmp_path / "b")
+    (second / "imu.txt").write_text("1.0 0 0 9.81 0 0 0\n")
+    assert main(["imu", str(first), str(second)]) == 2
+    assert str(second / "imu.txt") in _one_error_line(capsys, "imu")
+    assert not (first / "imu.txt").exists()
+
+
+def test_imu_txt_linked_to_the_ground_truth_is_refused_even_with_force(tmp_path, tum, capsys):
+    seq = _short_sequence(tum, tmp_path / "seq")
+    before = (seq / "groundtruth.txt").read_bytes()
+    (seq / "imu.txt").symlink_to(seq / "groundtruth.txt")
+    assert main(["imu", str(seq), "--force"]) == 2
+    assert "an input of this command" in _one_error_line(capsys, "imu")
+    assert (seq / "groundtruth.txt").read_bytes() == before
+
+
+def test_model_summary_json_is_refused_before_building(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(paper_repro.cli, "import_tensorflow_quietly", lambda: None)
+    experiment = tmp_path / "e.toml"
+    experiment.write_text(f'base = "{(REPO / "experiments" / "smoke.toml").as_posix()}"\n')
+    before = experiment.read_bytes()
+    assert main(["model-summary", "--experiment", str(experiment), "--json", str(experiment), "--force"]) == 2
+    assert f"{experiment}: is " in _one_error_line(capsys, "model-summary")
+    assert experiment.read_bytes() == before
