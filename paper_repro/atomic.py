@@ -37,21 +37,56 @@ def _publish(tmp: str | os.PathLike, path: Path, mode: int = 0o666) -> None:
     os.replace(tmp, path)
 
 
+def _named(e: OSError, path: Path, temporary: str | os.PathLike | None) -> OSError:
+    """``e`` naming ``path`` where it names nothing (a write that found the disk full) or ``temporary``."""
+    if e.errno is None or e.filename2 is not None:
+        return e  # a message of its own (it names its path), or a failed rename naming both paths
+    if e.filename is not None:
+        if temporary is None:
+            return e
+        name, tmp = os.fspath(e.filename), os.fspath(temporary)
+        if name == tmp:
+            pass
+        elif name.startswith(tmp.rstrip(os.sep) + os.sep):  # a file inside a temporary folder
+            path = path / os.path.relpath(name, tmp)
+        else:
+            return e
+    return OSError(e.errno, e.strerror or os.strerror(e.errno), str(path))
+
+
+@contextlib.contextmanager
+def naming_path(path: str | os.PathLike, temporary: str | os.PathLike | None = None) -> Iterator[None]:
+    """OSErrors of the block name ``path``: one naming no file (``write`` on a full disk: ``[Errno 28] No space
+    left on device``) or the ``temporary`` that stands for ``path`` (or a file inside that temporary folder) is
+    raised again as ``OSError(errno, reason, path)``, which the command line prints as ``PATH: reason``."""
+    try:
+        yield
+    except OSError as e:
+        named = _named(e, Path(path), temporary)
+        if named is e:
+            raise
+        raise named from e
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename.
+
+    An OSError (disk full, permission denied) names ``path``; the temporary is removed."""
     path = Path(path)
     if path.is_dir():
         raise InputFileError(path, "is a folder; expected the name of a file to write")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        _publish(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    with naming_path(path):
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    with naming_path(path, tmp):
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            _publish(tmp, path)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
     return path
 
 
@@ -70,15 +105,17 @@ def atomic_output_path(path: str | os.PathLike) -> Iterator[Path]:
     if path.is_dir():
         raise InputFileError(path, "is a folder; expected the name of a file to write")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".part{path.suffix}", dir=path.parent)
+    with naming_path(path):
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".part{path.suffix}", dir=path.parent)
     os.close(fd)
-    try:
-        yield Path(tmp)
-        _publish(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    with naming_path(path, tmp):
+        try:
+            yield Path(tmp)
+            _publish(tmp, path)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
 
 
 def output_path(path: str | os.PathLike) -> Path:
@@ -191,22 +228,24 @@ def atomic_directory(path: str | os.PathLike, *, overwrite: bool = False) -> Ite
     path = output_path(path)
     with output_lock(path):
         remove_stale_temporaries(path)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
-        try:
-            yield tmp
-            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp creates 0700 folders
-            if path.exists() or path.is_symlink():
-                if not overwrite:
-                    raise FileExistsError(f"{path} already exists")
-                old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-                os.replace(path, old / "x")
-                os.replace(tmp, path)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, path)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+        with naming_path(path):
+            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
+        with naming_path(path, tmp):  # a full disk while filling it names path (or path/<file>), not tmp
+            try:
+                yield tmp
+                os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp creates 0700 folders
+                if path.exists() or path.is_symlink():
+                    if not overwrite:
+                        raise FileExistsError(f"{path} already exists")
+                    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+                    os.replace(path, old / "x")
+                    os.replace(tmp, path)
+                    shutil.rmtree(old, ignore_errors=True)
+                else:
+                    os.replace(tmp, path)
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
 
 
 def sha256_file(path: str | os.PathLike) -> str:

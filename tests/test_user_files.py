@@ -4,6 +4,7 @@ half-written left. REPRODUCE.md section 9 lists these."""
 
 from __future__ import annotations
 
+import errno
 import os
 
 import pytest
@@ -24,6 +25,15 @@ def _one_error_line(capsys, command: str) -> str:
     assert len(lines) == 1, captured.err
     assert lines[0].startswith(f"paper-repro {command}: error: ")
     return lines[0]
+
+
+def _last_error_line(capsys, command: str) -> str:
+    """download draws its progress on stderr too: the error is its last line, the only one of the kit's errors."""
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("error: ") == 1, err
+    line = err.strip().splitlines()[-1]
+    assert line.startswith(f"paper-repro {command}: error: ")
+    return line
 
 
 def _snapshot(folder) -> dict[str, bytes]:
@@ -228,3 +238,127 @@ def test_model_summary_json_is_refused_before_building(tmp_path, capsys, monkeyp
     assert main(["model-summary", "--experiment", str(experiment), "--json", str(experiment), "--force"]) == 2
     assert f"{experiment}: is " in _one_error_line(capsys, "model-summary")
     assert experiment.read_bytes() == before
+
+
+# --------------------------------------------------------------------------------------------------------
+# A full disk: one line naming the path, exit 1, nothing half-written
+
+
+class _FullDisk:
+    """A file whose writes store half the data, then fail as a full disk does (no file name in the error)."""
+
+    def __init__(self, f):
+        self.f = f
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.f.close()
+
+    def write(self, data):
+        self.f.write(data[: len(data) // 2])
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@pytest.fixture
+def fill_disk(monkeypatch):
+    """Call it to make every atomic_write_* find the disk full from then on."""
+    import paper_repro.atomic
+
+    real_fdopen = os.fdopen
+
+    def fill() -> None:
+        monkeypatch.setattr(paper_repro.atomic.os, "fdopen", lambda fd, mode: _FullDisk(real_fdopen(fd, mode)))
+
+    return fill
+
+
+def test_disk_full_evaluate_json_names_the_file_and_leaves_nothing(tmp_path, tum, capsys, fill_disk):
+    gt = str(tum / "fr1_xyz" / "groundtruth.txt")
+    fill_disk()
+    target = tmp_path / "m.json"
+    assert main(["evaluate", gt, gt, "--json", str(target)]) == 1
+    assert _one_error_line(capsys, "evaluate").endswith(f"error: {target}: No space left on device")
+    assert list(tmp_path.iterdir()) == []  # no temporary, no half file
+
+
+def test_disk_full_imu_names_the_file_and_leaves_nothing(tmp_path, tum, capsys, fill_disk):
+    seq = _short_sequence(tum, tmp_path / "seq")
+    fill_disk()
+    assert main(["imu", str(seq)]) == 1
+    assert _one_error_line(capsys, "imu").endswith(f"error: {seq / 'imu.txt'}: No space left on device")
+    assert sorted(p.name for p in seq.iterdir()) == ["groundtruth.txt"]
+
+
+def test_disk_full_synth_names_the_frame_in_the_output_and_leaves_nothing(tmp_path, tum, capsys, monkeypatch):
+    import pathlib
+
+    def full(self, data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(pathlib.Path, "write_bytes", full)
+    out = tmp_path / "seq"
+    argv = ["synth", "--trajectory", str(tum / "fr1_xyz" / "groundtruth.txt"), "--out", str(out), "--camera", "fr1",
+            "--start", "11", "--duration", "0.2", "--rate", "10", "--set", "synth.workers=1",
+            "--set", f"synth.textures={tum.as_posix()}"]  # fmt: skip
+    assert main(argv) == 1
+    line = _one_error_line(capsys, "synth")
+    assert f"error: {out / 'rgb'}" in line and line.endswith(".png: No space left on device")
+    assert list(tmp_path.iterdir()) == []  # no sequence, no .partial, no lock
+
+
+def test_disk_full_download_names_the_file_and_leaves_no_sequence(tmp_path, tum, capsys, monkeypatch):
+    import io
+    import tarfile
+
+    import paper_repro.tum.download.archive
+    import paper_repro.tum.download.transfer
+    from paper_repro.tum.sequences import get_sequence
+
+    info = get_sequence("freiburg1_desk")
+    remote = "rgbd/dataset/freiburg1/rgbd_dataset_freiburg1_desk.tgz"
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:gz") as t:
+        t.add(tum / "fr1_desk_first9", arcname=info.archive_folder)
+    mirror = tmp_path / "mirror"
+    (mirror / remote).parent.mkdir(parents=True)
+    (mirror / remote).write_bytes(buf.getvalue())
+    root = tmp_path / "tum"
+    argv = ["download", "fr1/desk", "--root", str(root), "--mirror", mirror.as_uri()]
+
+    # Full while fetching: the archive's .part file is named (kept for the resume, hidden under .downloads)
+    monkeypatch.setattr(paper_repro.tum.download.transfer, "open", lambda p, m: _FullDisk(open(p, m)), raising=False)
+    assert main(argv) == 1
+    line = _last_error_line(capsys, "download")
+    assert f"error: {root / '.downloads'}" in line and line.endswith(".part: No space left on device")
+    assert not (root / info.name).exists()
+    monkeypatch.undo()
+
+    # Full while extracting: the sequence folder is named, and no half-extracted folder is left
+    def full(src, dst, length=0):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(paper_repro.tum.download.archive.shutil, "copyfileobj", full)
+    assert main(argv) == 1
+    line = _last_error_line(capsys, "download")
+    assert line.endswith(f"error: {root / info.name}: No space left on device"), line
+    assert not (root / info.name).exists() and not list(root.glob(".*.partial"))
+
+
+def test_naming_path_keeps_what_already_names_its_path(tmp_path):
+    from paper_repro.atomic import naming_path
+
+    rename = OSError(errno.EXDEV, "Invalid cross-device link", "/a", None, "/b")
+    for error, expected in [
+        (OSError(errno.ENOSPC, "No space left on device"), (str(tmp_path / "out"), None)),
+        (PermissionError(errno.EACCES, "Permission denied", str(tmp_path / ".tmp" / "rgb" / "1.png")),
+         (str(tmp_path / "out" / "rgb" / "1.png"), None)),  # inside the temporary: the path it stands for
+        (PermissionError(errno.EACCES, "Permission denied", "/elsewhere"), ("/elsewhere", None)),
+        (rename, ("/a", "/b")),
+        (OSError("could not write x.png"), (None, None)),  # a message of its own
+    ]:  # fmt: skip
+        with pytest.raises(OSError) as info, naming_path(tmp_path / "out", tmp_path / ".tmp"):
+            raise error
+        assert (info.value.filename, info.value.filename2) == expected
+        assert type(info.value) is type(error)

@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from paper_repro.atomic import naming_path
 from paper_repro.config import SynthSensorConfig
 from paper_repro.synth.plan import STREAM_DEPTH, STREAM_RGB, FramePlan
 from paper_repro.synth.render import render_inverse_depth, render_rgb
@@ -77,8 +78,12 @@ def render_frame_pngs(job: FrameJob, index: int) -> tuple[bytes, bytes]:
 def _process_frame(job: FrameJob, index: int) -> None:
     rgb_png, depth_png = render_frame_pngs(job, index)
     if job.out_dir is not None:
-        (job.out_dir / frame_file("rgb", job.plan.rgb_stamps_s[index])).write_bytes(rgb_png)
-        (job.out_dir / frame_file("depth", job.plan.depth_stamps_s[index])).write_bytes(depth_png)
+        for path, png in (
+            (job.out_dir / frame_file("rgb", job.plan.rgb_stamps_s[index]), rgb_png),
+            (job.out_dir / frame_file("depth", job.plan.depth_stamps_s[index]), depth_png),
+        ):
+            with naming_path(path):  # a full disk names the frame (the output folder's name, atomic_directory)
+                path.write_bytes(png)
 
 
 _WORKER_JOB: FrameJob | None = None

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TextIO
 
 from paper_repro import __version__
+from paper_repro.atomic import naming_path
 from paper_repro.errors import DownloadError
 
 CHUNK_BYTES = 1 << 20
@@ -107,14 +108,21 @@ def _fetch_once(url: str, partial: Path, label: str, timeout_s: float, progress:
         done = offset
         lost: BaseException | None = None
         bar = _Progress(progress, label, total, offset)
-        with open(partial, mode) as f:
+        # A failed write (a full disk) is a fault of this machine, raised naming the file; a failed read is a lost
+        # connection, resumed by the caller.
+        with naming_path(partial), open(partial, mode) as f:
             try:
-                while chunk := response.read(CHUNK_BYTES):
+                while True:
+                    try:
+                        chunk = response.read(CHUNK_BYTES)
+                    except (OSError, http.client.HTTPException) as e:
+                        lost = e
+                        break
+                    if not chunk:
+                        break
                     f.write(chunk)
                     done += len(chunk)
                     bar.update(done)
-            except (OSError, http.client.HTTPException) as e:
-                lost = e
             finally:
                 bar.close(done)
     received = done - offset
