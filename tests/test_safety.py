@@ -440,3 +440,42 @@ def load_smoke():
     from paper_repro.config import load_experiment
 
     return load_experiment(REPO / "experiments" / "smoke.toml")
+
+
+# --------------------------------------------------------------------------------------------------------
+# Stamps, --set values, inheritance depth (issue 40)
+
+
+@pytest.mark.parametrize(
+    ("scale", "shift", "expected"),
+    [(1e9, 0.0, "expected seconds (TUM's Unix time, ~1.3e9)"), (1.0, -2e9, "negative timestamp")],
+)
+def test_evaluate_refuses_stamps_not_in_seconds(tmp_path, tum, capsys, scale, shift, expected):
+    from paper_repro.tum.files import write_trajectory
+
+    gt = read_groundtruth(tum / FR1_XYZ_GT)
+    bad = write_trajectory(
+        tmp_path / "bad.txt", type(gt)(gt.timestamps_s * scale + shift, gt.positions_xyz_m, gt.quats_xyzw)
+    )
+    for argv in (["evaluate", str(bad), str(tum / FR1_XYZ_GT)], ["evaluate", str(tum / FR1_XYZ_GT), str(bad)]):
+        assert main(argv) == 2
+        line = _one_error_line(capsys, "evaluate")
+        assert f"{bad}:2: " in line and expected in line  # line 1 is the layout comment
+
+
+def test_set_value_with_a_line_break_is_refused(capsys):
+    for value in ["train.epochs=2\nname = 'x'", "data.root=a\nb"]:
+        assert main(["config", "--experiment", SMOKE, "--set", value]) == 2
+        assert "expected one value after" in _one_error_line(capsys, "config")
+    assert main(["config", "--experiment", SMOKE, "--set", "train.seeds=[\n0,\n1]"]) == 0  # one TOML value
+    assert "seeds = [\n    0,\n    1,\n]" in capsys.readouterr().out
+
+
+def test_a_deep_inheritance_chain_is_one_line(tmp_path, capsys):
+    (tmp_path / "c0.toml").write_text(f'base = "{(REPO / "experiments" / "smoke.toml").as_posix()}"\n')
+    for k in range(1, 1200):
+        (tmp_path / f"c{k}.toml").write_text(f'base = "c{k - 1}.toml"\n')
+    assert main(["config", "--experiment", str(tmp_path / "c1199.toml")]) == 2
+    line = _one_error_line(capsys, "config")
+    assert f"{tmp_path / 'c1199.toml'}: inheritance chain deeper than" in line
+    assert main(["config", "--experiment", str(tmp_path / "c20.toml")]) == 0  # a chain of 22: still read

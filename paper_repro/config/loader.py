@@ -38,10 +38,19 @@ def _merge(base: dict, override: dict, top: bool = True) -> dict:
     return out
 
 
+MAX_INHERITANCE_DEPTH = 32  # base = "..." links in one chain (the kit's profiles have one): deeper is a mistake
+
+
 def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     path = path.resolve()
     if path in seen:
         raise ConfigError(path, f"inheritance cycle: {' -> '.join(str(p) for p in (*seen, path))}")
+    if len(seen) >= MAX_INHERITANCE_DEPTH:
+        raise ConfigError(
+            seen[0],
+            f"inheritance chain deeper than {MAX_INHERITANCE_DEPTH} configs (base = ... reaches {path}); "
+            "expected a short chain of profiles",
+        )
     if path.exists() and not path.is_dir() and not path.is_file():  # a FIFO or device would block the read
         raise ConfigError(path, "expected a regular file (a FIFO, socket or device cannot be an experiment config)")
     try:
@@ -149,11 +158,18 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if "=" not in text:
         raise ConfigError("--set", f"expected section.key=value. Received: {text!r}")
     key, raw = text.split("=", 1)
+    raw = raw.strip()
     try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+        parsed = tomllib.loads(f"v = {raw}")
+        one_value = set(parsed) == {"v"}  # "2\nx = 3" parses as v = 2 and would drop the rest
     except tomllib.TOMLDecodeError:
-        value = raw.strip()
-    return key.strip().split("."), value
+        parsed = {"v": raw}  # a bare word: a string, on one line
+        one_value = "\n" not in raw and "\r" not in raw
+    if not one_value:
+        raise ConfigError(
+            "--set", f"expected one value after {key.strip()}= (a line break ends it). Received: {text!r}"
+        )
+    return key.strip().split("."), parsed["v"]
 
 
 def load_experiment(path: str | os.PathLike, overrides: typing.Sequence[str] = ()) -> ExperimentConfig:

@@ -14,11 +14,8 @@ import numpy as np
 from paper_repro.config import SynthSensorConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.geometry import interpolate_poses
-from paper_repro.tum.files import Trajectory
+from paper_repro.tum.files import MAX_STAMP_S, Trajectory  # stamps beyond: nanoseconds, not seconds
 
-# Seconds: 1e11 s is the year 5138, so larger stamps are nanoseconds or microseconds; %.6f of such a float64 would
-# not resolve 30 Hz frames.
-MAX_STAMP_S = 1e11
 ASSOCIATION_WINDOW_S = 0.02  # TUM's associate.py default: every depth frame must be this close to its colour frame
 STREAM_SCENE, STREAM_STAMPS, STREAM_RGB, STREAM_DEPTH = range(4)
 

@@ -154,7 +154,35 @@ def _parse_float(path: Path, line: int, field: str, column: int, layout: str) ->
     return value
 
 
+# Seconds: 1e11 s is the year 5138, so larger stamps are nanoseconds or microseconds; %.6f of such a float64 would
+# not resolve 30 Hz frames (and every span, rate and RPE interval would be off by 1e3 or 1e9).
+MAX_STAMP_S = 1e11
+
+
+def _check_stamp_range(path: Path, lines: list[int], timestamps: np.ndarray) -> None:
+    """Stamps are seconds (TUM's Unix time, ~1.3e9): none negative, none beyond :data:`MAX_STAMP_S`."""
+    negative = np.flatnonzero(timestamps < 0)
+    if negative.size:
+        k = int(negative[0])
+        raise TUMFormatError(
+            path,
+            f"negative timestamp {TIMESTAMP_FORMAT.format(timestamps[k])}; expected seconds >= 0 "
+            "(TUM's Unix time, ~1.3e9)",
+            line=lines[k],
+        )
+    large = np.flatnonzero(timestamps > MAX_STAMP_S)
+    if large.size:
+        k = int(large[0])
+        raise TUMFormatError(
+            path,
+            f"timestamp {timestamps[k]:.6g}; expected seconds (TUM's Unix time, ~1.3e9): stamps in nanoseconds "
+            "or microseconds must be converted to seconds",
+            line=lines[k],
+        )
+
+
 def _check_increasing(path: Path, lines: list[int], timestamps: np.ndarray, allow_duplicates: bool = False) -> None:
+    _check_stamp_range(path, lines, timestamps)
     if len(timestamps) < 2:
         return
     steps = np.diff(timestamps)
