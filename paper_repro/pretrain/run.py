@@ -126,8 +126,14 @@ def _dataset(pairs: FlowPairs, modality: str, order: np.ndarray, keys: np.ndarra
     return ds.batch(p.batch_size, drop_remainder=train).prefetch(2)
 
 
-def pretrain_encoder(cfg: ExperimentConfig, modality: str, *, force: bool = False) -> dict:
-    """Pretrain one encoder (see the module doc); returns its summary."""
+PairCache = dict[tuple[int, ...], tuple[FlowPairs, FlowPairs | None]]
+
+
+def pretrain_encoder(
+    cfg: ExperimentConfig, modality: str, *, force: bool = False, pairs: PairCache | None = None
+) -> dict:
+    """Pretrain one encoder (see the module doc); returns its summary. ``pairs`` keeps the (training, validation)
+    pairs built for each set of target strides, so that encoders of the same strides read and solve them once."""
     if modality not in PRETRAINABLE:
         raise PaperReproError(f"pretrain.modalities: {modality!r} has no encoder to pretrain; expected rgb or depth")
     p = cfg.pretrain
@@ -152,8 +158,14 @@ def pretrain_encoder(cfg: ExperimentConfig, modality: str, *, force: bool = Fals
     train_names = training_sequence_names(cfg)
     val_names = validation_sequence_names(cfg)
     _logger.info(f"pretrain {modality}: reading {len(train_names)} training and {len(val_names)} validation sequences")
-    train_pairs = load_flow_pairs(cfg, train_names, both_ways=p.both_ways, strides=fine_to_coarse)
-    val_pairs = load_flow_pairs(cfg, val_names, both_ways=False, strides=fine_to_coarse) if val_names else None
+    pairs = {} if pairs is None else pairs
+    key = tuple(fine_to_coarse)
+    if key not in pairs:
+        pairs[key] = (
+            load_flow_pairs(cfg, train_names, both_ways=p.both_ways, strides=fine_to_coarse),
+            load_flow_pairs(cfg, val_names, both_ways=False, strides=fine_to_coarse) if val_names else None,
+        )
+    train_pairs, val_pairs = pairs[key]
     rgb_mean = train_pairs.rgb.reshape(-1, 3).mean(axis=0)
     steps = train_pairs.n_pairs // p.batch_size
     if steps == 0:
@@ -261,4 +273,5 @@ def pretrain(cfg: ExperimentConfig, modalities=None, *, force: bool = False) -> 
     if not chosen:  # the paper's profile: nothing to pretrain (make pipeline runs this step for every profile)
         _logger.info(f"{cfg.name}: pretrain.modalities is empty; no encoder is pretrained")
         return []
-    return [pretrain_encoder(cfg, m, force=force) for m in chosen]
+    pairs: PairCache = {}  # the RGB and depth encoders of one profile share their pairs and targets
+    return [pretrain_encoder(cfg, m, force=force, pairs=pairs) for m in chosen]

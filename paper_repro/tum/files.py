@@ -161,24 +161,20 @@ MAX_STAMP_S = 1e11
 
 def _check_stamp_range(path: Path, lines: list[int], timestamps: np.ndarray) -> None:
     """Stamps are seconds (TUM's Unix time, ~1.3e9): none negative, none beyond :data:`MAX_STAMP_S`."""
-    negative = np.flatnonzero(timestamps < 0)
-    if negative.size:
-        k = int(negative[0])
-        raise TUMFormatError(
-            path,
-            f"negative timestamp {TIMESTAMP_FORMAT.format(timestamps[k])}; expected seconds >= 0 "
-            "(TUM's Unix time, ~1.3e9)",
-            line=lines[k],
-        )
-    large = np.flatnonzero(timestamps > MAX_STAMP_S)
-    if large.size:
-        k = int(large[0])
-        raise TUMFormatError(
-            path,
-            f"timestamp {timestamps[k]:.6g}; expected seconds (TUM's Unix time, ~1.3e9): stamps in nanoseconds "
-            "or microseconds must be converted to seconds",
-            line=lines[k],
-        )
+    rules = (
+        (timestamps < 0, "negative timestamp {}; expected seconds >= 0 (TUM's Unix time, ~1.3e9)", TIMESTAMP_FORMAT),
+        (
+            timestamps > MAX_STAMP_S,
+            "timestamp {}; expected seconds (TUM's Unix time, ~1.3e9): stamps in nanoseconds or microseconds must "
+            "be converted to seconds",
+            "{:.6g}",
+        ),
+    )
+    for bad, message, shown in rules:
+        offending = np.flatnonzero(bad)
+        if offending.size:
+            k = int(offending[0])
+            raise TUMFormatError(path, message.format(shown.format(timestamps[k])), line=lines[k])
 
 
 def _check_increasing(path: Path, lines: list[int], timestamps: np.ndarray, allow_duplicates: bool = False) -> None:
