@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import keras
@@ -70,16 +71,33 @@ class PoseLoss(keras.losses.Loss):
     y_true, y_pred: (batch, T, 6) ``[t, r]``, ``r`` a rotation vector when ``composed_weight > 0``. DeepVO's loss
     with its weight kappa. The composed term penalises an error that repeats along the window (a bias, which
     integrates into ATE linearly) more than one that does not (REPRODUCE.md section 11, the error budget).
+    With ``component_std`` (``train.loss_scale = "standardized"``) each pair component's squared error is divided
+    by its training variance first, as TartanVO normalises its targets; the composed term stays in m and rad.
     """
 
-    def __init__(self, rotation_weight: float, composed_weight: float = 0.0, name: str = "pose_loss", **kwargs):
+    def __init__(
+        self,
+        rotation_weight: float,
+        composed_weight: float = 0.0,
+        component_std: Sequence[float] | None = None,
+        name: str = "pose_loss",
+        **kwargs,
+    ):
         super().__init__(name=name, **kwargs)
         self.rotation_weight = float(rotation_weight)
         self.composed_weight = float(composed_weight)
+        # train.loss_scale = "standardized": each pair component's error divided by its training std
+        self.component_std = None if component_std is None else [float(v) for v in component_std]
+        if self.component_std is not None and (
+            len(self.component_std) != 6 or not all(v > 0 for v in self.component_std)
+        ):
+            raise ValueError(f"component_std must be 6 positive numbers, got {self.component_std}")
 
     def call(self, y_true, y_pred):
         y_pred = ops.cast(y_pred, y_true.dtype)
         err = ops.square(y_true - y_pred)
+        if self.component_std is not None:
+            err = err / ops.cast(ops.square(ops.convert_to_tensor(self.component_std)), err.dtype)
         loss = ops.mean(err[..., :3], axis=-1) + self.rotation_weight * ops.mean(err[..., 3:], axis=-1)
         if self.composed_weight:
             t_true, r_true = composed_motions(y_true)
@@ -94,6 +112,7 @@ class PoseLoss(keras.losses.Loss):
             **super().get_config(),
             "rotation_weight": self.rotation_weight,
             "composed_weight": self.composed_weight,
+            "component_std": self.component_std,
         }
 
 

@@ -61,3 +61,25 @@ def test_composed_weight_needs_rotation_vectors():
         load_experiment(BASE, ["train.composed_weight=1.0", 'train.rotation="euler"'])
     with pytest.raises(ConfigError, match="train.composed_weight"):
         load_experiment(BASE, ["train.composed_weight=-1.0"])
+
+
+def test_standardized_loss_divides_each_component_by_its_variance(windows):
+    """train.loss_scale = "standardized": an error of one std costs the same in every component."""
+    std = np.array([0.01, 0.02, 0.04, 0.1, 0.2, 0.4], dtype=np.float32)
+    loss = PoseLoss(1.0, component_std=std.tolist())
+    for k in range(6):
+        shifted = windows.copy()
+        shifted[..., k] += std[k]
+        assert float(loss(windows, shifted)) == pytest.approx(1 / 3, rel=1e-5)
+    # The physical loss weighs the same errors by their size in m and rad: the rotation ones dominate.
+    physical = [float(PoseLoss(1.0)(windows, windows + np.eye(6, dtype=np.float32)[k] * std[k])) for k in range(6)]
+    assert physical[5] > 100 * physical[0]
+    assert PoseLoss.from_config(loss.get_config()).component_std == pytest.approx(std.tolist())
+    with pytest.raises(ValueError, match="6 positive"):
+        PoseLoss(1.0, component_std=[0.1, 0.0, 0.1, 0.1, 0.1, 0.1])
+
+
+def test_loss_scale_defaults_to_the_papers_units():
+    assert load_experiment(BASE).train.loss_scale == "physical"
+    with pytest.raises(ConfigError, match="loss_scale must be one of"):
+        load_experiment(BASE, ['train.loss_scale="metres"'])

@@ -114,6 +114,11 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "the rotation term's weight in the loss, not the paper profile's {paper} (the paper is silent)",
     ),
     Deviation(
+        "train.loss_scale",
+        lambda c: c.train.loss_scale,
+        "each pose component's error over its training std in the loss, not in metres and radians ({paper})",
+    ),
+    Deviation(
         "train.checkpoint",
         lambda c: c.train.checkpoint,
         "the checkpoint of least validation loss is kept, not the last epoch's (the paper trains its epochs through)",

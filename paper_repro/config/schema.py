@@ -22,6 +22,7 @@ Source = Literal["tum", "synthetic"]
 Rotation = Literal["rotvec", "euler"]  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
 Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distribute
 Checkpoint = Literal["last", "best_validation"]
+LossScale = Literal["physical", "standardized"]  # paper_repro.keras_training.PoseLoss
 FusedInit = Literal["encoders", "rgbd"]  # paper_repro.train.networks
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry
@@ -39,6 +40,7 @@ SOURCES: tuple[str, ...] = typing.get_args(Source)
 ROTATIONS: tuple[str, ...] = typing.get_args(Rotation)
 STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
 CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
+LOSS_SCALES: tuple[str, ...] = typing.get_args(LossScale)
 FUSED_INITS: tuple[str, ...] = typing.get_args(FusedInit)
 FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
 RGB_INPUTS: tuple[str, ...] = typing.get_args(RGBInput)
@@ -255,6 +257,9 @@ class TrainConfig:
     augment: AugmentConfig = dataclasses.field(default_factory=_no_augmentation)
     # + composed_weight * the same on the window's composed motion (keras_training.PoseLoss); 0 in configs before it
     composed_weight: float = 0.0
+    # "physical": the errors in metres and radians (the paper's loss, DeepVO's); "standardized": each component's
+    # error over the training targets' std (TartanVO's normalisation), so translation weighs as rotation does
+    loss_scale: LossScale = "physical"
     # "last": keep the last epoch's weights; "best_validation": the epoch of least validation loss (needs the
     # split's validation sequences)
     checkpoint: Checkpoint = "last"

@@ -276,7 +276,11 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             gc.collect()
         model.compile(
             optimizer=keras.optimizers.Adam(cfg.train.learning_rate),
-            loss=PoseLoss(cfg.train.rotation_weight, cfg.train.composed_weight),
+            loss=PoseLoss(
+                cfg.train.rotation_weight,
+                cfg.train.composed_weight,
+                component_std=stats["pose_std"].tolist() if cfg.train.loss_scale == "standardized" else None,
+            ),
             jit_compile=cfg.train.jit_compile,
         )
         if cfg.train.jit_compile and not model.jit_compile:
