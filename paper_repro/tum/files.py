@@ -14,8 +14,10 @@ was expected.
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import math
 import os
+import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -102,11 +104,38 @@ class IMUData:
 # Text tables
 
 
+def read_text_bytes(path: str | os.PathLike) -> bytes:
+    """The bytes of a TUM text file; a ``.gz`` file decompressed (the kit's copies of TUM's trajectories). A
+    missing, unreadable or damaged file raises :class:`TUMFormatError` naming it."""
+    path = Path(path)
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise TUMFormatError(path, "expected a regular file (a FIFO, socket or device cannot be read as a TUM file)")
+    try:
+        if path.suffix != ".gz":
+            return path.read_bytes()
+        with gzip.open(path, "rb") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise TUMFormatError(path, "file not found") from None
+    except IsADirectoryError:
+        raise TUMFormatError(path, "expected a file, found a folder") from None
+    except (gzip.BadGzipFile, EOFError, zlib.error) as e:
+        raise TUMFormatError(
+            path, f"not a readable gzip file ({' '.join(str(e).split()) or type(e).__name__})"
+        ) from None
+
+
 def _read_lines(path: Path) -> list[str]:
     # utf-8-sig: a leading byte-order mark (editors on Windows write one) is dropped, not read as part of a field
     if Path(path).exists() and not Path(path).is_dir() and not Path(path).is_file():
         # a FIFO, socket or device: reading it could block forever
         raise TUMFormatError(path, "expected a regular file (a FIFO, socket or device cannot be read as a TUM file)")
+    if Path(path).suffix == ".gz":
+        # the kit's own copies of TUM's trajectories (paper_repro/inputs/): the same lines as the text they hold
+        try:
+            return read_text_bytes(path).decode("utf-8-sig").splitlines()
+        except UnicodeDecodeError as e:
+            raise TUMFormatError(path, f"expected gzip-compressed UTF-8 text ({e.reason})") from None
     try:
         with open(path, encoding="utf-8-sig") as f:
             return f.read().splitlines()
