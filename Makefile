@@ -152,9 +152,9 @@ define unseen_run
 endef
 
 study-unseen: $(STAMP)  ## the shipped study networks on three never-seen sequences -> results/study/unseen/
-	$(call unseen_run,unseen_fr3_cabinet,../shared/tum/trajectories/fr3_cabinet-groundtruth.txt,fr3,0,38,9001,fr3)
-	$(call unseen_run,unseen_fr1_desk,../shared/tum/fr1_desk_first9/groundtruth.txt,fr1,2.6,15,9002,fr1)
-	$(call unseen_run,unseen_fr2_pioneer_360,../shared/tum/trajectories/fr2_pioneer_360-groundtruth.txt,fr2,0,40,9003,fr2)
+	$(call unseen_run,unseen_fr3_cabinet,tum:fr3_cabinet,fr3,0,38,9001,fr3)
+	$(call unseen_run,unseen_fr1_desk,tum:fr1_desk,fr1,2.6,15,9002,fr1)
+	$(call unseen_run,unseen_fr2_pioneer_360,tum:fr2_pioneer_360,fr2,0,40,9003,fr2)
 
 study-from-weights:  ## Table II, Figure 5 and the rest from the shipped weights in results/study/weights (no training)
 	$(MAKE) --no-print-directory data study-report EXP=study

@@ -12,10 +12,11 @@ from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.imu import SequenceIMUSummary, write_sequence_imu
 from paper_repro.motion import write_motions
-from paper_repro.synth import SynthResult, load_texture_pools, synthesize_experiment
+from paper_repro.synth import SynthResult, load_texture_pools, synth_inputs, synthesize_experiment
 from paper_repro.tum.download import download_sequence
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.tum.sequences import get_sequence
+from paper_repro.tum.trajectories import ResolvedTrajectory, TrajectoryLookup
 
 _logger = logging.getLogger(__name__)
 
@@ -35,12 +36,16 @@ def check_synthetic_sources(cfg: ExperimentConfig) -> None:
 def prepare_experiment(
     cfg: ExperimentConfig,
     *,
+    lookup: TrajectoryLookup | None = None,
+    report_input: Callable[[ResolvedTrajectory], None] | None = None,
     report_synth: Callable[[str, SynthResult], None] | None = None,
     report_imu: Callable[[SequenceIMUSummary], None] | None = None,
 ) -> list[SequenceIMUSummary]:
     """Every sequence of ``cfg`` under ``data.root`` with its ``imu.txt``.
 
-    ``data.source = "synthetic"``: the generated motions (``synth.motions``) written, then every
+    ``data.source = "synthetic"``: the real trajectories the sequences are rendered along found by ``lookup``
+    (:func:`paper_repro.synth.synth_inputs`; ``report_input(resolved)`` for each, and a missing one stops the run
+    before anything is written), the generated motions (``synth.motions``) written, then every
     ``synth.sequences`` entry rendered (an up-to-date one is reused; ``report_synth(name, result)`` after each).
     ``"tum"``: each sequence downloaded, verified and extracted (progress on stderr; a complete one is left
     alone). Then ``imu.txt`` of every sequence (``report_imu(summary)`` after each).
@@ -48,9 +53,13 @@ def prepare_experiment(
     names = cfg.sequence_names()
     if cfg.data.source == "synthetic":
         check_synthetic_sources(cfg)
+        lookup = lookup or TrajectoryLookup()
+        for resolved in synth_inputs(cfg.synth, lookup):
+            if report_input is not None:
+                report_input(resolved)
         for path in write_motions(cfg.synth):
             _logger.info(f"{path}: generated motion")
-        synthesize_experiment(cfg.synth, load_texture_pools(cfg.synth), report=report_synth)
+        synthesize_experiment(cfg.synth, load_texture_pools(cfg.synth), report=report_synth, lookup=lookup)
     elif cfg.data.source == "tum":
         for name in names:
             download_sequence(get_sequence(name), cfg.data.root, progress=sys.stderr)

@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import dataclasses
 import glob
+import gzip
 import hashlib
 import importlib.util
 import os
 import re
+import zlib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -35,6 +37,7 @@ import numpy as np
 from PIL import Image
 
 from paper_repro.errors import ConfigError, PaperReproError
+from paper_repro.tum.trajectories import TrajectoryLookup, is_reference
 
 if TYPE_CHECKING:  # the config imports this module to check the ids: no import back at run time
     from paper_repro.config.schema import ExperimentConfig, SynthConfig, SynthTexturePoolsConfig
@@ -318,10 +321,15 @@ def pixel_overlaps(pools: Mapping[str, TexturePhotos]) -> None:
 
 
 def _stamps_span(path: Path) -> tuple[float, float] | None:
-    """(first, last) stamp of a TUM text file's first column (comments skipped); None when unreadable."""
+    """(first, last) stamp of a TUM text file's first column (comments skipped; a ``.gz`` file, the kit's copy of a
+    trajectory, decompressed); None when unreadable."""
     stamps = []
     try:
-        with open(path, encoding="utf-8", errors="replace") as f:
+        with (
+            gzip.open(path, "rt", encoding="utf-8", errors="replace")
+            if path.suffix == ".gz"
+            else open(path, encoding="utf-8", errors="replace")
+        ) as f:
             for line in f:
                 fields = line.split()
                 if fields and not fields[0].startswith("#"):
@@ -329,19 +337,35 @@ def _stamps_span(path: Path) -> tuple[float, float] | None:
                         stamps.append(float(fields[0]))
                     except ValueError:
                         return None
-    except OSError:
+    except (OSError, EOFError, zlib.error):
         return None
     return (min(stamps), max(stamps)) if stamps else None
 
 
-def recordings_of_tests(cfg: ExperimentConfig) -> dict[str, tuple[float, float]]:
+def _trajectory_file(entry, lookup: TrajectoryLookup) -> Path | None:
+    """The file a synthetic sequence's trajectory resolves to; None when it cannot be found (a generated motion not
+    written yet: it holds no TUM stamp)."""
+    try:
+        return lookup.resolve(entry.trajectory).path
+    except PaperReproError:
+        if is_reference(entry.trajectory):
+            raise  # a TUM trajectory the check cannot read: not a reason to pass
+        return None
+
+
+def recordings_of_tests(
+    cfg: ExperimentConfig, lookup: TrajectoryLookup | None = None
+) -> dict[str, tuple[float, float]]:
     """Label -> (first, last) TUM stamp of every test sequence's recording: the paper's three, and every test
-    sequence of ``cfg`` (a synthetic one by its whole trajectory file, a TUM one by its frames)."""
+    sequence of ``cfg`` (a synthetic one by its whole trajectory file, found by ``lookup``; a TUM one by its
+    frames)."""
+    lookup = lookup or TrajectoryLookup()
     out = dict(PAPER_TEST_RECORDINGS)
     tests = {n for split in cfg.splits.values() for n in split.test}
     for entry in cfg.synth.sequences:
         if entry.role == "test" or entry.name in tests:
-            span = _stamps_span(Path(entry.trajectory))
+            path = _trajectory_file(entry, lookup)
+            span = None if path is None else _stamps_span(path)
             if span is not None:
                 out[f"{entry.name} ({entry.trajectory})"] = span
     if cfg.data.source == "tum":
@@ -366,10 +390,14 @@ def _recording_of(stamp: float | None, recordings: Mapping[str, tuple[float, flo
     return next((label for label, (lo, hi) in recordings.items() if lo - 1.0 <= stamp <= hi + 1.0), None)
 
 
-def _test_frame_files(cfg: ExperimentConfig, recordings: Mapping[str, tuple[float, float]]) -> Iterable[Path]:
-    """Colour frames of test sequences found on disk: beside each test trajectory, and under synth.textures."""
+def _test_frame_files(
+    cfg: ExperimentConfig, recordings: Mapping[str, tuple[float, float]], lookup: TrajectoryLookup
+) -> Iterable[Path]:
+    """Colour frames of test sequences found on disk: beside each test trajectory's file, and under
+    synth.textures."""
     tests = {n for split in cfg.splits.values() for n in split.test}
-    folders = {Path(e.trajectory).parent / "rgb" for e in cfg.synth.sequences if e.role == "test" or e.name in tests}
+    files = [_trajectory_file(e, lookup) for e in cfg.synth.sequences if e.role == "test" or e.name in tests]
+    folders = {f.parent / "rgb" for f in files if f is not None}
     if cfg.data.source == "tum":
         folders |= {Path(cfg.data.root) / n / "rgb" for n in tests}
     for folder in sorted(folders):
@@ -380,10 +408,12 @@ def _test_frame_files(cfg: ExperimentConfig, recordings: Mapping[str, tuple[floa
             yield p
 
 
-def check_texture_pools(cfg: ExperimentConfig) -> str:
+def check_texture_pools(cfg: ExperimentConfig, lookup: TrajectoryLookup | None = None) -> str:
     """The pools of ``cfg`` are disjoint (by id, by scene and by decoded pixels) and hold no frame of a test
-    sequence (by the TUM stamp of its name, or by its pixels). Returns a one-line summary; raises
-    :class:`TexturePoolError` (or ConfigError for the ids) naming the image and the pools."""
+    sequence (by the TUM stamp of its name, or by its pixels; the test trajectories found by ``lookup``). Returns a
+    one-line summary; raises :class:`TexturePoolError` (or ConfigError for the ids) naming the image and the
+    pools."""
+    lookup = lookup or TrajectoryLookup()
     check_pool_ids(cfg.synth.texture_pools, cfg.path)
     resolved = {role: resolve_pool_images(cfg.synth, role) for role in POOL_ROLES}
     pools = {
@@ -391,7 +421,7 @@ def check_texture_pools(cfg: ExperimentConfig) -> str:
         for role, images in resolved.items()
     }
     pixel_overlaps(pools)
-    recordings = recordings_of_tests(cfg)
+    recordings = recordings_of_tests(cfg, lookup)
     frame_sized = {
         pixels_sha256(i.decoded): (role, i)
         for role, images in resolved.items()
@@ -407,7 +437,7 @@ def check_texture_pools(cfg: ExperimentConfig) -> str:
                     "pool may hold a frame of a test sequence"
                 )
     if frame_sized:  # only a 640x480 image can be a copy of a TUM frame: decode those frames only then
-        for frame in _test_frame_files(cfg, recordings):
+        for frame in _test_frame_files(cfg, recordings, lookup):
             digest = pixels_sha256(decode_rgb(frame))
             if digest in frame_sized:
                 role, image = frame_sized[digest]

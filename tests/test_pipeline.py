@@ -41,14 +41,18 @@ def _overrides(root: Path, **extra) -> list[str]:
 
 
 @pytest.fixture(scope="session")
-def smoke_root(tmp_path_factory, tum) -> Path:
-    """The smoke profile's two synthetic sequences with their IMU, rendered once per test session."""
+def smoke_root(tmp_path_factory) -> Path:
+    """The smoke profile's synthetic sequences with their IMU, rendered once per test session along the kit's own
+    copies of the TUM trajectories (no local mirror: ../shared is not read)."""
     from paper_repro.imu import write_sequence_imu
     from paper_repro.synth import load_texture_pools, synthesize_experiment
+    from paper_repro.tum.trajectories import TrajectoryLookup
 
     root = tmp_path_factory.mktemp("smoke")
     cfg = load_experiment(SMOKE, _overrides(root))
-    synthesize_experiment(cfg.synth, load_texture_pools(cfg.synth))
+    lookup = TrajectoryLookup([])
+    synthesize_experiment(cfg.synth, load_texture_pools(cfg.synth), lookup=lookup)
+    assert {r.origin for r in lookup.resolve_all(s.trajectory for s in cfg.synth.sequences)} == {"kit copy"}
     for name in cfg.sequence_names():
         write_sequence_imu(root / "data" / name, cfg.imu)
     return root

@@ -32,6 +32,7 @@ from paper_repro.tum.associate import associate
 from paper_repro.tum.files import read_frame_list, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.sequences import CAMERAS
+from paper_repro.tum.trajectories import TrajectoryLookup
 
 from .conftest import REPO
 
@@ -395,8 +396,9 @@ def test_the_embedded_default_lists_gap_free_spans_of_real_trajectories(config):
     by_name = {s.name: s for s in config.sequences}
     assert {n for n, s in by_name.items() if s.role == "train"} == {"synth_fr1_xyz", "synth_fr1_floor", "synth_fr2_xyz"}
     assert {n for n, s in by_name.items() if s.role == "test"} == {"synth_fr2_desk", "synth_fr1_desk"}
+    lookup = TrajectoryLookup([])  # the kit's own copies: no ../shared needed
     for entry in config.sequences:
-        trajectory = read_groundtruth(REPO / entry.trajectory)
+        trajectory = read_groundtruth(lookup.resolve(entry.trajectory).path)
         plan = plan_frames(
             trajectory,
             start_s=entry.start_s,

@@ -17,6 +17,7 @@ from paper_repro.data.pipeline import make_dataset
 from paper_repro.data.prior import solver_settings
 from paper_repro.modalities import network_inputs
 from paper_repro.synth import load_texture_pool, render_benchmark
+from paper_repro.tum.trajectories import TrajectoryLookup
 
 # --------------------------------------------------------------------------------------------------------
 # Input pipeline
@@ -69,13 +70,15 @@ def with_data(paper_cfg: ExperimentConfig, demo_cfg: ExperimentConfig) -> Experi
     return replace(demo_cfg, data=data_cfg, train=paper_cfg.train)
 
 
-def bench_renderer(cfg: ExperimentConfig, *, frames: int, repeats: int) -> dict:
-    """Median frames/s of ``repeats`` renders of ``frames`` frames (after one short warm-up render)."""
+def bench_renderer(cfg: ExperimentConfig, *, frames: int, repeats: int, lookup: TrajectoryLookup | None = None) -> dict:
+    """Median frames/s of ``repeats`` renders of ``frames`` frames (after one short warm-up render), along the
+    first synthetic sequence's trajectory (found by ``lookup``)."""
     entry = cfg.synth.sequences[0]
     photos = load_texture_pool(cfg.synth, entry.role)
+    trajectory = (lookup or TrajectoryLookup()).resolve(entry.trajectory).path
 
     def once(n: int) -> dict:
-        return render_benchmark(entry.trajectory, entry.camera, cfg.synth, photos, n, start_s=entry.start_s)
+        return render_benchmark(trajectory, entry.camera, cfg.synth, photos, n, start_s=entry.start_s)
 
     once(max(2, frames // 10))
     runs = [once(frames) for _ in range(repeats)]

@@ -25,6 +25,7 @@ from paper_repro.bench.timing import log, peak_dtype
 from paper_repro.bench.training import bench_train_bf16, bench_train_xla, bench_training
 from paper_repro.config import load_experiment
 from paper_repro.modalities import MODALITIES
+from paper_repro.tum.trajectories import TrajectoryLookup
 
 
 def run_bench(
@@ -37,13 +38,14 @@ def run_bench(
     overrides: tuple[str, ...] = (),
     small: bool = False,
     window: int = 7,
+    lookup: TrajectoryLookup | None = None,
 ) -> dict:
     """The figures of the module docstring; writes ``out`` (JSON) and returns the record.
 
     With a subset of ``sections`` the other sections of an existing ``out`` are kept, so one part can be
     measured again without the rest (training alone takes most of an hour here). ``overrides`` (``key=value``)
     apply to both profiles; ``small`` shrinks the probes and repeats (tests); ``window`` is the windowed
-    section's T.
+    section's T. ``lookup`` finds the renderer section's ``tum:<id>`` trajectory.
     """
     repeats = 1 if small else 2 if quick else 5
     paper_cfg, demo_cfg = load_experiment(paper, overrides), load_experiment(demo, overrides)
@@ -61,7 +63,9 @@ def run_bench(
     if "training" in sections:  # first, in child processes, while this process is still small
         record["training"] = bench_training(paper, MODALITIES, repeats=1 if quick else 3, timeout_s=3600)
     if "renderer" in sections:  # before this process holds TensorFlow's models and threads
-        record["renderer"] = bench_renderer(demo_cfg, frames=30 if quick else 90, repeats=1 if quick else 3)
+        record["renderer"] = bench_renderer(
+            demo_cfg, frames=30 if quick else 90, repeats=1 if quick else 3, lookup=lookup
+        )
     inference_sections = {"inference", *INFERENCE_MODES} & set(sections)
     measure_peak = "training" in sections or bool(inference_sections) or "matmul_peak" not in record
     peak_sizes = (128, 256) if small else (1024, 2048, 4096)

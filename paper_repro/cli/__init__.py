@@ -1,7 +1,7 @@
 """The ``paper-repro`` command line: argparse subcommands, each parsing, calling one library function, writing.
 
 One module per group of commands, each holding its commands' flags (``add_<command>``) and handlers:
-:mod:`~paper_repro.cli.data` (download, synth, prepare, imu, imu-check), :mod:`~paper_repro.cli.train` (train,
+:mod:`~paper_repro.cli.data` (download, inputs, synth, prepare, imu, imu-check), :mod:`~paper_repro.cli.train` (train,
 model-summary), :mod:`~paper_repro.cli.predict` (predict, odometry, generalisation, unseen, baseline),
 :mod:`~paper_repro.cli.report` (evaluate, evaluate-all, table2, figure5, check, curves, budget,
 export-weights) and :mod:`~paper_repro.cli.bench`; :mod:`~paper_repro.cli.common` has the flag types and the
@@ -23,7 +23,7 @@ from collections.abc import Callable
 from paper_repro import __version__
 from paper_repro.cli.bench import add_bench
 from paper_repro.cli.common import EXIT_USAGE, Parser, add_experiment_args, load_config, os_error_line
-from paper_repro.cli.data import add_download, add_imu, add_imu_check, add_prepare, add_synth
+from paper_repro.cli.data import add_download, add_imu, add_imu_check, add_inputs, add_prepare, add_synth
 from paper_repro.cli.predict import (
     add_baseline,
     add_calibrate,
@@ -91,6 +91,7 @@ COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     add_check,
     add_bench,
     add_download,
+    add_inputs,
     add_imu,
     add_imu_check,
     add_model_summary,

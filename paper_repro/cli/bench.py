@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from paper_repro.cli.common import trajectory_lookup
+
 
 def add_bench(sub: argparse._SubParsersAction) -> None:
     from paper_repro.bench import SECTIONS
@@ -49,6 +51,7 @@ def _run_bench(args: argparse.Namespace) -> int:
         overrides=tuple(args.overrides),
         small=args.small,
         window=args.window,
+        lookup=trajectory_lookup(),
     )
     print(format_table(record))
     print(f"wrote {args.out}")

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from paper_repro.config import ExperimentConfig, load_experiment
+
+if TYPE_CHECKING:
+    from paper_repro.tum.trajectories import TrajectoryLookup
 
 EXIT_USAGE = 2
 
@@ -94,6 +98,14 @@ def add_experiment_args(
 def load_config(args: argparse.Namespace) -> ExperimentConfig:
     """The experiment of --experiment (experiments/base.toml where it is optional and not given)."""
     return load_experiment(args.experiment or DEFAULT_EXPERIMENT, args.overrides)
+
+
+def trajectory_lookup() -> TrajectoryLookup:
+    """Where this command looks up ``tum:<id>`` trajectories: ``PAPER_REPRO_TUM_MIRROR`` (the one place the
+    environment is read) or ../shared/tum, then the kit's copy, then data/inputs/tum (paper_repro.tum.trajectories)."""
+    from paper_repro.tum.trajectories import TrajectoryLookup
+
+    return TrajectoryLookup.from_environment(os.environ)
 
 
 # --------------------------------------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""The data commands: ``download`` (TUM archives), ``synth`` (rendered sequences), ``prepare`` (an experiment's
+"""The data commands: ``download`` (TUM archives), ``inputs`` (where the embedded default's TUM trajectories come
+from; ``--fetch`` gets them from TUM's server), ``synth`` (rendered sequences), ``prepare`` (an experiment's
 sequences and IMU), ``imu`` (imu.txt from ground truth) and ``imu-check`` (against the Kinect's accelerometer)."""
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ from paper_repro.cli.common import (
     non_negative_float,
     non_negative_int,
     positive_float,
+    trajectory_lookup,
 )
 from paper_repro.errors import PaperReproError
 
 if TYPE_CHECKING:
     from paper_repro.config import ExperimentConfig
     from paper_repro.synth import SynthResult
+    from paper_repro.tum.trajectories import ResolvedTrajectory
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -90,6 +93,74 @@ def _run_download(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------------------------------------
+# inputs
+
+
+def add_inputs(sub: argparse._SubParsersAction) -> None:
+    from paper_repro.tum.sequences import TUM_HOST, TUM_MIRROR_HOST
+    from paper_repro.tum.trajectories import FETCHED_DIR, MIRROR_VARIABLE
+
+    p = sub.add_parser(
+        "inputs",
+        help="where each real TUM trajectory of the embedded default comes from (--fetch: get them from TUM's server)",
+        description="Resolve every tum:<id> trajectory of the experiments (default: every trajectory the kit pins) "
+        f"as the synth stage does: {MIRROR_VARIABLE} (':'-separated folders; empty: none) or else ../shared/tum, "
+        f"then the kit's copy paper_repro/inputs/tum_trajectories/, then {FETCHED_DIR}/; each checked against its "
+        "sha256 pin. Prints one line per trajectory; exit status 2 when one is missing or differs. With --fetch, "
+        f"first fetch them from TUM's server into {FETCHED_DIR}/ (resumable, sha256-checked; a verified copy there "
+        "is kept).",
+    )
+    p.add_argument(
+        "--experiment",
+        action="append",
+        type=Path,
+        default=[],
+        help="the trajectories of this experiment config only (repeatable)",
+    )
+    p.add_argument("--fetch", action="store_true", help=f"fetch them from TUM's server into {FETCHED_DIR}/ first")
+    p.add_argument(
+        "--mirror",
+        default=TUM_HOST,
+        metavar="URL",
+        help=f"with --fetch: the host that replaces {TUM_HOST}, e.g. {TUM_MIRROR_HOST}, a proxy or file:///copy",
+    )
+    p.add_argument(
+        "--timeout", type=positive_float, default=30.0, metavar="S", help="socket timeout in seconds (default 30)"
+    )
+    p.set_defaults(run=_run_inputs)
+
+
+def _run_inputs(args: argparse.Namespace) -> int:
+    from paper_repro.config import load_experiment
+    from paper_repro.tum.trajectories import REFERENCE_PREFIX, fetch_trajectories, is_reference
+
+    lookup = trajectory_lookup()
+    if args.experiment:
+        refs = [
+            s.trajectory
+            for path in args.experiment
+            for s in load_experiment(path).synth.sequences
+            if is_reference(s.trajectory)
+        ]
+    else:
+        refs = [REFERENCE_PREFIX + key for key in lookup.pins]
+    refs = list(dict.fromkeys(refs))
+    if args.fetch:
+        pins = [lookup.pin(r) for r in refs]
+        for result in fetch_trajectories(pins, lookup.fetched_dir, host=args.mirror, timeout_s=args.timeout):
+            done = f"fetched {result.fetched_bytes / 1e6:.2f} MB" if result.fetched_bytes else "already there"
+            print(f"{result.id}: {done}, sha256 ok -> {result.path}")
+    failed = 0
+    for ref in refs:
+        try:
+            print_input(lookup.resolve(ref))
+        except PaperReproError as e:
+            print(f"paper-repro inputs: error: {e}", file=sys.stderr)
+            failed += 1
+    return EXIT_USAGE if failed else 0
+
+
+# --------------------------------------------------------------------------------------------------------
 # synth
 
 
@@ -103,7 +174,10 @@ def add_synth(sub: argparse._SubParsersAction) -> None:
         "reused; any other existing folder is refused unless --force replaces it.",
     )
     add_experiment_args(p, required=False, help="experiment config (synth section); default: experiments/base.toml")
-    p.add_argument("--trajectory", type=Path, help="a TUM groundtruth.txt to render along")
+    p.add_argument(
+        "--trajectory",
+        help="the TUM ground truth to render along: tum:<id> (e.g. tum:fr1_desk; see `paper-repro inputs`) or a path",
+    )
     p.add_argument("--out", type=Path, help="output sequence folder")
     p.add_argument("--camera", choices=["fr1", "fr2", "fr3"], help="TUM camera whose intrinsics to use")
     p.add_argument(
@@ -123,6 +197,11 @@ def add_synth(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_synth)
 
 
+def print_input(resolved: ResolvedTrajectory) -> None:
+    """One line per input of the synth stage: where its trajectory came from, and its sha256 check."""
+    print(resolved.describe())
+
+
 def print_synth(name: str, result: SynthResult) -> None:
     if result.reused:
         print(f"{name}: up to date ({result.n_frames} frames) in {result.out_dir}")
@@ -137,7 +216,13 @@ def print_synth(name: str, result: SynthResult) -> None:
 def _run_synth(args: argparse.Namespace) -> int:
     import time
 
-    from paper_repro.synth import load_texture_pool, load_texture_pools, synthesize_experiment, synthesize_sequence
+    from paper_repro.synth import (
+        load_texture_pool,
+        load_texture_pools,
+        synth_inputs,
+        synthesize_experiment,
+        synthesize_sequence,
+    )
 
     single = args.trajectory is not None or args.out is not None
     if single and (args.trajectory is None or args.out is None or args.camera is None):
@@ -145,14 +230,17 @@ def _run_synth(args: argparse.Namespace) -> int:
     if not single and args.experiment is None:
         raise PaperReproError("expected --experiment FILE, or --trajectory, --out and --camera for one sequence")
     config = load_config(args).synth
+    lookup = trajectory_lookup()
     started = time.perf_counter()
     if single:
         from paper_repro.user_files import refuse_replacing_inputs
 
         out = args.out.resolve()  # now: "--out ." may be the folder replaced (the working folder goes with it)
-        refuse_replacing_inputs(out, [args.trajectory, args.experiment])
+        source = lookup.resolve(args.trajectory)  # found and checked before anything is written
+        print_input(source)
+        refuse_replacing_inputs(out, [source.path, args.experiment])
         result = synthesize_sequence(
-            args.trajectory,
+            source,
             out,
             args.camera,
             config,
@@ -165,7 +253,11 @@ def _run_synth(args: argparse.Namespace) -> int:
         )
         print_synth(out.name, result)
         return 0
-    results = synthesize_experiment(config, load_texture_pools(config), force=args.force, report=print_synth)
+    for source in synth_inputs(config, lookup):  # all found and checked before the first sequence is rendered
+        print_input(source)
+    results = synthesize_experiment(
+        config, load_texture_pools(config), force=args.force, report=print_synth, lookup=lookup
+    )
     made = [r for r in results if not r.reused]
     if made:
         frames = sum(r.n_frames for r in made)
@@ -194,6 +286,8 @@ def _run_prepare(args: argparse.Namespace) -> int:
 
     prepare_experiment(
         load_config(args),
+        lookup=trajectory_lookup(),
+        report_input=print_input,
         report_synth=print_synth,
         report_imu=lambda s: print(f"{s.path}: {s.n_samples} IMU samples"),
     )

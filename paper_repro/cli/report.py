@@ -8,7 +8,13 @@ import json
 import sys
 from pathlib import Path
 
-from paper_repro.cli.common import add_experiment_args, experiment_command, load_config, positive_float
+from paper_repro.cli.common import (
+    add_experiment_args,
+    experiment_command,
+    load_config,
+    positive_float,
+    trajectory_lookup,
+)
 
 # --------------------------------------------------------------------------------------------------------
 # evaluate
@@ -124,7 +130,8 @@ def add_check(sub: argparse._SubParsersAction) -> None:
         "--committed",
         action="store_true",
         help="check the committed results/<experiment>/ only (no data needed): metrics.json recomputes from the "
-        "committed trajectories and the ground truth in ../shared, table2.md matches it",
+        "committed trajectories and the ground-truth rows it names (TUM's trajectories, found as `paper-repro "
+        "inputs` finds them), table2.md matches it",
     )
     p.set_defaults(run=_run_check)
 
@@ -134,10 +141,10 @@ def _run_check(args: argparse.Namespace) -> int:
     if args.committed:  # a fresh clone: no OpenCV or trimesh to load
         from paper_repro.report.check import check_committed
 
-        check_committed(cfg)
+        check_committed(cfg, trajectory_lookup())
     else:
         from paper_repro.report.check_outputs import check_experiment
 
-        check_experiment(cfg)
+        check_experiment(cfg, trajectory_lookup())
     print(f"reproduction check of {cfg.name!r} passed")
     return 0

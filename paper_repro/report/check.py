@@ -18,7 +18,8 @@ Both first check the splits (:func:`check_splits`: no test trajectory trains or 
 the texture pools (:func:`check_pools`: disjoint, no frame of a test sequence).
 
 ``check_committed`` (on a fresh clone, no data needed): the committed ``results/<experiment>/metrics.json``
-is recomputable from the committed trajectory files and the ground-truth rows it names in ``../shared``, and
+is recomputable from the committed trajectory files and the ground-truth rows it names (a TUM trajectory, found by
+:class:`~paper_repro.tum.trajectories.TrajectoryLookup`: a local mirror, the kit's copy or a fetched copy), and
 checks 3-5 hold for it.
 Each check prints one line; any failure raises :class:`CheckFailed`.
 """
@@ -45,6 +46,7 @@ from paper_repro.report.record import read_metrics
 from paper_repro.report.table2 import build_rows, method_info, render_markdown
 from paper_repro.texture_pools import TexturePoolError, check_texture_pools
 from paper_repro.tum.files import TIMESTAMP_FORMAT, Trajectory, read_data_lines, read_groundtruth, read_trajectory
+from paper_repro.tum.trajectories import TrajectoryLookup
 from paper_repro.weights import verify_manifest
 
 _logger = logging.getLogger(__name__)
@@ -219,7 +221,7 @@ def check_network_columns(cfg: ExperimentConfig, record: dict) -> None:
         _logger.info("report: %s", f"shown as deviation variants, not as learned: {'; '.join(variants)}")
 
 
-def _synthetic_rows(cfg: ExperimentConfig, name: str) -> set[str]:
+def _synthetic_rows(cfg: ExperimentConfig, name: str, lookup: TrajectoryLookup) -> set[str]:
     """The real ground-truth rows a synthetic sequence is rendered along (its span of its trajectory file)."""
     entry = next((s for s in cfg.synth.sequences if s.name == name), None)
     if entry is None:
@@ -232,20 +234,23 @@ def _synthetic_rows(cfg: ExperimentConfig, name: str) -> set[str]:
         end = float("inf") if entry.duration_s is None else t0 + entry.start_s + entry.duration_s
         keep = (stamps >= t0 + entry.start_s) & (stamps <= end)
         return {TIMESTAMP_FORMAT.format(t) for t in stamps[keep]}
-    rows = read_data_lines(entry.trajectory)
+    path = lookup.resolve(entry.trajectory).path
+    rows = read_data_lines(path)
     t0 = float(rows[0].split()[0])
     end = float("inf") if entry.duration_s is None else t0 + entry.start_s + entry.duration_s
     # Rows are compared by their stamps: a TUM stamp belongs to one recording, so a shared stamp is a shared span.
-    return {row.split()[0] for row in read_data_lines(entry.trajectory, between_s=(t0 + entry.start_s, end))}
+    return {row.split()[0] for row in read_data_lines(path, between_s=(t0 + entry.start_s, end))}
 
 
-def check_splits(cfg: ExperimentConfig) -> None:
+def check_splits(cfg: ExperimentConfig, lookup: TrajectoryLookup | None = None) -> None:
     """No test sequence, nor any span of its trajectory, is used for training or validation in any split.
 
     TUM data: the names must be disjoint. Synthetic data: no ground-truth stamp of a test sequence's span may
     appear in the span of a training or validation sequence (rows carry TUM's absolute stamps, so a renamed
     copy or an overlapping excerpt of the same trajectory is caught too). Validation is disjoint from training.
+    ``lookup`` finds the ``tum:<id>`` trajectories (default :class:`TrajectoryLookup`'s order).
     """
+    lookup = lookup or TrajectoryLookup()
     tests = {n for s in cfg.splits.values() for n in s.test}
     for split_name, split in cfg.splits.items():
         require(
@@ -255,9 +260,9 @@ def check_splits(cfg: ExperimentConfig) -> None:
     used = {n for s in cfg.splits.values() for n in (*s.train, *s.validation)}
     require(not tests & used, f"test sequence(s) {sorted(tests & used)} also train or validate a network")
     if cfg.data.source == "synthetic":
-        test_rows = {n: _synthetic_rows(cfg, n) for n in sorted(tests)}
+        test_rows = {n: _synthetic_rows(cfg, n, lookup) for n in sorted(tests)}
         for other in sorted(used):
-            rows = _synthetic_rows(cfg, other)
+            rows = _synthetic_rows(cfg, other, lookup)
             for test, trows in test_rows.items():
                 shared = rows & trows
                 require(
@@ -272,23 +277,29 @@ def check_splits(cfg: ExperimentConfig) -> None:
         + f" with the {len(used)} training and validation sequence(s)",
     )
     if cfg.data.source == "synthetic":
-        check_pools(cfg)
+        check_pools(cfg, lookup)
 
 
-def check_pools(cfg: ExperimentConfig) -> None:
+def check_pools(cfg: ExperimentConfig, lookup: TrajectoryLookup | None = None) -> None:
     """The texture pools of training, validation and test rooms share no image (id, scene or decoded pixels) and
     hold no frame of a test sequence (paper_repro.texture_pools.check_texture_pools)."""
     try:
-        summary = check_texture_pools(cfg)
+        summary = check_texture_pools(cfg, lookup)
     except (TexturePoolError, ConfigError) as e:
         raise CheckFailed(str(e)) from None
     _logger.info("ok: %s", summary)
 
 
-def _groundtruth_from_provenance(entry: dict, scratch: Path) -> Trajectory:
+def _groundtruth_from_provenance(entry: dict, scratch: Path, lookup: TrajectoryLookup | None = None) -> Trajectory:
+    lookup = lookup or TrajectoryLookup()
     prov = entry["groundtruth_provenance"]
-    source = Path(prov["source"])  # relative to the repository root, e.g. ../shared/tum/fr2_desk/groundtruth.txt
-    require(source.is_file(), f"{source}: the ground truth behind a committed result is not available")
+    # "tum:fr2_desk", or a path relative to the repository root: ../shared/tum/fr2_desk/groundtruth.txt in results
+    # recorded before references (read as the reference it was), data/tum/... for TUM data
+    named = prov["source"]
+    ref = lookup.reference_for(named)
+    if ref is None:
+        require(Path(named).is_file(), f"{named}: the ground truth behind a committed result is not available")
+    source = Path(named) if ref is None else lookup.resolve(ref).path
     if "first_s" in prov:
         rows = rows_between(source, prov["first_s"], prov["last_s"])
     else:
@@ -331,17 +342,20 @@ def _check_shipped_weights(cfg: ExperimentConfig, record: dict) -> None:
     )
 
 
-def check_committed(cfg: ExperimentConfig) -> None:
-    """The committed results of ``cfg`` recompute from committed trajectories and the ground truth they name."""
-    check_splits(cfg)
+def check_committed(cfg: ExperimentConfig, lookup: TrajectoryLookup | None = None) -> None:
+    """The committed results of ``cfg`` recompute from committed trajectories and the ground truth they name (the
+    TUM trajectories found by ``lookup``, default :class:`TrajectoryLookup`'s order)."""
+    lookup = lookup or TrajectoryLookup()
+    check_splits(cfg, lookup)
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
-    groundtruths: dict[str, Trajectory] = {}  # one cut from ../shared per sequence, not per method
+    groundtruths: dict[str, Trajectory] = {}  # one cut per sequence, not per method
     with tempfile.TemporaryDirectory() as tmp:
         for entry in record["entries"]:
             key = json.dumps(entry["groundtruth_provenance"], sort_keys=True)
             if key not in groundtruths:
-                groundtruths[key] = _groundtruth_from_provenance(entry, Path(tmp) / f"gt{len(groundtruths)}.txt")
+                scratch = Path(tmp) / f"gt{len(groundtruths)}.txt"
+                groundtruths[key] = _groundtruth_from_provenance(entry, scratch, lookup)
             recompute(entry, groundtruths[key])
     _check_shipped_weights(cfg, record)
     table = (out / "table2.md").read_text()
@@ -350,7 +364,7 @@ def check_committed(cfg: ExperimentConfig) -> None:
     _logger.info(
         "ok: %s",
         f"committed {out / 'metrics.json'}: all {len(record['entries'])} entries recompute from the committed "
-        "trajectories and the ground truth rows in ../shared; table2.md is exactly the table it gives",
+        "trajectories and the ground-truth rows they name; table2.md is exactly the table it gives",
     )
     check_claims(cfg, record)
     check_network_columns(cfg, record)

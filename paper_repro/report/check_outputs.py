@@ -26,6 +26,7 @@ from paper_repro.report.check import (
 )
 from paper_repro.report.record import read_metrics
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
+from paper_repro.tum.trajectories import TrajectoryLookup
 
 _logger = logging.getLogger(__name__)
 
@@ -57,9 +58,10 @@ def check_artifacts(out: Path, record: dict) -> None:
     )
 
 
-def check_experiment(cfg: ExperimentConfig) -> None:
-    """Checks 1-5 of the module docstring on the experiment's outputs under results/."""
-    check_splits(cfg)
+def check_experiment(cfg: ExperimentConfig, lookup: TrajectoryLookup | None = None) -> None:
+    """Checks 1-5 of the module docstring on the experiment's outputs under results/ (``lookup``: where the split
+    check finds the ``tum:<id>`` trajectories)."""
+    check_splits(cfg, lookup)
     out = results_dir(cfg)
     record = read_metrics(out / "metrics.json")
     check_artifacts(out, record)

@@ -37,8 +37,9 @@ def groundtruth_provenance(gt_path: Path) -> dict:
     """Where a sequence's ground truth comes from, so a result can be recomputed without the sequence.
 
     A synthetic sequence's ``groundtruth.txt`` holds rows copied verbatim from a real TUM trajectory
-    (named in its ``synth.json``): recording that file, the first and last stamps and the rows' sha256 lets
-    anyone cut the same rows from ``../shared/tum`` again. A TUM sequence's ground truth is its own file.
+    (named in its ``synth.json``: ``tum:<id>`` or a path): recording it, the first and last stamps and the rows'
+    sha256 lets anyone cut the same rows from that trajectory again (wherever
+    :class:`~paper_repro.tum.trajectories.TrajectoryLookup` finds it). A TUM sequence's ground truth is its own file.
     """
     rows = read_data_lines(gt_path)
     meta = gt_path.parent / SYNTH_METADATA

@@ -13,7 +13,9 @@ The pipeline, one module per step, each pure and seeded except the writer:
 - :mod:`~paper_repro.synth.frames`: rendering and PNG encoding of every frame, in forked workers;
 - :mod:`~paper_repro.synth.writer`: one sequence folder in TUM's layout, written atomically and reused when
   its ``synth.json`` records the same parameters;
-- :mod:`~paper_repro.synth.experiment`: every sequence of ``synth.sequences``;
+- :mod:`~paper_repro.synth.experiment`: every sequence of ``synth.sequences``, its real trajectory found by
+  :class:`paper_repro.tum.trajectories.TrajectoryLookup` (``tum:<id>``: a local mirror, the kit's copy or a
+  fetched copy, sha256-pinned);
 - :mod:`~paper_repro.synth.benchmark`: renderer throughput for ``make bench``.
 
 The camera is an ideal pinhole with the named TUM camera's intrinsics and *no lens distortion* (real
@@ -23,7 +25,7 @@ depend on how frames are split across worker processes: the same seed gives the 
 """
 
 from paper_repro.synth.benchmark import render_benchmark
-from paper_repro.synth.experiment import sequence_seed, synthesize_experiment
+from paper_repro.synth.experiment import sequence_seed, synth_inputs, synthesize_experiment
 from paper_repro.synth.frames import FrameJob, frame_file, render_frame_pngs, render_frames
 from paper_repro.synth.plan import FramePlan, SynthError, plan_frames
 from paper_repro.synth.scene import Scene, build_scene, scene_for
@@ -50,6 +52,7 @@ __all__ = [
     "render_frames",
     "scene_for",
     "sequence_seed",
+    "synth_inputs",
     "synthesize_experiment",
     "synthesize_sequence",
 ]

@@ -7,7 +7,7 @@ sensor model (:mod:`~paper_repro.synth.frames`) and writes, in TUM's layout::
     rgb/<stamp>.png     640x480 8-bit RGB
     depth/<stamp>.png   640x480 uint16, 5000 per metre, 0 = no measurement
     rgb.txt depth.txt   TUM frame lists
-    groundtruth.txt     the input trajectory's rows over the rendered span
+    groundtruth.txt     the input trajectory's rows over the rendered span, verbatim
     synth.json          camera intrinsics, seed, source, span, renderer config, texture pool, scene summary
 
 The folder is written under a temporary name and renamed when complete, so an interrupted run leaves
@@ -32,7 +32,6 @@ from paper_repro.atomic import (
     atomic_write_text,
     output_lock,
     remove_stale_temporaries,
-    sha256_file,
 )
 from paper_repro.config import SynthConfig, config_to_dict
 from paper_repro.synth.frames import FrameJob, frame_file, render_frames
@@ -49,6 +48,7 @@ from paper_repro.tum.files import (
 )
 from paper_repro.tum.layout import SYNTH_METADATA
 from paper_repro.tum.sequences import CAMERAS
+from paper_repro.tum.trajectories import ResolvedTrajectory, TrajectoryLookup
 
 _logger = logging.getLogger(__name__)
 
@@ -76,7 +76,7 @@ class SynthResult:
 
 
 def _parameters(
-    trajectory_path: Path,
+    source: ResolvedTrajectory,
     camera: str,
     start_s: float,
     duration_s: float | None,
@@ -88,8 +88,8 @@ def _parameters(
     """Everything that determines the output's bytes (``workers`` does not)."""
     return {
         "renderer_version": RENDERER_VERSION,
-        "trajectory": trajectory_path.as_posix(),
-        "trajectory_sha256": sha256_file(trajectory_path),
+        "trajectory": source.ref,  # "tum:fr1_360" (wherever the lookup found it) or the path given
+        "trajectory_sha256": source.sha256,  # of its text
         "camera": camera,
         "start_s": start_s,
         "duration_s": duration_s,
@@ -126,19 +126,19 @@ def _foreign_entry(out_dir: Path) -> str | None:
     return None
 
 
-def _copy_groundtruth_rows(source: Path, target: Path, stamps_s: np.ndarray) -> None:
+def _copy_groundtruth_rows(source: ResolvedTrajectory, target: Path, stamps_s: np.ndarray) -> None:
     """Copy the data rows of ``source`` stamped within ``stamps_s``'s range verbatim, under TUM's header."""
-    rows = read_data_lines(source, between_s=(float(stamps_s[0]), float(stamps_s[-1])))
+    rows = read_data_lines(source.path, between_s=(float(stamps_s[0]), float(stamps_s[-1])))
     header = [
         "# ground truth trajectory",
-        f"# file: '{source.as_posix()}' (its rows over the span rendered by paper_repro synth)",
+        f"# file: '{source.ref}' (its rows over the span rendered by paper_repro synth)",
         "# timestamp tx ty tz qx qy qz qw",
     ]
     atomic_write_text(target, "\n".join(header + rows) + "\n")
 
 
 def synthesize_sequence(
-    trajectory_path: str | os.PathLike,
+    trajectory: str | os.PathLike | ResolvedTrajectory,
     out_dir: str | os.PathLike,
     camera: str,
     config: SynthConfig,
@@ -149,14 +149,16 @@ def synthesize_sequence(
     rate_hz: float | None = None,
     seed: int | None = None,
     force: bool = False,
+    lookup: TrajectoryLookup | None = None,
 ) -> SynthResult:
-    """Render one TUM-format sequence along ``trajectory_path`` into ``out_dir``.
+    """Render one TUM-format sequence along ``trajectory`` into ``out_dir``.
 
-    ``rate_hz`` and ``seed`` default to ``config.rate_hz`` and ``config.seed``. An existing ``out_dir``
-    made with the same parameters is reused; another existing folder raises :class:`SynthError` unless
-    ``force`` replaces it (atomically, after the new one is complete).
+    ``trajectory``: a ``tum:<id>`` reference (found by ``lookup``, default :class:`TrajectoryLookup`'s order), a
+    path, or either already resolved. ``rate_hz`` and ``seed`` default to ``config.rate_hz`` and ``config.seed``.
+    An existing ``out_dir`` made with the same parameters is reused; another existing folder raises
+    :class:`SynthError` unless ``force`` replaces it (atomically, after the new one is complete).
     """
-    trajectory_path, out_dir = Path(trajectory_path), Path(out_dir)
+    out_dir = Path(out_dir)
     if camera not in CAMERAS:
         raise SynthError(f"unknown camera {camera!r}; expected one of: {', '.join(sorted(CAMERAS))}")
     rate_hz = config.rate_hz if rate_hz is None else float(rate_hz)
@@ -170,14 +172,17 @@ def synthesize_sequence(
         raise SynthError(
             f"no texture photos: {where}, or set synth.scene.photo_fraction = 0 for procedural textures only"
         )
-    trajectory = read_groundtruth(trajectory_path)
-    params = _parameters(trajectory_path, camera, start_s, duration_s, rate_hz, seed, config, photos)
+    source = (
+        trajectory if isinstance(trajectory, ResolvedTrajectory) else (lookup or TrajectoryLookup()).resolve(trajectory)
+    )
+    poses = read_groundtruth(source.path)
+    params = _parameters(source, camera, start_s, duration_s, rate_hz, seed, config, photos)
     params = json.loads(json.dumps(params))  # compare as the file stores it (lists, not tuples)
     with output_lock(out_dir, note=_logger.info):
         remove_stale_temporaries(out_dir)  # of a run that was killed
         return _synthesize_locked(
-            trajectory,
-            trajectory_path,
+            poses,
+            source,
             out_dir,
             camera,
             config,
@@ -193,7 +198,7 @@ def synthesize_sequence(
 
 def _synthesize_locked(
     trajectory: Trajectory,
-    trajectory_path: Path,
+    source: ResolvedTrajectory,
     out_dir: Path,
     camera: str,
     config: SynthConfig,
@@ -234,7 +239,7 @@ def _synthesize_locked(
         sensor=config.sensor,
         max_gap_s=config.max_gap_s,
         rng=np.random.default_rng([seed, STREAM_STAMPS]),
-        source=trajectory_path,
+        source=source.label,
     )
     intrinsics = CAMERAS[camera]
     scene = scene_for(plan.groundtruth, camera, config, photos.images, seed)
@@ -250,7 +255,7 @@ def _synthesize_locked(
         depth_files = tuple(frame_file("depth", t) for t in plan.depth_stamps_s)
         write_frame_list(tmp / "rgb.txt", FrameList(plan.rgb_stamps_s, rgb_files), ["color images", note])
         write_frame_list(tmp / "depth.txt", FrameList(plan.depth_stamps_s, depth_files), ["depth maps", note])
-        _copy_groundtruth_rows(trajectory_path, tmp / "groundtruth.txt", plan.groundtruth.timestamps_s)
+        _copy_groundtruth_rows(source, tmp / "groundtruth.txt", plan.groundtruth.timestamps_s)
         metadata = {
             "generator": "paper_repro synth",
             "parameters": params,

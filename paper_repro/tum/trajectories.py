@@ -27,6 +27,7 @@ and an extracted archive's ``<sequence>/groundtruth.txt`` (``make download``'s `
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import os
@@ -331,18 +332,22 @@ def fetch_trajectories(
             partial = root / ".downloads" / f"{pin.file_name}.part"
             partial.parent.mkdir(parents=True, exist_ok=True)
             url = pin.url(host)
-            received = fetch(url, partial, label=pin.id, timeout_s=timeout_s, attempts=attempts, progress=progress)
+            try:
+                received = fetch(url, partial, label=pin.id, timeout_s=timeout_s, attempts=attempts, progress=progress)
+            finally:
+                with contextlib.suppress(OSError):
+                    partial.parent.rmdir()  # nothing arrived (a partial file stays for the next run to resume)
             digest = text_sha256(partial)
             if digest != pin.sha256:
                 partial.unlink()
+                with contextlib.suppress(OSError):
+                    partial.parent.rmdir()
                 raise DownloadError(
                     f"{pin.id}: {url} has sha256 {digest}, not {pin.sha256} pinned by the kit ({PINS_FILE} of "
                     "paper_repro/inputs/tum_trajectories); nothing was kept"
                 )
             os.replace(partial, target)
-            try:
-                partial.parent.rmdir()
-            except OSError:
-                pass  # other partial files stay for their next run
+            with contextlib.suppress(OSError):
+                partial.parent.rmdir()  # other partial files stay for their next run
             results.append(FetchResult(pin.id, target, received))
     return results
