@@ -14,9 +14,10 @@ TUM_ROOT ?= data/tum
 MIRROR ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test test-fast lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
-        fuse train pretrain calibrate predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
-        study study-report study-from-weights study-unseen generalisation curves budget export-weights rehearse
+.PHONY: help venv test test-fast lint download inputs fetch-inputs synth imu data model-summary train-rgb train-depth \
+        train-imu train-rgbd fuse train pretrain calibrate predict baselines evaluate-all table2 figure5 pipeline check \
+        demo bench reproduce-check study study-report study-from-weights study-unseen generalisation curves budget \
+        export-weights rehearse
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -50,6 +51,15 @@ lint: $(STAMP)  ## ruff (lint and formatting) and mypy (types of paper_repro/)
 # --- data ---------------------------------------------------------------------------------------------
 download: $(STAMP)  ## fetch, verify and extract TUM sequences into data/tum (SEQUENCES="fr1/room fr2/desk", MIRROR=URL)
 	$(CLI) download $(SEQUENCES) --root $(TUM_ROOT) $(if $(MIRROR),--mirror $(MIRROR))
+
+# The real TUM trajectories the synthetic sequences are rendered along (tum:<id> in the configs) are looked up in
+# PAPER_REPRO_TUM_MIRROR (':'-separated folders; empty: none) or else ../shared/tum, then the kit's own copy
+# (paper_repro/inputs/tum_trajectories/), then data/inputs/tum/ (fetch-inputs); each checked against its sha256 pin.
+inputs: $(STAMP)  ## where each TUM trajectory of $(CONFIG) comes from (one line each; exit 2 if one is missing)
+	$(CLI) inputs --experiment $(CONFIG)
+
+fetch-inputs: $(STAMP)  ## fetch every TUM trajectory the kit pins from TUM's server into data/inputs/tum (MIRROR=URL)
+	$(CLI) inputs --fetch $(if $(MIRROR),--mirror $(MIRROR))
 
 synth: $(STAMP)  ## render the synthetic sequences (synth.sequences of $(CONFIG)) into synth.root
 	$(CLI) synth --experiment $(CONFIG)
@@ -174,7 +184,9 @@ rehearse: $(STAMP)  ## the paper profile end to end at full size on a local TUM 
 bench: $(STAMP)  ## speed and memory figures (needs make demo first for the data and the bf16 ATE) -> results/bench.json
 	$(CLI) bench
 
-reproduce-check:  ## CI: the smoke profile end to end, then check it and the committed demo and study results
+# .ci/run calls it with PAPER_REPRO_TUM_MIRROR set to an empty folder: every input from the kit's own copy.
+reproduce-check: $(STAMP)  ## CI: the demo's and study's inputs, the smoke profile end to end, then check it and the committed demo and study results
+	$(CLI) inputs --experiment experiments/demo.toml --experiment experiments/study.toml
 	$(MAKE) --no-print-directory pipeline EXP=smoke
 	$(CLI) check --experiment experiments/smoke.toml
 	$(CLI) check --experiment experiments/demo.toml --committed

@@ -406,3 +406,15 @@ def test_make_fetch_inputs_command(tum_server, tmp_path, monkeypatch, capsys):
     assert (tmp_path / FETCHED_DIR / "fr2_desk-groundtruth.txt").read_bytes() == _text("fr2_desk")
     assert main(["inputs", "--fetch", "--mirror", "http://127.0.0.1:9/", "--timeout", "1"]) == 2  # all pins
     assert "cannot reach" in capsys.readouterr().err
+
+
+def test_ci_runs_the_reproduction_check_with_shared_hidden():
+    """.ci/run: the smoke pipeline and the committed checks with PAPER_REPRO_TUM_MIRROR an empty folder (no
+    ../shared), after the demo's and study's inputs (make reproduce-check's first step)."""
+    ci = (REPO / ".ci" / "run").read_text()
+    assert re.search(r"^no_mirror=\$\(mktemp -d\)$", ci, re.M)
+    assert re.search(r'^PAPER_REPRO_TUM_MIRROR="\$no_mirror" make reproduce-check$', ci, re.M)
+    makefile = (REPO / "Makefile").read_text()
+    target = makefile[makefile.index("\nreproduce-check:") :].split("\n\n")[0]
+    assert "inputs --experiment experiments/demo.toml --experiment experiments/study.toml" in target
+    assert target.index("inputs --experiment") < target.index("pipeline EXP=smoke")
