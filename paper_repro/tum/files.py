@@ -14,10 +14,8 @@ was expected.
 from __future__ import annotations
 
 import dataclasses
-import gzip
 import math
 import os
-import zlib
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -26,6 +24,7 @@ import numpy as np
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import TUMFormatError
 from paper_repro.geometry import poses_from_positions_quats, positions_quats_from_poses
+from paper_repro.tum.text import read_text_bytes
 
 DEPTH_UNITS_PER_M = 5000.0
 # Ground-truth quaternions are printed with 4 decimals, so their norm is off by up to ~1e-3;
@@ -102,27 +101,6 @@ class IMUData:
 
 # --------------------------------------------------------------------------------------------------------
 # Text tables
-
-
-def read_text_bytes(path: str | os.PathLike) -> bytes:
-    """The bytes of a TUM text file; a ``.gz`` file decompressed (the kit's copies of TUM's trajectories). A
-    missing, unreadable or damaged file raises :class:`TUMFormatError` naming it."""
-    path = Path(path)
-    if path.exists() and not path.is_dir() and not path.is_file():
-        raise TUMFormatError(path, "expected a regular file (a FIFO, socket or device cannot be read as a TUM file)")
-    try:
-        if path.suffix != ".gz":
-            return path.read_bytes()
-        with gzip.open(path, "rb") as f:
-            return f.read()
-    except FileNotFoundError:
-        raise TUMFormatError(path, "file not found") from None
-    except IsADirectoryError:
-        raise TUMFormatError(path, "expected a file, found a folder") from None
-    except (gzip.BadGzipFile, EOFError, zlib.error) as e:
-        raise TUMFormatError(
-            path, f"not a readable gzip file ({' '.join(str(e).split()) or type(e).__name__})"
-        ) from None
 
 
 def _read_lines(path: Path) -> list[str]:

@@ -39,6 +39,8 @@ from typing import TextIO
 
 from paper_repro.atomic import output_lock
 from paper_repro.errors import DownloadError, InputFileError, PaperReproError
+from paper_repro.tum.download.transfer import fetch
+from paper_repro.tum.text import read_text_bytes
 
 REFERENCE_PREFIX = "tum:"
 KIT_COPY_DIR = Path(__file__).resolve().parents[1] / "inputs" / "tum_trajectories"
@@ -139,8 +141,6 @@ def read_pins(kit_dir: str | os.PathLike = KIT_COPY_DIR) -> dict[str, PinnedTraj
 
 def text_sha256(path: str | os.PathLike) -> str:
     """The sha256 of a TUM text file's bytes (a ``.gz`` file's decompressed bytes)."""
-    from paper_repro.tum.files import read_text_bytes  # here: configs load without numpy and scipy
-
     return hashlib.sha256(read_text_bytes(path)).hexdigest()
 
 
@@ -317,8 +317,6 @@ def fetch_trajectories(
     checked against its pin, then renamed into place, so ``root`` holds only verified files. A verified file
     already there is kept; one that fails its pin is deleted and a :class:`~paper_repro.errors.DownloadError`
     names it."""
-    from paper_repro.tum.download.transfer import fetch
-
     if not re.match(r"^(https?|file)://", host):
         raise DownloadError(f"mirror {host!r} is not a URL; expected e.g. https://cvg.cit.tum.de")
     root = Path(root)
