@@ -24,6 +24,7 @@ import numpy as np
 from paper_repro.atomic import atomic_write_text
 from paper_repro.errors import TUMFormatError
 from paper_repro.geometry import poses_from_positions_quats, positions_quats_from_poses
+from paper_repro.tum.text import read_text_bytes
 
 DEPTH_UNITS_PER_M = 5000.0
 # Ground-truth quaternions are printed with 4 decimals, so their norm is off by up to ~1e-3;
@@ -107,6 +108,12 @@ def _read_lines(path: Path) -> list[str]:
     if Path(path).exists() and not Path(path).is_dir() and not Path(path).is_file():
         # a FIFO, socket or device: reading it could block forever
         raise TUMFormatError(path, "expected a regular file (a FIFO, socket or device cannot be read as a TUM file)")
+    if Path(path).suffix == ".gz":
+        # the kit's own copies of TUM's trajectories (paper_repro/inputs/): the same lines as the text they hold
+        try:
+            return read_text_bytes(path).decode("utf-8-sig").splitlines()
+        except UnicodeDecodeError as e:
+            raise TUMFormatError(path, f"expected gzip-compressed UTF-8 text ({e.reason})") from None
     try:
         with open(path, encoding="utf-8-sig") as f:
             return f.read().splitlines()
