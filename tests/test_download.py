@@ -89,6 +89,7 @@ class ServerState:
     drops: int = 0  # drop this many responses half-way through the file
     ignore_range: bool = False  # answer 200 with the whole file to a Range request
     stall: threading.Event | None = None  # hold every request until this is set
+    no_length: bool = False  # send no Content-Length (the body ends when the connection closes)
     gate: threading.Event | None = None  # hold every request until this is set, then answer it
 
 
@@ -127,7 +128,8 @@ class _Handler(BaseHTTPRequestHandler):
             self.send_header("Content-Range", f"bytes {start}-{len(data) - 1}/{len(data)}")
         else:
             self.send_response(200)
-        self.send_header("Content-Length", str(len(data) - start))
+        if not state.no_length:
+            self.send_header("Content-Length", str(len(data) - start))
         self.send_header("Content-Type", "application/x-gzip")
         self.send_header("Connection", "close")
         self.end_headers()
@@ -444,10 +446,12 @@ def test_checksums_file_errors_name_the_line(tmp_path):
     assert read_checksums(sums) == {"x.tgz": "a" * 64, "y.tgz": "b" * 64}
 
 
-def test_check_archive_counts_members(archive, tmp_path):
+def test_check_archive_counts_members(archive, source, tmp_path):
     path = tmp_path / "a.tgz"
     path.write_bytes(archive)
-    assert check_archive(path, INFO) == 3 + 3 + 9 + 9  # folders, text files, RGB and depth PNGs
+    checked = check_archive(path, INFO)
+    assert checked.members == 3 + 3 + 9 + 9  # folders, text files, RGB and depth PNGs
+    assert checked.dropped == () and checked.member_bytes == sum(len(b) for b in _source_files(source).values())
 
 
 def test_cli_names_and_paper_group(tmp_path, capsys):
@@ -501,3 +505,60 @@ def test_two_concurrent_downloads_into_one_root(server, source, tmp_path):
     assert len(server.requests) == 1  # fetched once
     _assert_identical(root / INFO.name, source)
     assert sorted(p.name for p in root.iterdir()) == sorted([INFO.name, "SHA256SUMS"])  # no lock or temporary left
+
+
+# --------------------------------------------------------------------------------------------------------
+# Bounds: the archive's size, the extracted size, TUM's layout only (issue 40)
+
+
+@pytest.mark.parametrize("no_length", [False, True], ids=["announced", "as-it-arrives"])
+def test_an_archive_larger_than_expected_is_refused_and_not_kept(server, archive, tmp_path, no_length):
+    root = tmp_path / "tum"
+    server.no_length = no_length
+    small = dataclasses.replace(INFO, archive_mb=0)  # accepts nothing: this archive is larger than expected
+    assert small.max_archive_bytes < len(archive) <= INFO.max_archive_bytes
+    with pytest.raises(DownloadError, match=r"MB, more than the 0 MB accepted for it; refusing it \(nothing kept\)"):
+        _download(server, root, info=small)
+    _assert_nothing_extracted(root)
+    assert not (root / DOWNLOADS).exists()  # no .part left to resume from
+
+    # An archive kept from an earlier run (--keep-archive) is held to the same bound
+    (root / DOWNLOADS).mkdir(parents=True)
+    (root / DOWNLOADS / f"{TOP}.tgz").write_bytes(archive)
+    with pytest.raises(DownloadError, match=r"more than the 0 MB accepted for freiburg1_desk \(TUM publishes"):
+        _download(server, root, info=small)
+    _assert_nothing_extracted(root)
+
+
+def test_the_registry_bounds_every_paper_archive_above_its_published_size():
+    for name in PAPER_SEQUENCES:
+        info = get_sequence(name)
+        assert info.archive_mb * 1e6 * 1.4 < info.max_archive_bytes < info.archive_mb * 1e6 * 2
+
+
+def test_an_archive_that_inflates_far_beyond_its_size_is_refused_before_extracting(server, tmp_path):
+    root = tmp_path / "tum"
+    bomb = b"\0" * (24 << 20)  # 24 MB of zeros: about 110 kB of gzip at compresslevel 1
+    server.files[PATH] = _tiny_archive(lambda t: _add_bytes(t, f"{TOP}/rgb/bomb.png", bomb))
+    assert len(server.files[PATH]) < 200_000
+    with pytest.raises(DownloadError, match=r"its members hold more than 17 MB \(at member .*bomb\.png'\), over 2x"):
+        _download(server, root)
+    _assert_nothing_extracted(root)
+
+
+def test_only_the_tum_layout_is_extracted_and_the_note_says_what_was_dropped(server, tmp_path):
+    root = tmp_path / "tum"
+
+    def extra(t):
+        for name in ("accelerometer.txt", "notes.txt", "imu.txt", "extra/a.bin", "rgb/sub/b.png", "depth/c.txt"):
+            _add_bytes(t, f"{TOP}/{name}", b"extra\n")
+
+    server.files[PATH] = _tiny_archive(extra)
+    progress = io.StringIO()
+    result = _download(server, root, progress=progress)
+    kept = sorted(p.relative_to(result.folder).as_posix() for p in result.folder.rglob("*") if p.is_file())
+    assert kept == ["accelerometer.txt", "depth.txt", "depth/a.png", "groundtruth.txt", "rgb.txt", "rgb/a.png"]
+    assert result.dropped == ("notes.txt", "imu.txt", "extra/a.bin", "rgb/sub/b.png", "depth/c.txt")
+    line = next(x for x in progress.getvalue().splitlines() if "outside TUM's layout" in x)
+    assert line.startswith("freiburg1_desk: not extracting 5 member(s) outside TUM's layout (rgb/*.png")
+    assert line.endswith("): notes.txt, imu.txt, extra/a.bin, rgb/sub/b.png, depth/c.txt")

@@ -15,6 +15,7 @@ from paper_repro.errors import PaperReproError
 
 TUM_HOST = "https://vision.in.tum.de"
 TUM_MIRROR_HOST = "https://cvg.cit.tum.de"
+ARCHIVE_SIZE_FACTOR = 1.5  # SequenceInfo.max_archive_bytes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,8 +69,14 @@ class SequenceInfo:
     camera: str
     role: str
     description: str
-    archive_mb: int  # approximate size of the .tgz, for progress estimates and REPRODUCE.md
+    archive_mb: int  # size of the .tgz as TUM's download page gives it (rounded to 10 MB)
     sha256: str | None = None  # users may pin archives here; SHA256SUMS under the data root also works
+
+    @property
+    def max_archive_bytes(self) -> int:
+        """The largest archive accepted for this sequence: :data:`ARCHIVE_SIZE_FACTOR` times ``archive_mb`` (room
+        for the rounding and a republished archive; a wrong file or an endless stream is refused)."""
+        return int(ARCHIVE_SIZE_FACTOR * self.archive_mb * 1e6)
 
     @property
     def freiburg(self) -> str:

@@ -1,8 +1,16 @@
-"""Archive members: every one checked before anything is written, then extracted atomically."""
+"""Archive members: every one checked before anything is written, then extracted atomically.
+
+Only TUM's layout is extracted (:func:`tum_member`): ``rgb.txt``, ``depth.txt``, ``groundtruth.txt``,
+``accelerometer.txt`` and the PNGs directly in ``rgb/`` and ``depth/``; any other member is dropped, and the
+download says which. The archive's members may hold at most :func:`extracted_bound` bytes in all (TUM's PNGs do
+not compress: its archives extract to about their own size), so a small gzip that inflates to gigabytes is refused
+before anything is written.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gzip
 import os
 import re
@@ -20,6 +28,40 @@ from paper_repro.tum.sequences import SequenceInfo
 
 REQUIRED_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt")
 REQUIRED_DIRS = ("rgb", "depth")
+OPTIONAL_FILES = ("accelerometer.txt",)  # TUM's Kinect accelerometer; the kit synthesises its own imu.txt
+TUM_LAYOUT = "rgb/*.png, depth/*.png, " + ", ".join((*REQUIRED_FILES, *OPTIONAL_FILES))
+
+# The members' total size may be this many times the archive's plus EXTRACTED_ALLOWANCE_BYTES (the text files,
+# which do compress: a sequence's groundtruth.txt and accelerometer.txt are a few MB).
+EXTRACTED_PER_ARCHIVE_BYTE = 2
+EXTRACTED_ALLOWANCE_BYTES = 16 << 20
+MAX_MEMBERS = 200_000  # TUM's longest sequences hold fewer than 30,000 frames
+
+
+def extracted_bound(archive_bytes: int) -> int:
+    """The most bytes an archive of ``archive_bytes`` may extract to."""
+    return EXTRACTED_PER_ARCHIVE_BYTE * archive_bytes + EXTRACTED_ALLOWANCE_BYTES
+
+
+def tum_member(rel: PurePosixPath, member: tarfile.TarInfo) -> bool:
+    """Whether a member (its path below the top folder) belongs to TUM's layout and is extracted."""
+    parts = rel.parts
+    if not parts:
+        return True  # the top folder itself
+    if len(parts) == 1:
+        return (member.isreg() and parts[0] in (*REQUIRED_FILES, *OPTIONAL_FILES)) or (
+            member.isdir() and parts[0] in REQUIRED_DIRS
+        )
+    return len(parts) == 2 and parts[0] in REQUIRED_DIRS and member.isreg() and parts[1].endswith(".png")
+
+
+@dataclasses.dataclass(frozen=True)
+class ArchiveCheck:
+    """What :func:`check_archive` found: every member, those outside TUM's layout (not extracted), their bytes."""
+
+    members: int
+    dropped: tuple[str, ...]
+    member_bytes: int
 
 
 def _member_path(member: tarfile.TarInfo, archive: Path, top: str) -> PurePosixPath:
@@ -57,22 +99,37 @@ def _members(archive: Path) -> Iterator[tuple[tarfile.TarFile, Iterator[tarfile.
         raise DownloadError(f"{archive}: not a complete gzip tar archive ({error_reason(e)})") from None
 
 
-def check_archive(archive: str | os.PathLike, info: SequenceInfo) -> int:
-    """Check every member of a TUM archive without extracting; returns the number of members.
+def check_archive(archive: str | os.PathLike, info: SequenceInfo) -> ArchiveCheck:
+    """Check every member of a TUM archive without extracting.
 
     Raises :class:`DownloadError` for an unreadable, truncated or corrupt gzip tar, an unsafe member
-    (absolute path, ``..``, link, device), a member outside ``rgbd_dataset_<name>/``, or missing
-    ``rgb.txt``, ``depth.txt``, ``groundtruth.txt``, ``rgb/``, ``depth/``.
+    (absolute path, ``..``, link, device), a member outside ``rgbd_dataset_<name>/``, missing
+    ``rgb.txt``, ``depth.txt``, ``groundtruth.txt``, ``rgb/``, ``depth/``, members that would extract to more than
+    :func:`extracted_bound` bytes (told by their headers, before their data is inflated), or more than
+    :data:`MAX_MEMBERS` of them. Members outside TUM's layout are listed in ``dropped``.
     """
     archive = Path(archive)
     top = info.archive_folder
+    bound = extracted_bound(archive.stat().st_size)
     files: set[str] = set()
     dirs: set[str] = set()
-    count = 0
+    dropped: list[str] = []
+    count = total = 0
     with _members(archive) as (_, members):
         for member in members:
             rel = _member_path(member, archive, top)
             count += 1
+            total += member.size if member.isreg() else 0
+            if total > bound:
+                raise DownloadError(
+                    f"{archive}: its members hold more than {bound / 1e6:.0f} MB (at member {member.name!r}), "
+                    f"over {EXTRACTED_PER_ARCHIVE_BYTE}x the archive's size; not a TUM archive, refusing to extract"
+                )
+            if count > MAX_MEMBERS:
+                raise DownloadError(f"{archive}: more than {MAX_MEMBERS} members; not a TUM archive")
+            if not tum_member(rel, member):
+                dropped.append(f"{rel}/" if member.isdir() else str(rel))
+                continue
             if member.isreg():
                 files.add(str(rel))
             elif rel.parts:
@@ -82,7 +139,7 @@ def check_archive(archive: str | os.PathLike, info: SequenceInfo) -> int:
     missing = [f for f in REQUIRED_FILES if f not in files] + [f"{d}/" for d in REQUIRED_DIRS if d not in dirs]
     if missing:
         raise DownloadError(f"{archive}: the archive lacks {top}/{{{', '.join(missing)}}}; not a TUM sequence")
-    return count
+    return ArchiveCheck(count, tuple(dropped), total)
 
 
 def extract_archive(archive: str | os.PathLike, info: SequenceInfo, target: str | os.PathLike) -> Path:
@@ -90,7 +147,8 @@ def extract_archive(archive: str | os.PathLike, info: SequenceInfo, target: str 
 
     Members are checked again as they are written (the archive is expected to have passed
     :func:`check_archive`); any failure removes the temporary folder, so ``target`` never exists half-filled.
-    File modes, owners and times from the archive are not applied.
+    Members outside TUM's layout (:func:`tum_member`) are skipped. File modes, owners and times from the archive
+    are not applied.
     """
     archive, target = Path(archive), Path(target)
     top = info.archive_folder
@@ -98,6 +156,8 @@ def extract_archive(archive: str | os.PathLike, info: SequenceInfo, target: str 
         with atomic_directory(target) as tmp, _members(archive) as (tar, members):
             for member in members:
                 rel = _member_path(member, archive, top)
+                if not tum_member(rel, member):
+                    continue
                 dest = tmp.joinpath(*rel.parts)
                 if member.isdir():
                     dest.mkdir(parents=True, exist_ok=True)

@@ -12,7 +12,7 @@ from typing import TextIO
 
 from paper_repro.atomic import output_lock, remove_stale_temporaries, sha256_file
 from paper_repro.errors import DownloadError, PaperReproError
-from paper_repro.tum.download.archive import REQUIRED_DIRS, check_archive, extract_archive
+from paper_repro.tum.download.archive import REQUIRED_DIRS, TUM_LAYOUT, check_archive, extract_archive
 from paper_repro.tum.download.checksums import CHECKSUMS_FILE, check_digest, record_checksum
 from paper_repro.tum.download.transfer import fetch, note
 from paper_repro.tum.layout import sequence_dir
@@ -26,7 +26,8 @@ class DownloadResult:
     """What :func:`download_sequence` did for one sequence.
 
     ``fetched_bytes`` counts bytes received over the network in this run (0 when the folder was already
-    complete or a kept archive was reused); ``sha256`` is the archive's digest (None when nothing was read).
+    complete or a kept archive was reused); ``sha256`` is the archive's digest (None when nothing was read);
+    ``dropped`` the archive's members outside TUM's layout, not extracted.
     """
 
     name: str
@@ -34,6 +35,7 @@ class DownloadResult:
     already_complete: bool
     fetched_bytes: int
     sha256: str | None
+    dropped: tuple[str, ...] = ()
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -92,7 +94,15 @@ def _download_locked(
         downloads.mkdir(parents=True, exist_ok=True)
         partial = archive.with_name(archive.name + ".part")
         try:
-            fetched = fetch(url, partial, label=info.name, timeout_s=timeout_s, attempts=attempts, progress=progress)
+            fetched = fetch(
+                url,
+                partial,
+                label=info.name,
+                timeout_s=timeout_s,
+                attempts=attempts,
+                progress=progress,
+                max_bytes=info.max_archive_bytes,
+            )
         except BaseException:
             _remove_if_empty(downloads)
             raise
@@ -100,16 +110,31 @@ def _download_locked(
 
     note(progress, f"{info.name}: verifying {archive.name}")
     with _deleted_on_error(archive):
+        size = archive.stat().st_size
+        if size > info.max_archive_bytes:  # a kept archive (one fetched is bounded as it arrives)
+            raise DownloadError(
+                f"{archive}: {size / 1e6:.1f} MB, more than the {info.max_archive_bytes / 1e6:.0f} MB accepted for "
+                f"{info.name} (TUM publishes about {info.archive_mb} MB)"
+            )
         digest = sha256_file(archive)
         check_digest(info, archive, digest, root / CHECKSUMS_FILE)
-        check_archive(archive, info)
+        contents = check_archive(archive, info)
         record_checksum(root / CHECKSUMS_FILE, archive.name, digest)
+    if contents.dropped:
+        shown = ", ".join(contents.dropped[:5]) + (
+            f" and {len(contents.dropped) - 5} more" if len(contents.dropped) > 5 else ""
+        )
+        note(
+            progress,
+            f"{info.name}: not extracting {len(contents.dropped)} member(s) outside TUM's layout "
+            f"({TUM_LAYOUT}): {shown}",
+        )
     note(progress, f"{info.name}: extracting into {root / info.name}")
     folder = extract_archive(archive, info, root / info.name)
     if not keep_archive:
         archive.unlink()
         _remove_if_empty(downloads)
-    return DownloadResult(info.name, folder, False, fetched, digest)
+    return DownloadResult(info.name, folder, False, fetched, digest, contents.dropped)
 
 
 def _remove_if_empty(folder: Path) -> None:

@@ -44,18 +44,20 @@ def fetch(
     timeout_s: float = 30.0,
     attempts: int = 3,
     progress: TextIO | None = None,
+    max_bytes: int | None = None,
 ) -> int:
     """Stream ``url`` into the file ``partial``, resuming what it already holds. Returns the bytes received.
 
     On return ``partial`` holds the complete resource (as far as ``Content-Length`` tells). On error it
-    keeps what arrived, for the next call to resume, and a :class:`DownloadError` names the URL.
+    keeps what arrived, for the next call to resume, and a :class:`DownloadError` names the URL. A resource
+    larger than ``max_bytes`` (announced, or as it arrives) is refused and ``partial`` deleted.
     """
     partial = Path(partial)
     received = 0
     attempt = 1
     while True:
         try:
-            return received + _fetch_once(url, partial, label, timeout_s, progress)
+            return received + _fetch_once(url, partial, label, timeout_s, progress, max_bytes)
         except _StartOver:
             partial.unlink(missing_ok=True)
             continue
@@ -67,7 +69,17 @@ def fetch(
             note(progress, f"{label}: {e}; resuming (attempt {attempt} of {attempts})")
 
 
-def _fetch_once(url: str, partial: Path, label: str, timeout_s: float, progress: TextIO | None) -> int:
+def _too_large(label: str, url: str, size: int, max_bytes: int, partial: Path) -> DownloadError:
+    partial.unlink(missing_ok=True)
+    return DownloadError(
+        f"{label}: {url}: {size / MB:.1f} MB, more than the {max_bytes / MB:.0f} MB accepted for it; "
+        "refusing it (nothing kept)"
+    )
+
+
+def _fetch_once(
+    url: str, partial: Path, label: str, timeout_s: float, progress: TextIO | None, max_bytes: int | None = None
+) -> int:
     offset = partial.stat().st_size if partial.is_file() else 0
     headers = {"User-Agent": f"paper-repro/{__version__}"}
     if offset:
@@ -105,6 +117,8 @@ def _fetch_once(url: str, partial: Path, label: str, timeout_s: float, progress:
         else:
             raise DownloadError(f"{label}: {url}: unexpected HTTP {status} {response.reason}")
 
+        if max_bytes is not None and total is not None and total > max_bytes:
+            raise _too_large(label, url, total, max_bytes, partial)
         done = offset
         lost: BaseException | None = None
         bar = _Progress(progress, label, total, offset)
@@ -122,10 +136,14 @@ def _fetch_once(url: str, partial: Path, label: str, timeout_s: float, progress:
                         break
                     f.write(chunk)
                     done += len(chunk)
+                    if max_bytes is not None and done > max_bytes:  # no length announced, or a server past it
+                        break
                     bar.update(done)
             finally:
                 bar.close(done)
     received = done - offset
+    if max_bytes is not None and done > max_bytes:
+        raise _too_large(label, url, done, max_bytes, partial)
     if total is not None and done > total:
         partial.unlink(missing_ok=True)
         raise DownloadError(f"{label}: {url}: received {done} bytes, more than the {total} announced")
