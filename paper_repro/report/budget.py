@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from paper_repro.atomic import atomic_output_path, atomic_write_text
+from paper_repro.atomic import atomic_write_text
 from paper_repro.budget import (
     ATECurve,
     ate_curve,
@@ -42,6 +42,7 @@ from paper_repro.evaluate import absolute_trajectory_error, relative_pose_error
 from paper_repro.imu import IMU_FILE, imu_samples_per_step
 from paper_repro.paths import calibrated_method, results_dir
 from paper_repro.report.record import read_metrics
+from paper_repro.reproducible import save_figure
 from paper_repro.tum.files import read_groundtruth, read_imu, read_trajectory
 
 log = logging.getLogger(__name__)
@@ -217,8 +218,7 @@ def render_figure(report: dict, path: Path) -> None:
     axes[0][-1].legend(fontsize=6, loc="lower right")
     fig.suptitle(f"Error budget, `{report['experiment']}` ({report['data_source']} data)", fontsize=10)
     fig.tight_layout()
-    with atomic_output_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, path, dpi=110, format="png")
 
 
 def make_budget(cfg: ExperimentConfig) -> Path:

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import matplotlib
 
-from paper_repro.atomic import atomic_output_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import MODALITIES
 from paper_repro.paths import results_dir, run_dir, shipped_run_dir
+from paper_repro.reproducible import save_figure
 
 matplotlib.use("Agg")  # before pyplot: the figure is written to a file, never shown
 import matplotlib.pyplot as plt  # noqa: E402
@@ -74,7 +74,6 @@ def make_learning_curves(cfg: ExperimentConfig) -> Path:
     )
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))
     target = results_dir(cfg) / "learning_curves.png"
-    with atomic_output_path(target) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    save_figure(fig, target, dpi=110, format="png")
     plt.close(fig)
     return target

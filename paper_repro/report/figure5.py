@@ -15,7 +15,6 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
-from paper_repro.atomic import atomic_output_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import absolute_trajectory_error
@@ -23,6 +22,7 @@ from paper_repro.methods import config_mapping, method_group, method_title
 from paper_repro.paths import method_name, results_dir, trajectory_dir
 from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.report.record import read_metrics
+from paper_repro.reproducible import save_figure
 from paper_repro.tum.associate import associate
 from paper_repro.tum.files import Trajectory, read_frame_list, read_groundtruth, read_trajectory
 from paper_repro.tum.images import load_depth, load_rgb
@@ -164,8 +164,7 @@ def make_figure5(cfg: ExperimentConfig) -> list[Path]:
     fig.tight_layout()
     for suffix in ("png", "pdf"):
         target = out / f"figure5.{suffix}"
-        with atomic_output_path(target) as tmp:
-            fig.savefig(tmp, dpi=fig_cfg.dpi, format=suffix)
+        save_figure(fig, target, dpi=fig_cfg.dpi, format=suffix)  # no CreationDate in the PDF: same bytes
         written.append(target)
     plt.close(fig)
     return written
