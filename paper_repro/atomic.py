@@ -12,6 +12,7 @@ holding the lock was left by a killed run and is removed (:func:`remove_stale_te
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import hashlib
 import os
@@ -66,6 +67,33 @@ def naming_path(path: str | os.PathLike, temporary: str | os.PathLike | None = N
         if named is e:
             raise
         raise named from e
+
+
+def free_bytes(path: str | os.PathLike) -> int:
+    """Bytes that may still be written on the file system holding ``path`` (or its nearest existing folder), as
+    an unprivileged user sees it (``statvfs``'s ``f_bavail``: the blocks reserved for root are not counted)."""
+    folder = Path(path)
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    st = os.statvfs(folder)
+    return st.f_bavail * st.f_frsize
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n >= 100_000 else f"{n / 1e3:.0f} kB"
+
+
+def require_free_space(path: str | os.PathLike, needed: int, what: str, hint: str = "") -> None:
+    """Raise ``OSError(ENOSPC, reason, path)`` (``PATH: No space left on device (...)`` on the command line) when
+    the file system of ``path`` has less than ``needed`` bytes free, before anything of ``what`` is written.
+
+    For writers that cannot fail cleanly half-way: h5py, which Keras writes its weights with, leaves a file it
+    cannot flush open in a broken state and crashes the process when it closes it (REPRODUCE.md section 9).
+    """
+    free = free_bytes(path)
+    if free < needed:
+        reason = f"{os.strerror(errno.ENOSPC)} ({what} needs about {_mb(needed)}, {_mb(free)} free"
+        raise OSError(errno.ENOSPC, reason + (f"; {hint})" if hint else ")"), str(path))
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:

@@ -1,5 +1,9 @@
 """The Keras objects of training: the pose loss, the callback that reseeds dropout every epoch, and Keras' backup
-and checkpoint callbacks with their files replaced atomically.
+and checkpoint callbacks with their files replaced atomically and their disk space checked first.
+
+A full disk stops training cleanly at an epoch's end (:class:`DiskSpaceGuard`, :func:`save_weights_atomically`):
+one ``PATH: No space left on device (...)`` line, nothing half-written left, and the backup of the last epoch
+that was saved kept for the resume.
 
 Defined and registered once, at import (``paper_repro>PoseLoss`` in saved models). This module imports Keras,
 so :mod:`paper_repro.train` imports it only where it trains, and importing ``train`` alone never loads
@@ -8,18 +12,27 @@ TensorFlow.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
+import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import keras
 import numpy as np
 from keras import ops
 
-from paper_repro.atomic import atomic_write_text
+from paper_repro.atomic import atomic_write_text, naming_path, require_free_space
 from paper_repro.errors import PaperReproError
 
 WEIGHTS_SUFFIX = ".weights.h5"  # Keras' save_weights refuses any other ending
+# HDF5's headers per saved variable: measured 1.33 kB (smoke rgb network with Adam, 53 variables) and 1.37 kB
+# (smoke fused, 97); taken three times over.
+HDF5_BYTES_PER_VARIABLE = 4096
+WRITE_MARGIN_BYTES = 1 << 20  # what an epoch writes besides the weights: history.csv, tensorboard events, metadata
+DISK_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG)
 
 
 def partial_path(path: str | os.PathLike) -> Path:
@@ -28,6 +41,59 @@ def partial_path(path: str | os.PathLike) -> Path:
     if not path.name.endswith(WEIGHTS_SUFFIX):
         raise ValueError(f"expected a *{WEIGHTS_SUFFIX} path. Received: {path}")
     return path.with_name(path.name[: -len(WEIGHTS_SUFFIX)] + ".partial" + WEIGHTS_SUFFIX)
+
+
+def _itemsize(dtype) -> int:
+    try:
+        return np.dtype(keras.backend.standardize_dtype(dtype)).itemsize
+    except TypeError:  # bfloat16, float8 types numpy does not name
+        bits = re.search(r"(\d+)", str(dtype))
+        return int(bits.group(1)) // 8 if bits else 4
+
+
+def weights_file_bytes(model: keras.Model) -> int:
+    """An upper bound on the size of ``model.save_weights``' file: every variable of the model and of its
+    optimizer (Adam's moments, which the backup and checkpoint files hold too), HDF5's headers, and a margin."""
+    variables = list(model.weights)
+    optimizer = getattr(model, "optimizer", None)
+    if optimizer is not None and optimizer.built:
+        variables += list(optimizer.variables)
+    elif optimizer is not None:  # before the first step: Adam's two moments of every trainable variable to come
+        variables += 2 * list(model.trainable_variables)
+    data = sum(int(np.prod(v.shape)) * _itemsize(v.dtype) for v in variables)
+    return data + HDF5_BYTES_PER_VARIABLE * len(variables) + WRITE_MARGIN_BYTES
+
+
+def save_weights_atomically(model: keras.Model, path: str | os.PathLike, *, what: str, hint: str = "") -> Path:
+    """``model.save_weights`` to ``x.partial.weights.h5``, renamed onto ``path`` when complete.
+
+    The free space is checked first (:func:`~paper_repro.atomic.require_free_space`): h5py on a disk that fills
+    while it writes prints a traceback per object and crashes the process when the file is closed (exit 139, seen
+    on a 260 kB tmpfs), so it must not start a file that cannot fit. Any failure removes the partial file, and a
+    disk error names ``path``: nothing half-written is left looking complete.
+    """
+    path = Path(path)
+    partial = partial_path(path)
+    require_free_space(path, weights_file_bytes(model), what, hint)
+    try:
+        model.save_weights(str(partial), overwrite=True)
+        os.replace(partial, path)
+    except OSError as e:
+        partial.unlink(missing_ok=True)
+        if e.errno in DISK_ERRNOS:  # h5py's own message is a page of HDF5 internals
+            raise OSError(e.errno, os.strerror(e.errno), str(path)) from None
+        raise
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def resume_hint(epochs_saved: int) -> str:
+    """What a run stopped by a full disk keeps for its resume."""
+    if epochs_saved:
+        return f"the backup of epoch {epochs_saved} is kept: free some space and run again to resume from it"
+    return "no epoch was backed up yet: free some space and run again"
 
 
 def rotvec_to_matrix(r):
@@ -116,6 +182,55 @@ class EpochSeeds(keras.callbacks.Callback):
                 k += 1
 
 
+class DiskSpaceGuard(keras.callbacks.Callback):
+    """Stop training cleanly when the disk of ``folder`` cannot take an epoch's backup (:func:`weights_file_bytes`):
+    before the first epoch, and at each epoch's end before anything of the epoch is written. An ``OSError(ENOSPC)``
+    naming the folder, which the command line prints as one line (exit 1). First in the callback list, so it runs
+    before TensorBoard opens its writers (TensorFlow's error on a full disk is no OSError); ``epochs_saved`` is
+    the epoch the run resumes after (0 for a fresh run), whose backup stays."""
+
+    def __init__(self, folder: str | os.PathLike, epochs_saved: int = 0):
+        super().__init__()
+        self.folder = Path(folder)
+        self.epochs_saved = epochs_saved
+
+    def on_train_begin(self, logs=None):
+        require_free_space(
+            self.folder, weights_file_bytes(self.model), "an epoch's backup", resume_hint(self.epochs_saved)
+        )
+
+    def on_epoch_end(self, epoch, logs=None):
+        require_free_space(self.folder, weights_file_bytes(self.model), f"saving epoch {epoch + 1}", resume_hint(epoch))
+
+
+_TF_DISK_ERRORS = {os.strerror(n): n for n in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES)}
+
+
+@contextlib.contextmanager
+def tensorflow_disk_errors(folder: str | os.PathLike) -> Iterator[None]:
+    """TensorFlow's errors for a full or read-only disk (TensorBoard's event writers raise
+    ``ResourceExhaustedError: {{function_node ...}} PATH; No space left on device``) as ``OSError(errno, reason,
+    PATH)``, one line on the command line; PATH is ``folder`` where the message names no file."""
+    import tensorflow as tf
+
+    try:
+        yield
+    except tf.errors.OpError as e:
+        for reason, number in _TF_DISK_ERRORS.items():
+            if reason in e.message:
+                named = re.search(rf"(/[^\s;]+); {re.escape(reason)}", e.message)
+                raise OSError(number, reason, named.group(1) if named else str(folder)) from None
+        raise
+
+
+class NamedCSVLogger(keras.callbacks.CSVLogger):
+    """Keras' CSVLogger whose write errors name its file (a full disk's ``write`` error names none)."""
+
+    def on_epoch_end(self, epoch, logs=None):
+        with naming_path(self.filename):
+            super().on_epoch_end(epoch, logs)
+
+
 class AtomicBackupAndRestore(keras.callbacks.BackupAndRestore):
     """Keras' BackupAndRestore, with each backup complete or absent.
 
@@ -124,15 +239,20 @@ class AtomicBackupAndRestore(keras.callbacks.BackupAndRestore):
     go to ``latest.partial.weights.h5`` and are renamed over the old backup, then the epoch is written (atomically
     too). A run killed between the two renames resumes from the newer weights with the older epoch count and
     trains that epoch once more. A backup that still cannot be read (written by an older version of the kit) is
-    an error naming it, rather than Keras' bare HDF5 message.
+    an error naming it, rather than Keras' bare HDF5 message. The free space is checked before the weights are
+    written (:func:`save_weights_atomically`).
+
+    The backup is the epoch's commit: it comes last in the callback list, after the best checkpoint and the
+    history row, so a run stopped before it resumes from the epoch before and redoes the rest the same way.
     """
 
     def _save_model(self):
         os.makedirs(self.backup_dir, exist_ok=True)
-        partial = partial_path(self._weights_path)
-        self.model.save_weights(filepath=str(partial), overwrite=True)
-        os.replace(partial, self._weights_path)
-        metadata = {"epoch": self._current_epoch, "batch": self._last_batch_seen}
+        epoch = self._current_epoch
+        save_weights_atomically(
+            self.model, self._weights_path, what=f"the backup of epoch {epoch}", hint=resume_hint(epoch - 1)
+        )
+        metadata = {"epoch": epoch, "batch": self._last_batch_seen}
         atomic_write_text(self._training_metadata_path, json.dumps(metadata))
 
     def on_train_begin(self, logs=None):
@@ -146,14 +266,16 @@ class AtomicBackupAndRestore(keras.callbacks.BackupAndRestore):
 
 
 class AtomicModelCheckpoint(keras.callbacks.ModelCheckpoint):
-    """Keras' ModelCheckpoint for one ``*.weights.h5`` file, written beside it and renamed into place, so the best
-    weights so far survive a run killed while it writes the next best."""
+    """Keras' ModelCheckpoint for one ``*.weights.h5`` file, written beside it and renamed into place
+    (:func:`save_weights_atomically`, free space checked first), so the best weights so far survive a run killed
+    or stopped by a full disk while it writes the next best."""
 
     def __init__(self, filepath: str | os.PathLike, **kwargs):
         self.final_path = Path(filepath)
-        super().__init__(str(partial_path(filepath)), save_weights_only=True, **kwargs)
+        super().__init__(str(filepath), save_weights_only=True, **kwargs)
 
     def _save_model(self, epoch, batch, logs):
-        super()._save_model(epoch, batch, logs)
-        if os.path.exists(self.filepath):
-            os.replace(self.filepath, self.final_path)
+        if self._should_save_model(epoch, batch, logs, str(self.final_path)):
+            save_weights_atomically(
+                self.model, self.final_path, what=f"the best weights (epoch {epoch + 1})", hint=resume_hint(epoch)
+            )

@@ -165,7 +165,7 @@ def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):
     from paper_repro.predict import predict
     from paper_repro.train import train
 
-    texts = []
+    texts, models = [], []
     for k in range(2):
         cfg = _cfg(
             smoke_root,
@@ -174,10 +174,135 @@ def test_same_seed_gives_identical_trajectory_files(smoke_root, tmp_path):
                 "predict.results_root": f'"{tmp_path / f"results{k}"}"',
             },
         )
-        train(cfg, "smoke", "rgb", verbose=0)
+        models.append(train(cfg, "smoke", "rgb", verbose=0).model_path.read_bytes())
         texts.append(predict(cfg, "smoke", "smoke_fr2_desk", "rgb").trajectory_path.read_text())
-    strip = [t.split("\n", 3)[3] for t in texts]  # the headers name their own model paths
-    assert strip[0] == strip[1]
+    assert models[0] == models[1]  # model.keras holds no time of its save (paper_repro.reproducible)
+    # The headers name their own model paths; the model sha256 in them is the same
+    assert texts[0].replace(str(tmp_path / "runs0"), str(tmp_path / "runs1")) == texts[1]
+
+
+# A real full disk: a tmpfs mounted in a private user and mount namespace (unshare -rm), where the kernel allows it.
+_FULL_DISK_DRIVER = """
+import hashlib, json, pathlib, subprocess, sys
+mount, size, report, command, run = sys.argv[1:6]
+cmd = json.loads(pathlib.Path(command).read_text())
+folder = pathlib.Path(mount, run)
+
+def train():
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    files = sorted(str(p.relative_to(mount)) for p in pathlib.Path(mount).rglob("*") if p.is_file())
+    return {"rc": done.returncode, "stderr": done.stderr, "files": files}
+
+subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", mount], check=True)
+out = {"full": train()}
+meta = folder / "backup" / "training_metadata.json"
+out["backup"] = json.loads(meta.read_text()) if meta.is_file() else None
+subprocess.run(["mount", "-o", "remount,size=64m", "tmpfs", mount], check=True)  # space freed
+out["again"] = train()
+model = folder / "model.keras"
+out["again"]["sha256"] = hashlib.sha256(model.read_bytes()).hexdigest() if model.is_file() else None
+pathlib.Path(report).write_text(json.dumps(out))
+"""
+
+
+def _tmpfs_unavailable(folder: Path) -> str | None:
+    import shutil as sh
+
+    if sh.which("unshare") is None:
+        return "no unshare command to mount a private tmpfs"
+    folder.mkdir(parents=True, exist_ok=True)
+    probe = subprocess.run(
+        ["unshare", "-rm", "mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if probe.returncode != 0:
+        return f"cannot mount a tmpfs in a user namespace here ({probe.stderr.strip() or probe.returncode})"
+    return None
+
+
+def test_a_full_disk_stops_training_cleanly_and_the_rerun_resumes_to_the_same_bytes(smoke_root, tmp_path):
+    """Issue 40: the runs root on a tmpfs that holds the first epoch but not the second. The run stops at the
+    epoch's end with one line naming the run folder (exit 1, no traceback, no crash), nothing half-written, the
+    backup of epoch 1 kept; with space freed the rerun resumes from it, and its model.keras has the bytes of an
+    uninterrupted run's."""
+    import hashlib
+
+    import keras
+
+    from paper_repro.keras_training import weights_file_bytes
+    from paper_repro.train.networks import build_experiment_model
+
+    disk = tmp_path / "disk"
+    why = _tmpfs_unavailable(disk)
+    if why:
+        pytest.skip(why)
+    clean = tmp_path / "clean"
+    done = _run_cli(smoke_root, "train", "--modality", "rgb", **{"train.runs_root": f'"{clean}"'})
+    assert done.returncode == 0, done.stderr[-2000:]
+    run = Path("smoke") / "smoke" / "rgb" / "seed0"
+    weights = (clean / run / "best.weights.h5").stat().st_size
+    model = build_experiment_model(_cfg(smoke_root), "rgb")
+    model.compile(optimizer=keras.optimizers.Adam(1e-3), loss="mse")
+    model.optimizer.build(model.trainable_variables)
+    needed = weights_file_bytes(model)  # what the check asks for before each backup
+    # Room for epoch 1's best weights and backup, not for epoch 2's while epoch 1's are still there
+    size = (needed + 3 * weights // 2 + (64 << 10)) // 4096 * 4096
+
+    sets = [x for o in _overrides(smoke_root, **{"train.runs_root": f'"{disk}"'}) for x in ("--set", o)]
+    cmd = [sys.executable, "-m", "paper_repro", "train", "--modality", "rgb", "--experiment", str(SMOKE), *sets]
+    (tmp_path / "cmd.json").write_text(json.dumps(cmd))
+    (tmp_path / "driver.py").write_text(_FULL_DISK_DRIVER)
+    report = tmp_path / "report.json"
+    subprocess.run(
+        ["unshare", "-rm", sys.executable, str(tmp_path / "driver.py"), str(disk), str(size), str(report),
+         str(tmp_path / "cmd.json"), str(run)],
+        cwd=REPO, check=True, timeout=600,
+    )  # fmt: skip
+    out = json.loads(report.read_text())
+    full = out["full"]
+    assert full["rc"] == 1, full["stderr"][-3000:]
+    error = [line for line in full["stderr"].splitlines() if "error:" in line]
+    assert error == [
+        f"paper-repro train: error: {disk / run}: No space left on device (saving epoch 2 needs about "
+        + error[0].split("needs about ", 1)[1]
+    ]
+    assert error[0].endswith("; the backup of epoch 1 is kept: free some space and run again to resume from it)")
+    assert "Traceback" not in full["stderr"] and "h5py" not in full["stderr"]
+    assert not [f for f in full["files"] if "partial" in f or ".part" in f]
+    assert out["backup"] == {"epoch": 1, "batch": 0}
+    again = out["again"]
+    assert again["rc"] == 0, again["stderr"][-3000:]
+    assert "resuming after epoch 1" in again["stderr"]
+    assert not [f for f in again["files"] if "partial" in f or ".part" in f or f.startswith(f"{run}/backup")]
+    assert again["sha256"] == hashlib.sha256((clean / run / "model.keras").read_bytes()).hexdigest()
+
+
+def test_a_run_stopped_at_its_final_save_resumes_from_its_backup(smoke_root, tmp_path, monkeypatch):
+    """A full disk at the model's save (after the last epoch): the backup stays, and the rerun trains no epoch
+    again, saving the same bytes as an uninterrupted run."""
+    import errno
+
+    import paper_repro.train.loop as loop
+
+    clean = loop.train(_cfg(smoke_root, **{"train.runs_root": f'"{tmp_path / "clean"}"'}), "smoke", "rgb", verbose=0)
+    cfg = _cfg(smoke_root, **{"train.runs_root": f'"{tmp_path / "full"}"'})
+
+    def full(model, path):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr(loop, "save_keras_model", full)
+    with pytest.raises(OSError, match="No space left on device"):
+        loop.train(cfg, "smoke", "rgb", verbose=0)
+    monkeypatch.undo()
+    run = tmp_path / "full" / "smoke" / "smoke" / "rgb" / "seed0"
+    assert json.loads((run / "backup" / "training_metadata.json").read_text())["epoch"] == cfg.train.epochs
+    assert not (run / "model.keras").exists() and not (run / "summary.json").exists()
+    again = loop.train(cfg, "smoke", "rgb", verbose=0)
+    assert again.resumed_from_epoch == cfg.train.epochs and np.isfinite(again.final_loss)
+    assert again.model_path.read_bytes() == clean.model_path.read_bytes()
+    assert not (run / "backup").exists()  # removed once the run is complete
 
 
 @pytest.mark.parametrize("jit_compile", ["false", "true"], ids=["eager", "xla"])

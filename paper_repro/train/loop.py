@@ -7,7 +7,7 @@ import dataclasses
 import gc
 import json
 import logging
-import os
+import shutil
 import sys
 import time
 import warnings
@@ -19,7 +19,7 @@ import numpy as np
 import tensorflow as tf
 
 from paper_repro import data, distribute, models
-from paper_repro.atomic import atomic_output_path, atomic_write_text, output_lock, sha256_file
+from paper_repro.atomic import atomic_write_text, output_lock, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.data.pipeline import make_dataset
 from paper_repro.data.prior import solver_settings
@@ -28,15 +28,19 @@ from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.keras_training import (
     AtomicBackupAndRestore,
     AtomicModelCheckpoint,
+    DiskSpaceGuard,
     EpochSeeds,
+    NamedCSVLogger,
     PoseLoss,
-    partial_path,
+    save_weights_atomically,
+    tensorflow_disk_errors,
 )
 from paper_repro.memory import release_memory
 from paper_repro.modalities import check_modality, network_inputs
 from paper_repro.paths import run_dir
 from paper_repro.predict.sequence import predict_sequence, prediction_source
 from paper_repro.pretrain.weights import load_pretrained_encoder
+from paper_repro.reproducible import save_keras_model
 from paper_repro.train.networks import (
     build_experiment_model,
     encoder_sources,
@@ -144,9 +148,7 @@ def _score_start(cfg, split_cfg, model, validation, write_dir: Path, initial: in
     }
     if not all(np.isfinite(v) for v in record.values()):
         raise PaperReproError(f"{write_dir}: the starting weights score {record} on validation")
-    partial = partial_path(weights_path)  # Keras wants the name to end in .weights.h5
-    model.save_weights(str(partial))
-    os.replace(partial, weights_path)
+    save_weights_atomically(model, weights_path, what="the starting weights")
     atomic_write_text(record_path, json.dumps(record) + "\n")
     _logger.info(
         f"starting weights: validation loss {record['val_loss']:.6g}, ATE {record['val_ate_m']:.4f} m "
@@ -337,11 +339,12 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             atomic_write_text(history_path, "\n".join(lines[: 1 + initial]) + "\n")
         else:
             history_path.unlink()
-    callbacks = [
-        AtomicBackupAndRestore(str(backup), delete_checkpoint=True),
+    # Order matters: the disk check first (a full disk stops the run before anything of the epoch is written), the
+    # backup last, as the epoch's commit: a run stopped between them resumes from the epoch before and writes the
+    # best checkpoint and the history row of the epoch again, the same way.
+    callbacks: list[keras.callbacks.Callback] = [
+        DiskSpaceGuard(write_dir, initial),
         EpochSeeds(seed),
-        keras.callbacks.CSVLogger(str(history_path), append=True),
-        keras.callbacks.TensorBoard(str(write_dir / "tensorboard"), write_graph=False, profile_batch=0),
     ]
     best_path = write_dir / "best.weights.h5"
     fit_kwargs = {}
@@ -359,27 +362,38 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             )
             if scores_start(cfg, modality):
                 start_record = _score_start(cfg, split_cfg, model, validation, write_dir, initial)
+    callbacks += [
+        NamedCSVLogger(str(history_path), append=True),
+        keras.callbacks.TensorBoard(str(write_dir / "tensorboard"), write_graph=False, profile_batch=0),
+        # Kept until model.keras and summary.json are written, so a full disk at the final save resumes too
+        AtomicBackupAndRestore(str(backup), delete_checkpoint=False),
+    ]
     if verbose is None:
         verbose = 1 if sys.stderr.isatty() and sys.stdout.isatty() else 2
     start = time.monotonic()
-    history = model.fit(
-        dataset,
-        epochs=epochs,
-        steps_per_epoch=steps,
-        callbacks=callbacks,
-        verbose=verbose,
-        shuffle=False,
-        **fit_kwargs,
-    )
+    with tensorflow_disk_errors(write_dir):
+        history = model.fit(
+            dataset,
+            epochs=epochs,
+            steps_per_epoch=steps,
+            callbacks=callbacks,
+            verbose=verbose,
+            shuffle=False,
+            **fit_kwargs,
+        )
     seconds = time.monotonic() - start
     losses = history.history.get("loss", [])
+    rows = history_rows(history_path)
+    if not losses and rows and initial >= epochs:
+        # Every epoch was backed up before (a run stopped at its final save, by a kill or a full disk): no epoch ran
+        # in this process, and the last one's loss is in history.csv
+        losses = [float(rows[-1]["loss"])]
     final_loss = float(losses[-1]) if losses else float("nan")
     if not np.isfinite(final_loss):
         raise PaperReproError(
             f"{write_dir}: the training loss is {final_loss} after epoch {epochs}; no model written "
             "(lower train.learning_rate or check the data)"
         )
-    rows = history_rows(history_path)
     best_epoch, best_val_loss = None, None
     if validation is not None and rows:
         val = np.array([float(r.get("val_loss", "nan")) for r in rows])
@@ -411,9 +425,9 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     del model, history, callbacks, dataset, fit_kwargs, validation
     gc.collect()
 
-    with atomic_output_path(write_dir / "model.keras") as tmp:
-        # The network alone, without the optimizer's moments (a third of the size); resuming uses backup/.
-        network.save(tmp)
+    # The network alone, without the optimizer's moments (a third of the size); resuming uses backup/. Its bytes
+    # depend only on the weights (no save time inside), so a rerun can be checked by its sha256.
+    save_keras_model(network, write_dir / "model.keras")
     write_resolved(cfg, write_dir / "config.toml")
     summary = {
         "experiment": cfg.name,
@@ -441,5 +455,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         "replicas": int(strategy.num_replicas_in_sync),
     }
     atomic_write_text(write_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    if backup.is_dir():  # the run is complete: its resume point goes (Keras' delete_checkpoint, after the save)
+        shutil.rmtree(backup)
     _logger.info(f"{modality}: final loss {final_loss:.6g} after {epochs} epochs; wrote {write_dir / 'model.keras'}")
     return TrainResult(write_dir, write_dir / "model.keras", epochs, final_loss, seconds, initial)
