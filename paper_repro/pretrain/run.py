@@ -25,7 +25,13 @@ from paper_repro import data
 from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import AtomicBackupAndRestore, partial_path
+from paper_repro.keras_training import (
+    AtomicBackupAndRestore,
+    DiskSpaceGuard,
+    NamedCSVLogger,
+    save_weights_atomically,
+    tensorflow_disk_errors,
+)
 from paper_repro.models.encoders import DepthEncoder, RGBEncoder
 from paper_repro.pretrain.flow_net import MaskedEPE, build_flow_network, flow_output_strides
 from paper_repro.pretrain.pairs import FlowPairs, build_flow_pairs, zero_flow_epe_px
@@ -198,17 +204,19 @@ def pretrain_encoder(
         f"zero-flow EPE {zero_flow_epe_px(train_pairs):.3f} px"
         + (f", resuming after epoch {initial}" if initial else "")
     )
-    network.fit(
-        train_ds,
-        epochs=p.epochs,
-        steps_per_epoch=steps,
-        callbacks=[
-            AtomicBackupAndRestore(str(backup), delete_checkpoint=True),
-            keras.callbacks.CSVLogger(str(history_path), append=True),
-        ],
-        verbose=2,
-        **fit_kwargs,
-    )
+    with tensorflow_disk_errors(out):
+        network.fit(
+            train_ds,
+            epochs=p.epochs,
+            steps_per_epoch=steps,
+            callbacks=[  # as training's (paper_repro.train.loop): the disk check first, the backup last
+                DiskSpaceGuard(out, initial),
+                NamedCSVLogger(str(history_path), append=True),
+                AtomicBackupAndRestore(str(backup), delete_checkpoint=True),
+            ],
+            verbose=2,
+            **fit_kwargs,
+        )
     result: dict[str, Any] = {
         "modality": modality,
         "train_sequences": list(train_names),
@@ -251,14 +259,8 @@ def pretrain_encoder(
 
 def save_encoder_weights(encoder, path: Path) -> Path:
     """``encoder``'s weights at ``path`` (``*.weights.h5``), written under Keras' partial name and renamed when
-    complete (Keras refuses a temporary name without the ``.weights.h5`` ending)."""
-    tmp = partial_path(path)
-    try:
-        encoder.save_weights(str(tmp))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    complete, the free space checked first (:func:`~paper_repro.keras_training.save_weights_atomically`)."""
+    return save_weights_atomically(encoder, path, what="the pretrained encoder")
 
 
 def write_manifest(out: Path) -> Path:
