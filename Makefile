@@ -148,6 +148,7 @@ define unseen_run
 	  --start $(4) --duration $(5) --seed $(6)
 	$(CLI) imu --experiment experiments/study.toml $(UNSEEN)/$(1)
 	$(CLI) unseen --experiment experiments/study.toml --sequence $(UNSEEN)/$(1) --out results/study/unseen \
+	  --cache-dir data/cache \
 	  $(foreach m,fused rgbd rgb depth imu,$(foreach k,0 1 2,--model $(STUDY_WEIGHTS)/$(7)/$(m)/seed$(k)/model.keras))
 endef
 

@@ -131,6 +131,9 @@ def calibration_path(model_file: str | Path) -> Path:
     return Path(model_file).parent / CALIBRATION_FILE
 
 
+CALIBRATED_HEADER = "per-pair motion divided by the gains"  # how a calibrated trajectory's header line begins
+
+
 def read_model_calibration(model_file: str | Path, model_sha256: str, missing: str) -> tuple[Calibration, str]:
     """The calibration beside ``model_file`` and the trajectory header line that names its gains and its file.
 
@@ -147,7 +150,7 @@ def read_model_calibration(model_file: str | Path, model_sha256: str, missing: s
         )
     gains = " ".join(f"{g:.4f}" for g in calibration.gains)
     header = (
-        f"per-pair motion divided by the gains [{gains}] (tx ty tz r1 r2 r3) of {path} sha256 {sha256_file(path)}, "
+        f"{CALIBRATED_HEADER} [{gains}] (tx ty tz r1 r2 r3) of {path} sha256 {sha256_file(path)}, "
         "fitted on validation sequences"
     )
     return calibration, header

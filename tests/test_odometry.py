@@ -114,6 +114,30 @@ def test_odometry_writes_the_networks_motion_at_every_frame(setup, tmp_path, cap
     assert f"by the rgb network {setup['models']['rgb']}" in out.read_text()
 
 
+def test_odometry_keeps_its_cache_out_of_the_current_folder(setup, tmp_path, monkeypatch):
+    """A model whose config gives a relative data.cache_dir (the profiles' "data/cache", relative to the checkout it
+    was trained in): odometry run from any folder puts the cache in the user's cache folder, not ./data/cache."""
+    import dataclasses
+
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copyfile(setup["models"]["rgb"], run / "model.keras")
+    cfg = setup["cfg"]
+    write_resolved(
+        dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, cache_dir="data/cache")), run / "config.toml"
+    )
+    cwd, xdg = tmp_path / "cwd", tmp_path / "xdg"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(xdg))
+    args = ["odometry", "--model", str(run / "model.keras"), "--sequence", str(setup["folder"]), "--out"]
+    assert main([*args, str(tmp_path / "a.txt")]) == 0
+    assert list(cwd.iterdir()) == []
+    assert [p.name.split("-")[0] for p in (xdg / "paper-repro").iterdir()] == ["desk"]
+    assert main([*args, str(tmp_path / "b.txt"), "--cache-dir", str(tmp_path / "mine")]) == 0
+    assert [p.name.split("-")[0] for p in (tmp_path / "mine").iterdir()] == ["desk"] and list(cwd.iterdir()) == []
+
+
 def test_odometry_hands_pairs_without_imu_to_the_fallback(setup, tmp_path, capsys):
     out = tmp_path / "imu.txt"
     args = ["odometry", "--model", str(setup["models"]["imu"]), "--sequence", str(setup["folder"]), "--out", str(out)]

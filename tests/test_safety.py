@@ -436,6 +436,27 @@ def test_frames_of_another_size_are_refused_by_every_image_reader(tmp_path, tum)
         data.check_frame_size(frames)
 
 
+def test_a_refused_depth_png_leaves_no_cache_folder(tmp_path, tum):
+    import shutil
+
+    import cv2
+
+    from paper_repro import data
+    from paper_repro.config import load_experiment
+    from paper_repro.errors import TUMFormatError
+
+    folder = tmp_path / "seq"
+    shutil.copytree(tum / "fr1_desk_first9", folder)
+    depth = sorted((folder / "depth").glob("*.png"))[4]
+    cv2.imwrite(str(depth), (cv2.imread(str(depth), cv2.IMREAD_UNCHANGED) // 256).astype("uint8"))  # 8-bit
+    cache = tmp_path / "cache"
+    cfg = load_experiment(REPO / "experiments" / "smoke.toml", [f'data.cache_dir="{cache}"', "data.cache_workers=1"])
+    frames = data.load_sequence_frames(folder, cfg, rate_hz=30.0)
+    with pytest.raises(TUMFormatError, match="expected a 16-bit single-channel depth PNG"):
+        data.frame_cache_of(frames, cfg)
+    assert not cache.exists()  # no empty cache folder left behind
+
+
 def load_smoke():
     from paper_repro.config import load_experiment
 

@@ -157,6 +157,68 @@ def test_refuse_overwriting_inputs_refuses_only_inputs_and_what_is_inside_input_
         refuse_overwriting_inputs(tmp_path / "x" / ".." / "gt.txt", [tmp_path / "gt.txt"])  # missing: by name
 
 
+def _unseen(run, seq, out, *extra: str) -> list[str]:
+    return ["unseen", "--model", str(run / "model.keras"), "--sequence", str(seq), "--out", str(out), *extra]
+
+
+def test_unseen_outputs_follow_the_same_rule_before_any_network_runs(odometry_files, capsys, no_tensorflow):
+    root, seq, run = odometry_files
+    tag = f"{run.parent.parent.name}-{run.parent.name}-{run.name}"  # <split>-<modality>-seed<k> of a real run
+    before = _snapshot(root)
+    # Into the sequence's frame folder: refused, --force or not
+    assert main(_unseen(run, seq, seq / "rgb", "--force")) == 2
+    assert "which this command reads" in _one_error_line(capsys, "unseen")
+    # A foreign file where the report, zero motion or a trajectory goes: kept unless --force
+    out = root / "report"
+    for name in ("seq.json", "seq.md", "seq/zero.txt", f"seq/{tag}.txt", f"seq/{tag}.coverage.json"):
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text("the user's\n")
+        assert main(_unseen(run, seq, out)) == 2
+        line = _one_error_line(capsys, "unseen")
+        assert f"{out / name}: exists and was not written by paper-repro" in line and "--force" in line
+        assert (out / name).read_text() == "the user's\n"
+        (out / name).unlink()
+    assert {k: v for k, v in _snapshot(root).items() if not k.startswith("report")} == before
+
+
+def test_unseen_refuses_two_models_of_one_tag(odometry_files, capsys, no_tensorflow):
+    root, seq, run = odometry_files
+    twin_run = root / "twin" / root.parent.name / root.name / run.name  # the same <split>/<modality>/seed<k>
+    twin_run.mkdir(parents=True)
+    (twin_run / "model.keras").write_bytes(b"PK network")
+    argv = [*_unseen(run, seq, root / "out"), "--model", str(twin_run / "model.keras")]
+    assert main(argv) == 2
+    assert "would replace that of" in _one_error_line(capsys, "unseen")
+    assert not (root / "out").exists()
+
+
+def test_odometry_cache_never_goes_under_the_current_folder():
+    from paper_repro.config import load_experiment
+    from paper_repro.predict.run import _with_cache_dir
+
+    relative = load_experiment(REPO / "experiments" / "smoke.toml")  # data.cache_dir = "data/cache"
+    assert relative.data.cache_dir == "data/cache"
+    assert (
+        _with_cache_dir(relative, (), None, "/home/u/.cache/paper-repro").data.cache_dir == "/home/u/.cache/paper-repro"
+    )
+    assert _with_cache_dir(relative, (), "/x", "/home/u/.cache/paper-repro").data.cache_dir == "/x"  # --cache-dir
+    absolute = load_experiment(REPO / "experiments" / "smoke.toml", ['data.cache_dir="/data/cache"'])
+    assert _with_cache_dir(absolute, (), None, "/home/u/.cache/paper-repro").data.cache_dir == "/data/cache"
+    assert _with_cache_dir(absolute, ('data.cache_dir="/y"',), "/x", "/z") is absolute  # --set wins
+
+
+def test_user_cache_dir_follows_xdg(monkeypatch, tmp_path):
+    from pathlib import Path
+
+    from paper_repro.cli.common import user_cache_dir
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert user_cache_dir() == tmp_path / "paper-repro"
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/ignored")  # the XDG spec: a relative value is invalid
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert user_cache_dir() == Path(tmp_path / "home" / ".cache" / "paper-repro")
+
+
 # --------------------------------------------------------------------------------------------------------
 # An existing file the kit did not write is kept unless --force
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
@@ -88,6 +89,24 @@ def add_experiment_args(
         default=[],
         metavar="KEY=VALUE",
         help="override a config value, e.g. --set train.epochs=2 (repeatable)",
+    )
+
+
+def user_cache_dir() -> Path:
+    """Where ``odometry`` and ``unseen`` keep their frame caches when the model's config gives a relative
+    ``data.cache_dir``: ``$XDG_CACHE_HOME/paper-repro``, else ``~/.cache/paper-repro`` (the XDG base-directory
+    convention), never under the folder the command is run from."""
+    base = os.environ.get("XDG_CACHE_HOME")
+    return (Path(base) if base and Path(base).is_absolute() else Path.home() / ".cache") / "paper-repro"
+
+
+def add_cache_dir_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cache-dir",
+        type=Path,
+        help="folder for the preprocessed-frame cache (default: the config's data.cache_dir if absolute, else "
+        "$XDG_CACHE_HOME/paper-repro or ~/.cache/paper-repro, not under the current folder; "
+        "--set data.cache_dir=... wins over both)",
     )
 
 

@@ -10,7 +10,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from paper_repro.cli.common import add_experiment_args, add_split_seed_args, load_config, splits_and_seeds
+from paper_repro.cli.common import (
+    add_cache_dir_arg,
+    add_experiment_args,
+    add_split_seed_args,
+    load_config,
+    splits_and_seeds,
+    user_cache_dir,
+)
 from paper_repro.errors import PaperReproError
 
 # --------------------------------------------------------------------------------------------------------
@@ -68,6 +75,7 @@ def add_odometry(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace an existing --out file that paper-repro odometry did not write (never one of the inputs)",
     )
+    add_cache_dir_arg(p)
     p.set_defaults(run=_run_odometry)
 
 
@@ -89,6 +97,8 @@ def _run_odometry(args: argparse.Namespace) -> int:
         fallback_model_file=args.fallback_model,
         calibrated=args.calibrated,
         force=args.force,
+        cache_dir=args.cache_dir,
+        default_cache_dir=user_cache_dir(),
     )
     return 0
 
@@ -159,13 +169,30 @@ def add_unseen(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sequence", required=True, type=Path, help="a TUM-layout folder with imu.txt")
     p.add_argument("--out", required=True, type=Path, help="folder for <sequence>.{json,md} and the trajectories")
     p.add_argument("--experiment", type=Path, help="the config the models were trained with (default: beside each)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace existing files in --out that paper-repro unseen did not write (never one of the inputs)",
+    )
+    add_cache_dir_arg(p)
     p.set_defaults(run=_run_unseen)
 
 
 def _run_unseen(args: argparse.Namespace) -> int:
     from paper_repro.report.generalisation import unseen_report
 
-    path, _ = unseen_report(args.model, args.sequence, args.out, config_file=args.experiment)
+    for model in args.model:
+        if not model.is_file():
+            raise PaperReproError(f"{model}: no such model file (expected a trained model.keras)")
+    path, _ = unseen_report(  # its outputs are checked before any network runs
+        args.model,
+        args.sequence,
+        args.out,
+        config_file=args.experiment,
+        force=args.force,
+        cache_dir=args.cache_dir,
+        default_cache_dir=user_cache_dir(),
+    )
     print(path.with_suffix(".md").read_text())
     print(f"wrote {path}")
     return 0

@@ -329,7 +329,8 @@ def build_frame_cache(
     flow_ready = not with_flow or (flow_path.is_file() and (reverse_path.is_file() or not reverse))
     flow_ready = flow_ready and (refined_path.is_file() or not with_refined)
     if not (rgb_path.is_file() and depth_path.is_file() and flow_ready):
-        folder.mkdir(parents=True, exist_ok=True)
+        # The folder appears with its first array (atomic_output_path makes it): a frame refused while decoding
+        # (an 8-bit depth PNG, a 320x240 frame) leaves no empty cache folder behind
         n = len(samples.frame_stamps_s)
         rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
         depth = np.empty((n, pre.image_height, pre.image_width), np.uint16)

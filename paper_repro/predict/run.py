@@ -156,6 +156,24 @@ def model_config_path(model_file: str | os.PathLike) -> Path:
     return Path(model_file).parent / MODEL_CONFIG
 
 
+def _with_cache_dir(
+    cfg: ExperimentConfig,
+    overrides: Sequence[str],
+    cache_dir: str | os.PathLike | None,
+    default_cache_dir: str | os.PathLike | None,
+) -> ExperimentConfig:
+    """``cfg`` with the frame cache of :func:`run_odometry`'s rule (``--set data.cache_dir`` first, then
+    ``cache_dir``, an absolute ``data.cache_dir``, ``default_cache_dir``)."""
+    if any(o.partition("=")[0].strip() == "data.cache_dir" for o in overrides):
+        return cfg
+    chosen = cache_dir
+    if chosen is None and not Path(cfg.data.cache_dir).is_absolute():
+        chosen = default_cache_dir
+    if chosen is None:
+        return cfg
+    return dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, cache_dir=os.fspath(chosen)))
+
+
 def run_odometry(
     model_file: str | os.PathLike,
     sequence_folder: str | os.PathLike,
@@ -166,6 +184,8 @@ def run_odometry(
     fallback_model_file: str | os.PathLike | None = None,
     calibrated: bool = False,
     force: bool = False,
+    cache_dir: str | os.PathLike | None = None,
+    default_cache_dir: str | os.PathLike | None = None,
 ) -> PredictResult:
     """Run a trained network over any TUM-layout folder and write its trajectory (TUM format) to ``out``.
 
@@ -178,6 +198,11 @@ def run_odometry(
     bridged and handed over. With ``calibrated``, the per-pair motion is divided by the gains of the
     ``calibration.json`` beside the model (:mod:`paper_repro.calibration`, fitted on validation sequences; a
     deviation, so not by default), and the header says so.
+
+    The frame cache goes to ``cache_dir`` if given, else to the config's ``data.cache_dir`` if it is absolute, else
+    to ``default_cache_dir``: a relative ``data.cache_dir`` is relative to the checkout the model was trained in,
+    and would put ``./data/cache`` under whatever folder this runs from. A ``data.cache_dir`` set by ``overrides``
+    wins over both.
 
     Before any work, ``out`` and its sidecar are checked (:mod:`paper_repro.user_files`): not a folder, not one of
     the files read (the model, its config and calibration, the sequence's lists, trajectories and frames), and, if
@@ -194,6 +219,7 @@ def run_odometry(
             "pass --experiment with the config it was trained with"
         )
     cfg = load_experiment(config_file, overrides)
+    cfg = _with_cache_dir(cfg, overrides, cache_dir, default_cache_dir)
     model = load_model_file(model_file)
     fallback = load_model_file(fallback_model_file) if fallback_model_file is not None else None
     for m, f in ((model, model_file), (fallback, fallback_model_file)):

@@ -14,7 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.calibration import calibrated_trajectory, calibration_path, read_model_calibration
+from paper_repro.calibration import (
+    CALIBRATED_HEADER,
+    calibrated_trajectory,
+    calibration_path,
+    read_model_calibration,
+)
 from paper_repro.config import load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
@@ -23,6 +28,15 @@ from paper_repro.modalities import MODALITIES
 from paper_repro.paths import results_dir
 from paper_repro.predict import model_config_path, run_odometry
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
+from paper_repro.user_files import (
+    MODEL_CALIBRATION,
+    MODEL_CONFIG,
+    check_odometry_output,
+    check_output,
+    has_header_line,
+    has_json_keys,
+    sequence_inputs,
+)
 from paper_repro.weights import trained_model_path
 
 _logger = logging.getLogger(__name__)
@@ -114,35 +128,106 @@ def format_generalisation(record: dict) -> str:
     return "\n".join(lines)
 
 
+UNSEEN_HEADING = "# Shipped networks on an unseen sequence"  # the first line of <sequence>.md
+ZERO_HEADER = "zero motion on the same frames"  # the header of zero.txt
+
+
+def _unseen_outputs(model_files: list[Path], folder: Path, out_dir: Path) -> list[dict]:
+    """Per model: its tag (``<split>-<modality>-seed<k>``), trajectory, calibrated trajectory and fallback."""
+    outputs: list[dict] = []
+    seen: dict[str, Path] = {}
+    for model in map(Path, model_files):
+        run = model.parent  # .../<split>/<modality>/seed<k>/model.keras
+        tag = f"{run.parent.parent.name}-{run.parent.name}-{run.name}"
+        if tag in seen:
+            raise PaperReproError(
+                f"{model}: its trajectory {tag}.txt would replace that of {seen[tag]} (both are {tag}); "
+                "run them into separate --out folders"
+            )
+        seen[tag] = model
+        fallback = run.parent.parent / "rgbd" / run.name / "model.keras"
+        outputs.append(
+            {
+                "model": model,
+                "tag": tag,
+                "trajectory": out_dir / folder.name / f"{tag}.txt",
+                "calibrated": out_dir / folder.name / f"{tag}-cal.txt",
+                "fallback": fallback if fallback.is_file() and run.parent.name in ("imu", "fused") else None,
+            }
+        )
+    return outputs
+
+
+def check_unseen_outputs(
+    model_files: list[Path],
+    folder: Path,
+    out_dir: Path,
+    *,
+    config_file: Path | None = None,
+    force: bool = False,
+) -> None:
+    """Refuse, before any network runs, an output of :func:`unseen_report` that is one of its inputs (the sequence's
+    files, the models and the config and calibration beside each) or an existing file it did not write (unless
+    ``force``): the one output rule of :mod:`paper_repro.user_files`, one line, exit 2."""
+    folder, out_dir = Path(folder), Path(out_dir)
+    outputs = _unseen_outputs(model_files, folder, out_dir)
+    inputs: list[Path | None] = [config_file, *sequence_inputs(folder)]
+    for o in outputs:
+        for model in (o["model"], o["fallback"]):
+            if model is not None:
+                inputs += [model, model.parent / MODEL_CONFIG, model.parent / MODEL_CALIBRATION]
+    for o in outputs:
+        check_odometry_output(o["trajectory"], o["model"], folder, config_file, o["fallback"], force=force)
+        check_output(
+            o["calibrated"], inputs, has_header_line(CALIBRATED_HEADER), force=force, what="calibration header"
+        )
+    for path, test, what in (
+        (out_dir / folder.name / "zero.txt", has_header_line(ZERO_HEADER), "zero-motion header"),
+        (out_dir / f"{folder.name}.json", has_json_keys("sequence", "models", "zero"), "unseen record"),
+        (out_dir / f"{folder.name}.md", has_header_line(UNSEEN_HEADING), "unseen report heading"),
+    ):
+        check_output(path, inputs, test, force=force, what=what)
+
+
 def unseen_report(
-    model_files: list[Path], folder: Path, out_dir: Path, config_file: Path | None = None
+    model_files: list[Path],
+    folder: Path,
+    out_dir: Path,
+    config_file: Path | None = None,
+    *,
+    force: bool = False,
+    cache_dir: Path | None = None,
+    default_cache_dir: Path | None = None,
 ) -> tuple[Path, dict]:
     """Shipped networks on a sequence the kit never trained, validated or tested on: ATE and per-frame RPE of each,
     beside zero motion on the same frames -> ``out_dir/<sequence>.{json,md}`` and the trajectories beside them.
 
     ``config_file``: the experiment the models were trained with (default: the ``config.toml`` beside each). An
     imu or fused network hands the pairs without IMU to the rgbd network of its run's split and seed, when shipped
-    beside it (``<split>/rgbd/seed<k>/``), as ``predict`` does."""
+    beside it (``<split>/rgbd/seed<k>/``), as ``predict`` does. Every output is checked first
+    (:func:`check_unseen_outputs`); ``cache_dir``, ``default_cache_dir``: where the frame caches go
+    (:func:`~paper_repro.predict.run_odometry`).
+    """
     folder, out_dir = Path(folder), Path(out_dir)
     if not model_files:
         raise PaperReproError("no model given")
+    check_unseen_outputs(model_files, folder, out_dir, config_file=config_file, force=force)
     # The TUM association window of the experiment the models come from (evaluate.max_diff_s).
     max_diff_s = load_experiment(config_file or model_config_path(model_files[0])).evaluate.max_diff_s
     gt = read_groundtruth(folder / "groundtruth.txt")
     rows, stamps = [], None
-    for model in model_files:
-        model = Path(model)
-        run = model.parent  # .../<split>/<modality>/seed<k>/model.keras
-        tag = f"{run.parent.parent.name}-{run.parent.name}-{run.name}"
-        est_path = out_dir / folder.name / f"{tag}.txt"
-        fallback = run.parent.parent / "rgbd" / run.name / "model.keras"
+    for o in _unseen_outputs(model_files, folder, out_dir):
+        model, tag, est_path = o["model"], o["tag"], o["trajectory"]
         run_odometry(
             model,
             folder,
             est_path,
             config_file=config_file,
-            fallback_model_file=fallback if fallback.is_file() and run.parent.name in ("imu", "fused") else None,
+            fallback_model_file=o["fallback"],
             calibrated=False,
+            force=force,
+            cache_dir=cache_dir,
+            default_cache_dir=default_cache_dir,
         )
         est = read_trajectory(est_path)
         stamps = est.timestamps_s
@@ -153,9 +238,7 @@ def unseen_report(
             cal_file = calibration_path(model)
             calibration, line = read_model_calibration(model, sha256_file(model), "")
             cal_est = calibrated_trajectory(est, calibration.gains)
-            cal_path = write_trajectory(
-                out_dir / folder.name / f"{tag}-cal.txt", cal_est, header=[f"{est_path.name}: {line}"]
-            )
+            cal_path = write_trajectory(o["calibrated"], cal_est, header=[f"{est_path.name}: {line}"])
             rows.append(
                 {
                     "model": str(model),
@@ -168,12 +251,12 @@ def unseen_report(
     if stamps is None:  # unreachable: model_files is not empty
         raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
-    zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=["zero motion on the same frames"])
+    zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=[ZERO_HEADER])
     zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, max_diff_s)}
     record = {"sequence": str(folder), "models": rows, "zero": zero_row}
     path = atomic_write_text(out_dir / f"{folder.name}.json", json.dumps(record, indent=1) + "\n")
     lines = [
-        f"# Shipped networks on an unseen sequence: {folder.name}",
+        f"{UNSEEN_HEADING}: {folder.name}",
         "",
         "| network | ATE RMSE (m) | RPE per frame (mm) | RPE per frame (deg) |",
         "|---|---:|---:|---:|",
