@@ -22,6 +22,7 @@ from pathlib import Path
 
 import keras
 import numpy as np
+import tensorflow as tf
 from keras import ops
 
 from paper_repro.atomic import atomic_write_text, naming_path, require_free_space
@@ -211,8 +212,6 @@ def tensorflow_disk_errors(folder: str | os.PathLike) -> Iterator[None]:
     """TensorFlow's errors for a full or read-only disk (TensorBoard's event writers raise
     ``ResourceExhaustedError: {{function_node ...}} PATH; No space left on device``) as ``OSError(errno, reason,
     PATH)``, one line on the command line; PATH is ``folder`` where the message names no file."""
-    import tensorflow as tf
-
     try:
         yield
     except tf.errors.OpError as e:

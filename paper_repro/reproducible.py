@@ -25,6 +25,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import matplotlib
+
 from paper_repro.atomic import atomic_output_path, naming_path
 
 FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip entry can hold
@@ -86,8 +88,6 @@ SVG_HASH_SALT = "paper_repro"  # matplotlib's svg.hashsalt: its element ids are 
 def save_figure(fig: Any, path: str | os.PathLike, *, format: str | None = None, **kwargs: Any) -> Path:
     """``fig.savefig`` to ``path`` atomically, with no time and no random ids in the file: the same figure gives
     the same bytes on every run (PNG, PDF, SVG, PS). ``kwargs`` go to ``savefig`` (``dpi``, ...)."""
-    import matplotlib
-
     path = Path(path)
     fmt = (format or path.suffix.lstrip(".") or matplotlib.rcParams["savefig.format"]).lower()
     metadata = {**_NO_DATES.get(fmt, {}), **kwargs.pop("metadata", {})}
