@@ -95,6 +95,24 @@ def add_experiment_args(
     )
 
 
+def user_cache_dir() -> Path:
+    """Where ``odometry`` and ``unseen`` keep their frame caches when the model's config gives a relative
+    ``data.cache_dir``: ``$XDG_CACHE_HOME/paper-repro``, else ``~/.cache/paper-repro`` (the XDG base-directory
+    convention), never under the folder the command is run from."""
+    base = os.environ.get("XDG_CACHE_HOME")
+    return (Path(base) if base and Path(base).is_absolute() else Path.home() / ".cache") / "paper-repro"
+
+
+def add_cache_dir_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cache-dir",
+        type=Path,
+        help="folder for the preprocessed-frame cache (default: the config's data.cache_dir if absolute, else "
+        "$XDG_CACHE_HOME/paper-repro or ~/.cache/paper-repro, not under the current folder; "
+        "--set data.cache_dir=... wins over both)",
+    )
+
+
 def load_config(args: argparse.Namespace) -> ExperimentConfig:
     """The experiment of --experiment (experiments/base.toml where it is optional and not given)."""
     return load_experiment(args.experiment or DEFAULT_EXPERIMENT, args.overrides)
