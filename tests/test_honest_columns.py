@@ -287,7 +287,7 @@ def short_sequence(tmp_path_factory, tum):
 @pytest.mark.slow  # renders a sequence
 def test_flow_depth_baseline_is_the_networks_prior_chained(short_sequence):
     from paper_repro import data
-    from paper_repro.baselines import flow_depth_config, flow_depth_motions, flow_depth_trajectory
+    from paper_repro.baselines import flow_depth_motions, flow_depth_trajectory
     from paper_repro.data.prior import solver_settings
     from paper_repro.evaluate import evaluate_trajectory
     from paper_repro.tum.files import read_groundtruth
@@ -302,10 +302,26 @@ def test_flow_depth_baseline_is_the_networks_prior_chained(short_sequence):
     ate = evaluate_trajectory(gt, traj)["ate_rmse_m"]
     zero = evaluate_trajectory(gt, Trajectory.from_poses(traj.timestamps_s, np.tile(np.eye(4), (len(traj), 1, 1))))
     assert ate < 0.3 * zero["ate_rmse_m"], (ate, zero)
-    # exactly the prior an rgbd network on flow_depth read, window by window
-    ccfg = flow_depth_config(cfg)
-    assert ccfg.data.rgb_input == "flow" and ccfg.model.prior_warps == cfg.baseline.prior_warps
-    _, motion, _ = flow_depth_motions(ccfg, samples.folder, "seq", gyro=False)
+    # exactly the prior an rgbd network on flow_depth read, window by window, under the [baseline] settings
+    b = cfg.baseline
+    ccfg = dataclasses.replace(
+        cfg,
+        data=dataclasses.replace(
+            cfg.data,
+            image_height=b.flow_depth_image_height,
+            image_width=b.flow_depth_image_width,
+            rgb_input="flow",
+            flow_preset=b.flow_preset,
+        ),
+        model=dataclasses.replace(
+            cfg.model,
+            motion_prior="flow_depth",
+            prior_iterations=b.prior_iterations,
+            prior_warps=b.prior_warps,
+            prior_warp_finest_scale=b.prior_warp_finest_scale,
+        ),
+    )
+    _, motion, _ = flow_depth_motions(cfg, samples.folder, "seq", gyro=False)
     s = data.load_prediction_samples(folder, ccfg, name="seq")
     source = data.WindowSource(
         [s],
@@ -315,7 +331,7 @@ def test_flow_depth_baseline_is_the_networks_prior_chained(short_sequence):
         prior_solver=solver_settings(ccfg.model),
     )
     prior = source.window_arrays(0, 0, s.n_pairs, reverse_flow=False)["prior"]
-    np.testing.assert_allclose(motion, prior, atol=1e-6)
+    np.testing.assert_array_equal(motion, prior)
 
 
 @pytest.mark.slow  # renders a sequence

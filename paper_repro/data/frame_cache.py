@@ -14,7 +14,9 @@ import logging
 import multiprocessing
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -157,10 +159,15 @@ def check_frame_size(frames: SequenceFrames) -> None:
 
 
 def _cache_key(samples: SequenceFrames, pre: Preprocessing) -> str:
-    """A digest of the preprocessing and of every input: the frame lists and each kept frame file's name, size
-    and modification time, so that a frame replaced in place (same name) gives a new key."""
+    """A digest of the preprocessing and of every input (:func:`frames_key`)."""
+    return frames_key(samples, pre.key_fields())
+
+
+def frames_key(samples: SequenceFrames, fields: dict) -> str:
+    """A digest of ``fields`` (what is computed from the frames) and of every input: the frame lists and each kept
+    frame file's name, size and modification time, so that a frame replaced in place (same name) gives a new key."""
     h = hashlib.sha256()
-    h.update(json.dumps([CACHE_VERSION, pre.key_fields(), str(samples.folder.resolve())]).encode())
+    h.update(json.dumps([CACHE_VERSION, fields, str(samples.folder.resolve())]).encode())
     for rel in ("rgb.txt", "depth.txt", *samples.rgb_files, *samples.depth_files):
         path = samples.folder / rel
         try:
@@ -221,12 +228,12 @@ class _CacheJob:
     camera: Camera | None = None  # the sequence's full-frame camera (pre.prior_warps only)
 
 
-_WORKER_JOB: _CacheJob | None = None
+_WORKER_COMPUTE: Callable[[int, int], Any] | None = None
 
 
-def _init_worker(job: _CacheJob) -> None:
-    global _WORKER_JOB
-    _WORKER_JOB = job
+def _init_worker(compute: Callable[[int, int], Any]) -> None:
+    global _WORKER_COMPUTE
+    _WORKER_COMPUTE = compute
 
 
 def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, ...]:
@@ -284,26 +291,27 @@ def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, 
     return rgb, depth, flow, reverse, refined
 
 
-def _worker_run(run: tuple[int, int]) -> tuple[int, tuple[np.ndarray, ...]]:
-    assert _WORKER_JOB is not None
-    return run[0], _preprocess_run(_WORKER_JOB, *run)
+def _worker_run(run: tuple[int, int]) -> tuple[int, Any]:
+    assert _WORKER_COMPUTE is not None
+    return run[0], _WORKER_COMPUTE(*run)
 
 
-def _preprocessed_runs(job: _CacheJob, n: int, workers: int, run_frames: int):
-    """Yield ``(start, arrays)`` for consecutive runs of ``run_frames`` frames covering ``0 .. n - 1``, in order;
-    with ``workers`` > 1 computed by that many forked processes (the values do not depend on it: DIS flow is
-    deterministic whatever OpenCV's thread count). OpenCV's thread pool does not survive a fork, so it is shut
-    down (one thread) while the workers run, then restored, as in :func:`paper_repro.synth.frames.render_frames`."""
+def computed_runs(compute: Callable[[int, int], Any], n: int, workers: int, run_frames: int = CACHE_RUN_FRAMES):
+    """Yield ``(start, compute(start, stop))`` for consecutive runs of ``run_frames`` frames covering ``0 .. n - 1``,
+    in order; with ``workers`` > 1 computed by that many forked processes (``compute`` is inherited through the
+    fork, not pickled; its values must not depend on the process: DIS flow, for one, is deterministic whatever
+    OpenCV's thread count). OpenCV's thread pool does not survive a fork, so it is shut down (one thread) while the
+    workers run, then restored, as in :func:`paper_repro.synth.frames.render_frames`."""
     runs = [(a, min(a + run_frames, n)) for a in range(0, n, run_frames)]
     if workers <= 1 or len(runs) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         for run in runs:
-            yield run[0], _preprocess_run(job, *run)
+            yield run[0], compute(*run)
         return
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
         ctx = multiprocessing.get_context("fork")
-        with ctx.Pool(min(workers, len(runs)), initializer=_init_worker, initargs=(job,)) as pool:
+        with ctx.Pool(min(workers, len(runs)), initializer=_init_worker, initargs=(compute,)) as pool:
             yield from pool.imap(_worker_run, runs)
     finally:
         cv2.setNumThreads(threads)
@@ -340,9 +348,8 @@ def build_frame_cache(
         camera = sequence_camera(samples.folder, samples.name) if with_refined else None
         job = _CacheJob(samples.folder, tuple(samples.rgb_files), tuple(samples.depth_files), pre, with_reverse, camera)
         start, done, logged = time.monotonic(), 0, 0
-        for a, (rgb_run, depth_run, flow_run, reverse_run, refined_run) in _preprocessed_runs(
-            job, n, workers, CACHE_RUN_FRAMES
-        ):
+        compute = functools.partial(_preprocess_run, job)
+        for a, (rgb_run, depth_run, flow_run, reverse_run, refined_run) in computed_runs(compute, n, workers):
             rgb[a : a + len(rgb_run)], depth[a : a + len(rgb_run)] = rgb_run, depth_run
             if flow is not None and len(flow_run):
                 first_pair = max(a, 1) - 1
