@@ -16,8 +16,6 @@ and the terms a network is trained in (its error per frame pair).
   networks get, rectangle rule): the paper's IMU without any learning, a reference for what rotation it holds.
 - :func:`with_rotations`: the ground-truth trajectory with its per-frame rotations replaced (e.g. by the
   gyro's), translations kept, so its ATE is what the rotation estimate alone costs.
-- :func:`worst_pairs`: an estimate's worst frame pairs and its ATE with them true: whether a few failed pairs or
-  an error spread over all of them carries the ATE.
 """
 
 from __future__ import annotations
@@ -32,10 +30,8 @@ from paper_repro.evaluate import absolute_trajectory_error, evaluate_trajectory,
 from paper_repro.geometry import (
     integrate_relative,
     interpolate_poses,
-    invert,
     pose_to_vector,
     relative_poses,
-    rotation_angle_rad,
 )
 from paper_repro.imu import chained_gyro, imu_window_indices
 from paper_repro.tum.files import IMUData, Trajectory
@@ -201,55 +197,6 @@ def decompose(gt: Trajectory, est: Trajectory) -> MotionDecomposition:
         gain_translation=gain(slice(0, 3)),
         gain_rotation=gain(slice(3, 6)),
         gains_per_axis=tuple(gain(slice(i, i + 1)) for i in range(6)),
-    )
-
-
-@dataclasses.dataclass(frozen=True)
-class WorstPairs:
-    """How much of an estimate's ATE its worst frame pairs carry.
-
-    pairs: indices of the ``count`` pairs with the largest translation error (worst first), counted over the
-    estimate's pairs inside the ground truth's span; stamps_s: the first stamp of each; trans_error_m and
-    rot_error_deg: the error of each pair's motion (``true^-1 est``); true_trans_m, true_rot_deg: the true motion;
-    est_rot_deg: the estimate's rotation angle; ate_rmse_m: the estimate's ATE; ate_worst_true_m: its ATE with those
-    pairs' motions replaced by the true ones.
-    """
-
-    pairs: tuple[int, ...]
-    stamps_s: tuple[float, ...]
-    trans_error_m: tuple[float, ...]
-    rot_error_deg: tuple[float, ...]
-    true_trans_m: tuple[float, ...]
-    true_rot_deg: tuple[float, ...]
-    est_rot_deg: tuple[float, ...]
-    ate_rmse_m: float
-    ate_worst_true_m: float
-
-
-def worst_pairs(gt: Trajectory, est: Trajectory, count: int) -> WorstPairs:
-    """:class:`WorstPairs` of ``est`` on ``gt``: a few failed pairs (a flow that broke down) show as a large drop
-    from ``ate_rmse_m`` to ``ate_worst_true_m``; an error spread over every pair barely moves it."""
-    est, _, est_rel, true_rel = paired_motions(gt, est)
-    error = invert(true_rel) @ est_rel
-    trans = np.linalg.norm(error[:, :3, 3], axis=1)
-    order = np.argsort(-trans, kind="stable")[: max(0, int(count))]
-    fixed = est_rel.copy()
-    fixed[order] = true_rel[order]
-    repaired = Trajectory.from_poses(est.timestamps_s, integrate_relative(fixed, est.poses[0]))
-
-    def floats(values: np.ndarray) -> tuple[float, ...]:
-        return tuple(float(v) for v in values)
-
-    return WorstPairs(
-        pairs=tuple(int(i) for i in order),
-        stamps_s=floats(est.timestamps_s[order]),
-        trans_error_m=floats(trans[order]),
-        rot_error_deg=floats(np.degrees(rotation_angle_rad(error[order]))),
-        true_trans_m=floats(np.linalg.norm(true_rel[order, :3, 3], axis=1)),
-        true_rot_deg=floats(np.degrees(rotation_angle_rad(true_rel[order]))),
-        est_rot_deg=floats(np.degrees(rotation_angle_rad(est_rel[order]))),
-        ate_rmse_m=absolute_trajectory_error(gt, est).ate_rmse_m,
-        ate_worst_true_m=absolute_trajectory_error(gt, repaired).ate_rmse_m,
     )
 
 

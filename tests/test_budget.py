@@ -21,7 +21,6 @@ from paper_repro.budget import (
     required_rpe,
     with_rotations,
     with_translation_scale,
-    worst_pairs,
 )
 from paper_repro.config import load_experiment
 from paper_repro.errors import ConfigError, PaperReproError
@@ -116,28 +115,6 @@ def test_decompose_true_zero_and_half_translation(fr1_desk2):
     np.testing.assert_allclose(parts.gains_per_axis, [0.5, 0.5, 0.5, 1.0, 1.0, 1.0])
     assert parts.ate_rotation_only_m < 1e-3  # its rotations are the true ones
     assert parts.ate_translation_only_m == pytest.approx(parts.ate_rmse_m, rel=1e-6)
-
-
-def test_worst_pairs_finds_two_failed_pairs_and_their_share_of_the_ate(fr1_desk2, rng):
-    gt, reference = fr1_desk2
-    rel = relative_poses(reference.poses)
-    rel[:, :3, 3] += rng.normal(0.0, 1e-4, rel[:, :3, 3].shape)  # 0.1 mm noise on every pair
-    failed = [40, 120]
-    rel[failed[0], :3, 3] += [0.3, 0.0, 0.0]  # two pairs broken: 30 cm and 10 cm off, one also turned
-    rel[failed[1], :3, 3] += [0.0, 0.1, 0.0]
-    rel[failed[1], :3, :3] = rel[failed[1], :3, :3] @ Rotation.from_rotvec([0.0, 0.1, 0.0]).as_matrix()
-    est = Trajectory.from_poses(reference.timestamps_s, integrate_relative(rel, reference.poses[0]))
-    out = worst_pairs(gt, est, 2)
-    assert out.pairs == tuple(failed)
-    assert out.trans_error_m[0] > out.trans_error_m[1] > 0.09
-    assert out.rot_error_deg[1] == pytest.approx(np.degrees(0.1), rel=1e-3) and out.rot_error_deg[0] < 1e-6
-    assert out.stamps_s == tuple(float(t) for t in reference.timestamps_s[failed])
-    assert out.est_rot_deg[0] == pytest.approx(out.true_rot_deg[0], abs=1e-9)  # only its translation broke
-    assert out.ate_rmse_m == pytest.approx(absolute_trajectory_error(gt, est).ate_rmse_m)
-    assert out.ate_rmse_m > 0.05 and out.ate_worst_true_m < 0.01  # the two pairs carry the ATE
-    assert worst_pairs(gt, est, 0).ate_worst_true_m == pytest.approx(out.ate_rmse_m)
-    exact = worst_pairs(gt, reference, 3)
-    assert exact.ate_rmse_m < 1e-3 and max(exact.trans_error_m) < 1e-9  # the fixture's own ATE: interpolation
 
 
 def test_a_fitted_translation_scale_undoes_a_shrinkage_and_leaves_noise(fr1_desk2, rng):

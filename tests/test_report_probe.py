@@ -1,16 +1,16 @@
-"""paper_repro.report.probe: the header, score lines and JSON file the validation probes in tools/ share."""
+"""paper_repro.report.probe: the header and JSON file the validation probes in tools/ share."""
 
 from __future__ import annotations
 
 import json
 
 from paper_repro.config import load_experiment
-from paper_repro.report.probe import MACHINE_KEYS, print_scores, probe_report, write_report
+from paper_repro.report.probe import MACHINE_KEYS, probe_report, write_report
 
 from .conftest import REPO
 
 
-def test_a_probe_report_names_its_data_and_machine_and_is_written_whole(tmp_path, capsys):
+def test_a_probe_report_names_its_data_and_machine_and_is_written_whole(tmp_path):
     experiment = REPO / "experiments" / "smoke.toml"
     cfg = load_experiment(experiment)
     machine = {"cpu": "AMD EPYC", "cores": 2, "cpu_features": ["avx2"], "memory_gib": 23.5}
@@ -18,14 +18,6 @@ def test_a_probe_report_names_its_data_and_machine_and_is_written_whole(tmp_path
     assert report["experiment"] == str(experiment) and report["data_source"] == cfg.data.source == "synthetic"
     assert report["flow"] == {"preset": "medium"} and report["machine"] == {k: machine[k] for k in MACHINE_KEYS}
     assert report["sequences"] == {}
-    scores = {"ate_rmse_m": 0.0123, "rpe_trans_m": 0.0021, "rpe_rot_deg": 0.114}
-    report["sequences"]["val"] = {"frames": 9, "dis": dict(scores, solve_ms=4.0), "zero motion": scores}
-    print_scores("val", report["sequences"]["val"], 6, lambda m: f", {m['solve_ms']:.0f} ms" if "solve_ms" in m else "")
-    lines = capsys.readouterr().out.splitlines()
-    assert lines == [
-        "val dis   : ATE 0.012 m, RPE 2.1 mm / 0.11 deg, 4 ms",
-        "val zero motion: ATE 0.012 m, RPE 2.1 mm / 0.11 deg",
-    ]  # the frame count is not a scored variant
     path = write_report(tmp_path / "new" / "dir", "probe.json", report)
     assert path == tmp_path / "new" / "dir" / "probe.json" and json.loads(path.read_text()) == report
     assert [p.name for p in path.parent.iterdir()] == ["probe.json"]  # no temporary file left beside it
