@@ -16,7 +16,8 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from paper_repro.config import config_to_dict
-from paper_repro.modalities import MODALITIES, PRIOR_INPUT, gate_applies, network_inputs
+from paper_repro.config.removed import classical_parts
+from paper_repro.modalities import network_inputs
 from paper_repro.paths import method_modality
 
 # (method, title): the networks, in Table II's order
@@ -63,23 +64,11 @@ def config_mapping(cfg) -> dict:
 
 
 def classical_inputs(config: Mapping, modality: str | None = None) -> list[str]:
-    """The classical parts ``config`` feeds ``modality``'s network (every network's, for None), one line each: DIS
-    optical flow in place of the two frames (``data.rgb_input``), the flow-depth least-squares motion it reads and
-    corrects (``model.motion_prior``), the gyro gate on that motion (``model.prior_gyro_gate_deg``). Keys missing
-    from an older config are the paper's."""
-    data = config.get("data", {}) or {}
-    model = config.get("model", {}) or {}
-    modalities = [modality] if modality is not None else list(MODALITIES)
-    prior = model.get("motion_prior", "none")
-    gate = float(model.get("prior_gyro_gate_deg", 0.0) or 0.0)
-    out = []
-    if data.get("rgb_input", "frames") != "frames" and any("rgb" in network_inputs(m) for m in modalities):
-        out.append(f'data.rgb_input = "{data.get("rgb_input")}": the RGB CNN sees DIS optical flow, not the two frames')
-    if prior != "none" and any(PRIOR_INPUT in network_inputs(m, prior) for m in modalities):
-        out.append(f'model.motion_prior = "{prior}": the network corrects a least-squares motion from flow and depth')
-    if prior != "none" and gate > 0 and any(gate_applies(m, prior) for m in modalities):
-        out.append(f"model.prior_gyro_gate_deg = {gate:g}: that motion goes through the gyro gate")
-    return out
+    """The classical parts ``config`` feeds ``modality``'s network (any network's, for None), one line each. The kit
+    builds none since issue 41 removed them; a network's resolved ``config.toml`` written before may still turn one
+    on (DIS flow in place of the two frames, a least-squares motion to correct, the gyro gate on it:
+    :func:`paper_repro.config.removed.classical_parts`). Keys missing from an older config are the paper's."""
+    return classical_parts(config, None if modality is None else set(network_inputs(modality)))
 
 
 def is_pure_network(config: Mapping, modality: str | None = None) -> bool:

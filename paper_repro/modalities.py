@@ -27,22 +27,7 @@ def check_modality(modality: str) -> None:
         raise PaperReproError(f"unknown modality {modality!r}; expected one of: {', '.join(MODALITIES)}")
 
 
-MOTION_PRIORS: tuple[str, ...] = ("none", "flow_depth")  # model.motion_prior
-PRIOR_INPUT = "prior"  # read beside the modality's inputs by a network with a motion prior: (T, 6) per pair
-
-
-def network_inputs(modality: str, motion_prior: str = "none") -> tuple[str, ...]:
-    """The input names of ``modality``'s network under ``model.motion_prior``: the modality's, and
-    ``"prior"`` for a network that reads flow and depth and corrects the motion solved from them (rgbd, fused)."""
+def network_inputs(modality: str) -> tuple[str, ...]:
+    """The input names of ``modality``'s network (checked to be one of :data:`MODALITIES`)."""
     check_modality(modality)
-    inputs = MODALITY_INPUTS[modality]
-    if motion_prior != "none" and {"rgb", "depth"} <= set(inputs):
-        return (*inputs, PRIOR_INPUT)
-    return inputs
-
-
-def gate_applies(modality: str, motion_prior: str) -> bool:
-    """Whether ``model.prior_gyro_gate_deg`` acts on ``modality``'s network: one that reads a motion prior and
-    the IMU (fused)."""
-    inputs = network_inputs(modality, motion_prior)
-    return PRIOR_INPUT in inputs and "imu" in inputs
+    return MODALITY_INPUTS[modality]

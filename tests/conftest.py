@@ -15,23 +15,6 @@ SHARED = Path(os.environ.get("PAPER_REPRO_SHARED", REPO.parent / "shared"))
 TUM = SHARED / "tum"
 
 # The base profile on optical flow at the networks' 64x96, with its data and frame cache under a test's folder.
-FLOW_HW = (64, 96)
-
-
-def flow_config(tmp: Path, *extra: str):
-    return load_experiment(
-        REPO / "experiments" / "base.toml",
-        [
-            f'data.root="{tmp}"',
-            f'data.cache_dir="{tmp / "cache"}"',
-            f"data.image_height={FLOW_HW[0]}",
-            f"data.image_width={FLOW_HW[1]}",
-            'data.rgb_input="flow"',
-            *extra,
-        ],
-    )
-
-
 # Overrides for a tiny network of the paper's shape (model tests; builds in well under a second).
 TINY_HW = (32, 48)
 TINY_LAYERS = (
@@ -78,7 +61,6 @@ def desk(tmp_path_factory, tum) -> Path:
     """A copy of the real fr1_desk_first9 folder with imu.txt synthesised from its (full) ground truth."""
     import shutil
 
-    from paper_repro.config import load_experiment
     from paper_repro.imu import write_sequence_imu
 
     folder = tmp_path_factory.mktemp("desk") / "desk"

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import pytest
@@ -57,10 +58,10 @@ def test_child_overrides_one_key_and_keeps_the_rest(tmp_path):
         ("", ["train.augment.frame_steps=[1, 0]"], "train.augment.frame_steps[1] must be >= 1"),
         ("", ["train.augment.frame_steps=[]"], "train.augment.frame_steps must not be empty"),
         ("", ["model.early_depth_scale=0"], "model.early_depth_scale must be > 0"),
-        ("[data]\nflow_finest_scale = -1\n", [], "data.flow_finest_scale must be >= 0"),
-        ("[data]\nflow_finest_scale = 0.5\n", [], "data.flow_finest_scale must be an integer"),
-        ("", ["data.flow_gradient_iterations=0"], "data.flow_gradient_iterations must be >= 1"),
-        ("", ["data.flow_refinement_iterations=-1"], "data.flow_refinement_iterations must be >= 0"),
+        ("[baseline]\nflow_finest_scale = -1\n", [], "baseline.flow_finest_scale must be >= 0"),
+        ("[baseline]\nflow_finest_scale = 0.5\n", [], "baseline.flow_finest_scale must be an integer"),
+        ("", ["baseline.flow_gradient_iterations=0"], "baseline.flow_gradient_iterations must be >= 1"),
+        ("", ["baseline.flow_refinement_iterations=-1"], "baseline.flow_refinement_iterations must be >= 0"),
     ],
 )
 def test_bad_configs_name_the_file_and_key(tmp_path, text, overrides, expected):
@@ -147,3 +148,80 @@ def test_a_split_may_set_its_own_window_stride():
     assert window_stride(cfg, "fr1") == 4  # 0: the train section's
     assert window_stride(cfg, "fr3") == 8
     assert window_stride(load_experiment(EXPERIMENTS / "study.toml", ["splits.fr1.window_stride=3"]), "fr1") == 3
+
+
+# --------------------------------------------------------------------------------------------------------
+# Keys of the network variants removed in issue 41 (paper_repro.config.removed)
+
+REMOVED = [
+    ('[model]\nmotion_prior = "flow_depth"\n', [], "model.motion_prior was removed", "baseline flow_depth`"),
+    ('[model]\nmotion_prior = "none"\n', [], "model.motion_prior was removed", "baseline flow_depth`"),
+    ("[model]\nprior_iterations = 16\n", [], "model.prior_iterations configured model.motion_prior", "[baseline]"),
+    ("[model]\nprior_gyro_gate_deg = 4.0\n", [], "model.prior_gyro_gate_deg was removed", "flow_depth_gyro`"),
+    ('[data]\nrgb_input = "flow"\n', [], "data.rgb_input was removed", "the two frames"),
+    ("[data]\nflow_finest_scale = 0\n", [], "data.flow_finest_scale configured data.rgb_input", "[baseline] flow_*"),
+    ("", ['data.rgb_input="frames"'], "data.rgb_input was removed", "(given by --set"),
+    ("", ["model.prior_warps=1"], "model.prior_warps configured model.motion_prior", "(given by --set"),
+]
+
+
+@pytest.mark.parametrize(("text", "overrides", "message", "where"), REMOVED)
+def test_a_profile_setting_a_removed_variant_is_told_where_it_went(tmp_path, text, overrides, message, where):
+    """A profile or --set naming a removed key is refused, even at its old neutral value: the key, that it was
+    removed, and where the classical part lives now."""
+    path = _profile(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path, overrides)
+    detail = str(info.value)
+    assert message in detail and "issue 41" in detail and where in detail and "git history" in detail
+    assert str(path) in detail
+
+
+def _resolved_with(tmp_path, data: str, model: str):
+    """The smoke profile's resolved config as a run wrote it before issue 41: the removed keys in [data] and
+    [model] (the values a shipped run's config.toml holds, unless told otherwise)."""
+    text = write_resolved(load_experiment(EXPERIMENTS / "smoke.toml"), tmp_path / "run.toml").read_text()
+    text = text.replace("[data]\n", f"[data]\n{data}", 1).replace("[model]\n", f"[model]\n{model}", 1)
+    path = tmp_path / "old.toml"
+    path.write_text(text)
+    return path
+
+
+NEUTRAL_DATA = 'rgb_input = "frames"\nflow_preset = "medium"\n'
+NEUTRAL_MODEL = (
+    'motion_prior = "none"\nprior_min_depth_m = 0.1\nprior_border_px = 3\nprior_reweights = 3\n'
+    "prior_residual_floor_px = 0.3\nprior_iterations = 0\nprior_warps = 0\nprior_gyro_gate_deg = 0.0\n"
+)
+
+
+def test_a_resolved_config_of_before_the_removal_loads_where_the_variants_were_off(tmp_path):
+    smoke = load_experiment(EXPERIMENTS / "smoke.toml")
+    old = load_experiment(_resolved_with(tmp_path, NEUTRAL_DATA, NEUTRAL_MODEL))
+    assert dataclasses.replace(old, name=smoke.name) == smoke
+    for data, model, key in (
+        ('rgb_input = "flow"\n', NEUTRAL_MODEL, "data.rgb_input"),
+        (NEUTRAL_DATA, NEUTRAL_MODEL.replace('"none"', '"flow_depth"'), "model.motion_prior"),
+        (NEUTRAL_DATA, NEUTRAL_MODEL.replace("gate_deg = 0.0", "gate_deg = 4.0"), "model.prior_gyro_gate_deg"),
+    ):
+        with pytest.raises(ConfigError, match=rf"{re.escape(key)} was removed \(issue 41"):
+            load_experiment(_resolved_with(tmp_path, data, model))
+    # Without the header the kit writes, it is a profile: the neutral values are refused too.
+    path = _resolved_with(tmp_path, NEUTRAL_DATA, NEUTRAL_MODEL)
+    path.write_text(path.read_text().split("\n", 1)[1])
+    with pytest.raises(ConfigError, match="data.rgb_input was removed"):
+        load_experiment(path)
+
+
+def test_every_shipped_runs_config_still_loads():
+    """The committed runs (the study's weights and pretrained encoders, the demo and study results) were written
+    before issue 41, with the removed keys at their neutral values."""
+    shipped = [
+        *sorted((REPO / "results" / "study" / "weights").glob("*/*/seed*/config.toml")),
+        REPO / "results" / "study" / "pretrained" / "config.toml",
+        REPO / "results" / "study" / "config.toml",
+        REPO / "results" / "demo" / "config.toml",
+    ]
+    assert len(shipped) == 45 + 3
+    for path in shipped:
+        assert 'motion_prior = "none"' in path.read_text(), path
+        load_experiment(path)

@@ -1,25 +1,12 @@
-"""The gyro gate on the motion prior (paper_repro.data.gyro_gate, model.prior_gyro_gate_deg)."""
+"""The gyro gate of the flow-depth baseline flow_depth_gyro (paper_repro.data.gyro_gate, baseline.gyro_gate_deg)."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from paper_repro import data, geometry
-from paper_repro.config import load_experiment
-from paper_repro.data.dataset import PRIOR, REVERSE_PRIOR
 from paper_repro.data.gyro_gate import gate_priors, gyro_disagreement_deg, gyro_rotvecs, sequence_gate
-from paper_repro.data.prior import solver_settings
-from paper_repro.errors import ConfigError, ModelError
-from paper_repro.models import OdometryModel, build_model
-from paper_repro.train.run_folder import training_settings
-
-from .conftest import REPO, TINY, TINY_HW, flow_config
-
-BASE = REPO / "experiments" / "base.toml"
 
 
 def _motion(n: int, rng) -> np.ndarray:
@@ -113,60 +100,3 @@ def test_a_sequence_is_gated_frame_pair_by_frame_pair_from_its_sample_pairs(rng)
     np.testing.assert_array_equal(gated[3], prior[3])
     np.testing.assert_allclose(gated[4, :3], prior[5, :3])  # frame pair 3 is not its neighbour
     np.testing.assert_allclose(gated[4, 3:], true[4, 3:], atol=1e-6)
-
-
-def test_windows_of_a_fused_source_carry_the_gated_prior_and_its_inverse(desk, tmp_path):
-    """On real TUM frames (fr1/desk) with a synthesized IMU: a gate at a tiny threshold replaces the prior of the
-    pairs it flags by the gyro's rotation, and the reversed pair's prior by that motion's inverse; without the IMU
-    among the inputs (rgbd) nothing is gated."""
-    cfg = flow_config(tmp_path, 'model.motion_prior="flow_depth"')
-    s = data.load_sequence_samples(desk, cfg, name="freiburg1_desk")
-    cache = data.build_frame_cache(s, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
-    solver = solver_settings(cfg.model)
-    plain = data.WindowSource([s], [cache], 2, ("rgb", "depth", "imu", PRIOR), prior_solver=solver)
-    gated = data.WindowSource(
-        [s], [cache], 2, ("rgb", "depth", "imu", PRIOR), prior_solver=solver, prior_gyro_gate_deg=1e-3
-    )
-    rgbd = data.WindowSource([s], [cache], 2, ("rgb", "depth", PRIOR), prior_solver=solver, prior_gyro_gate_deg=1e-3)
-    w0, w1, w2 = (src.window_arrays(0, 0) for src in (plain, gated, rgbd))
-    np.testing.assert_array_equal(w2[PRIOR], w0[PRIOR])
-    assert not np.array_equal(w1[PRIOR], w0[PRIOR])
-    gyro = gyro_rotvecs(s.pair_imu[:2], np.diff(s.frame_stamps_s)[s.pair_first[:2]])
-    np.testing.assert_allclose(w1[PRIOR][:, 3:], gyro, rtol=1e-5, atol=1e-7)
-    inverse = geometry.invert(geometry.vector_to_pose(w1[PRIOR].astype(np.float64), "rotvec"))
-    np.testing.assert_allclose(w1[REVERSE_PRIOR], geometry.pose_to_vector(inverse, "rotvec"), rtol=1e-5, atol=1e-6)
-    # Prediction: a pair whose IMU window holds samples filled across a ground-truth gap never judges its prior.
-    p = data.load_prediction_samples(desk, cfg, name="freiburg1_desk", with_imu=True)
-    bridged = np.zeros(p.n_pairs, bool)
-    bridged[0] = True
-    p = dataclasses.replace(p, pair_imu_bridged=bridged)
-    pc = data.frame_cache_of(p, cfg)
-    inputs = ("rgb", "depth", "imu", PRIOR)
-    w3 = data.WindowSource([p], [pc], 2, inputs, prior_solver=solver, prior_gyro_gate_deg=1e-3).window_arrays(
-        0, 0, reverse_flow=False
-    )
-    w4 = data.WindowSource([p], [pc], 2, inputs, prior_solver=solver).window_arrays(0, 0, reverse_flow=False)
-    np.testing.assert_array_equal(w3[PRIOR][0], w4[PRIOR][0])  # bridged: kept
-    assert not np.array_equal(w3[PRIOR][1], w4[PRIOR][1])  # the file's own samples: gated
-
-
-def test_the_gate_is_a_fused_setting_checked_in_the_config_and_the_model(tmp_path):
-    with pytest.raises(ConfigError, match="prior_gyro_gate_deg"):
-        load_experiment(BASE, [*TINY, "model.prior_gyro_gate_deg=-1"])
-    cfg = load_experiment(BASE, [*TINY, 'data.rgb_input="flow"', 'model.motion_prior="flow_depth"'])
-    gate = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, prior_gyro_gate_deg=8.0))
-    # Switching the gate on leaves every trained network valid but the fused one.
-    for modality in ("rgb", "depth", "imu", "rgbd"):
-        assert training_settings(cfg, "fr1", modality) == training_settings(gate, "fr1", modality)
-    assert training_settings(cfg, "fr1", "fused") != training_settings(gate, "fr1", "fused")
-    size = {"image_height": TINY_HW[0], "image_width": TINY_HW[1], "imu_samples": 10, "rgb_input": "flow"}
-    fused = build_model(gate.model, modality="fused", **size)
-    rgbd = build_model(gate.model, modality="rgbd", **size)
-    assert fused.prior_gyro_gate_deg == 8.0 and rgbd.prior_gyro_gate_deg == 0.0
-    assert OdometryModel.from_config(fused.get_config()).prior_gyro_gate_deg == 8.0
-    config = rgbd.get_config()
-    config["prior_gyro_gate_deg"] = 8.0
-    with pytest.raises(ModelError, match="needs a prior and the IMU"):
-        OdometryModel.from_config(config)
-    del config["prior_gyro_gate_deg"]  # a network saved before the gate existed reads as ungated
-    assert OdometryModel.from_config(config).prior_gyro_gate_deg == 0.0

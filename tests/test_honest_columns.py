@@ -1,9 +1,9 @@
 """Honest columns (issue 38): a learned name only for the paper's network, the classical parts as named baselines.
 
-The flow-depth baselines are the motion prior the networks once corrected, by the same code; Table II groups its
-columns and carries the data source and the deviations in md, csv and tex; ``paper-repro check`` fails a learned
-column whose network reads a classical input, whose seeds give one trajectory, or whose fused network is its RGB-D
-one pose for pose.
+The flow-depth baselines are the motion prior the networks once corrected (a network variant removed in issue 41);
+Table II groups its columns and carries the data source and the deviations in md, csv and tex; ``paper-repro check``
+fails a learned column whose network reads a classical input (a run's config.toml written before the variants were
+removed may still say so), whose seeds give one trajectory, or whose fused network is its RGB-D one pose for pose.
 """
 
 from __future__ import annotations
@@ -42,11 +42,19 @@ from .conftest import REPO
 
 EXPERIMENTS = REPO / "experiments"
 PROFILES = ("base", "paper", "study", "demo", "smoke")
-ON_PRIOR = ['data.rgb_input="flow"', 'model.motion_prior="flow_depth"', "model.prior_gyro_gate_deg=4.0"]
 
 
 def _config(name="paper", overrides=()):
     return config_mapping(load_experiment(EXPERIMENTS / f"{name}.toml", list(overrides)))
+
+
+def _on_prior() -> dict:
+    """A network's config.toml as the kit wrote it before issue 41, for networks on the flow, correcting the
+    flow-depth motion prior, through the gyro gate (parsed, as the check and Table II read a run's config)."""
+    config = _config()
+    config["data"] = {**config["data"], "rgb_input": "flow", "flow_preset": "medium"}
+    config["model"] = {**config["model"], "motion_prior": "flow_depth", "prior_gyro_gate_deg": 4.0}
+    return config
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -59,11 +67,11 @@ def test_every_profiles_networks_are_the_papers(profile):
     config = config_mapping(cfg)
     assert all(is_pure_network(config, m) for m in MODALITIES) and is_pure_network(config)
     assert cfg.train.fused_init == "encoders" and not cfg.train.checkpoint_start
-    assert cfg.data.rgb_input == "frames" and cfg.model.motion_prior == "none"
+    assert not hasattr(cfg.data, "rgb_input") and not hasattr(cfg.model, "motion_prior")  # removed in issue 41
 
 
 def test_classical_inputs_name_each_part_for_the_networks_it_reaches():
-    config = _config(overrides=ON_PRIOR)
+    config = _on_prior()
     assert is_pure_network(config, "depth") and is_pure_network(config, "imu")
     assert [p.split(" = ")[0] for p in classical_inputs(config, "rgb")] == ["data.rgb_input"]
     assert [p.split(" = ")[0] for p in classical_inputs(config, "rgbd")] == ["data.rgb_input", "model.motion_prior"]
@@ -169,7 +177,7 @@ def test_table2_groups_the_papers_networks_apart_from_the_classical_baselines():
 
 
 def test_a_network_on_classical_input_never_takes_a_learned_name():
-    record = _record(_config(overrides=ON_PRIOR))
+    record = _record(_on_prior())
     rows = build_rows(record)
     groups = {m: g for m, _, g in rows[0]["columns"]}
     assert groups["fused"] == groups["rgbd"] == groups["rgb"] == GROUP_DEVIATION
@@ -197,13 +205,13 @@ def _configs(config, entries=ENTRIES):
 def test_purity_check_fails_a_learned_column_whose_network_reads_classical_motion():
     record = _record(_config())  # Table II calls them learned
     assert network_purity_problems(record, _configs(_config())) == []
-    problems = network_purity_problems(record, _configs(_config(overrides=ON_PRIOR)))
+    problems = network_purity_problems(record, _configs(_on_prior()))
     assert len(problems) == 4 and all("shown as learned" in p for p in problems)
     assert any('model.motion_prior = "flow_depth"' in p for p in problems)
     assert "cannot be read" in network_purity_problems(record, _configs(None))[0]
     # shown honestly as deviation variants, the same networks pass (and are reported, not failed)
-    honest = _record(_config(overrides=ON_PRIOR))
-    assert network_purity_problems(honest, _configs(_config(overrides=ON_PRIOR))) == []
+    honest = _record(_on_prior())
+    assert network_purity_problems(honest, _configs(_on_prior())) == []
 
 
 def _traj(seed_offset: float) -> Trajectory:
@@ -232,7 +240,7 @@ def test_identical_seed_or_fused_and_rgbd_trajectories_fail_the_check(tmp_path):
     (problem,) = identical_learned_trajectories(record)
     assert "the fused and the RGB-D network of seed 1 give the same trajectory" in problem
     # deviation variants are not held to it
-    assert identical_learned_trajectories(_record(_config(overrides=ON_PRIOR), entries)) == []
+    assert identical_learned_trajectories(_record(_on_prior(), entries)) == []
 
 
 def test_fused_below_zero_is_a_report_unless_the_config_requires_it(caplog):
@@ -285,10 +293,9 @@ def short_sequence(tmp_path_factory, tum):
 
 
 @pytest.mark.slow  # renders a sequence
-def test_flow_depth_baseline_is_the_networks_prior_chained(short_sequence):
+def test_flow_depth_baseline_recovers_the_motion_of_every_frame(short_sequence):
     from paper_repro import data
-    from paper_repro.baselines import flow_depth_motions, flow_depth_trajectory
-    from paper_repro.data.prior import solver_settings
+    from paper_repro.baselines import flow_depth_trajectory
     from paper_repro.evaluate import evaluate_trajectory
     from paper_repro.tum.files import read_groundtruth
 
@@ -302,36 +309,16 @@ def test_flow_depth_baseline_is_the_networks_prior_chained(short_sequence):
     ate = evaluate_trajectory(gt, traj)["ate_rmse_m"]
     zero = evaluate_trajectory(gt, Trajectory.from_poses(traj.timestamps_s, np.tile(np.eye(4), (len(traj), 1, 1))))
     assert ate < 0.3 * zero["ate_rmse_m"], (ate, zero)
-    # exactly the prior an rgbd network on flow_depth read, window by window, under the [baseline] settings
-    b = cfg.baseline
-    ccfg = dataclasses.replace(
+    # Its settings are [baseline]'s alone: the networks' input size and [model] change nothing, its solver's do.
+    networks = dataclasses.replace(
         cfg,
-        data=dataclasses.replace(
-            cfg.data,
-            image_height=b.flow_depth_image_height,
-            image_width=b.flow_depth_image_width,
-            rgb_input="flow",
-            flow_preset=b.flow_preset,
-        ),
-        model=dataclasses.replace(
-            cfg.model,
-            motion_prior="flow_depth",
-            prior_iterations=b.prior_iterations,
-            prior_warps=b.prior_warps,
-            prior_warp_finest_scale=b.prior_warp_finest_scale,
-        ),
+        data=dataclasses.replace(cfg.data, image_height=32, image_width=48),
+        model=dataclasses.replace(cfg.model, pose_lstm_units=3),
     )
-    _, motion, _ = flow_depth_motions(cfg, samples.folder, "seq", gyro=False)
-    s = data.load_prediction_samples(folder, ccfg, name="seq")
-    source = data.WindowSource(
-        [s],
-        [data.frame_cache_of(s, ccfg)],
-        cfg.train.window,
-        ("rgb", "depth", "prior"),
-        prior_solver=solver_settings(ccfg.model),
-    )
-    prior = source.window_arrays(0, 0, s.n_pairs, reverse_flow=False)["prior"]
-    np.testing.assert_array_equal(motion, prior)
+    np.testing.assert_array_equal(flow_depth_trajectory(networks, "seq")[0].positions_xyz_m, traj.positions_xyz_m)
+    solver = dataclasses.replace(cfg.baseline, prior_iterations=0, prior_warps=0)  # first order, DIS's own flow
+    first_order = dataclasses.replace(cfg, baseline=solver)
+    assert np.abs(flow_depth_trajectory(first_order, "seq")[0].positions_xyz_m - traj.positions_xyz_m).max() > 1e-4
 
 
 @pytest.mark.slow  # renders a sequence

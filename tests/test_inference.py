@@ -35,14 +35,13 @@ def tiny():
     return load_experiment(PAPER, TINY)
 
 
-def _model(cfg, modality, seed=0, rgb_input="frames", **changes):
+def _model(cfg, modality, seed=0, **changes):
     model = build_model(
         dataclasses.replace(cfg.model, **changes),
         image_height=cfg.data.image_height,
         image_width=cfg.data.image_width,
         imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
         modality=modality,
-        rgb_input=rgb_input,
     )
     rng = np.random.default_rng(seed)
     for v in model.weights:  # trained-looking weights: batch-norm statistics and input / output statistics set
@@ -100,42 +99,6 @@ def test_windowed_float32_other_architectures(tiny, rng, changes):
     model = _model(tiny, "fused", **changes)
     x = _inputs(rng, "fused", 4)
     np.testing.assert_allclose(InferenceNetwork(model, "float32").windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
-
-
-@pytest.mark.parametrize("fusion", ["late", "early"])
-def test_windowed_float32_on_flow_is_the_keras_model(tiny, rng, fusion):
-    """data.rgb_input = "flow": the RGB branch reads 2 channels of flow, with no mean subtracted."""
-    model = _model(tiny, "fused", rgb_input="flow", rgbd_fusion=fusion, early_depth_scale=100.0)
-    x = _inputs(rng, "fused", 3)
-    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
-    network = InferenceNetwork(model, "float32")
-    np.testing.assert_allclose(network.windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
-
-
-@pytest.mark.parametrize(("modality", "fusion"), [("rgbd", "late"), ("fused", "late"), ("fused", "early")])
-def test_a_network_with_a_motion_prior_is_the_keras_model_in_both_modes(tiny, rng, modality, fusion):
-    """model.motion_prior: the "prior" input is a pose-LSTM feature and is added to the head's output."""
-    model = _model(
-        tiny, modality, rgb_input="flow", rgbd_fusion=fusion, early_depth_scale=100.0, motion_prior="flow_depth"
-    )
-    network = InferenceNetwork(model, "float32")
-    assert network.input_names == (*MODALITY_INPUTS[modality], "prior")
-    assert network.prior_solver == model.prior_solver is not None  # prediction solves the prior as training did
-    x = _inputs(rng, modality, 3)
-    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
-    x["prior"] = rng.normal(0, 0.02, (2, 3, 6)).astype(np.float32)
-    want = _keras(model, x)
-    np.testing.assert_allclose(network.windowed(x), want, rtol=RTOL, atol=ATOL)
-    stream = StreamingOdometry(network, batch_size=2)
-    poses = np.stack([stream({k: v[:, t] for k, v in x.items()}) for t in range(3)], axis=1)
-    np.testing.assert_allclose(poses, want, rtol=RTOL, atol=ATOL)
-    # The prior is added: moving it by d moves the output by d plus what the LSTM feature makes of it.
-    shifted = dict(x, prior=x["prior"] + 0.01)
-    assert np.abs(network.windowed(shifted).numpy() - want).max() > 1e-3
-    with pytest.raises(ModelError, match="prior"):
-        network.windowed({k: v for k, v in x.items() if k != "prior"})
-    bf16 = InferenceNetwork(model, "bfloat16").windowed(x).numpy()
-    assert np.abs(bf16 - want).max() < 0.05 * np.abs(want).max()
 
 
 def test_both_weight_layouts_compute_the_same_function(tiny, rng):
@@ -220,7 +183,7 @@ class _Source:
     arrays: dict
     inputs: tuple
 
-    def window_arrays(self, seq, start, length, *, reverse_flow=True):
+    def window_arrays(self, seq, start, length):
         return {k: v[start : start + length] for k, v in self.arrays.items()}
 
 
@@ -374,24 +337,16 @@ def test_inference_model_per_policy(tiny):
         inference_policy(model, "float64")
 
 
-@pytest.mark.parametrize("prior", [False, True], ids=["frames", "flow_with_prior"])
-def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys, prior):
+def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys):
     from paper_repro.cli import main
     from paper_repro.tum.files import read_trajectory
 
     data_cfg = dataclasses.replace(tiny.data, cache_dir=str(tmp_path))
-    if prior:  # model.motion_prior on a real TUM folder: the prior is solved with the fr1 camera it names
-        data_cfg = dataclasses.replace(data_cfg, rgb_input="flow")
-        model = _model(tiny, "rgbd", rgb_input="flow", motion_prior="flow_depth")
-        model.get_layer("pose_head").kernel.assign(np.zeros(model.get_layer("pose_head").kernel.shape))
-    else:
-        model = _model(tiny, "rgbd")
+    model = _model(tiny, "rgbd")
     folder = tmp_path / "models"
     folder.mkdir()
     model.save(folder / "model.keras")
     cfg = dataclasses.replace(tiny, data=data_cfg)
-    if prior:
-        cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, motion_prior="flow_depth"))
     write_resolved(cfg, folder / "config.toml")
     trajectories = {}
     for policy in ("trained", "bfloat16"):
@@ -410,15 +365,11 @@ def test_odometry_command_takes_the_bfloat16_policy(tiny, tum, tmp_path, capsys,
 # Pipelined streaming: pair t's encoders beside pair t - 1's pose LSTM, the same poses one call later
 
 
-@pytest.mark.parametrize(("modality", "prior"), [("fused", None), ("rgb", None), ("fused", "flow_depth")])
-def test_pipelined_stream_gives_the_plain_streams_poses_one_call_later(tiny, rng, modality, prior):
-    changes = {"motion_prior": prior, "rgbd_fusion": "late"} if prior else {}
-    model = _model(tiny, modality, rgb_input="flow" if prior else "frames", **changes)
+@pytest.mark.parametrize("modality", ["fused", "rgb"])
+def test_pipelined_stream_gives_the_plain_streams_poses_one_call_later(tiny, rng, modality):
+    model = _model(tiny, modality)
     network = InferenceNetwork(model, "float32")
     x = _inputs(rng, modality, 10)
-    if prior:
-        x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
-        x["prior"] = rng.normal(0, 0.02, (2, 10, 6)).astype(np.float32)
     pairs = [{k: v[:, t] for k, v in x.items()} for t in range(10)]
     plain = StreamingOdometry(network, batch_size=2, reset_every=4)
     expected = np.stack([plain(p) for p in pairs], axis=1)
@@ -466,19 +417,17 @@ def test_pipelined_step_is_one_traced_function_of_both_halves(tiny, rng):
         np.testing.assert_array_equal(a, b)
 
 
-def test_a_zero_head_means_the_output_is_the_prior(tiny, rng):
+def test_a_zero_head_means_the_output_is_constant(tiny, rng):
     """make bench's bf16 section marks such a network: its ATE is the same in every dtype by construction."""
     from paper_repro.bench.accuracy import output_is_prior
 
-    model = _model(tiny, "fused", rgb_input="flow", motion_prior="flow_depth")
+    model = _model(tiny, "fused")
     assert not output_is_prior(model)
     head = model.get_layer("pose_head")
     head.kernel.assign(np.zeros(head.kernel.shape, np.float32))
     head.bias.assign(np.zeros(head.bias.shape, np.float32))
     assert output_is_prior(model)
     x = _inputs(rng, "fused", 3)
-    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
-    x["prior"] = rng.normal(0, 0.02, (2, 3, 6)).astype(np.float32)
     f32 = InferenceNetwork(model, "float32").windowed(x).numpy()
     bf16 = InferenceNetwork(model, "bfloat16").windowed(x).numpy()
     np.testing.assert_array_equal(f32, bf16)  # the LSTM's weights and the dtype do not reach the output

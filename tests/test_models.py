@@ -381,14 +381,6 @@ def test_model_summary_command(tmp_path, capsys):
     assert main(["model-summary", "--experiment", str(PAPER), *sets, "--modality", "imu"]) == 0
     text = capsys.readouterr().out
     assert "imu_encoder: input 10 samples x 6 channels" in text and "rgb_encoder" not in text
-    # On flow (data.rgb_input = "flow") the RGB encoder reads 2 channels in place of 6: conv1 has fewer weights.
-    flow_out = tmp_path / "flow.json"
-    flow_sets = [*sets, "--set", 'data.rgb_input="flow"', "--json", str(flow_out)]
-    assert main(["model-summary", "--experiment", str(PAPER), *flow_sets]) == 0
-    flow = json.loads(flow_out.read_text())
-    assert flow["encoders"]["rgb_encoder"]["input"][-1] == 2 and summary["encoders"]["rgb_encoder"]["input"][-1] == 6
-    frames_conv1, flow_conv1 = (s["encoders"]["rgb_encoder"]["rows"][0]["params"] for s in (summary, flow))
-    assert frames_conv1 - flow_conv1 == 5 * 5 * (6 - 2) * 4  # TINY's conv1: 5x5 kernel, 4 channels
 
 
 def test_model_summary_bad_config_is_one_line(capsys):
@@ -468,41 +460,21 @@ def test_early_fusion_is_one_cnn_on_eight_channels_that_initialises_the_fused_ne
     assert [w.path for w in _build(tiny, "rgb", **early).weights] == [w.path for w in _build(tiny, "rgb").weights]
 
 
-@pytest.mark.parametrize("fusion", ["late", "early"])
-def test_a_flow_network_reads_two_channels_unnormalised_and_saves_the_setting(tiny, rng, tmp_path, fusion):
-    """data.rgb_input = "flow" (a deviation): the RGB branch takes the (u, v) flow of each pair as it is."""
-    changes = {"rgbd_fusion": fusion, "early_depth_scale": 100.0}
-    model_cfg = dataclasses.replace(tiny.model, **changes)
-    size = {"image_height": TINY_HW[0], "image_width": TINY_HW[1], "imu_samples": 10}
-    rgb, imu, fused = (build_model(model_cfg, **size, modality=m, rgb_input="flow") for m in ("rgb", "imu", "fused"))
-    assert rgb.get_layer("rgb_encoder").inputs[0].shape[-1] == 2
-    names = [layer.name for layer in fused.layers]
-    assert "rgb_normalization" not in names and fused.rgb_input == "flow"
-    encoder = "rgbd_encoder" if fusion == "early" else "rgb_encoder"
-    assert fused.get_layer(encoder).inputs[0].shape[-1] == (4 if fusion == "early" else 2)
-    x = _inputs(rng, "fused", 2)
-    x["rgb"] = rng.normal(0, 2, x["rgb"].shape[:-1] + (2,)).astype(np.float32)
+def test_a_network_saved_with_a_removed_variants_arguments_loads_where_it_was_off(tiny, rng, tmp_path):
+    """Networks saved before issue 41 name rgb_input, motion_prior, prior_solver and prior_gyro_gate_deg in their
+    config (the shipped study's, at "frames", "none", None and 0.0): such a network loads as the paper's; one that
+    turned a variant on is refused, naming it."""
+    fused = _build(tiny, "fused")
     _randomise(fused, rng)
-    fused.save(tmp_path / "fused.keras")
-    loaded = keras.models.load_model(tmp_path / "fused.keras")
-    assert (
-        loaded.rgb_input == "flow"
-        and loaded.get_layer(encoder).input_channels == fused.get_layer(encoder).input_channels
-    )
-    np.testing.assert_array_equal(
-        keras.ops.convert_to_numpy(loaded(x, training=False)), keras.ops.convert_to_numpy(fused(x, training=False))
-    )
-    # Its encoders start only networks that read flow too.
-    frames_fused = build_model(model_cfg, **size, modality="fused")
-    keys = ("rgbd",) if fusion == "early" else ("rgb", "depth")
-    sources = {**{k: build_model(model_cfg, **size, modality="rgbd", rgb_input="flow") for k in keys}, "imu": imu}
-    if fusion == "late":
-        sources = {"rgb": rgb, "depth": build_model(model_cfg, **size, modality="depth"), "imu": imu}
-    initialize_from_pretrained(fused, sources)
-    with pytest.raises(ModelError, match="reads rgb_input='flow'; fused_odometry reads rgb_input='frames'"):
-        initialize_from_pretrained(frames_fused, sources)
-    with pytest.raises(ModelError, match="rgb_input must be one of frames, flow. Received: rgb_input='sift'"):
-        build_model(model_cfg, **size, modality="rgb", rgb_input="sift")
+    old = {"rgb_input": "frames", "motion_prior": "none", "prior_solver": None, "prior_gyro_gate_deg": 0.0}
+    config = {**fused.get_config(), **old}
+    again = OdometryModel.from_config(config)
+    assert again.input_names == fused.input_names == ("rgb", "depth", "imu")
+    assert [w.path for w in again.weights] == [w.path for w in fused.weights]
+    assert not set(old) & set(again.get_config())  # saved again, without them
+    for key, value in (("rgb_input", "flow"), ("motion_prior", "flow_depth"), ("prior_gyro_gate_deg", 4.0)):
+        with pytest.raises(ModelError, match=f"saved with {key}=.*a network variant removed in issue 41"):
+            OdometryModel.from_config({**config, key: value})
 
 
 def test_pretrained_sources_follow_the_fusion_setting(tiny):

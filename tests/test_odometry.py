@@ -144,37 +144,25 @@ def test_predict_uses_the_splits_runs_with_the_same_result(setup):
     _assert_trajectory(predict(cfg, "smoke", "desk", "rgb").trajectory_path, setup["frames"], [MOTION_RGB] * 3)
 
 
-def test_odometry_runs_a_flow_network_on_the_flow_of_its_frames_and_refuses_a_mismatched_config(
-    setup, tmp_path, capsys
-):
-    """data.rgb_input = "flow": the config beside the model makes the cache hold the frames' flow; a config that
-    feeds frames to a network built for flow is a one-line error, and nothing is written."""
-    import dataclasses
-
-    from paper_repro.models import set_input_statistics
-    from paper_repro.train import build_experiment_model
-
-    frames_cfg = setup["cfg"]
-    cfg = dataclasses.replace(frames_cfg, data=dataclasses.replace(frames_cfg.data, rgb_input="flow"))
-    model = build_experiment_model(cfg, "rgb")
-    assert model.rgb_input == "flow"
-    set_input_statistics(model, pose_mean=MOTION_RGB, pose_std=np.full(6, 1e-7))
-    run = tmp_path / "run"
-    run.mkdir()
-    model.save(run / "model.keras")
-    write_resolved(cfg, run / "config.toml")
-    out = tmp_path / "flow.txt"
-    args = ["odometry", "--model", str(run / "model.keras"), "--sequence", str(setup["folder"]), "--out", str(out)]
-    assert main(args) == 0
-    _assert_trajectory(out, setup["frames"], [MOTION_RGB] * 3)
-    (built,) = (setup["root"] / "cache").glob("desk-*/flow.npy")  # the flow cache was built,
-    assert not (built.parent / "flow_reverse.npy").exists()  # without the reverse flow only training reads
-    write_resolved(frames_cfg, tmp_path / "frames.toml")
+def test_odometry_runs_a_shipped_network_whose_config_names_the_removed_variants_off(desk, tmp_path, capsys):
+    """The study's shipped networks were saved, and their config.toml written, before issue 41 removed the flow input,
+    the motion prior and the gate: both name them at their neutral values ("frames", "none", 0), and run as they
+    are. The same config with a variant turned on is refused in one line naming the key; nothing is written."""
+    weights = REPO / "results" / "study" / "weights" / "fr1" / "fused" / "seed0"
+    text = (weights / "config.toml").read_text()
+    assert 'rgb_input = "frames"' in text and 'motion_prior = "none"' in text and "prior_gyro_gate_deg = 0.0" in text
+    out = tmp_path / "fused.txt"
+    cache = ["--set", f'data.cache_dir="{tmp_path / "cache"}"']
+    args = ["odometry", "--model", str(weights / "model.keras"), "--sequence", str(desk), *cache]
+    assert main([*args, "--out", str(out)]) == 0, capsys.readouterr().err
+    assert len(out.read_text().splitlines()) > 3
+    flow = tmp_path / "config.toml"
+    flow.write_text(text.replace('rgb_input = "frames"', 'rgb_input = "flow"'))
     bad = tmp_path / "bad.txt"
     capsys.readouterr()
-    assert main([*args[:-1], str(bad), "--experiment", str(tmp_path / "frames.toml")]) == 2
-    err = capsys.readouterr().err
-    assert "its RGB branch reads rgb_input = 'flow'" in err and "data.rgb_input = 'frames'" in err
+    assert main([*args, "--out", str(bad), "--experiment", str(flow)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "data.rgb_input was removed (issue 41" in err and "git history" in err
     assert not bad.exists()
 
 

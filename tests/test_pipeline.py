@@ -364,45 +364,9 @@ def test_validation_loss_is_logged_and_the_best_epoch_kept(smoke_root, tmp_path)
     assert (result.run_dir / "best.weights.h5").is_file()
 
 
-def test_an_rgb_network_on_optical_flow_trains_and_predicts(smoke_root, tmp_path):
-    """data.rgb_input = "flow" (a deviation): the cache holds each pair's flow, mirrored and reversed with the
-    window; the network learns from it and estimates every frame."""
-    import keras
-
-    from paper_repro.predict import predict
-    from paper_repro.train import train
-    from paper_repro.tum.files import read_trajectory
-
-    flow = {
-        "data.rgb_input": '"flow"',
-        "train.augment.flip_prob": "0.5",
-        "train.augment.reverse_prob": "0.5",
-        "train.runs_root": f'"{tmp_path / "runs"}"',
-        "predict.results_root": f'"{tmp_path / "results"}"',
-    }
-    cfg = _cfg(smoke_root, **flow)
-    result = train(cfg, "smoke", "rgb", verbose=0)
-    losses = _history(result.run_dir)
-    assert len(losses) == cfg.train.epochs and losses[-1] < losses[0], losses
-    assert keras.models.load_model(result.model_path, compile=False).rgb_input == "flow"
-    assert 'rgb_input = "flow"' in (result.run_dir / "config.toml").read_text()
-    out = predict(cfg, "smoke", "smoke_fr2_desk", "rgb")
-    traj = read_trajectory(out.trajectory_path)
-    assert len(traj) == out.n_frames > 30 and np.all(np.isfinite(traj.positions_xyz_m))
-
-    # The flow back (for the time-reversal augmentation) is computed for the training sequences only.
-    def names(pattern):
-        return {path.parent.name.rsplit("-", 1)[0] for path in Path(cfg.data.cache_dir).glob(pattern)}
-
-    split = cfg.split("smoke")
-    assert names("*/flow_reverse.npy") & set(names("*/flow.npy")) == set(split.train)
-    assert {*split.validation, "smoke_fr2_desk"} <= names("*/flow.npy") - names("*/flow_reverse.npy")
-
-
-def test_an_rgbd_network_with_a_motion_prior_keeps_the_start_unless_training_beats_it(smoke_root, tmp_path):
-    """model.motion_prior = "flow_depth" with train.checkpoint_start: the starting network (the prior itself, its
-    head at zero) is kept unless the best epoch has a lower validation ATE; predict and odometry solve the prior
-    as training did."""
+def test_an_rgbd_network_started_from_trained_encoders_keeps_the_start_unless_training_beats_it(smoke_root, tmp_path):
+    """train.checkpoint_start: the rgbd network's starting weights (its encoders the trained rgb and depth networks')
+    are kept unless the best epoch has a lower validation ATE; predict and odometry give the same trajectory."""
     import keras
 
     from paper_repro.cli import main
@@ -410,16 +374,14 @@ def test_an_rgbd_network_with_a_motion_prior_keeps_the_start_unless_training_bea
     from paper_repro.train import train
     from paper_repro.tum.files import read_trajectory
 
-    prior = {
-        "data.rgb_input": '"flow"',
-        "model.motion_prior": '"flow_depth"',
+    start_kept = {
         "train.checkpoint_start": "true",
         "train.augment.flip_prob": "0.5",
         "train.augment.reverse_prob": "0.5",
         "train.runs_root": f'"{tmp_path / "runs"}"',
         "predict.results_root": f'"{tmp_path / "results"}"',
     }
-    cfg = _cfg(smoke_root, **prior)
+    cfg = _cfg(smoke_root, **start_kept)
     for modality in ("rgb", "depth"):
         train(cfg, "smoke", modality, verbose=0)
     result = train(cfg, "smoke", "rgbd", verbose=0)
@@ -436,13 +398,13 @@ def test_an_rgbd_network_with_a_motion_prior_keeps_the_start_unless_training_bea
     loaded = keras.models.load_model(result.model_path, compile=False)
     assert validation_ate_m(cfg, cfg.split("smoke"), loaded) == pytest.approx(kept_ate, rel=1e-5)
     model = keras.models.load_model(result.model_path, compile=False)
-    assert model.input_names == ("rgb", "depth", "prior") and model.motion_prior == "flow_depth"
+    assert model.input_names == ("rgb", "depth")
     out = predict(cfg, "smoke", "smoke_fr2_desk", "rgbd")
     traj = read_trajectory(out.trajectory_path)
     assert len(traj) == out.n_frames > 30 and np.all(np.isfinite(traj.positions_xyz_m))
     # odometry on the same folder, from the model file alone, gives the same trajectory
     est = tmp_path / "est.txt"
-    sets = [x for o in _overrides(smoke_root, **prior) for x in ("--set", o)]
+    sets = [x for o in _overrides(smoke_root, **start_kept) for x in ("--set", o)]
     folder = smoke_root / "data" / "smoke_fr2_desk"
     argv = ["odometry", "--model", str(result.model_path), "--sequence", str(folder), "--out", str(est)]
     assert main([*argv, "--experiment", str(SMOKE), *sets]) == 0
@@ -458,8 +420,8 @@ def test_a_run_started_with_other_settings_is_refused(smoke_root, tmp_path):
         train(_cfg(smoke_root, **runs, **{"train.learning_rate": "0.01"}), "smoke", "imu", verbose=0)
     # The seed list and where results go are not training settings.
     assert train(_cfg(smoke_root, **runs, **{"train.seeds": "[0, 5]"}), "smoke", "imu", verbose=0).skipped
-    # Nor, for the IMU network, what only other networks read: the RGB input, fused_init, others' epochs.
-    unread = {"data.rgb_input": '"flow"', "train.fused_init": '"rgbd"', "train.modality_epochs": "{ fused = 9 }"}
+    # Nor, for the IMU network, what only other networks read: fused_init, others' epochs.
+    unread = {"train.fused_init": '"rgbd"', "train.modality_epochs": "{ fused = 9 }"}
     assert train(_cfg(smoke_root, **runs, **unread), "smoke", "imu", verbose=0).skipped
     with pytest.raises(PaperReproError, match=r"other settings \(train.epochs differ"):
         train(_cfg(smoke_root, **runs, **{"train.modality_epochs": "{ imu = 9 }"}), "smoke", "imu", verbose=0)

@@ -292,14 +292,14 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
 
     paper = load_experiment(REPO / "experiments" / "paper.toml")
     assert method_deviations(paper) == [] and method_deviations(paper_profile()) == []
-    flow = dataclasses.replace(
+    other = dataclasses.replace(
         paper,
-        data=dataclasses.replace(paper.data, rgb_input="flow"),
+        model=dataclasses.replace(paper.model, rgbd_fusion="early"),
         train=dataclasses.replace(paper.train, fused_init="rgbd"),
     )
-    deviations = method_deviations(flow)
-    assert [d.split(" = ")[0] for d in deviations] == ["data.rgb_input", "train.fused_init"]
-    assert deviations[0].startswith('data.rgb_input = "flow": ') and "optical flow" in deviations[0]
+    deviations = method_deviations(other)
+    assert [d.split(" = ")[0] for d in deviations] == ["model.rgbd_fusion", "train.fused_init"]
+    assert deviations[0].startswith('model.rgbd_fusion = "early": ') and "one CNN" in deviations[0]
     # The study's learned networks: the scale and the training recipe, every one named; no classical input left
     study = load_experiment(REPO / "experiments" / "study.toml")
     keys = [d.split(" = ")[0] for d in method_deviations(study)]
@@ -313,7 +313,7 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
         "train.pretrained_encoders",
     ):
         assert key in keys, key
-    assert not {"data.rgb_input", "model.motion_prior", "model.prior_gyro_gate_deg", "train.fused_init"} & set(keys)
+    assert "train.fused_init" not in keys
     lines = dict(d.split(": ", 1) for d in method_deviations(study))
     assert "not the paper's 448x640" in lines["data.image_height x data.image_width = 64x96"]
     assert "not the paper's 200" in lines["train.epochs = 8"]
@@ -327,5 +327,5 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
     plain = render_markdown(_record(entries), rows, "m.json")
     assert "Deviations" not in plain  # a record written before the key existed, or an experiment without any
     md = render_markdown({**_record(entries), "deviations": deviations}, rows, "m.json")
-    assert '- `data.rgb_input = "flow"`: the RGB network sees the optical flow' in md
+    assert '- `model.rgbd_fusion = "early"`: RGB and depth are stacked into one CNN' in md
     assert md.index("Deviations") < md.index("| Sequence")

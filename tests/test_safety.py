@@ -227,7 +227,6 @@ def test_config_choices_match_the_modules():
 
     assert config.DTYPE_POLICIES == base.DTYPE_POLICIES
     assert config.FEATURE_REDUCTIONS == odometry.FEATURE_REDUCTIONS
-    assert config.RGB_INPUTS == odometry.RGB_INPUTS
     assert config.ROTATIONS == geometry.ROTATION_PARAMETERISATIONS
     assert config.STRATEGIES == distribute.STRATEGIES
     assert config.MOTION_KINDS == motion.MOTION_KINDS

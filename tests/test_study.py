@@ -4,6 +4,7 @@ shipped-weight manifests, the Table II ranking notes and the study profile itsel
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -324,19 +325,40 @@ def test_ranking_notes_claim_only_separated_ranges():
 
 def test_a_run_is_checked_only_on_the_settings_its_network_reads():
     from paper_repro.train import training_settings
+    from paper_repro.train.run_folder import scores_start
 
     base = load_experiment(REPO / "experiments" / "smoke.toml")
-    flow = dataclasses.replace(
+    other = dataclasses.replace(
         base,
-        data=dataclasses.replace(base.data, rgb_input="flow"),
         train=dataclasses.replace(base.train, fused_init="rgbd", modality_epochs={"fused": base.train.epochs + 3}),
     )
     split = next(iter(base.splits))
-    for modality in ("depth", "imu"):
-        assert training_settings(flow, split, modality) == training_settings(base, split, modality)
-    assert training_settings(flow, split, "rgb")["data"] != training_settings(base, split, "rgb")["data"]
-    fused_now, fused_before = training_settings(flow, split, "fused"), training_settings(base, split, "fused")
+    for modality in ("rgb", "depth", "imu", "rgbd"):
+        assert training_settings(other, split, modality) == training_settings(base, split, modality)
+    fused_now, fused_before = training_settings(other, split, "fused"), training_settings(base, split, "fused")
     assert fused_now["train"]["epochs"] == base.train.epochs + 3 != fused_before["train"]["epochs"]
     assert fused_now["train"]["fused_init"] == "rgbd"
     # Without a modality, every setting counts.
-    assert training_settings(flow, split) != training_settings(base, split)
+    assert training_settings(other, split) != training_settings(base, split)
+    # train.checkpoint_start: read by the networks that have a start worth keeping (trained sources).
+    keep = load_experiment(REPO / "experiments" / "study.toml", ["train.checkpoint_start=false"])
+    score = dataclasses.replace(keep, train=dataclasses.replace(keep.train, checkpoint_start=True))
+    for modality in ("rgb", "depth", "imu"):
+        assert not scores_start(score, modality)
+        assert training_settings(keep, "fr1", modality) == training_settings(score, "fr1", modality)
+    for modality in ("rgbd", "fused"):
+        assert scores_start(score, modality) and not scores_start(keep, modality)
+
+
+def test_a_resumed_run_reads_back_its_starts_score(tmp_path):
+    """train.checkpoint_start: a run resumed after a kill keeps the start it scored before its first epoch (the
+    start's weights are gone from the model by then); scoring again would need a model, and none is given here."""
+    from paper_repro.train.loop import START_WEIGHTS, _score_start
+
+    record = {"val_loss": 3.1e-4, "val_ate_m": 0.145}
+    (tmp_path / "start.json").write_text(json.dumps(record))
+    (tmp_path / START_WEIGHTS).write_bytes(b"weights")
+    assert _score_start(None, None, None, None, tmp_path, initial=2) == record
+    (tmp_path / START_WEIGHTS).unlink()  # a record without its weights is not a start to keep: scored again
+    with pytest.raises(AttributeError):
+        _score_start(None, None, None, None, tmp_path, initial=2)

@@ -120,7 +120,7 @@ def split_projection(net: InferenceNetwork, pair: dict, rounds: int) -> dict:
 
 
 def _feature_parts(net: InferenceNetwork, pair: dict) -> list[tf.Tensor]:
-    """The blocks ``InferenceNetwork._features`` concatenates, in its order (no motion prior in this network)."""
+    """The blocks ``InferenceNetwork._features`` concatenates, in its order."""
     parts: list[tf.Tensor] = []
     real_concat = tf.concat
 
@@ -150,8 +150,6 @@ def main() -> None:
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     record: dict = {"machine": machine_info(), "experiment": args.experiment, "rounds": args.rounds}
     net = InferenceNetwork(model, "float32", weight_layout="ab")
-    if net._prior_mean is not None:
-        raise SystemExit("the probe's split step assumes a network without a motion prior")
     record["halves"] = {"float32_ab": halves(net, pair, args.rounds)}
     print("halves float32 ab:", json.dumps(record["halves"]["float32_ab"]), flush=True)
     record["split_projection"] = split_projection(net, pair, args.rounds)

@@ -1,10 +1,11 @@
 """The ``bf16`` section: each trained demo network's ATE under ``mixed_bfloat16`` and cast-once ``bfloat16``
 against ``float32``, with the same weights, and its poses streamed (plain and pipelined) against windowed.
 
-A network whose pose head is all zeros outputs its motion prior whatever its other weights are (the study's and
-the demo's RGB-D and fused networks kept their zero-initialised head: REPRODUCE.md section 11). Its ATE is the
-same under every dtype by construction, so such a network is marked ``output_is_prior`` and the section's
-``learned`` summary is taken over the networks whose output depends on their weights.
+A network whose pose head is all zeros outputs the same motion whatever its other weights are: the pose statistics'
+mean (or, for the motion-prior networks before issue 41, whose RGB-D and fused networks kept their zero-initialised
+head, their prior: REPRODUCE.md section 11). Its ATE is the same under every dtype by construction, so such a
+network is marked ``output_is_prior`` (the record's key since then) and the section's ``learned`` summary is taken
+over the networks whose output depends on their weights.
 """
 
 from __future__ import annotations
@@ -91,8 +92,8 @@ def _network_ate(cfg: ExperimentConfig, split: str, seed: int, sequence: str, mo
 
 
 def output_is_prior(model) -> bool:
-    """Whether ``model``'s pose head is all zeros: its output is then its motion prior (or, without one, the output
-    statistics' mean), whatever its other weights and the dtype they are computed in."""
+    """Whether ``model``'s pose head is all zeros: its output is then the output statistics' mean (a motion prior's
+    network's, its prior), whatever its other weights and the dtype they are computed in."""
     head = model.get_layer("pose_head")
     return not (np.any(np.asarray(head.kernel)) or np.any(np.asarray(head.bias)))
 

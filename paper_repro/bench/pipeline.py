@@ -14,7 +14,6 @@ from paper_repro import data
 from paper_repro.bench.timing import log, timed
 from paper_repro.config import ExperimentConfig
 from paper_repro.data.pipeline import make_dataset
-from paper_repro.data.prior import solver_settings
 from paper_repro.modalities import network_inputs
 from paper_repro.synth import load_texture_pool, render_benchmark
 
@@ -32,8 +31,7 @@ def bench_pipeline(cfg: ExperimentConfig, modality: str, cache_dir: Path, *, bat
     cold_frames = sum(len(s.frame_stamps_s) for s in samples)
     cold_s = time.perf_counter() - start
     windows = data.training_windows(samples, cfg.train.window, 1)
-    inputs = network_inputs(modality, cfg.model.motion_prior)
-    source = data.WindowSource(samples, caches, cfg.train.window, inputs, prior_solver=solver_settings(cfg.model))
+    source = data.WindowSource(samples, caches, cfg.train.window, network_inputs(modality))
     batch = cfg.train.batch_size
     order = np.resize(np.arange(len(windows)), batches * batch)
     ds = make_dataset(source, windows, order, batch, cfg.train.prefetch)

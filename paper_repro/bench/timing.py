@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 
 from paper_repro.config import DTypePolicy, ExperimentConfig
-from paper_repro.modalities import PRIOR_INPUT, network_inputs
+from paper_repro.modalities import network_inputs
 from paper_repro.models import imu_samples_per_step
-from paper_repro.models.odometry import RGB_INPUT_CHANNELS
+from paper_repro.models.odometry import DEPTH_CHANNELS, IMU_CHANNELS, RGB_CHANNELS
 
 POLICIES: tuple[DTypePolicy, ...] = ("float32", "mixed_bfloat16")
 
@@ -43,19 +43,13 @@ def random_inputs(rng: np.random.Generator, modality: str, cfg: ExperimentConfig
     h, w = cfg.data.image_height, cfg.data.image_width
     samples = imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz)
     out = {}
-    inputs = network_inputs(modality, cfg.model.motion_prior)
-    if "rgb" in inputs:
-        channels = RGB_INPUT_CHANNELS[cfg.data.rgb_input]  # two frames' levels, or their flow in pixels
-        if cfg.data.rgb_input == "flow":
-            out["rgb"] = rng.normal(0.0, 1.0, (batch, steps, h, w, channels)).astype(np.float32)
-        else:
-            out["rgb"] = rng.uniform(0, 255, (batch, steps, h, w, channels)).astype(np.float32)
+    inputs = network_inputs(modality)
+    if "rgb" in inputs:  # two frames' levels
+        out["rgb"] = rng.uniform(0, 255, (batch, steps, h, w, RGB_CHANNELS)).astype(np.float32)
     if "depth" in inputs:
-        out["depth"] = rng.uniform(0.5, 5.0, (batch, steps, h, w, 2)).astype(np.float32)
+        out["depth"] = rng.uniform(0.5, 5.0, (batch, steps, h, w, DEPTH_CHANNELS)).astype(np.float32)
     if "imu" in inputs:
-        out["imu"] = rng.normal(0, 1, (batch, steps, samples, 6)).astype(np.float32)
-    if PRIOR_INPUT in inputs:  # model.motion_prior: a pair's motion, about a 10 Hz step's size
-        out[PRIOR_INPUT] = rng.normal(0, 0.02, (batch, steps, 6)).astype(np.float32)
+        out["imu"] = rng.normal(0, 1, (batch, steps, samples, IMU_CHANNELS)).astype(np.float32)
     return out
 
 

@@ -3,9 +3,9 @@
 Every setting of the learned networks that differs from the paper's profile (``experiments/base.toml``: the paper's
 values, and its own choices where the paper is silent) is one line of :data:`DEVIATIONS`: the scale (resolution,
 CNN widths, LSTM sizes), the training (epochs, batch, window and its stride, the checkpoint rule, augmentation,
-pretrained encoders), calibration, and the selectable deviations of REPRODUCE.md section 7 (the RGB input, where
-fusion happens, where the fused network starts, pairs of frames further apart, a motion prior the networks correct,
-the gyro gate on it, keeping a network's start). A new deviation is one more entry there.
+pretrained encoders), calibration, and the selectable deviations of REPRODUCE.md section 7 (where fusion happens,
+where the fused network starts, pairs of frames further apart, keeping a network's start). A new deviation is one
+more entry there.
 """
 
 from __future__ import annotations
@@ -145,11 +145,6 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "(the _cal columns, beside the raw ones)",
     ),
     Deviation(
-        "data.rgb_input",
-        lambda c: c.data.rgb_input,
-        "the RGB network sees the optical flow of each frame pair, not the two frames",
-    ),
-    Deviation(
         "model.rgbd_fusion",
         lambda c: c.model.rgbd_fusion,
         "RGB and depth are stacked into one CNN, not joined after two",
@@ -158,18 +153,6 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "train.fused_init",
         lambda c: c.train.fused_init,
         "the fused network starts as the trained RGB-D network, not from the single encoders",
-    ),
-    Deviation(
-        "model.motion_prior",
-        lambda c: c.model.motion_prior,
-        "the RGB-D and fused networks correct each pair's least-squares motion from its flow and depth, "
-        "not predict the whole motion",
-    ),
-    Deviation(
-        "model.prior_gyro_gate_deg",
-        lambda c: c.model.prior_gyro_gate_deg if c.model.motion_prior != "none" else 0.0,
-        "the fused network's prior is checked against the gyro: a pair whose prior turns more than this many "
-        "degrees from the gyro's rotation takes the gyro's rotation and its neighbours' translation",
     ),
 )
 

@@ -41,8 +41,11 @@ def dump_experiment(config: ExperimentConfig) -> str:
     return tomli_w.dumps(drop_none(config_to_dict(config)))
 
 
+RESOLVED_MARK = "# Resolved config of experiment "  # the first line of a resolved config.toml the kit wrote
+
+
 def write_resolved(config: ExperimentConfig, path: str | os.PathLike) -> Path:
     """Write the resolved config to ``path`` (atomically), with a header naming the experiment."""
 
-    header = f"# Resolved config of experiment {config.name!r}, written by paper_repro; loadable as an experiment.\n"
+    header = f"{RESOLVED_MARK}{config.name!r}, written by paper_repro; loadable as an experiment.\n"
     return atomic_write_text(path, header + dump_experiment(config))

@@ -17,6 +17,8 @@ import typing
 from pathlib import Path
 from typing import Any, Literal
 
+from paper_repro.config.dump import RESOLVED_MARK
+from paper_repro.config.removed import drop_removed_keys
 from paper_repro.config.rules import check_array, check_experiment, check_value, choice
 from paper_repro.config.schema import INTERNAL, ExperimentConfig
 from paper_repro.errors import ConfigError
@@ -54,8 +56,8 @@ def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     if path.exists() and not path.is_dir() and not path.is_file():  # a FIFO or device would block the read
         raise ConfigError(path, "expected a regular file (a FIFO, socket or device cannot be an experiment config)")
     try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
+        text = path.read_bytes().decode()
+        data = tomllib.loads(text)
     except FileNotFoundError:
         raise ConfigError(path, "experiment config not found") from None
     except IsADirectoryError:
@@ -66,6 +68,9 @@ def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
         raise ConfigError(path, f"not a UTF-8 text file (byte {e.start}: {e.reason}); expected a TOML file") from None
     except PermissionError:
         raise ConfigError(path, "cannot be read (permission denied)") from None
+    # A key of a removed network variant is refused, but a resolved config a run wrote before the removal loads
+    # where the variant was off (paper_repro.config.removed).
+    data = drop_removed_keys(data, path, resolved=text.startswith(RESOLVED_MARK))
     parent = data.pop("base", None)
     if parent is None:
         return data
@@ -186,6 +191,10 @@ def load_experiment(path: str | os.PathLike, overrides: typing.Sequence[str] = (
         node[keys[-1]] = value
     data.setdefault("name", path.stem)
     try:
+        for text in overrides:  # a removed key is refused from the command line too
+            keys, value = parse_override(text)
+            if len(keys) == 2:
+                drop_removed_keys({keys[0]: {keys[1]: value}}, path, resolved=False)
         config = check_experiment(_build_dataclass(ExperimentConfig, data, "", path), path)
         return dataclasses.replace(config, path=path)
     except ConfigError as e:

@@ -62,9 +62,6 @@ RULES: dict[str, Rule] = {
     "data.image_height": COUNT,
     "data.image_width": COUNT,
     "data.depth_clip_m": POSITIVE,
-    "data.flow_finest_scale": NON_NEGATIVE,
-    "data.flow_gradient_iterations": COUNT,
-    "data.flow_refinement_iterations": NON_NEGATIVE,
     "data.cache_workers": COUNT,
     "imu.rate_hz": POSITIVE,
     "imu.sigma_acc": NON_NEGATIVE,
@@ -183,14 +180,6 @@ RULES: dict[str, Rule] = {
     "model.pose_lstm_layers": COUNT,
     "model.dropout": _between(0, 1, open_hi=True),
     "model.early_depth_scale": POSITIVE,
-    "model.prior_min_depth_m": NON_NEGATIVE,
-    "model.prior_border_px": NON_NEGATIVE,
-    "model.prior_reweights": NON_NEGATIVE,
-    "model.prior_residual_floor_px": POSITIVE,
-    "model.prior_iterations": NON_NEGATIVE,
-    "model.prior_warps": NON_NEGATIVE,
-    "model.prior_warp_finest_scale": NON_NEGATIVE,
-    "model.prior_gyro_gate_deg": NON_NEGATIVE,
 }
 # Arrays of a fixed length: [min, max] ranges (min <= max) and 3-vectors
 PAIRS = (
@@ -255,18 +244,6 @@ def check_experiment(config: ExperimentConfig, path: Path) -> ExperimentConfig:
             path,
             'train.composed_weight > 0 composes rotation vectors; it needs train.rotation = "rotvec". '
             f"Received: train.rotation = {config.train.rotation!r}",
-        )
-    if config.model.motion_prior != "none" and config.data.rgb_input != "flow":
-        raise ConfigError(
-            path,
-            f"model.motion_prior = {config.model.motion_prior!r} solves each pair's motion from its optical flow; it "
-            f'needs data.rgb_input = "flow". Received: data.rgb_input = {config.data.rgb_input!r}',
-        )
-    if config.data.rgb_input == "flow" and config.train.augment.frame_steps != (1,):
-        raise ConfigError(
-            path,
-            'data.rgb_input = "flow" caches the flow of consecutive frames only; it needs train.augment.frame_steps '
-            f"= [1]. Received: {list(config.train.augment.frame_steps)}",
         )
     sensor = config.synth.sensor
     if sensor.depth_max_m <= sensor.depth_min_m:

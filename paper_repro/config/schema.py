@@ -25,9 +25,7 @@ Checkpoint = Literal["last", "best_validation"]
 FusedInit = Literal["encoders", "rgbd"]  # paper_repro.train.networks
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry
-MotionPrior = Literal["none", "flow_depth"]  # paper_repro.models.prior
-RGBInput = Literal["frames", "flow"]  # paper_repro.models.odometry.RGB_INPUTS
-FlowPreset = Literal["ultrafast", "fast", "medium"]  # OpenCV's DIS optical flow presets (paper_repro.data.flow)
+FlowPreset = Literal["ultrafast", "fast", "medium"]  # DIS optical flow presets (paper_repro.data.flow)
 DTypePolicy = Literal["float32", "mixed_bfloat16", "mixed_float16"]  # paper_repro.models.base
 InferencePolicy = Literal["bfloat16"]  # paper_repro.models.base: predict only, weights cast once
 PredictDTypePolicy = Literal["trained", DTypePolicy, InferencePolicy]  # "trained": the policy it was trained under
@@ -41,7 +39,6 @@ STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
 CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
 FUSED_INITS: tuple[str, ...] = typing.get_args(FusedInit)
 FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
-RGB_INPUTS: tuple[str, ...] = typing.get_args(RGBInput)
 FLOW_PRESETS: tuple[str, ...] = typing.get_args(FlowPreset)
 DTYPE_POLICIES: tuple[str, ...] = typing.get_args(DTypePolicy)
 INFERENCE_POLICIES: tuple[str, ...] = typing.get_args(InferencePolicy)
@@ -65,20 +62,6 @@ class DataConfig:
     image_width: int
     depth_clip_m: float  # depth in metres clipped to [0, depth_clip_m]
     cache_dir: str  # on-disk cache of preprocessed frames
-    # What the RGB branch sees: "frames", the two frames stacked (the paper), or "flow", the DIS optical flow
-    # (OpenCV) from the first frame to the second, computed on the full 640x480 frames and resized to the
-    # network's size (a deviation for small inputs: at 64x96 a 10 Hz step moves the image about one pixel, and
-    # the full-resolution flow keeps the motion the resized frames lose; REPRODUCE.md section 7). Resolved
-    # configs written before the keys existed load with the paper's frames.
-    rgb_input: RGBInput = "frames"
-    flow_preset: FlowPreset = "medium"  # DIS preset of rgb_input = "flow"
-    # The finest pyramid level DIS computes the flow at (0: the full 640x480 frame; none: the preset's own, 1 for
-    # "medium", 2 for "fast" and "ultrafast"; OpenCV's setFinestScale).
-    flow_finest_scale: int | None = None
-    # DIS's gradient-descent iterations per patch and variational-refinement iterations per level (none: the
-    # preset's own, 25 and 5 for "medium"; OpenCV's setGradientDescentIterations, setVariationalRefinementIterations).
-    flow_gradient_iterations: int | None = None
-    flow_refinement_iterations: int | None = None
     cache_workers: int = 1  # processes building a sequence's frame cache (the values do not depend on it)
 
 
@@ -268,7 +251,7 @@ class TrainConfig:
     # Compile the training step with XLA (Keras' ``jit_compile``). Keras' own "auto" leaves XLA off on a machine
     # without accelerators; on the study's 2-core CPUs a step ran 15-25 % faster with it (REPRODUCE.md section 11)
     jit_compile: bool = False
-    # With checkpoint = "best_validation", for a network that starts from trained ones or as a motion prior: the
+    # With checkpoint = "best_validation", for a network that starts from trained ones (rgbd, fused): the
     # starting weights are kept if their validation ATE is not above the best epoch's (training then never leaves
     # such a network worse on the validation trajectories than it started)
     checkpoint_start: bool = False
@@ -314,11 +297,14 @@ class PredictConfig:
 @dataclasses.dataclass(frozen=True)
 class BaselineConfig:
     opencv_rate_hz: float  # frame rate of the OpenCV odometry baseline (10 = the networks' frames; 30 = all)
-    # The classical flow-depth baselines (paper_repro.baselines, "flow_depth" and "flow_depth_gyro"; no learning):
-    # DIS optical flow of each 10 Hz pair on the full frames (flow_* as data.flow_*), resized to
-    # flow_depth_image_height x flow_depth_image_width, each pair's motion solved from it and the first frame's depth
-    # by least squares (prior_* as model.prior_*: paper_repro.data.prior, paper_repro.data.flow.warp_refined_flow);
-    # "flow_depth_gyro" then puts each pair through the gyro gate at gyro_gate_deg (paper_repro.data.gyro_gate).
+    # The classical flow-depth baselines (paper_repro.baselines.flow_depth, "flow_depth" and "flow_depth_gyro"; no
+    # learning): DIS optical flow of each 10 Hz pair on the full frames (flow_*: the preset, and DIS's finest level,
+    # gradient and refinement iterations, none the preset's own), resized to flow_depth_image_height x
+    # flow_depth_image_width, each pair's motion solved from it and the first frame's depth by least squares
+    # (prior_*: pixels with less depth and this close to the edge left out, reweighted this many times against
+    # outliers, residuals below the floor alike, then prior_iterations Gauss-Newton steps on the exact rigid model,
+    # after prior_warps passes against the second frame warped back, DIS at prior_warp_finest_scale there, none:
+    # flow_finest_scale's); "flow_depth_gyro" then puts each pair through the gyro gate at gyro_gate_deg.
     # Resolved configs written before the keys existed load with these defaults (base.toml's).
     flow_depth_image_height: int = 64
     flow_depth_image_width: int = 96
@@ -419,25 +405,6 @@ class ModelConfig:
     # initialises the fused one). early_depth_scale: depth in metres x this beside the mean-subtracted RGB levels.
     rgbd_fusion: RGBDFusion = "late"
     early_depth_scale: float = 1.0
-    # A deviation (REPRODUCE.md section 7): "flow_depth" gives the rgbd and fused networks (on flow) the pair's
-    # least-squares motion from its flow and depth, which they correct (paper_repro.models.prior); "none": the paper.
-    # The prior_* settings are that solver's: pixels with less depth and this close to the edge are left out, the
-    # solution is reweighted this many times against outliers, residuals below the floor weigh alike, then refined
-    # by prior_iterations Gauss-Newton steps on the exact (not first-order) rigid model. prior_warps > 0 solves it
-    # from a flow refined that many times against the second frame warped back by the motion solved so far
-    # (paper_repro.data.flow.warp_refined_flow; the frame cache holds it), the reversed pair's prior its inverse;
-    # prior_warp_finest_scale: DIS's finest pyramid level in those passes (None: data.flow_finest_scale's).
-    motion_prior: MotionPrior = "none"
-    prior_min_depth_m: float = 0.1
-    prior_border_px: int = 3
-    prior_reweights: int = 3
-    prior_residual_floor_px: float = 0.3
-    prior_iterations: int = 0
-    prior_warps: int = 0
-    prior_warp_finest_scale: int | None = None
-    # The fused network's gyro gate on the prior (paper_repro.data.gyro_gate): a pair whose prior turns more than
-    # this many degrees away from its gyro rotation gets the gyro's rotation and its neighbours' translation. 0: off.
-    prior_gyro_gate_deg: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

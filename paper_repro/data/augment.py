@@ -6,8 +6,6 @@ import numpy as np
 
 from paper_repro import geometry
 from paper_repro.config import AugmentConfig
-from paper_repro.data.dataset import PRIOR, REVERSE_FLOW, REVERSE_PRIOR
-from paper_repro.data.flow import flip_flow
 
 # --------------------------------------------------------------------------------------------------------
 # Augmentation
@@ -31,45 +29,31 @@ def augment_window(
       each pair swapped, each motion inverted (``T^-1``), IMU samples in reverse order with the gyroscope negated
       (the specific force of a time-reversed motion is the same, its angular rate the opposite);
     - flip (``aug.flip_prob``): mirrored left-right, with the target and IMU mirrored to match (exact for a
-      principal point at the image centre; TUM's are within 7 px of it at 640x480); a motion prior
-      (``"prior"``, ``"prior_reverse"``) takes the pose's mirror signs, exactly what mirroring its problem gives;
+      principal point at the image centre; TUM's are within 7 px of it at 640x480);
     - photometric (RGB only): per-window gain, per-channel gain and contrast, per-pixel noise; uint8 out.
-    Depth keeps its values (a metric measurement). A window of flow (``data.rgb_input = "flow"``, told by its
-    ``"rgb_reverse"``) has the RGB branch's flow mirrored
-    with the frames (:func:`~paper_repro.data.flow.flip_flow`), and reversing swaps in the flow computed from
-    each second frame back to its first (``"rgb_reverse"``); the photometric changes do not apply to it (it was
-    computed from the frames before). Returns new arrays; the input is not modified.
+    Depth keeps its values (a metric measurement). Returns new arrays; the input is not modified.
     """
     out = dict(arrays)
-    flow = REVERSE_FLOW in out
     if aug.reverse_prob > 0 and rng.random() < aug.reverse_prob:
         motion = geometry.invert(geometry.vector_to_pose(out["pose"][::-1].astype(np.float64), rotation))
         out["pose"] = geometry.pose_to_vector(motion, rotation).astype(np.float32)
         if "rgb" in out:
             rgb = out["rgb"][::-1]
-            if flow:
-                out["rgb"], out[REVERSE_FLOW] = out[REVERSE_FLOW][::-1], rgb
-            else:
-                out["rgb"] = np.concatenate([rgb[..., 3:], rgb[..., :3]], axis=-1)
+            out["rgb"] = np.concatenate([rgb[..., 3:], rgb[..., :3]], axis=-1)
         if "depth" in out:
             out["depth"] = out["depth"][::-1, ..., ::-1]
-        if PRIOR in out:  # pair j of the reversed window is pair T-1-j played backwards
-            out[PRIOR], out[REVERSE_PRIOR] = out[REVERSE_PRIOR][::-1], out[PRIOR][::-1]
         if "imu" in out:
             imu = out["imu"][::-1, ::-1].copy()
             imu[..., 3:] *= -1.0
             out["imu"] = imu
     if aug.flip_prob > 0 and rng.random() < aug.flip_prob:
         out["pose"] = out["pose"] * _FLIP_POSE_SIGNS
-        for key in ("rgb", REVERSE_FLOW, "depth"):
+        for key in ("rgb", "depth"):
             if key in out:
-                out[key] = flip_flow(out[key]) if key != "depth" and flow else out[key][:, :, ::-1]
+                out[key] = out[key][:, :, ::-1]
         if "imu" in out:
             out["imu"] = out["imu"] * _FLIP_IMU_SIGNS
-        for key in (PRIOR, REVERSE_PRIOR):  # the mirrored pair's least-squares problem is the mirrored one
-            if key in out:
-                out[key] = out[key] * _FLIP_POSE_SIGNS
-    if "rgb" in out and not flow and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
+    if "rgb" in out and (aug.brightness or aug.contrast or aug.color or aug.noise_sigma):
         rgb = out["rgb"].astype(np.float32)
         mean = rgb.mean()
         contrast = 1.0 + rng.uniform(-aug.contrast, aug.contrast)
@@ -79,7 +63,7 @@ def augment_window(
         if aug.noise_sigma:
             rgb += rng.normal(0.0, aug.noise_sigma, rgb.shape).astype(np.float32)
         out["rgb"] = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
-    for key in ("rgb", REVERSE_FLOW, "depth", "imu", PRIOR, REVERSE_PRIOR, "pose"):
+    for key in ("rgb", "depth", "imu", "pose"):
         if key in out:
             out[key] = np.ascontiguousarray(out[key])
     return out

@@ -1,11 +1,13 @@
-"""Optical flow as the RGB branch's input (``data.rgb_input = "flow"``): OpenCV's DIS flow (pure numpy + cv2).
+"""The classical flow-depth baselines' optical flow: OpenCV's DIS flow (pure numpy + cv2).
 
-The flow from a frame to the next is computed on the full 640x480 frames and resized to the network's size, its
-components scaled with the image (pixels of the network's frame). At the study's 64x96 a 10 Hz step moves the
+The flow from a frame to the next is computed on the full 640x480 frames and resized to the solve size, its
+components scaled with the image (pixels of the resized frame). At the study's 64x96 a 10 Hz step moves the
 image about one pixel, so the resized frames lose most of the motion; the flow computed before resizing keeps it.
+(Until issue 41 the RGB network could read this flow in place of the frames, ``data.rgb_input = "flow"``: a removed
+variant, in git history.)
 
 DIS's flow falls a few per cent short of a pair's motion (validation, REPRODUCE.md section 11), a bias that adds up
-along a trajectory. :func:`warp_refined_flow` is how the motion prior (``model.prior_warps``) removes most of it:
+along a trajectory. :func:`warp_refined_flow` is how the baselines (``baseline.prior_warps``) remove most of it:
 the second frame is warped back by the rigid flow of the motion solved so far, DIS measures only what that motion
 leaves, and the flow is the rigid flow plus that residual.
 """
@@ -64,11 +66,6 @@ class FlowComputer:
             self._dis.setVariationalRefinementIterations(refinement_iterations)
         self.height, self.width = height, width
 
-    @property
-    def dis(self):
-        """The OpenCV DIS object itself (for tools that set parameters the config does not name)."""
-        return self._dis
-
     def gray(self, rgb: np.ndarray) -> np.ndarray:
         return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
 
@@ -93,13 +90,6 @@ def resize_flow(flow: np.ndarray, height: int, width: int) -> np.ndarray:
     scale = np.array([width / flow.shape[1], height / flow.shape[0]], np.float32)
     small = cv2.resize(flow, (width, height), interpolation=cv2.INTER_AREA)
     return (small * scale).astype(np.float32)
-
-
-def flip_flow(flow: np.ndarray) -> np.ndarray:
-    """Flow of the left-right mirrored frames: (..., H, W, 2) mirrored on W, the horizontal component negated."""
-    out = flow[..., ::-1, :].copy()
-    out[..., 0] *= -1.0
-    return out
 
 
 def rigid_flow(depth_m: np.ndarray, relative: np.ndarray, camera) -> np.ndarray:

@@ -24,7 +24,6 @@ def make_dataset(
     augment: Callable[[dict[str, np.ndarray], int], dict[str, np.ndarray]] | None = None,
     keys: np.ndarray | None = None,
     frame_step: Callable[[int], int] | None = None,
-    reverse_flow: bool = False,
 ):
     """A tf.data pipeline of (inputs dict, pose target) batches in the given order.
 
@@ -33,12 +32,11 @@ def make_dataset(
     key)`` transforms each window, with ``keys[k]`` (default ``k``) the key of the k-th window of ``order``:
     the caller derives its random draws from that key, so they do not depend on threads or on resuming.
     ``frame_step(key)`` likewise picks the window's frame step (``WindowSource.window_arrays``); a window without
-    room for it takes step 1. ``reverse_flow``: each window also carries its pairs' reverse flow and prior
-    (``WindowSource.window_arrays``), which the time-reversal augmentation reads; its caches must hold them.
+    room for it takes step 1.
     """
     t = source.window
-    probe = source.window_arrays(int(windows[0, 0]), int(windows[0, 1]), reverse_flow=reverse_flow)
-    names = [k for k in ("rgb", "depth", "imu", "prior") if k in source.inputs] + ["pose"]
+    probe = source.window_arrays(int(windows[0, 0]), int(windows[0, 1]))
+    names = [k for k in ("rgb", "depth", "imu") if k in source.inputs] + ["pose"]
     dtypes = [tf.as_dtype(probe[k].dtype) for k in names]
     shapes = [probe[k].shape for k in names]
     keys = np.arange(len(order), dtype=np.int64) if keys is None else np.asarray(keys, np.int64)
@@ -50,7 +48,7 @@ def make_dataset(
         step = 1 if frame_step is None else frame_step(int(key))
         if step != 1 and not source.can_step(int(seq), int(start), t, step):
             step = 1
-        arrays = source.window_arrays(int(seq), int(start), t, step, reverse_flow=reverse_flow)
+        arrays = source.window_arrays(int(seq), int(start), t, step)
         if augment is not None:
             arrays = augment(arrays, int(key))
         return [arrays[k] for k in names]

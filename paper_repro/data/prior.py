@@ -1,9 +1,7 @@
-"""The motion a frame pair's optical flow and depth hold, solved by least squares: the prior a network corrects.
-
-``model.motion_prior = "flow_depth"`` (a deviation, REPRODUCE.md section 7) gives the rgbd and fused networks,
-which read the flow (``data.rgb_input = "flow"``) and the depth maps, a third input: each pair's motion solved
-from them with no learning. The network's pose LSTM reads it as a feature and predicts a correction to it
-(:class:`paper_repro.models.OdometryModel`); like the flow, the kit computes it from the frames (pure numpy).
+"""The motion a frame pair's optical flow and depth hold, solved by least squares: the classical flow-depth
+baselines' solver (``paper-repro baseline flow_depth``, :mod:`paper_repro.baselines.flow_depth`; no learning). Until
+issue 41 it was also the motion prior the rgbd and fused networks corrected (a removed variant, in git history).
+Pure numpy.
 
 The model (first order in the motion, the small motion of a 10 Hz step): a point ``P = (X, Y, Z)`` of the first
 frame, seen at normalised coordinates ``x = X / Z``, ``y = Y / Z``, is at ``R^T (P - t) ~ P - t + P x w`` in the
@@ -26,16 +24,9 @@ The first-order model shrinks or overshoots a step that turns by degrees (fr1's 
 step reweighted like the first-order solve and taken in the second camera (:func:`_refined_solution`). On a pair
 whose flow is exactly that of a rigid motion it recovers the motion to the solver's precision
 (``tests/test_motion_prior.py``).
-
-Mirroring a pair left-right (the flip augmentation) mirrors this problem exactly (the pixel grid, the border and
-the principal point ``cx -> W - 1 - cx`` with it), so the mirrored pair's prior is the prior with the pose's
-mirror signs; the prior of the pair played backwards is the one solved from the reverse flow and the second
-frame's depth.
 """
 
 from __future__ import annotations
-
-from collections.abc import Mapping
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -44,33 +35,8 @@ from paper_repro.data.flow import resize_flow
 from paper_repro.geometry import vector_to_pose
 
 POSE_SIZE = 6
-SOLVER_KEYS = ("border_px", "min_depth_m", "residual_floor_px", "reweights", "iterations")
-# A network saved before the exact model's refinement existed was solved without it.
-SOLVER_DEFAULTS = {"iterations": 0}
 BATCH_PAIRS = 64  # pairs solved together (memory: about 20 MB of rows at 64x96)
 MIN_DEPTH_IN_VIEW_M = 1e-6  # a point the motion would put behind the second camera is clamped here
-
-
-def solver_settings(model_cfg) -> dict:
-    """The solver's settings from a ``[model]`` config (``prior_*``): the keyword arguments of
-    :func:`motion_from_flow`."""
-    return {
-        "border_px": model_cfg.prior_border_px,
-        "min_depth_m": model_cfg.prior_min_depth_m,
-        "residual_floor_px": model_cfg.prior_residual_floor_px,
-        "reweights": model_cfg.prior_reweights,
-        "iterations": model_cfg.prior_iterations,
-    }
-
-
-def check_solver_settings(settings: Mapping | None) -> dict:
-    """The settings as a dict with exactly :data:`SOLVER_KEYS` (those of :data:`SOLVER_DEFAULTS` may be missing),
-    or ValueError naming what is wrong."""
-    if settings is not None:
-        settings = {**SOLVER_DEFAULTS, **settings}
-    if settings is None or set(settings) != set(SOLVER_KEYS):
-        raise ValueError(f"the prior's solver settings need the keys {', '.join(SOLVER_KEYS)}. Received: {settings!r}")
-    return {k: settings[k] for k in SOLVER_KEYS}
 
 
 def _rows(x, y, inv_z, fx: float, fy: float):
@@ -185,7 +151,7 @@ def motions_from_flow(
 def pose_from_full_flow(flow: np.ndarray, depth_m: np.ndarray, camera: np.ndarray, **settings) -> np.ndarray:
     """The relative pose (4 x 4) of one pair from its full-frame flow ``(H0, W0, 2)``: the flow resized to
     ``depth_m``'s ``(H, W)`` (:func:`paper_repro.data.flow.resize_flow`) and solved there with ``camera`` (pixels of
-    that size), as the networks' prior is (the ``solve`` of :func:`paper_repro.data.flow.warp_refined_flow`)."""
+    that size), as the baseline solves each pair (the ``solve`` of :func:`paper_repro.data.flow.warp_refined_flow`)."""
     small = resize_flow(flow, *depth_m.shape)
     return vector_to_pose(motion_from_flow(small, depth_m, camera, **settings)[None], "rotvec")[0]
 

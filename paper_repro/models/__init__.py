@@ -12,7 +12,6 @@ from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 from paper_repro.models.odometry import (
     ENCODER_NAMES,
     FEATURE_REDUCTIONS,
-    RGB_INPUTS,
     OdometryModel,
     build_model,
     imu_samples_per_step,
@@ -28,7 +27,6 @@ __all__ = [
     "INFERENCE_DTYPES",
     "INFERENCE_POLICIES",
     "FEATURE_REDUCTIONS",
-    "RGB_INPUTS",
     "MODALITIES",
     "MODALITY_INPUTS",
     "ChannelNormalization",

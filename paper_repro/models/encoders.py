@@ -84,7 +84,6 @@ class ConvEncoder(PaperModel):
             so that every feature size is exact (the paper: 640x448, "dividable by 64").
         batch_norm: batch normalisation after each convolution (the convolutions then have no bias).
         input_channels: channels of the input; None: the class's (6 stacked RGB frames, 2 depth maps, 8 both).
-            The RGB branch on optical flow (``data.rgb_input = "flow"``) takes 2, and 4 with the depth maps.
         dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
             "mixed_float16"; None: Keras' global policy), given to every layer.
 

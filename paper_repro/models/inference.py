@@ -10,15 +10,14 @@ What is computed is the Keras model's function at inference (dropout off), layer
 
 - convolutions with batch normalisation folded into their kernel and bias (float32 arithmetic, then cast), so
   one convolution and one bias add per layer; "same" padding; ReLU after every layer but the last;
-- the feature reduction (flatten or average pooling), the IMU encoder's LSTM, the concatenation (with
-  ``model.motion_prior``, the prior input standardised between the image and IMU features);
+- the feature reduction (flatten or average pooling), the IMU encoder's LSTM, the concatenation;
 - the stacked pose LSTM. For a window of ``T`` pairs, the input projection of every layer is computed for the
   whole window as one matrix product, ``(B * T, F) @ (F, 4U)``, so each input weight is read once per window;
   then the small recurrent part ``h @ (U, 4U)`` step by step. (Keras' LSTM on a CPU multiplies the input by
   the kernel step by step, reading the 143,488 x 4,000 kernel of the paper's fused network ``T`` times.)
   The LSTM weights may be stored transposed, ``(4U, F)`` (``weight_layout``, :data:`WEIGHT_LAYOUTS`): the
   same products with oneDNN reading the weights in the other order.
-- the pose head and the de-standardisation, in float32 (with a motion prior, plus the prior).
+- the pose head and the de-standardisation, in float32.
 
 In ``bfloat16`` the matrix products and convolutions take bfloat16 operands (oneDNN accumulates in float32
 and rounds the result); the LSTM gates, the cell and hidden state, the LSTM biases, the pose head and the
@@ -51,9 +50,16 @@ import numpy as np
 import tensorflow as tf
 
 from paper_repro.errors import ModelError
-from paper_repro.modalities import PRIOR_INPUT
 from paper_repro.models.inference_weights import ConvWeights, LSTMWeights, WeightStore, float32_value
-from paper_repro.models.odometry import ENCODER_NAMES, POSE_SIZE, RGB_INPUT_CHANNELS, STATISTICS_NAMES, OdometryModel
+from paper_repro.models.odometry import (
+    DEPTH_CHANNELS,
+    ENCODER_NAMES,
+    IMU_CHANNELS,
+    POSE_SIZE,
+    RGB_CHANNELS,
+    STATISTICS_NAMES,
+    OdometryModel,
+)
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # How the LSTM weights are stored: "ab" (F, 4U) as Keras holds them, "ba" (4U, F) multiplied with transpose_b.
@@ -96,8 +102,6 @@ class InferenceNetwork:
         self.jit_compile = bool(jit_compile)
         self.modality = model.modality
         self.input_names = tuple(model.input_names)
-        self.motion_prior, self.prior_solver = model.motion_prior, model.prior_solver  # the prior solved as trained
-        self.prior_gyro_gate_deg = model.prior_gyro_gate_deg
         self.image_height, self.image_width = model.image_height, model.image_width
         self.imu_samples = model.imu_samples
         self.feature_reduction = model.feature_reduction
@@ -106,8 +110,7 @@ class InferenceNetwork:
         self._variables = weights.variables  # the store appends to this list
 
         self._rgb_mean = None
-        self.rgb_input = model.rgb_input
-        if "rgb" in self.input_names and self.rgb_input == "frames":
+        if "rgb" in self.input_names:
             self._rgb_mean = weights.keep(float32_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
         self._convs: dict[str, list[ConvWeights]] = {}  # per encoder: "rgb", "depth", or "rgbd" (early fusion)
         images: list[str] = [key for key in ("rgb", "depth") if key in self.input_names]
@@ -129,13 +132,6 @@ class InferenceNetwork:
             weights.lstm(model.get_layer(f"pose_lstm_{i + 1}"), f"pose_lstm_{i + 1}")
             for i in range(model.pose_lstm_layers)
         ]
-        # model.motion_prior: the prior's motion (an input, solved outside the network as for the Keras model) is
-        # standardised into a pose-LSTM feature after the image features and added to the de-standardised head.
-        self._prior_mean = self._prior_std = None
-        if PRIOR_INPUT in self.input_names:
-            stats = model.get_layer(STATISTICS_NAMES["prior"])
-            self._prior_mean = weights.keep(float32_value(stats.mean), "prior_mean")
-            self._prior_std = weights.keep(float32_value(stats.std), "prior_std")
         head = model.get_layer("pose_head")
         self._head_kernel = weights.keep(float32_value(head.kernel), "pose_head_kernel")
         self._head_bias = weights.keep(float32_value(head.bias), "pose_head_bias")
@@ -194,8 +190,6 @@ class InferenceNetwork:
         for key in self._convs:
             h, w, c = self._map_size(key)
             sizes[key] = h * w * c if self.feature_reduction == "flatten" else c
-        if self._prior_mean is not None:
-            sizes[PRIOR_INPUT] = POSE_SIZE
         if self._imu_lstm:
             sizes["imu"] = self._imu_lstm[-1].units
         return sizes
@@ -220,10 +214,8 @@ class InferenceNetwork:
 
     def _input_shape(self, key: str) -> tuple[int, ...]:
         if key == "imu":
-            return (self.imu_samples, 6)
-        if key == PRIOR_INPUT:
-            return (POSE_SIZE,)
-        return (self.image_height, self.image_width, RGB_INPUT_CHANNELS[self.rgb_input] if key == "rgb" else 2)
+            return (self.imu_samples, IMU_CHANNELS)
+        return (self.image_height, self.image_width, RGB_CHANNELS if key == "rgb" else DEPTH_CHANNELS)
 
     def _features(self, inputs: Mapping[str, tf.Tensor]) -> tf.Tensor:
         """``(N, ...)`` per-pair inputs -> ``(N, F)`` features in the compute dtype (the pose LSTM's input)."""
@@ -234,7 +226,7 @@ class InferenceNetwork:
             if key not in self.input_names:
                 continue
             x = inputs[key]
-            if key == "rgb" and self._rgb_mean is not None:
+            if key == "rgb":
                 x = x - tf.tile(self._rgb_mean, (2,))
             frames[key] = x
         if self._early_depth_scale is not None:
@@ -251,8 +243,6 @@ class InferenceNetwork:
             else:
                 x = tf.cast(tf.reduce_mean(tf.cast(x, tf.float32), axis=(1, 2)), cdt)
             parts.append(x)
-        if self._prior_mean is not None:
-            parts.append(tf.cast((inputs[PRIOR_INPUT] - self._prior_mean) / self._prior_std, cdt))
         if self._imu_lstm:
             x = tf.cast((inputs["imu"] - self._imu_mean) / self._imu_std, cdt)
             n = tf.shape(x)[0]
@@ -288,12 +278,11 @@ class InferenceNetwork:
         batch, steps = tf.shape(first)[0], first.shape[1]
         folded = {k: tf.reshape(inputs[k], (-1, *self._input_shape(k))) for k in self.input_names}
         x = self._features(folded)
-        prior = inputs[PRIOR_INPUT] if self._prior_mean is not None else None
-        return self._poses(tf.reshape(x, (batch, steps, x.shape[-1])), prior, state)
+        return self._poses(tf.reshape(x, (batch, steps, x.shape[-1])), state)
 
-    def _poses(self, x: tf.Tensor, prior: tf.Tensor | None, state: tuple[tf.Tensor, ...]):
-        """Features ``(B, T, F)`` (compute dtype), the prior's motion ``(B, T, 6)`` (or ``None``) and the pose LSTM
-        state -> poses ``(B, T, 6)`` and the new state: the stacked pose LSTM and the head."""
+    def _poses(self, x: tf.Tensor, state: tuple[tf.Tensor, ...]):
+        """Features ``(B, T, F)`` (compute dtype) and the pose LSTM state -> poses ``(B, T, 6)`` and the new state:
+        the stacked pose LSTM and the head."""
         batch, steps = tf.shape(x)[0], x.shape[1]
         new_state = []
         for i, lstm in enumerate(self._pose_lstm):
@@ -301,20 +290,16 @@ class InferenceNetwork:
             new_state += [h, c]
         hidden = tf.reshape(tf.cast(x, tf.float32), (-1, self._pose_lstm[-1].units))
         pose = (tf.matmul(hidden, self._head_kernel) + self._head_bias) * self._pose_std + self._pose_mean
-        if prior is not None:
-            pose = pose + tf.reshape(prior, (-1, POSE_SIZE))
-        return tf.reshape(pose, (batch, steps, 6)), tuple(new_state)
+        return tf.reshape(pose, (batch, steps, POSE_SIZE)), tuple(new_state)
 
     def _pending(self, pair: Mapping[str, tf.Tensor]) -> tuple[tf.Tensor, ...]:
-        """One frame pair ``{name: (B, ...)}`` -> what its pose LSTM step needs: its features ``(B, F)`` (compute
-        dtype) and, with a motion prior, the prior's motion ``(B, 6)``."""
-        features = self._features(pair)
-        return (features, pair[PRIOR_INPUT]) if self._prior_mean is not None else (features,)
+        """One frame pair ``{name: (B, ...)}`` -> what its pose LSTM step needs: ``(features,)``, ``(B, F)`` in the
+        compute dtype."""
+        return (self._features(pair),)
 
     def _pending_pose(self, pending: tuple[tf.Tensor, ...], state: tuple[tf.Tensor, ...]):
         """:meth:`_pending`'s output and the state -> the pair's pose ``(B, 6)`` and the new state."""
-        prior = pending[1][:, None] if len(pending) > 1 else None
-        poses, new_state = self._poses(pending[0][:, None], prior, state)
+        poses, new_state = self._poses(pending[0][:, None], state)
         return poses[:, 0], new_state
 
     # ----------------------------------------------------------------------------------------------------
@@ -363,8 +348,7 @@ class InferenceNetwork:
         return self._traced("pipelined", batch, pipelined, ("pair", "pending", "state"))
 
     def pending_function(self, batch: int = 1):
-        """The traced first half of a step: ``{name: (batch, ...)} -> pending`` (the pair's features and, with a
-        motion prior, its prior's motion)."""
+        """The traced first half of a step: ``{name: (batch, ...)} -> pending`` (the pair's features)."""
         return self._traced("pending", batch, self._pending, ("pair",))
 
     def pending_pose_function(self, batch: int = 1):
@@ -385,10 +369,7 @@ class InferenceNetwork:
         return self._step_fns[kind, batch]
 
     def _pending_spec(self, batch: int) -> tuple[tf.TensorSpec, ...]:
-        features = tf.TensorSpec((batch, self._pose_lstm[0].inputs), self.compute_dtype)
-        if self._prior_mean is None:
-            return (features,)
-        return (features, tf.TensorSpec((batch, POSE_SIZE), tf.float32))
+        return (tf.TensorSpec((batch, self._pose_lstm[0].inputs), self.compute_dtype),)
 
     def _as_inputs(self, inputs: Mapping[str, Any]) -> dict[str, tf.Tensor]:
         missing = [k for k in self.input_names if k not in inputs]

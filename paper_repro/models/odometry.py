@@ -33,25 +33,17 @@ from typing import Any
 import keras
 import numpy as np
 
-from paper_repro.data.prior import check_solver_settings, solver_settings
 from paper_repro.errors import ModelError
 from paper_repro.imu.windows import imu_samples_per_step
-from paper_repro.modalities import (
-    MODALITIES,
-    MODALITY_INPUTS,
-    MOTION_PRIORS,
-    PRIOR_INPUT,
-    gate_applies,
-    network_inputs,
-)
+from paper_repro.modalities import MODALITIES, MODALITY_INPUTS, network_inputs
 from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBDEncoder, RGBEncoder, conv_layer_specs
 from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 
 FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
 RGBD_FUSIONS: tuple[str, ...] = ("late", "early")
-RGB_INPUT_CHANNELS = {"frames": 6, "flow": 2}  # data.rgb_input: two RGB frames stacked; the flow (u, v) between them
-RGB_INPUTS: tuple[str, ...] = tuple(RGB_INPUT_CHANNELS)
+RGB_CHANNELS = 6  # two RGB frames stacked
+DEPTH_CHANNELS = 2  # two depth maps stacked
 POSE_SIZE = 6  # [tx ty tz r1 r2 r3]
 IMU_CHANNELS = 6  # [ax ay az gx gy gz]
 
@@ -66,7 +58,14 @@ STATISTICS_NAMES: dict[str, str] = {
     "rgb": "rgb_normalization",
     "imu": "imu_normalization",
     "pose": "pose",
-    "prior": "prior_normalization",  # model.motion_prior: the prior's motion standardised as a pose-LSTM feature
+}
+# Arguments of networks saved before issue 41 removed their variants, with the one value each may still hold (the
+# paper's network): such a saved network loads as it is (OdometryModel.from_config).
+REMOVED_ARGUMENTS: dict[str, Any] = {
+    "rgb_input": "frames",
+    "motion_prior": "none",
+    "prior_solver": None,
+    "prior_gyro_gate_deg": 0.0,
 }
 
 __all__ = [
@@ -106,19 +105,6 @@ class OdometryModel(PaperModel):
             their conv6 features concatenated) or "early" (a deviation: one :class:`RGBDEncoder` over the RGB
             frames and the depth maps stacked on channels, with ``rgb_layers``).
         early_depth_scale: "early" only: depth enters beside the mean-subtracted RGB levels as metres x this.
-        motion_prior: "none" (the paper) or "flow_depth" (a deviation, ``model.motion_prior``; rgbd and fused on
-            flow only): an extra input ``"prior"`` (``(batch, T, 6)``), each pair's least-squares motion from its
-            flow and depth (:mod:`paper_repro.data.prior`), enters the pose LSTM as a standardised feature (after
-            the RGB and depth features, before the IMU's) and is added to the head's output: the network predicts
-            a correction to it. The head starts at zero, so an untrained network outputs the prior.
-        prior_solver: the least-squares settings the prior is solved with (:data:`paper_repro.data.prior.SOLVER_KEYS`),
-            kept in the config so that prediction solves it as training did; needed with a prior.
-        prior_gyro_gate_deg: with a prior and the IMU (fused; ``model.prior_gyro_gate_deg``, a deviation): the gyro
-            gate the prior goes through before it enters (:mod:`paper_repro.data.gyro_gate`), kept in the config so
-            that prediction gates as training did. It acts on the input data, not in the graph; 0: none.
-        rgb_input: what the ``"rgb"`` input holds: "frames" (the paper: two frames, 0..255, mean-subtracted in the
-            model) or "flow" (a deviation, ``data.rgb_input``: the optical flow between them, ``(..., 2)`` pixels,
-            fed as it is).
         dtype: Keras' standard argument, a policy name or ``DTypePolicy`` ("float32", "mixed_bfloat16" or
             "mixed_float16"; None: Keras' global policy) for every layer; the input statistics and the pose head
             stay float32.
@@ -142,43 +128,11 @@ class OdometryModel(PaperModel):
         imu_samples: int,
         rgbd_fusion: str = "late",
         early_depth_scale: float = 1.0,
-        rgb_input: str = "frames",
-        motion_prior: str = "none",
-        prior_solver: Mapping[str, Any] | None = None,
-        prior_gyro_gate_deg: float = 0.0,
         dtype: str | keras.DTypePolicy | None = None,
         name: str | None = None,
         **kwargs,
     ):
         _check_modality(modality)
-        if motion_prior not in MOTION_PRIORS:
-            raise ModelError(
-                f"motion_prior must be one of {', '.join(MOTION_PRIORS)}. Received: motion_prior={motion_prior!r}"
-            )
-        if motion_prior != "none":
-            if not {"rgb", "depth"} <= set(MODALITY_INPUTS[modality]) or rgb_input != "flow":
-                raise ModelError(
-                    f"motion_prior={motion_prior!r} solves the motion from the flow and the depth; it needs a modality "
-                    f"with both (rgbd, fused) and rgb_input='flow'. Received: modality={modality!r}, "
-                    f"rgb_input={rgb_input!r}"
-                )
-            try:
-                prior_solver = check_solver_settings(prior_solver)
-            except ValueError as error:
-                raise ModelError(f"motion_prior={motion_prior!r}: {error}") from None
-        else:
-            prior_solver = None
-        prior_gyro_gate_deg = float(prior_gyro_gate_deg)
-        if not (np.isfinite(prior_gyro_gate_deg) and prior_gyro_gate_deg >= 0):
-            raise ModelError(f"prior_gyro_gate_deg must be >= 0. Received: prior_gyro_gate_deg={prior_gyro_gate_deg!r}")
-        if prior_gyro_gate_deg > 0 and not gate_applies(modality, motion_prior):
-            raise ModelError(
-                "prior_gyro_gate_deg checks the motion prior against the gyro; it needs a prior and the IMU "
-                f"(fused). Received: modality={modality!r}, motion_prior={motion_prior!r}, "
-                f"prior_gyro_gate_deg={prior_gyro_gate_deg!r}"
-            )
-        if rgb_input not in RGB_INPUTS:
-            raise ModelError(f"rgb_input must be one of {', '.join(RGB_INPUTS)}. Received: rgb_input={rgb_input!r}")
         if rgbd_fusion not in RGBD_FUSIONS:
             raise ModelError(
                 f"rgbd_fusion must be one of {', '.join(RGBD_FUSIONS)}. Received: rgbd_fusion={rgbd_fusion!r}"
@@ -209,13 +163,13 @@ class OdometryModel(PaperModel):
 
         inputs: dict[str, keras.KerasTensor] = {}
         frames: dict[str, keras.KerasTensor] = {}  # each image input, prepared for its CNN
-        channels_of = {"rgb": RGB_INPUT_CHANNELS[rgb_input], "depth": 2}
+        channels_of = {"rgb": RGB_CHANNELS, "depth": DEPTH_CHANNELS}
         for key, channels in channels_of.items():
             if key not in used:
                 continue
             x = inputs[key] = keras.Input(shape=(None, image_height, image_width, channels), name=key)
-            # the paper: "subtracting the mean RGB values of the training set" (flow is fed as it is)
-            if key == "rgb" and rgb_input == "frames":
+            # the paper: "subtracting the mean RGB values of the training set"
+            if key == "rgb":
                 x = ChannelNormalization(3, groups=2, standardize=False, name=STATISTICS_NAMES["rgb"])(x)
             frames[key] = x
         early = rgbd_fusion == "early" and len(frames) == 2
@@ -242,10 +196,6 @@ class OdometryModel(PaperModel):
                 y = keras.layers.GlobalAveragePooling2D(name=f"{key}_avgpool", dtype=dtype_policy)(y)
             reference = inputs["rgb" if key == "rgbd" else key]  # for the batch and time sizes
             features.append(UnfoldTime(name=f"{key}_unfold_time")([y, reference]))
-        prior = None
-        if prior_solver is not None:
-            prior = inputs[PRIOR_INPUT] = keras.Input(shape=(None, POSE_SIZE), name=PRIOR_INPUT)
-            features.append(ChannelNormalization(POSE_SIZE, name=STATISTICS_NAMES["prior"])(prior))
         if "imu" in used:
             x = inputs["imu"] = keras.Input(shape=(None, imu_samples, IMU_CHANNELS), name="imu")
             x = ChannelNormalization(IMU_CHANNELS, name=STATISTICS_NAMES["imu"])(x)
@@ -272,13 +222,8 @@ class OdometryModel(PaperModel):
         # the motion standardised by the training set's per-component mean and std, and the last layer
         # ("pose") maps it back to metres and radians: translations of 1-3 cm per 10 Hz step and rotations of
         # a few hundredths of a radian then start at the right scale instead of a random one.
-        # With a motion prior the head predicts the standardised correction to it and starts at zero.
-        start = "zeros" if prior is not None else None
-        head_init = {"kernel_initializer": start, "bias_initializer": start} if start else {}
-        x = keras.layers.Dense(POSE_SIZE, name="pose_head", dtype="float32", **head_init)(x)
+        x = keras.layers.Dense(POSE_SIZE, name="pose_head", dtype="float32")(x)
         pose = ChannelNormalization(POSE_SIZE, inverse=True, name=STATISTICS_NAMES["pose"])(x)
-        if prior is not None:
-            pose = keras.layers.Add(name="pose_with_prior", dtype="float32")([prior, pose])
         super().__init__(inputs=inputs, outputs=pose, name=name, **kwargs)
         # Functional.__init__ ignores dtype=; the model's own policy is what makes compile() wrap the optimizer
         # in a LossScaleOptimizer under mixed_float16.
@@ -299,16 +244,26 @@ class OdometryModel(PaperModel):
         self.imu_samples = imu_samples
         self.rgbd_fusion = rgbd_fusion
         self.early_depth_scale = float(early_depth_scale)
-        self.rgb_input = rgb_input
-        self.motion_prior = motion_prior
-        self.prior_solver = prior_solver
-        self.prior_gyro_gate_deg = prior_gyro_gate_deg
 
     @property
     def input_names(self) -> tuple[str, ...]:
-        """The keys of the input dict this model reads, e.g. ``("rgb", "depth", "imu")`` for ``fused`` (and
-        ``"prior"`` last with a motion prior)."""
-        return network_inputs(self.modality, self.motion_prior)
+        """The keys of the input dict this model reads, e.g. ``("rgb", "depth", "imu")`` for ``fused``."""
+        return network_inputs(self.modality)
+
+    @classmethod
+    def from_config(cls, config: dict):
+        """The network of ``config``; one saved before issue 41 may still name a removed variant's argument
+        (:data:`REMOVED_ARGUMENTS`), at the value that left it off (any other is refused: that network is gone)."""
+        config = dict(config)
+        for key, neutral in REMOVED_ARGUMENTS.items():
+            value = config.pop(key, neutral)
+            if value != neutral:
+                raise ModelError(
+                    f"{config.get('name', 'this network')} was saved with {key}={value!r}, a network variant removed "
+                    f"in issue 41 (the learned networks read no classical input; the variant is in git history). "
+                    f"Received: {key}={value!r}; expected {neutral!r} or none"
+                )
+        return super().from_config(config)
 
     def get_config(self) -> dict:
         config = super().get_config()
@@ -329,10 +284,6 @@ class OdometryModel(PaperModel):
                 "imu_samples": self.imu_samples,
                 "rgbd_fusion": self.rgbd_fusion,
                 "early_depth_scale": self.early_depth_scale,
-                "rgb_input": self.rgb_input,
-                "motion_prior": self.motion_prior,
-                "prior_solver": None if self.prior_solver is None else dict(self.prior_solver),
-                "prior_gyro_gate_deg": self.prior_gyro_gate_deg,
                 "dtype": resolve_dtype(self.dtype_policy),
             }
         )
@@ -358,15 +309,12 @@ def build_model(
     image_width: int,
     imu_samples: int,
     modality: str,
-    rgb_input: str = "frames",
 ) -> keras.Model:
     """The :class:`OdometryModel` of ``modality`` from the ``[model]`` config section.
 
-    ``model_cfg`` is a :class:`paper_repro.config.ModelConfig`; the image size and ``rgb_input`` come from
-    ``[data]`` and ``imu_samples`` from :func:`imu_samples_per_step`. ``model.motion_prior`` applies to the
-    networks that read flow and depth (:func:`prior_applies`); the others are built without it. Raises
-    :class:`ModelError` with a "Received: ..."
-    message on an unknown modality or an inconsistent config.
+    ``model_cfg`` is a :class:`paper_repro.config.ModelConfig`; the image size comes from ``[data]`` and
+    ``imu_samples`` from :func:`imu_samples_per_step`. Raises :class:`ModelError` with a "Received: ..." message on
+    an unknown modality or an inconsistent config.
     """
     _check_modality(modality)
     return OdometryModel(
@@ -385,17 +333,8 @@ def build_model(
         imu_samples=imu_samples,
         rgbd_fusion=model_cfg.rgbd_fusion,
         early_depth_scale=model_cfg.early_depth_scale,
-        rgb_input=rgb_input,
-        motion_prior=model_cfg.motion_prior if prior_applies(model_cfg.motion_prior, modality) else "none",
-        prior_solver=solver_settings(model_cfg),
-        prior_gyro_gate_deg=model_cfg.prior_gyro_gate_deg if gate_applies(modality, model_cfg.motion_prior) else 0.0,
         dtype=model_cfg.dtype_policy,
     )
-
-
-def prior_applies(motion_prior: str, modality: str) -> bool:
-    """Whether ``model.motion_prior`` builds ``modality``'s network with a prior (rgbd and fused: flow and depth)."""
-    return PRIOR_INPUT in network_inputs(modality, motion_prior)
 
 
 def _statistic(value: Any, name: str, shape: tuple[int, ...], positive: bool = False) -> np.ndarray:
@@ -430,9 +369,7 @@ def set_input_statistics(
         imu_mean, imu_std: ``(6,)`` per-channel mean and standard deviation (> 0) of the training IMU samples,
             ``[ax ay az gx gy gz]`` in m/s^2 and rad/s.
         pose_mean, pose_std: ``(6,)`` per-component mean and standard deviation (> 0) of the training targets,
-            ``[t (m), rotation (rad)]``; the head's output is de-standardised with them. With a motion prior the
-            prior's motion is standardised with them as a pose-LSTM feature, and the head's correction is
-            de-standardised with the std and mean zero.
+            ``[t (m), rotation (rad)]``; the head's output is de-standardised with them.
 
     A statistic the model has no input for (``rgb_mean`` on the depth model) is ignored, so one call can
     serve every modality. Returns the weight paths set.
@@ -444,16 +381,10 @@ def set_input_statistics(
         updates.append(("imu", "mean", _statistic(imu_mean, "imu_mean", (IMU_CHANNELS,))))
     if imu_std is not None:
         updates.append(("imu", "std", _statistic(imu_std, "imu_std", (IMU_CHANNELS,), positive=True)))
-    has_prior = _layer_or_none(model, STATISTICS_NAMES["prior"]) is not None
     if pose_mean is not None:
-        mean = _statistic(pose_mean, "pose_mean", (POSE_SIZE,))
-        # With a motion prior the head's output is a correction to it: standardised by the motion's std, mean zero.
-        updates.append(("pose", "mean", np.zeros_like(mean) if has_prior else mean))
-        updates.append(("prior", "mean", mean))
+        updates.append(("pose", "mean", _statistic(pose_mean, "pose_mean", (POSE_SIZE,))))
     if pose_std is not None:
-        std = _statistic(pose_std, "pose_std", (POSE_SIZE,), positive=True)
-        updates.append(("pose", "std", std))
-        updates.append(("prior", "std", std))
+        updates.append(("pose", "std", _statistic(pose_std, "pose_std", (POSE_SIZE,), positive=True)))
     done = []
     for key, attr, value in updates:
         layer = _layer_or_none(model, STATISTICS_NAMES[key])
@@ -521,11 +452,6 @@ def initialize_from_pretrained(model: keras.Model, sources: Mapping[str, keras.M
             raise ModelError(
                 f"the pretrained model given for {key!r} ({source.name}) has no layer {ENCODER_NAMES[key]!r}"
             )
-        if key in ("rgb", "rgbd") and source.rgb_input != model.rgb_input:
-            raise ModelError(
-                f"the pretrained model given for {key!r} ({source.name}) reads rgb_input={source.rgb_input!r}; "
-                f"{model.name} reads rgb_input={model.rgb_input!r}"
-            )
         copied += _copy_weights(model.get_layer(ENCODER_NAMES[key]), source_encoder, key)
         stats_key = "rgb" if key == "rgbd" else key  # the early RGB-D encoder reads the mean-subtracted RGB
         target_stats = _layer_or_none(model, STATISTICS_NAMES[stats_key]) if stats_key in STATISTICS_NAMES else None
@@ -556,17 +482,11 @@ def initialize_pose_from(model: keras.Model, source: keras.Model) -> tuple[str, 
             f"cannot start {model.name}'s pose LSTM from {source.name}: its inputs ({', '.join(source_inputs)}) "
             f"must be some of {model.name}'s ({', '.join(model_inputs)}), not all"
         )
-    if getattr(model, "motion_prior", "none") != getattr(source, "motion_prior", "none"):
-        raise ModelError(
-            f"cannot start {model.name}'s pose LSTM from {source.name}: motion_prior "
-            f"{getattr(model, 'motion_prior', 'none')!r} against {getattr(source, 'motion_prior', 'none')!r}"
-        )
     names = [layer.name for layer in model.layers if layer.name.startswith("pose_lstm_")]
     if names != [layer.name for layer in source.layers if layer.name.startswith("pose_lstm_")]:
         raise ModelError(f"cannot start {model.name}'s pose LSTM from {source.name}: the pose LSTM layers differ")
     copied: list[str] = []
-    extra = [STATISTICS_NAMES["prior"]] if _layer_or_none(model, STATISTICS_NAMES["prior"]) is not None else []
-    for name in names[1:] + ["pose_head", STATISTICS_NAMES["pose"], *extra]:
+    for name in names[1:] + ["pose_head", STATISTICS_NAMES["pose"]]:
         copied += _copy_weights(model.get_layer(name), source.get_layer(name), source.name)
     target, first = model.get_layer(names[0]), source.get_layer(names[0])
     (kernel, recurrent, _), (src_kernel, src_recurrent, src_bias) = target.get_weights(), first.get_weights()

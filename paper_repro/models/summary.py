@@ -18,7 +18,7 @@ import keras
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 from paper_repro.models.encoders import ConvEncoder, DepthEncoder, IMUEncoder, RGBEncoder
 from paper_repro.models.layers import ChannelNormalization
-from paper_repro.models.odometry import RGB_INPUT_CHANNELS, build_model, imu_samples_per_step
+from paper_repro.models.odometry import build_model, imu_samples_per_step
 
 BYTES_PER_WEIGHT = 4  # variables are float32 under every dtype policy (mixed policies compute in 16 bits)
 MIB = 2**20
@@ -152,7 +152,7 @@ def model_summary(config: Any, modalities: Sequence[str] = MODALITIES) -> dict:
             summary["encoders"][encoder.name] = {"input": [imu_samples, 6], "rows": imu_table(encoder)}
         else:
             cls, layers = (RGBEncoder, model_cfg.rgb_layers) if key == "rgb" else (DepthEncoder, model_cfg.depth_layers)
-            channels = RGB_INPUT_CHANNELS[data.rgb_input] if key == "rgb" else cls.input_channels
+            channels = cls.input_channels
             encoder = cls(layers, input_channels=channels, **common)
             summary["encoders"][encoder.name] = {
                 "input": [width, height, channels],
@@ -167,7 +167,6 @@ def model_summary(config: Any, modalities: Sequence[str] = MODALITIES) -> dict:
             image_width=width,
             imu_samples=imu_samples,
             modality=modality,
-            rgb_input=data.rgb_input,
         )
         summary["models"][modality] = parameter_counts(model)
         del model

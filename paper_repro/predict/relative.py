@@ -72,7 +72,7 @@ def predict_relative(
     for length, group in by_length.items():
         for b in range(0, len(group), batch_size):
             chunk = group[b : b + batch_size]
-            arrays = [source.window_arrays(samples_index, start, length, reverse_flow=False) for start, _ in chunk]
+            arrays = [source.window_arrays(samples_index, start, length) for start, _ in chunk]
             inputs = {k: np.stack([a[k] for a in arrays]).astype(np.float32) for k in source.inputs}
             pred = np.asarray(call(inputs, training=False), dtype=np.float64)
             for (start, new), p in zip(chunk, pred, strict=True):
@@ -129,7 +129,7 @@ def stream_relative(
     stream = StreamingOdometry(network, pipelined=pipelined)
     owed: deque[int | None] = deque()  # the pairs whose poses the stream still owes, in order (None: not kept)
     for start, length, new in samples.cover_windows(window, wanted):
-        arrays = source.window_arrays(samples_index, start, length, reverse_flow=False)
+        arrays = source.window_arrays(samples_index, start, length)
         stream.reset()
         for t in range(length):
             owed.append(start + t if t >= length - new else None)

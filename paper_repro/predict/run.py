@@ -52,9 +52,7 @@ def split_prediction(
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     folder = sequence_dir(cfg.data.root, sequence)
-    source = prediction_source(
-        cfg, folder, tuple(model.input_names), sequence, model.prior_solver, model.prior_gyro_gate_deg
-    )
+    source = prediction_source(cfg, folder, tuple(model.input_names), sequence)
     fallback, fallback_name = None, ""
     if pairs_without_imu(source).any():
         fallback = load_trained(cfg, split, "rgbd", seed)
@@ -202,11 +200,6 @@ def run_odometry(
                 f"{f}: built for {m.image_width}x{m.image_height} frames, but {config_file} preprocesses "
                 f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
             )
-        if m is not None and "rgb" in m.input_names and m.rgb_input != cfg.data.rgb_input:
-            raise PaperReproError(
-                f"{f}: its RGB branch reads rgb_input = {m.rgb_input!r}, but {config_file} sets data.rgb_input = "
-                f"{cfg.data.rgb_input!r}; use the config the model was trained with"
-            )
     if fallback is not None and fallback.modality != "rgbd":
         raise PaperReproError(
             f"{fallback_model_file}: a {fallback.modality} network; expected an rgbd network as the fallback"
@@ -223,15 +216,7 @@ def run_odometry(
     needs_frames = {"rgb", "depth"} & set(model.input_names)
     if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
         cache = data.frame_cache_of(samples, cfg)
-    source = data.WindowSource(
-        [samples],
-        [cache if needs_frames else None],
-        cfg.train.window,
-        model.input_names,
-        prior_solver=model.prior_solver,
-        prior_cache_dir=cfg.data.cache_dir,
-        prior_gyro_gate_deg=model.prior_gyro_gate_deg,
-    )
+    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     if fallback is not None and policy != fallback.dtype_policy.name:

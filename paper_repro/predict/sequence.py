@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,6 @@ import numpy as np
 from paper_repro import data
 from paper_repro.atomic import atomic_write_text
 from paper_repro.config import ExperimentConfig
-from paper_repro.data.prior import solver_settings
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import network_inputs
 from paper_repro.predict.relative import predict_relative, trajectory_from_relative
@@ -24,38 +22,15 @@ from paper_repro.user_files import coverage_path
 
 def sequence_source(cfg: ExperimentConfig, sequence: str, modality: str):
     """A one-sequence :class:`~paper_repro.data.WindowSource` over every 10 Hz frame, with the inputs of
-    ``modality``'s network under ``cfg.model.motion_prior`` (frames cached; the IMU bridged,
-    :func:`paper_repro.data.load_prediction_samples`)."""
-    inputs = network_inputs(modality, cfg.model.motion_prior)
-    return prediction_source(cfg, sequence_dir(cfg.data.root, sequence), inputs, sequence)
+    ``modality``'s network (frames cached; the IMU bridged, :func:`paper_repro.data.load_prediction_samples`)."""
+    return prediction_source(cfg, sequence_dir(cfg.data.root, sequence), network_inputs(modality), sequence)
 
 
-def prediction_source(
-    cfg: ExperimentConfig,
-    folder: Path,
-    inputs: tuple[str, ...],
-    name: str,
-    prior_solver: Mapping | None = None,
-    prior_gyro_gate_deg: float | None = None,
-):
-    """A one-sequence :class:`~paper_repro.data.WindowSource` over ``folder`` with ``inputs`` (a motion prior's,
-    ``"prior"``, solved with ``prior_solver`` and, with the IMU, gated by ``prior_gyro_gate_deg``: the network's
-    own, default ``cfg.model``'s)."""
-    if prior_solver is None:
-        prior_solver = solver_settings(cfg.model)
-    if prior_gyro_gate_deg is None:
-        prior_gyro_gate_deg = cfg.model.prior_gyro_gate_deg
+def prediction_source(cfg: ExperimentConfig, folder: Path, inputs: tuple[str, ...], name: str):
+    """A one-sequence :class:`~paper_repro.data.WindowSource` over ``folder`` with ``inputs``."""
     samples = data.load_prediction_samples(folder, cfg, name=name, with_imu="imu" in inputs)
     cache = data.frame_cache_of(samples, cfg) if {"rgb", "depth"} & set(inputs) else None
-    return data.WindowSource(
-        [samples],
-        [cache],
-        cfg.train.window,
-        tuple(inputs),
-        prior_solver=prior_solver,
-        prior_cache_dir=cfg.data.cache_dir,
-        prior_gyro_gate_deg=prior_gyro_gate_deg,
-    )
+    return data.WindowSource([samples], [cache], cfg.train.window, tuple(inputs))
 
 
 def pairs_without_imu(source) -> np.ndarray:
@@ -126,14 +101,7 @@ def predict_sequence(
         cache = source.caches[0]
         if cache is None:
             cache = data.frame_cache_of(samples, cfg)
-        fb_source = data.WindowSource(
-            [samples],
-            [cache],
-            cfg.train.window,
-            inputs,
-            prior_solver=fallback_model.prior_solver,
-            prior_cache_dir=cfg.data.cache_dir,
-        )
+        fb_source = data.WindowSource([samples], [cache], cfg.train.window, inputs)
         rel[missing] = predict_relative(fallback_model, fb_source, 0, cfg.train.window, cfg.predict.batch_size)[missing]
     traj = trajectory_from_relative(samples.frame_stamps_s, samples.pair_first, rel, cfg.train.rotation)
     stamps, first = samples.frame_stamps_s, samples.pair_first

@@ -22,7 +22,6 @@ from paper_repro import data, distribute, models
 from paper_repro.atomic import atomic_output_path, atomic_write_text, output_lock, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.data.pipeline import make_dataset
-from paper_repro.data.prior import solver_settings
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.keras_training import (
@@ -85,17 +84,8 @@ def _augments(aug) -> bool:
 
 
 def _window_source(cfg: ExperimentConfig, samples, caches, inputs: tuple[str, ...]) -> data.WindowSource:
-    """The training windows' source of ``samples``: the config's window, rotation, prior solver, cache and gate."""
-    return data.WindowSource(
-        samples,
-        caches,
-        cfg.train.window,
-        inputs,
-        cfg.train.rotation,
-        solver_settings(cfg.model),
-        cfg.data.cache_dir,
-        cfg.model.prior_gyro_gate_deg,
-    )
+    """The training windows' source of ``samples``: the config's window and rotation."""
+    return data.WindowSource(samples, caches, cfg.train.window, inputs, cfg.train.rotation)
 
 
 def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
@@ -108,7 +98,7 @@ def _validation_data(cfg: ExperimentConfig, split_cfg, inputs):
     samples = data.load_split_samples(cfg, split_cfg.validation)
     needs_images = "rgb" in inputs or "depth" in inputs
     caches: list[data.FrameCache | None] = (
-        [data.training_frame_cache(s, cfg, reverse=False) for s in samples] if needs_images else [None] * len(samples)
+        [data.training_frame_cache(s, cfg) for s in samples] if needs_images else [None] * len(samples)
     )
     windows = data.training_windows(samples, cfg.train.window, cfg.train.window)
     batch = min(cfg.train.batch_size, len(windows))
@@ -124,8 +114,7 @@ def validation_ate_m(cfg: ExperimentConfig, split_cfg, model) -> float:
     ates = []
     for sequence in split_cfg.validation:
         folder = sequence_dir(cfg.data.root, sequence)
-        prior_solver, gate_deg = getattr(model, "prior_solver", None), getattr(model, "prior_gyro_gate_deg", 0.0)
-        source = prediction_source(cfg, folder, tuple(model.input_names), sequence, prior_solver, gate_deg)
+        source = prediction_source(cfg, folder, tuple(model.input_names), sequence)
         trajectory = predict_sequence(cfg, model, source, None, "").trajectory
         ates.append(absolute_trajectory_error(read_groundtruth(folder / "groundtruth.txt"), trajectory).ate_rmse_m)
     return float(np.mean(ates))
@@ -239,11 +228,10 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     write_dir.mkdir(parents=True, exist_ok=True)
 
     epochs = cfg.train.modality_epochs.get(modality, cfg.train.epochs)
-    inputs = network_inputs(modality, cfg.model.motion_prior)
+    inputs = network_inputs(modality)
     samples = data.load_split_samples(cfg, split_cfg.train)
     needs_images = "rgb" in inputs or "depth" in inputs
-    reverse = cfg.train.augment.reverse_prob > 0  # only the time-reversal augmentation reads the reverse flow
-    image_caches = [data.training_frame_cache(s, cfg, reverse=reverse) for s in samples] if needs_images else []
+    image_caches = [data.training_frame_cache(s, cfg) for s in samples] if needs_images else []
     caches: list[data.FrameCache | None] = list(image_caches) if needs_images else [None] * len(samples)
     windows = data.training_windows(samples, cfg.train.window, window_stride(cfg, split))
     stats = data.input_statistics(samples, image_caches)
@@ -318,7 +306,6 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         augment=augment,
         keys=keys,
         frame_step=frame_step,
-        reverse_flow=reverse,
     )
     distribute.prepare_model_for_strategy(model, strategy, dataset)
     _logger.info(

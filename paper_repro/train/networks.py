@@ -47,7 +47,6 @@ def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy
         image_width=cfg.data.image_width,
         imu_samples=models.imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
         modality=modality,
-        rgb_input=cfg.data.rgb_input,
     )
 
 

@@ -10,7 +10,6 @@ from pathlib import Path
 
 from paper_repro.config import ExperimentConfig, config_to_dict, load_experiment
 from paper_repro.errors import PaperReproError
-from paper_repro.modalities import PRIOR_INPUT, gate_applies, network_inputs
 from paper_repro.train.networks import pretrained_sources
 
 # What a run folder holds (see the paper_repro.train docstring); train --force deletes only folders holding
@@ -41,35 +40,20 @@ def initial_epoch(backup: Path) -> int:
     return int(json.loads(meta.read_text())["epoch"])
 
 
-# Settings that only some networks read: the RGB input (data.rgb_input, data.flow_*) only those with an RGB
-# encoder, train.fused_init only the fused one. A depth run stays valid when the RGB input changes.
-RGB_MODALITIES = frozenset({"rgb", "rgbd", "fused"})
-RGB_INPUT_KEYS = (
-    "rgb_input",
-    "flow_preset",
-    "flow_finest_scale",
-    "flow_gradient_iterations",
-    "flow_refinement_iterations",
-)
-# model.motion_prior and its solver: only the networks it builds with a prior (rgbd, fused) read them.
-
-
 def scores_start(cfg: ExperimentConfig, modality: str) -> bool:
     """Whether ``train.checkpoint_start`` applies to ``modality``'s training: where the network starts from trained
-    networks or as a motion prior, not from random weights (which no epoch fails to beat)."""
+    networks, not from random weights (which no epoch fails to beat)."""
     if not cfg.train.checkpoint_start or cfg.train.checkpoint != "best_validation":
         return False
-    return bool(pretrained_sources(cfg, modality)) or PRIOR_INPUT in network_inputs(modality, cfg.model.motion_prior)
+    return bool(pretrained_sources(cfg, modality))
 
 
 def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = None) -> dict:
     """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences.
 
     With ``modality``, only what that network's training reads: its own epochs in place of ``epochs`` and
-    ``modality_epochs``, the RGB input only for a network with an RGB encoder, ``fused_init`` only for fused, the
-    motion prior's settings only for a network built with one (:func:`paper_repro.modalities.network_inputs`) and
-    its gyro gate only for one that reads the IMU too,
-    ``checkpoint_start`` only where it applies (:func:`scores_start`).
+    ``modality_epochs``, ``fused_init`` only for fused, ``checkpoint_start`` only where it applies
+    (:func:`scores_start`).
     """
     d = config_to_dict(cfg)
     train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
@@ -79,17 +63,9 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
         train_cfg["epochs"] = train_cfg.pop("modality_epochs").get(modality, train_cfg["epochs"])
         if modality != "fused":
             train_cfg.pop("fused_init")
-        if modality not in RGB_MODALITIES:
-            for key in RGB_INPUT_KEYS:
-                data_cfg.pop(key)
         if not scores_start(cfg, modality):
             train_cfg.pop("checkpoint_start", None)
     model_cfg = dict(d["model"])
-    if modality is not None and PRIOR_INPUT not in network_inputs(modality, cfg.model.motion_prior):
-        for key in [k for k in model_cfg if k == "motion_prior" or k.startswith("prior_")]:  # the prior's settings
-            model_cfg.pop(key)
-    if modality is not None and not gate_applies(modality, cfg.model.motion_prior):
-        model_cfg.pop("prior_gyro_gate_deg", None)  # the gyro gate acts only on the fused network
     settings = {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
     if modality is None or modality in cfg.train.pretrained_encoders:  # the encoder starts from [pretrain]'s weights
         settings["pretrain"] = d.get("pretrain", {})
