@@ -1,4 +1,5 @@
-"""SE(3) geometry: poses, relative motion, the 6-vector pose target, integration, interpolation.
+"""SE(3) geometry: poses, relative motion, the 6-vector pose target, integration, interpolation, and the pixel
+motion a rigid motion gives a depth map (:func:`rigid_flow`).
 
 Poses are (N, 4, 4) float64 homogeneous camera-to-world transforms ``T_wc`` (the TUM convention:
 ``p_world = T_wc @ p_camera``), translations in metres. Rotations go through
@@ -147,3 +148,25 @@ def random_poses(rng: np.random.Generator, n: int, translation_scale_m: float = 
     out[:, :3, :3] = Rotation.random(n, rng=rng).as_matrix() if n else np.zeros((0, 3, 3))
     out[:, :3, 3] = rng.normal(scale=translation_scale_m, size=(n, 3))
     return out
+
+
+def rigid_flow(depth_m: np.ndarray, relative: np.ndarray, camera) -> np.ndarray:
+    """(H, W, 2) float32: the pixel motion of each point with depth under the relative pose ``relative`` (4 x 4,
+    the second camera in the first's frame: the point ``P`` is at ``R^T (P - t)`` there), for a pinhole ``camera``
+    with ``fx, fy, cx, cy`` in pixels of ``depth_m``'s size; zero where there is no depth. In float32, component by
+    component (a few ms for 640x480)."""
+    h, w = depth_m.shape
+    z = np.asarray(depth_m, np.float32)
+    u = np.arange(w, dtype=np.float32)[None, :]
+    v = np.arange(h, dtype=np.float32)[:, None]
+    x, y = (u - np.float32(camera.cx)) / np.float32(camera.fx), (v - np.float32(camera.cy)) / np.float32(camera.fy)
+    r, t = np.asarray(relative[:3, :3], np.float32), np.asarray(relative[:3, 3], np.float32)
+    px, py, pz = x * z - t[0], y * z - t[1], z - t[2]
+    mx = r[0, 0] * px + r[1, 0] * py + r[2, 0] * pz  # R^T (P - t)
+    my = r[0, 1] * px + r[1, 1] * py + r[2, 1] * pz
+    mz = np.maximum(r[0, 2] * px + r[1, 2] * py + r[2, 2] * pz, np.float32(1e-6))
+    du = np.float32(camera.fx) * mx / mz + np.float32(camera.cx) - u
+    dv = np.float32(camera.fy) * my / mz + np.float32(camera.cy) - v
+    flow = np.stack([du, dv], axis=-1)
+    flow[z <= 0] = 0.0
+    return flow

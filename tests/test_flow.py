@@ -1,4 +1,4 @@
-"""DIS optical flow (paper_repro.data.flow.FlowComputer, the flow-depth baselines' flow), on real TUM frames
+"""DIS optical flow (paper_repro.baselines.flow.FlowComputer, the flow-depth baselines' flow), on real TUM frames
 (fr1/desk's first nine).
 
 Expected values come from OpenCV directly (a known shift of a real frame, DIS on the raw PNGs), not from the kit.
@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from paper_repro.data.flow import FlowComputer
+from paper_repro.baselines.flow import FlowComputer
 
 H, W = 64, 96  # the flow-depth baselines' solve size in the profiles
 

@@ -1,4 +1,5 @@
-"""The gyro gate of the flow-depth baseline flow_depth_gyro (paper_repro.data.gyro_gate, baseline.gyro_gate_deg)."""
+"""The gyro gate of the flow-depth baseline flow_depth_gyro (paper_repro.baselines.gyro_gate,
+baseline.gyro_gate_deg)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from paper_repro.data.gyro_gate import gate_priors, gyro_disagreement_deg, gyro_rotvecs, sequence_gate
+from paper_repro.baselines.gyro_gate import gate_priors, gyro_disagreement_deg, gyro_rotvecs, sequence_gate
 
 
 def _motion(n: int, rng) -> np.ndarray:

@@ -26,11 +26,11 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.atomic import atomic_output_path
+from paper_repro.baselines.flow import FlowComputer, resize_flow, warp_refined_flow
+from paper_repro.baselines.gyro_gate import sequence_gate
+from paper_repro.baselines.least_squares import motions_from_flow, pose_from_full_flow
 from paper_repro.config import ExperimentConfig
-from paper_repro.data.flow import FlowComputer, resize_flow, warp_refined_flow
 from paper_repro.data.frame_cache import computed_runs, frames_key
-from paper_repro.data.gyro_gate import sequence_gate
-from paper_repro.data.prior import motions_from_flow, pose_from_full_flow
 from paper_repro.data.samples import SequenceFrames
 from paper_repro.methods import BASELINE_TITLES
 from paper_repro.tum.files import DEPTH_UNITS_PER_M, Trajectory

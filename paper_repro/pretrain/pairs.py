@@ -1,7 +1,7 @@
 """Frame pairs with exact optical flow for pretraining the encoders (pure numpy; no files, no TensorFlow).
 
 The renderer knows every frame's depth and pose, so the flow between two frames of a training sequence is
-exact where the first frame has depth: :func:`paper_repro.data.flow.rigid_flow` of the first frame's depth under
+exact where the first frame has depth: :func:`paper_repro.geometry.rigid_flow` of the first frame's depth under
 the motion between the two ground-truth poses. FlowNetS learns flow from two stacked frames (FlyingChairs);
 DeepVO starts its CNN from FlowNetS. Here the same Table I encoder learns the flow of pairs ``k`` frames apart
 (``frame_steps``) at the networks' input size, with a FlowNetS-style decoder (:mod:`paper_repro.pretrain.flow_net`).
@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from paper_repro import geometry
-from paper_repro.data.flow import rigid_flow
+from paper_repro.geometry import rigid_flow
 
 
 @dataclasses.dataclass(frozen=True)

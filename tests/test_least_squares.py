@@ -1,5 +1,5 @@
-"""The least-squares motion of a frame pair from its flow and depth (paper_repro.data.prior), the solver of the
-classical flow-depth baselines, and the warp passes that refine its flow (paper_repro.data.flow).
+"""The least-squares motion of a frame pair from its flow and depth (paper_repro.baselines.least_squares), the
+solver of the classical flow-depth baselines, and the warp passes that refine its flow (paper_repro.baselines.flow).
 
 The solver is checked against the exact flow of known motions (computed here with scipy, not the kit); the
 baselines that chain it are in tests/test_baselines.py and tests/test_honest_columns.py.
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from paper_repro.data.prior import motion_from_flow, motions_from_flow
+from paper_repro.baselines.least_squares import motion_from_flow, motions_from_flow
 
 SOLVER = {"min_depth_m": 0.1, "border_px": 3, "reweights": 3, "residual_floor_px": 0.3}
 (H, W), (FX, FY, CX, CY) = (64, 96), (79.0, 70.0, 46.0, 33.5)
@@ -100,7 +100,8 @@ def test_warp_passes_remove_the_flows_shortfall_on_a_known_motion(rng):
     """A textured plane 2 m away, the camera moved 1.6 cm sideways: every pixel moves by the same known amount. A
     flow that falls 10 % short of it (the bias DIS has, exaggerated) is refined by one warp pass to the true motion
     to a fraction of that shortfall: the residual it measures is small, so the same shortfall of it is small."""
-    from paper_repro.data.flow import rigid_flow, warp_refined_flow
+    from paper_repro.baselines.flow import warp_refined_flow
+    from paper_repro.geometry import rigid_flow
     from paper_repro.tum.sequences import CAMERAS
 
     camera = CAMERAS["fr1"]

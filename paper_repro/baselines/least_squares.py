@@ -23,7 +23,7 @@ The first-order model shrinks or overshoots a step that turns by degrees (fr1's 
 ``R^T (P - t)`` in the second camera and projects there, the residual is that pixel motion minus the flow, each
 step reweighted like the first-order solve and taken in the second camera (:func:`_refined_solution`). On a pair
 whose flow is exactly that of a rigid motion it recovers the motion to the solver's precision
-(``tests/test_motion_prior.py``).
+(``tests/test_least_squares.py``).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from paper_repro.data.flow import resize_flow
+from paper_repro.baselines.flow import resize_flow
 from paper_repro.geometry import vector_to_pose
 
 POSE_SIZE = 6
@@ -150,8 +150,9 @@ def motions_from_flow(
 
 def pose_from_full_flow(flow: np.ndarray, depth_m: np.ndarray, camera: np.ndarray, **settings) -> np.ndarray:
     """The relative pose (4 x 4) of one pair from its full-frame flow ``(H0, W0, 2)``: the flow resized to
-    ``depth_m``'s ``(H, W)`` (:func:`paper_repro.data.flow.resize_flow`) and solved there with ``camera`` (pixels of
-    that size), as the baseline solves each pair (the ``solve`` of :func:`paper_repro.data.flow.warp_refined_flow`)."""
+    ``depth_m``'s ``(H, W)`` (:func:`paper_repro.baselines.flow.resize_flow`) and solved there with ``camera``
+    (pixels of that size), as the baseline solves each pair (the ``solve`` of
+    :func:`paper_repro.baselines.flow.warp_refined_flow`)."""
     small = resize_flow(flow, *depth_m.shape)
     return vector_to_pose(motion_from_flow(small, depth_m, camera, **settings)[None], "rotvec")[0]
 

@@ -19,6 +19,8 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from paper_repro.geometry import rigid_flow
+
 FLOW_PRESET_IDS = {
     "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
     "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
@@ -92,28 +94,6 @@ def resize_flow(flow: np.ndarray, height: int, width: int) -> np.ndarray:
     return (small * scale).astype(np.float32)
 
 
-def rigid_flow(depth_m: np.ndarray, relative: np.ndarray, camera) -> np.ndarray:
-    """(H, W, 2) float32: the pixel motion of each point with depth under the relative pose ``relative`` (4 x 4,
-    the second camera in the first's frame: the point ``P`` is at ``R^T (P - t)`` there), for a pinhole ``camera``
-    with ``fx, fy, cx, cy`` in pixels of ``depth_m``'s size; zero where there is no depth. In float32, component by
-    component (a few ms for 640x480)."""
-    h, w = depth_m.shape
-    z = np.asarray(depth_m, np.float32)
-    u = np.arange(w, dtype=np.float32)[None, :]
-    v = np.arange(h, dtype=np.float32)[:, None]
-    x, y = (u - np.float32(camera.cx)) / np.float32(camera.fx), (v - np.float32(camera.cy)) / np.float32(camera.fy)
-    r, t = np.asarray(relative[:3, :3], np.float32), np.asarray(relative[:3, 3], np.float32)
-    px, py, pz = x * z - t[0], y * z - t[1], z - t[2]
-    mx = r[0, 0] * px + r[1, 0] * py + r[2, 0] * pz  # R^T (P - t)
-    my = r[0, 1] * px + r[1, 1] * py + r[2, 1] * pz
-    mz = np.maximum(r[0, 2] * px + r[1, 2] * py + r[2, 2] * pz, np.float32(1e-6))
-    du = np.float32(camera.fx) * mx / mz + np.float32(camera.cx) - u
-    dv = np.float32(camera.fy) * my / mz + np.float32(camera.cy) - v
-    flow = np.stack([du, dv], axis=-1)
-    flow[z <= 0] = 0.0
-    return flow
-
-
 def warp_refined_flow(
     calc: Callable[[np.ndarray, np.ndarray], np.ndarray],
     gray0: np.ndarray,
@@ -126,12 +106,12 @@ def warp_refined_flow(
 ) -> np.ndarray:
     """The (H, W, 2) flow from ``gray0`` to ``gray1`` (both H x W) after ``passes`` warp passes from ``flow``.
 
-    Each pass solves the motion of the flow so far (``solve``: flow -> 4 x 4 relative pose), warps ``gray1`` back
-    by that motion's rigid flow on the first frame's depth ``depth_m`` (:func:`rigid_flow`; the flow so far where
-    there is no depth), lets ``calc`` (DIS) measure the residual motion between ``gray0`` and the warped frame, and
-    takes the rigid flow at where the residual leads plus the residual: a pixel at ``p`` is at ``p + r(p)`` in the
-    warped frame, so at ``p + r(p) + rigid(p + r(p))`` in ``gray1``. A flow biased in proportion to the motion it
-    measures keeps only the bias of the residual, which is small."""
+    Each pass solves the motion of the flow so far (``solve``: flow -> 4 x 4 relative pose), warps ``gray1`` back by
+    that motion's rigid flow on the first frame's depth ``depth_m`` (:func:`paper_repro.geometry.rigid_flow`; the
+    flow so far where there is no depth), lets ``calc`` (DIS) measure the residual motion between ``gray0`` and the
+    warped frame, and takes the rigid flow at where the residual leads plus the residual: a pixel at ``p`` is at
+    ``p + r(p)`` in the warped frame, so at ``p + r(p) + rigid(p + r(p))`` in ``gray1``. A flow biased in proportion
+    to the motion it measures keeps only the bias of the residual, which is small."""
     h, w = gray0.shape
     v, u = np.mgrid[0:h, 0:w].astype(np.float32)
     border = cv2.BORDER_REPLICATE
