@@ -74,3 +74,21 @@ HEAVY = {"tensorflow", "keras", "matplotlib", "cv2", "trimesh"}
 )
 def test_light_commands_do_not_load_heavy_libraries(module, not_loaded):
     assert not _imported(module) & not_loaded
+
+
+# Where a print() may stand: the command line prints, and the bench (outside the core: its tables and progress).
+PRINTS_ALLOWED = ("cli/", "bench/")
+
+
+def test_library_code_logs_instead_of_printing():
+    """Library functions return results and report progress through logging (paper_repro.log); only the command line
+    and the bench print."""
+    offenders = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        relative = path.relative_to(PACKAGE).as_posix()
+        if relative.startswith(PRINTS_ALLOWED):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "print":
+                offenders.append(f"{relative}:{node.lineno}")
+    assert offenders == [], offenders

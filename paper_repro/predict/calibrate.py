@@ -8,7 +8,7 @@ Only the split's validation sequences are read: the test sequences never enter a
 from __future__ import annotations
 
 import json
-import sys
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,6 +27,8 @@ from paper_repro.predict.run import split_prediction
 from paper_repro.tum.files import read_groundtruth
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.weights import trained_model_path, write_manifest
+
+_logger = logging.getLogger(__name__)
 
 
 def validation_motions(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -65,7 +67,7 @@ def calibrate(cfg: ExperimentConfig, split: str, modality: str, seed: int) -> Pa
     path = atomic_write_text(calibration_path(model_file), json.dumps(record, indent=1) + "\n")
     kept = ["" if g == d else "(kept 1)" for g, d in zip(fitted, gains, strict=True)]
     shown = " ".join(f"{a} {g:.2f}{k}" for a, g, k in zip(AXES, fitted, kept, strict=True))
-    print(f"wrote {path}: gains on {len(est)} validation pairs: {shown}", file=sys.stderr)
+    _logger.info(f"wrote {path}: gains on {len(est)} validation pairs: {shown}")
     return path
 
 
@@ -73,7 +75,7 @@ def calibrate_trained(cfg: ExperimentConfig, splits: Sequence[str], seeds: Seque
     """:func:`calibrate` for every split, seed and modality of ``calibrate.modalities``. Where a calibration is
     written beside a shipped model (no run of its own), the shipped weights' manifest is written again."""
     if not cfg.calibrate.modalities:
-        print(f"{cfg.path or cfg.name}: calibrate.modalities is empty; no network is calibrated", file=sys.stderr)
+        _logger.info(f"{cfg.path or cfg.name}: calibrate.modalities is empty; no network is calibrated")
         return []
     written = []
     for split in splits:

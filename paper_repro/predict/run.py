@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -33,6 +33,8 @@ from paper_repro.train.networks import load_trained  # the module, not the packa
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.user_files import MODEL_CONFIG, ODOMETRY_MARK, check_odometry_output
 from paper_repro.weights import trained_model_path
+
+_logger = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +86,7 @@ def predict(
     what = network_description(modality, read_network_config(model_config_path(mp)))
     source_lines = [what, *source_lines]
     write_prediction(path, prediction, [f"estimated trajectory {of}", f"model {mp} sha256 {model_sha}", *source_lines])
-    print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
+    _logger.info(f"wrote {path} ({len(traj)} poses)")
     if modality in cfg.calibrate.modalities:
         calibration, line = read_model_calibration(
             mp,
@@ -98,7 +100,7 @@ def predict(
             dataclasses.replace(prediction, trajectory=calibrated_trajectory(traj, calibration.gains)),
             [f"calibrated trajectory {of}", f"model {mp} sha256 {model_sha}", line, *source_lines],
         )
-        print(f"wrote {cal_path} ({len(traj)} poses, calibrated)", file=sys.stderr)
+        _logger.info(f"wrote {cal_path} ({len(traj)} poses, calibrated)")
     return PredictResult(path, len(traj))
 
 
@@ -243,5 +245,5 @@ def run_odometry(
         prediction = dataclasses.replace(prediction, trajectory=traj)
         header.append(f"{line} (--calibrated)")
     write_prediction(out, prediction, header)
-    print(f"wrote {out} ({len(prediction.trajectory)} poses)", file=sys.stderr)
+    _logger.info(f"wrote {out} ({len(prediction.trajectory)} poses)")
     return PredictResult(out, len(prediction.trajectory))
