@@ -115,3 +115,29 @@ def test_prepare_refuses_synthetic_data_read_where_it_is_not_rendered(tmp_path, 
         "(synth.root = data.root) and every split's sequence must be in synth.sequences; missing: none\n"
     )
     assert not (tmp_path / "elsewhere").exists()  # refused before any work
+
+
+def test_every_set_flag_is_the_one_helper(monkeypatch):
+    """--set is declared once (paper_repro.cli.common.add_set_arg): every command that takes it collects each
+    KEY=VALUE, in order, into the same place."""
+    import argparse
+
+    from paper_repro.cli import build_parser, common
+
+    declared = []
+    real = common.add_set_arg
+
+    def spy(p, *args, **kwargs):
+        declared.append(p.prog.split()[-1])
+        return real(p, *args, **kwargs)
+
+    monkeypatch.setattr(common, "add_set_arg", spy)
+    for module in ("paper_repro.cli.bench", "paper_repro.cli.predict"):
+        monkeypatch.setattr(f"{module}.add_set_arg", spy)
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    with_set = sorted(name for name, p in commands.items() if any("--set" in a.option_strings for a in p._actions))
+    assert with_set == sorted(declared) and {"bench", "odometry", "train", "baseline"} <= set(with_set)
+    for name in with_set:
+        (action,) = (a for a in commands[name]._actions if "--set" in a.option_strings)
+        assert (action.dest, action.default, action.metavar) == ("overrides", [], "KEY=VALUE"), name

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from paper_repro.cli.common import add_set_arg
+
 
 def add_bench(sub: argparse._SubParsersAction) -> None:
     from paper_repro.bench import SECTIONS
@@ -26,9 +28,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="small probes and one repeat (tests; with --set for a tiny network): not the machine's figures",
     )
-    p.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value of both"
-    )
+    add_set_arg(p, "override a value of both")
     p.set_defaults(run=_run_bench)
 
 

@@ -77,18 +77,19 @@ def os_error_line(e: OSError) -> str:
 DEFAULT_EXPERIMENT = Path(__file__).resolve().parents[2] / "experiments" / "base.toml"
 
 
+def add_set_arg(p: argparse.ArgumentParser, help: str = "override a config value, e.g. --set train.epochs=2") -> None:
+    """``--set KEY=VALUE`` (repeatable) into ``args.overrides``: a config value overridden in TOML syntax
+    (:func:`paper_repro.config.parse_override`)."""
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=f"{help} (repeatable)"
+    )
+
+
 def add_experiment_args(
     p: argparse.ArgumentParser, *, required: bool = True, help: str = "experiment config, e.g. experiments/demo.toml"
 ) -> None:
     p.add_argument("--experiment", required=required, type=Path, help=help)
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config value, e.g. --set train.epochs=2 (repeatable)",
-    )
+    add_set_arg(p)
 
 
 def load_config(args: argparse.Namespace) -> ExperimentConfig:

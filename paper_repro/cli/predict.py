@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from paper_repro.cli.common import add_experiment_args, add_split_seed_args, load_config, splits_and_seeds
+from paper_repro.cli.common import add_experiment_args, add_set_arg, add_split_seed_args, load_config, splits_and_seeds
 from paper_repro.errors import PaperReproError
 
 # --------------------------------------------------------------------------------------------------------
@@ -62,7 +62,7 @@ def add_odometry(sub: argparse._SubParsersAction) -> None:
         help="divide the per-pair motion by the gains of the calibration.json beside the model (a deviation; "
         "fitted on validation sequences by paper-repro calibrate)",
     )
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value")
+    add_set_arg(p, "override a value of the config")
     p.add_argument(
         "--force",
         action="store_true",
