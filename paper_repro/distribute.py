@@ -15,9 +15,8 @@ import os
 import tensorflow as tf
 from keras.src.backend.tensorflow import trainer as keras_tf_trainer
 
+from paper_repro.config.schema import STRATEGIES  # train.strategy's choices (re-exported)
 from paper_repro.errors import PaperReproError
-
-STRATEGIES = ("default", "mirrored", "multi_worker")
 
 
 def configure_devices(strategy: str, cpu_replicas: int) -> None:

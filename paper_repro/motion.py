@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from paper_repro.config.schema import MOTION_KINDS  # synth.motions[].kind's choices (re-exported)
 from paper_repro.errors import PaperReproError
 from paper_repro.tum.files import Trajectory, write_trajectory
 
-MOTION_KINDS = ("handheld", "robot")
 _FREQUENCIES_HZ = (0.05, 0.6)  # hand-held motion energy lies below ~1 Hz; mocap-smooth at 100 Hz
 _COMPONENTS = 6  # sinusoids per channel
 

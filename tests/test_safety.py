@@ -220,17 +220,46 @@ def test_folder_as_experiment_file_is_one_line(tmp_path, capsys):
     assert f"{tmp_path}: expected an experiment config file, found a folder" in _one_error_line(capsys, "config")
 
 
-def test_config_choices_match_the_modules():
-    from paper_repro import config, distribute, geometry, motion
+def test_every_config_choice_is_its_modules():
+    """Every Literal of the config schema is the one list of its choices: the modules above the config take theirs
+    from it (the same tuple), the few below it (geometry, tum.sequences, texture_pools, baselines.flow) hold the same
+    values. A new Literal needs a row here."""
+    import typing
+
+    from paper_repro import distribute, geometry, motion, texture_pools
+    from paper_repro.baselines import flow
+    from paper_repro.config import schema
     from paper_repro.models import base, odometry
+    from paper_repro.report import generalisation
     from paper_repro.tum.sequences import CAMERAS
 
-    assert config.DTYPE_POLICIES == base.DTYPE_POLICIES
-    assert config.FEATURE_REDUCTIONS == odometry.FEATURE_REDUCTIONS
-    assert config.ROTATIONS == geometry.ROTATION_PARAMETERISATIONS
-    assert config.STRATEGIES == distribute.STRATEGIES
-    assert config.MOTION_KINDS == motion.MOTION_KINDS
-    assert set(config.CAMERA_NAMES) == set(CAMERAS)
+    literals = {n: v for n, v in vars(schema).items() if typing.get_origin(v) is typing.Literal}
+    taken = {  # Literal -> (the module's tuple, the schema's): one object
+        "Strategy": (distribute.STRATEGIES, schema.STRATEGIES),
+        "FeatureReduction": (odometry.FEATURE_REDUCTIONS, schema.FEATURE_REDUCTIONS),
+        "RGBDFusion": (odometry.RGBD_FUSIONS, schema.RGBD_FUSIONS),
+        "DTypePolicy": (base.DTYPE_POLICIES, schema.DTYPE_POLICIES),
+        "InferencePolicy": (base.INFERENCE_POLICIES, schema.INFERENCE_POLICIES),
+        "MotionKind": (motion.MOTION_KINDS, schema.MOTION_KINDS),
+        "Role": (generalisation.ROLES, schema.ROLES),
+    }
+    kept = {  # Literal -> the module's own choices (a module the config may not import)
+        "Rotation": geometry.ROTATION_PARAMETERISATIONS,
+        "CameraName": tuple(CAMERAS),
+        "FlowPreset": tuple(flow.FLOW_PRESET_IDS),
+    }
+    unchecked = {  # Literal -> why no module holds a list of it
+        "Source": "data.source: sources.py branches on the two names",
+        "Checkpoint": "train.checkpoint: train/loop.py branches on the two names",
+        "FusedInit": "train.fused_init: train/networks.py branches on the two names",
+        "PredictDTypePolicy": '"trained" plus DTypePolicy and InferencePolicy',
+    }
+    assert set(literals) == set(taken) | set(kept) | set(unchecked)
+    for name, (values, own) in taken.items():
+        assert values is own and values == typing.get_args(literals[name]), name
+    for name, values in kept.items():
+        assert set(values) == set(typing.get_args(literals[name])), name
+    assert texture_pools.POOL_ROLES == typing.get_args(schema.Role)  # below the config too
 
 
 def test_every_profile_still_loads():

@@ -16,7 +16,9 @@ from paper_repro.errors import ConfigError
 
 # --------------------------------------------------------------------------------------------------------
 # Choices: each Literal is the one list of its values, checked at load (``loader._build``). Kept here so that
-# loading a config imports neither TensorFlow nor scipy; tests check they equal the modules' own.
+# loading a config imports neither TensorFlow nor scipy. The modules above the config take their tuples from here
+# (models, distribute, motion, report); the few below it (geometry, tum.sequences, texture_pools, baselines.flow)
+# keep their own, and tests/test_safety.py checks every Literal against its module's.
 
 Source = Literal["tum", "synthetic"]
 Rotation = Literal["rotvec", "euler"]  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
@@ -39,6 +41,7 @@ STRATEGIES: tuple[str, ...] = typing.get_args(Strategy)
 CHECKPOINTS: tuple[str, ...] = typing.get_args(Checkpoint)
 FUSED_INITS: tuple[str, ...] = typing.get_args(FusedInit)
 FEATURE_REDUCTIONS: tuple[str, ...] = typing.get_args(FeatureReduction)
+RGBD_FUSIONS: tuple[str, ...] = typing.get_args(RGBDFusion)
 FLOW_PRESETS: tuple[str, ...] = typing.get_args(FlowPreset)
 DTYPE_POLICIES: tuple[str, ...] = typing.get_args(DTypePolicy)
 INFERENCE_POLICIES: tuple[str, ...] = typing.get_args(InferencePolicy)

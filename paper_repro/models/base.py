@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import keras
 
+from paper_repro.config.schema import DTYPE_POLICIES
+from paper_repro.config.schema import INFERENCE_POLICIES as INFERENCE_POLICIES  # re-exported
 from paper_repro.errors import ModelError
 
-DTYPE_POLICIES: tuple[str, ...] = ("float32", "mixed_bfloat16", "mixed_float16")
-# Policies for prediction only (predict.dtype_policy): the trained weights cast once into a
-# paper_repro.models.inference.InferenceNetwork of that dtype (variables in bfloat16, not float32 cast per call).
-INFERENCE_POLICIES: tuple[str, ...] = ("bfloat16",)
+# DTYPE_POLICIES: model.dtype_policy's choices. INFERENCE_POLICIES: policies for prediction only
+# (predict.dtype_policy): the trained weights cast once into a paper_repro.models.inference.InferenceNetwork of that
+# dtype (variables in bfloat16, not float32 cast per call). Both the config schema's Literal types.
 
 
 def resolve_dtype(dtype: str | keras.DTypePolicy | None) -> str:

@@ -33,6 +33,7 @@ from typing import Any
 import keras
 import numpy as np
 
+from paper_repro.config.schema import FEATURE_REDUCTIONS, RGBD_FUSIONS
 from paper_repro.errors import ModelError
 from paper_repro.imu.windows import imu_samples_per_step
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS, network_inputs
@@ -40,8 +41,7 @@ from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtyp
 from paper_repro.models.encoders import DepthEncoder, IMUEncoder, RGBDEncoder, RGBEncoder, conv_layer_specs
 from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 
-FEATURE_REDUCTIONS: tuple[str, ...] = ("flatten", "avgpool")
-RGBD_FUSIONS: tuple[str, ...] = ("late", "early")
+# model.feature_reduction and model.rgbd_fusion: the choices are the config schema's Literal types (one list each)
 RGB_CHANNELS = 6  # two RGB frames stacked
 DEPTH_CHANNELS = 2  # two depth maps stacked
 POSE_SIZE = 6  # [tx ty tz r1 r2 r3]

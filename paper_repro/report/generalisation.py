@@ -15,7 +15,7 @@ import numpy as np
 
 from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.calibration import calibrated_trajectory, calibration_path, read_model_calibration
-from paper_repro.config import load_experiment
+from paper_repro.config import ROLES, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.generalisation import generalisation_report
@@ -26,8 +26,6 @@ from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory,
 from paper_repro.weights import trained_model_path
 
 _logger = logging.getLogger(__name__)
-
-ROLES = ("train", "validation", "test")
 
 
 def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | None = None) -> tuple[Path, dict]:
