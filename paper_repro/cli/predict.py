@@ -13,6 +13,7 @@ from pathlib import Path
 from paper_repro.cli.common import (
     add_cache_dir_arg,
     add_experiment_args,
+    add_set_arg,
     add_split_seed_args,
     load_config,
     splits_and_seeds,
@@ -69,7 +70,7 @@ def add_odometry(sub: argparse._SubParsersAction) -> None:
         help="divide the per-pair motion by the gains of the calibration.json beside the model (a deviation; "
         "fitted on validation sequences by paper-repro calibrate)",
     )
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a value")
+    add_set_arg(p, "override a value of the config")
     p.add_argument(
         "--force",
         action="store_true",

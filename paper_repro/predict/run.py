@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -34,6 +34,8 @@ from paper_repro.tum.layout import sequence_dir
 from paper_repro.user_files import MODEL_CONFIG, ODOMETRY_MARK, check_odometry_output
 from paper_repro.weights import trained_model_path
 
+_logger = logging.getLogger(__name__)
+
 
 @dataclasses.dataclass(frozen=True)
 class PredictResult:
@@ -52,9 +54,7 @@ def split_prediction(
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     folder = sequence_dir(cfg.data.root, sequence)
-    source = prediction_source(
-        cfg, folder, tuple(model.input_names), sequence, model.prior_solver, model.prior_gyro_gate_deg
-    )
+    source = prediction_source(cfg, folder, tuple(model.input_names), sequence)
     fallback, fallback_name = None, ""
     if pairs_without_imu(source).any():
         fallback = load_trained(cfg, split, "rgbd", seed)
@@ -86,7 +86,7 @@ def predict(
     what = network_description(modality, read_network_config(model_config_path(mp)))
     source_lines = [what, *source_lines]
     write_prediction(path, prediction, [f"estimated trajectory {of}", f"model {mp} sha256 {model_sha}", *source_lines])
-    print(f"wrote {path} ({len(traj)} poses)", file=sys.stderr)
+    _logger.info(f"wrote {path} ({len(traj)} poses)")
     if modality in cfg.calibrate.modalities:
         calibration, line = read_model_calibration(
             mp,
@@ -100,7 +100,7 @@ def predict(
             dataclasses.replace(prediction, trajectory=calibrated_trajectory(traj, calibration.gains)),
             [f"calibrated trajectory {of}", f"model {mp} sha256 {model_sha}", line, *source_lines],
         )
-        print(f"wrote {cal_path} ({len(traj)} poses, calibrated)", file=sys.stderr)
+        _logger.info(f"wrote {cal_path} ({len(traj)} poses, calibrated)")
     return PredictResult(path, len(traj))
 
 
@@ -228,11 +228,6 @@ def run_odometry(
                 f"{f}: built for {m.image_width}x{m.image_height} frames, but {config_file} preprocesses "
                 f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
             )
-        if m is not None and "rgb" in m.input_names and m.rgb_input != cfg.data.rgb_input:
-            raise PaperReproError(
-                f"{f}: its RGB branch reads rgb_input = {m.rgb_input!r}, but {config_file} sets data.rgb_input = "
-                f"{cfg.data.rgb_input!r}; use the config the model was trained with"
-            )
     if fallback is not None and fallback.modality != "rgbd":
         raise PaperReproError(
             f"{fallback_model_file}: a {fallback.modality} network; expected an rgbd network as the fallback"
@@ -249,15 +244,7 @@ def run_odometry(
     needs_frames = {"rgb", "depth"} & set(model.input_names)
     if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
         cache = data.frame_cache_of(samples, cfg)
-    source = data.WindowSource(
-        [samples],
-        [cache if needs_frames else None],
-        cfg.train.window,
-        model.input_names,
-        prior_solver=model.prior_solver,
-        prior_cache_dir=cfg.data.cache_dir,
-        prior_gyro_gate_deg=model.prior_gyro_gate_deg,
-    )
+    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     if fallback is not None and policy != fallback.dtype_policy.name:
@@ -284,5 +271,5 @@ def run_odometry(
         prediction = dataclasses.replace(prediction, trajectory=traj)
         header.append(f"{line} (--calibrated)")
     write_prediction(out, prediction, header)
-    print(f"wrote {out} ({len(prediction.trajectory)} poses)", file=sys.stderr)
+    _logger.info(f"wrote {out} ({len(prediction.trajectory)} poses)")
     return PredictResult(out, len(prediction.trajectory))

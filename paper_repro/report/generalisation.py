@@ -20,7 +20,7 @@ from paper_repro.calibration import (
     calibration_path,
     read_model_calibration,
 )
-from paper_repro.config import load_experiment
+from paper_repro.config import ROLES, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.generalisation import generalisation_report
@@ -40,8 +40,6 @@ from paper_repro.user_files import (
 from paper_repro.weights import trained_model_path
 
 _logger = logging.getLogger(__name__)
-
-ROLES = ("train", "validation", "test")
 
 
 def write_generalisation(cfg, splits, seeds, modalities=None, json_path: Path | None = None) -> tuple[Path, dict]:
