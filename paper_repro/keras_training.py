@@ -157,3 +157,15 @@ class AtomicModelCheckpoint(keras.callbacks.ModelCheckpoint):
         super()._save_model(epoch, batch, logs)
         if os.path.exists(self.filepath):
             os.replace(self.filepath, self.final_path)
+
+
+def best_validation_checkpoint(
+    path: str | os.PathLike, monitor: str, best_so_far: float | None = None
+) -> AtomicModelCheckpoint:
+    """``train.checkpoint = "best_validation"``: the weights of the epoch of least ``monitor`` (the validation
+    loss) at ``path``, replaced only by an epoch strictly below every earlier one; ``best_so_far``: the least value
+    of the epochs a resumed run has done already (None for a fresh run). ``mode="min"`` is spelled out rather than
+    left to Keras' guess from the name."""
+    return AtomicModelCheckpoint(
+        path, monitor=monitor, mode="min", save_best_only=True, initial_value_threshold=best_so_far
+    )

@@ -27,9 +27,9 @@ from paper_repro.errors import PaperReproError
 from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.keras_training import (
     AtomicBackupAndRestore,
-    AtomicModelCheckpoint,
     EpochSeeds,
     PoseLoss,
+    best_validation_checkpoint,
     partial_path,
 )
 from paper_repro.memory import release_memory
@@ -45,12 +45,15 @@ from paper_repro.train.networks import (
     pretrained_sources,
 )
 from paper_repro.train.run_folder import (
+    CHECKPOINT_MONITOR,
+    best_epoch,
     best_so_far,
     check_same_training,
     history_rows,
     initial_epoch,
     remove_run_folder,
     scores_start,
+    validation_losses,
 )
 from paper_repro.tum.files import read_groundtruth
 from paper_repro.tum.layout import sequence_dir
@@ -349,14 +352,8 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
     if validation is not None:
         fit_kwargs = {"validation_data": validation[0], "validation_steps": validation[1]}
         if cfg.train.checkpoint == "best_validation":
-            callbacks.append(
-                AtomicModelCheckpoint(
-                    best_path,
-                    monitor="val_loss",
-                    save_best_only=True,
-                    initial_value_threshold=best_so_far(history_path, initial) if best_path.is_file() else None,
-                )
-            )
+            bar = best_so_far(history_path, initial) if best_path.is_file() else None
+            callbacks.append(best_validation_checkpoint(best_path, CHECKPOINT_MONITOR, bar))
             if scores_start(cfg, modality):
                 start_record = _score_start(cfg, split_cfg, model, validation, write_dir, initial)
     if verbose is None:
@@ -380,12 +377,12 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
             "(lower train.learning_rate or check the data)"
         )
     rows = history_rows(history_path)
-    best_epoch, best_val_loss = None, None
+    best, best_val_loss = None, None
     if validation is not None and rows:
-        val = np.array([float(r.get("val_loss", "nan")) for r in rows])
-        best_epoch = int(np.nanargmin(val)) + 1
-        best_val_loss = float(val[best_epoch - 1])
-    kept_epoch = best_epoch if cfg.train.checkpoint == "best_validation" else epochs
+        val = validation_losses(rows)
+        best = best_epoch(val)
+        best_val_loss = None if best is None else val[best - 1]
+    kept_epoch = best if cfg.train.checkpoint == "best_validation" else epochs
     if cfg.train.checkpoint == "best_validation":
         model.load_weights(str(best_path))
     if start_record is not None:
@@ -398,7 +395,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
                 model.load_weights(str(write_dir / START_WEIGHTS))
             kept_epoch = 0
         _logger.info(
-            f"validation ATE: start {start_record['val_ate_m']:.4f} m, epoch {best_epoch} "
+            f"validation ATE: start {start_record['val_ate_m']:.4f} m, epoch {best} "
             f"{start_record['kept_epoch_val_ate_m']:.4f} "
             f"m; kept {'the start' if kept_epoch == 0 else f'epoch {kept_epoch}'} (train.checkpoint_start)"
         )
@@ -430,7 +427,7 @@ def _train(cfg: ExperimentConfig, split: str, modality: str, *, seed: int, force
         "validation_sequences": list(split_cfg.validation),
         "validation_windows": validation_windows,
         "checkpoint": cfg.train.checkpoint,
-        "best_epoch": best_epoch,
+        "best_epoch": best,
         "best_val_loss": best_val_loss,
         "start": start_record,
         "kept_epoch": kept_epoch,

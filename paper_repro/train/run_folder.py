@@ -8,6 +8,8 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from paper_repro.config import ExperimentConfig, config_to_dict, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import PRIOR_INPUT, gate_applies, network_inputs
@@ -141,7 +143,28 @@ def history_rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+# train.checkpoint = "best_validation" keeps the epoch of least validation loss: the one quantity, the one direction,
+# for the checkpoint callback (paper_repro.keras_training.best_validation_checkpoint), a resumed run's bar
+# (best_so_far) and the summary's best_epoch (best_epoch).
+CHECKPOINT_MONITOR = "val_loss"
+
+
+def best_epoch(val_losses) -> int | None:
+    """The 1-based epoch of least validation loss in ``val_losses`` (one per epoch, NaN for an epoch without one);
+    the first such epoch on a tie; None when no epoch has one."""
+    val = np.asarray([float(v) for v in val_losses], dtype=np.float64)
+    if not np.isfinite(val).any():
+        return None
+    return int(np.nanargmin(np.where(np.isfinite(val), val, np.nan))) + 1
+
+
+def validation_losses(rows: list[dict[str, str]]) -> list[float]:
+    """Each history.csv row's validation loss (NaN where the row has none)."""
+    return [float(r.get(CHECKPOINT_MONITOR) or "nan") for r in rows]
+
+
 def best_so_far(history_path: Path, epochs_done: int) -> float | None:
     """The least validation loss of the first ``epochs_done`` epochs of a resumed run (ModelCheckpoint's bar)."""
-    val = [float(r["val_loss"]) for r in history_rows(history_path)[:epochs_done] if r.get("val_loss")]
-    return min(val) if val else None
+    val = validation_losses(history_rows(history_path)[:epochs_done])
+    epoch = best_epoch(val)
+    return None if epoch is None else val[epoch - 1]
