@@ -260,6 +260,90 @@ def test_split_check_passes_the_profiles_and_catches_a_leak(tmp_path):
         check_splits(named)
 
 
+# A test sequence and another one (training or validation) along one trajectory: a TUM file at 10 Hz or a generated
+# motion at 100 Hz, both 20 s long. Spans are inclusive at both ends, as the check and synth read them:
+# (other's start_s, other's duration_s, the test's start_s, seconds shared: 0.0 for one stamp, None for none).
+# Sharing one stamp or a few seconds must fail the check; another span that starts after the test's last stamp passes.
+LEAK_CASES = {
+    "one stamp after": (5.0, 5.0, 0.0, 0.0),  # other [5, 10] s into the trajectory, test [0, 5] s
+    "one stamp before": (0.0, 5.0, 5.0, 0.0),  # other [0, 5], test [5, 10]
+    "a few seconds": (2.0, 5.0, 0.0, 3.0),  # other [2, 7], test [0, 5]
+    "inside": (1.0, 2.0, 0.0, 2.0),  # other [1, 3], test [0, 5]
+    "disjoint, next stamp": (5.005, 5.0, 0.0, None),  # other [5.005, 10.005]: from the stamp after the test's last
+}
+LEAK_RATES_HZ = {"file": 10.0, "motion": 100.0}
+
+
+def _split_config(tmp_path, source: str, start_s: float, duration_s: float, role: str, test_start_s: float = 0.0):
+    """The smoke profile with its sequences replaced: a test and an ``o`` (training or validation) sequence along
+    one trajectory (a file, or a generated motion), and an ``x`` (validation or training) along another file."""
+    stamps = 1000.0 + 0.1 * np.arange(201)
+    lines = [f"{t:.4f} {0.01 * k:.4f} 0.0000 1.0000 0.0000 0.0000 0.0000 1.0000" for k, t in enumerate(stamps)]
+    (tmp_path / "shared_groundtruth.txt").write_text("# timestamp tx ty tz qx qy qz qw\n" + "\n".join(lines) + "\n")
+    (tmp_path / "x_groundtruth.txt").write_text("\n".join(line.replace("1000.", "3000.", 1) for line in lines) + "\n")
+    cfg = load_experiment(REPO / "experiments" / "smoke.toml")
+    synth = dataclasses.replace(cfg.synth, root=str(tmp_path / "synth"))
+    trajectory = str(tmp_path / "shared_groundtruth.txt")
+    if source == "motion":
+        from paper_repro.motion import motion_path
+
+        motion = MotionConfig("m", "handheld", 20.0, 0.1, 10.0, seed=3)
+        synth = dataclasses.replace(synth, motions=(motion,))
+        trajectory = str(motion_path(synth.root, motion.name))  # the check recomputes it: no file needed
+    base = cfg.synth.sequences[0]
+    test = dataclasses.replace(base, name="t", trajectory=trajectory, start_s=test_start_s, duration_s=5.0, role="test")
+    other = dataclasses.replace(
+        base, name="o", trajectory=trajectory, start_s=start_s, duration_s=duration_s, role=role
+    )
+    x_role = "validation" if role == "train" else "train"
+    x = dataclasses.replace(
+        base, name="x", trajectory=str(tmp_path / "x_groundtruth.txt"), start_s=0.0, duration_s=5.0, role=x_role
+    )
+    names = {"train": (), "validation": ()}
+    names[role] += ("o",)
+    names[x_role] += ("x",)
+    split = dataclasses.replace(cfg.split("smoke"), train=names["train"], validation=names["validation"], test=("t",))
+    return dataclasses.replace(
+        cfg, synth=dataclasses.replace(synth, sequences=(test, other, x)), splits={"smoke": split}
+    )
+
+
+@pytest.mark.parametrize("source", list(LEAK_RATES_HZ))
+@pytest.mark.parametrize("role", ["train", "validation"])
+@pytest.mark.parametrize("case", list(LEAK_CASES))
+def test_split_check_fails_a_span_sharing_one_stamp_or_seconds_with_a_test_span(
+    tmp_path, monkeypatch, case, role, source
+):
+    from paper_repro.report import check
+
+    monkeypatch.setattr(check, "check_pools", lambda cfg: None)  # the pools are tested on their own
+    start_s, duration_s, test_start_s, shared_s = LEAK_CASES[case]
+    cfg = _split_config(tmp_path, source, start_s, duration_s, role, test_start_s)
+    if shared_s is None:
+        check.check_splits(cfg)
+        return
+    rows = round(shared_s * LEAK_RATES_HZ[source]) + 1
+    with pytest.raises(check.CheckFailed, match=rf"^o \(training or validation\) is rendered along {rows} ground"):
+        check.check_splits(cfg)
+
+
+def test_split_check_fails_a_test_sequence_that_trains_in_another_split(tmp_path, monkeypatch):
+    from paper_repro.report import check
+
+    monkeypatch.setattr(check, "check_pools", lambda cfg: None)
+    cfg = _split_config(tmp_path, "file", 5.005, 5.0, "train")
+    other = dataclasses.replace(cfg.split("smoke"), train=("t",), test=("o",))
+    tum = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, source="tum"))  # names are all it compares
+    for base in (cfg, tum):
+        check.check_splits(base)
+        for splits in (
+            {**cfg.splits, "b": other},
+            {"smoke": dataclasses.replace(cfg.split("smoke"), validation=("t",))},
+        ):
+            with pytest.raises(check.CheckFailed, match=r"^test sequence\(s\) \[.*'t'.*\] also train or validate"):
+                check.check_splits(dataclasses.replace(base, splits=splits))
+
+
 def test_pair_rpe_matches_the_trajectory_rpe(rng):
     from paper_repro.evaluate import evaluate_trajectory
     from paper_repro.generalisation import pair_rpe
