@@ -128,6 +128,66 @@ def test_a_calibration_fitted_for_another_model_is_refused(tmp_path):
         read_model_calibration(tmp_path / "other" / "model.keras", "ab" * 32, "fit one")
 
 
+# The calibration stage on sequences whose estimates differ in gain by role: fitted on the validation sequences it
+# finds their gain exactly; any test (or training) sequence in the fit would pull it towards another one.
+STAGE_GAINS = {
+    "val_a": GAINS,
+    "val_b": GAINS,
+    "test_a": np.array([0.9, 0.7, 0.4, 0.5, 0.7, 1.1]),
+    "train_a": np.array([1.1, 1.3, 0.25, 0.3, 0.9, 0.8]),
+}
+
+
+def test_calibrate_fits_the_validation_sequences_gain_never_the_tests(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from paper_repro.config import load_experiment
+    from paper_repro.predict import calibrate as stage
+    from paper_repro.tum.files import read_groundtruth, write_trajectory
+
+    from .conftest import REPO
+
+    cfg = load_experiment(
+        REPO / "experiments" / "smoke.toml",
+        [
+            'data.source="tum"',
+            f'data.root="{tmp_path / "data"}"',
+            f'train.runs_root="{tmp_path / "runs"}"',
+            'splits.smoke.train=["train_a"]',
+            'splits.smoke.validation=["val_a", "val_b"]',
+            'splits.smoke.test=["test_a"]',
+        ],
+    )
+    rng = np.random.default_rng(4)
+    for k, name in enumerate(STAGE_GAINS):  # each its own motion, 30 poses at 10 Hz
+        stamps = 100.0 * (k + 1) + 0.1 * np.arange(30)
+        poses = integrate_relative(vector_to_pose(_true_motion(rng, 29)), random_poses(rng, 1)[0])
+        folder = tmp_path / "data" / name
+        for part in ("rgb", "depth"):  # the layout sequence_dir asks for; the stub network reads no frame
+            (folder / part).mkdir(parents=True)
+            (folder / f"{part}.txt").write_text("")
+        write_trajectory(folder / "groundtruth.txt", Trajectory.from_poses(stamps, poses))
+    asked = []
+
+    def split_prediction(cfg_, split, sequence, modality, seed):
+        """The network's estimate of ``sequence``: each true per-pair motion times that sequence's gains."""
+        asked.append(sequence)
+        gt = read_groundtruth(tmp_path / "data" / sequence / "groundtruth.txt")
+        rel = vector_to_pose(pose_to_vector(relative_poses(gt.poses)) * STAGE_GAINS[sequence])
+        est = Trajectory.from_poses(gt.timestamps_s, integrate_relative(rel, gt.poses[0]))
+        return SimpleNamespace(trajectory=est), "float32"
+
+    monkeypatch.setattr(stage, "split_prediction", split_prediction)
+    model = tmp_path / "runs" / cfg.name / "smoke" / "rgb" / "seed0" / "model.keras"
+    model.parent.mkdir(parents=True)
+    model.write_bytes(b"a trained network")
+    calibration = read_calibration(stage.calibrate(cfg, "smoke", "rgb", 0))
+    np.testing.assert_allclose(calibration.fitted_gains, GAINS, atol=1e-9)  # the validation sequences' gain
+    np.testing.assert_allclose(calibration.gains, GAINS, atol=1e-9)
+    assert calibration.sequences == ("val_a", "val_b") and calibration.pairs == 2 * 29
+    assert sorted(set(asked)) == ["val_a", "val_b"]  # no other sequence was even estimated
+
+
 def test_calibrated_method_names():
     assert calibrated_method("fused") == "fused_cal"
     assert parse_method("fused_cal-seed2") == ("fused_cal", 2)
