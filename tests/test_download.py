@@ -394,6 +394,59 @@ def test_keep_archive_then_reuse_it_without_the_network(server, source, tmp_path
     _assert_identical(tmp_path / INFO.name, source)
 
 
+def _stored_archive(marker: bytes) -> bytes:
+    """A valid TUM archive, gzip without compression, whose length does not depend on ``marker`` (4 bytes)."""
+    buf = io.BytesIO()
+    with gzip.GzipFile(fileobj=buf, mode="wb", compresslevel=0, mtime=0) as gz, tarfile.open(fileobj=gz, mode="w") as t:
+        for name in ("rgb.txt", "depth.txt", "groundtruth.txt", "rgb/a.png", "depth/a.png"):
+            _add_bytes(t, f"{TOP}/{name}", b"# " + marker + b"\n")
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("pinned", ["SHA256SUMS", "registry"])
+def test_an_archive_already_in_place_is_verified_before_it_is_used(server, source, archive, tmp_path, pinned):
+    """A kept archive that changed since its first download (another valid TUM archive: only its sha256 tells) is
+    refused, deleted and nothing extracted; the next run fetches and extracts the real one."""
+    info = INFO
+    if pinned == "registry":
+        info = dataclasses.replace(INFO, sha256=hashlib.sha256(archive).hexdigest())
+    _download(server, tmp_path, info=info, keep_archive=True)
+    if pinned == "registry":
+        (tmp_path / "SHA256SUMS").unlink()
+    import shutil
+
+    shutil.rmtree(tmp_path / INFO.name)
+    kept = tmp_path / DOWNLOADS / f"{TOP}.tgz"
+    kept.write_bytes(_tiny_archive())
+    with pytest.raises(
+        DownloadError, match=rf"{re.escape(str(kept))}: sha256 {hashlib.sha256(_tiny_archive()).hexdigest()} does not"
+    ):
+        _download(server, tmp_path, info=info)
+    _assert_nothing_extracted(tmp_path)
+    assert len(server.requests) == 1
+    result = _download(server, tmp_path, info=info)
+    assert result.fetched_bytes == len(archive) and len(server.requests) == 2
+    _assert_identical(tmp_path / INFO.name, source)
+
+
+def test_a_whole_partial_file_of_other_bytes_is_refused_on_resume(server, tmp_path):
+    """A ``.part`` file as long as the archive (the server answers 416 to its resume) but of other bytes: refused by
+    the recorded sha256, deleted, and the next run downloads the archive afresh."""
+    good, other = _stored_archive(b"good"), _stored_archive(b"evil")
+    assert len(good) == len(other) and good != other
+    server.files[PATH] = good
+    (tmp_path / "SHA256SUMS").write_text(f"{hashlib.sha256(good).hexdigest()}  {TOP}.tgz\n")
+    (tmp_path / DOWNLOADS).mkdir()
+    (tmp_path / DOWNLOADS / f"{TOP}.tgz.part").write_bytes(other)
+    with pytest.raises(DownloadError, match=rf"sha256 {hashlib.sha256(other).hexdigest()} does not match"):
+        _download(server, tmp_path)
+    assert server.requests == [(PATH, f"bytes={len(good)}-")]  # nothing came: the file was taken as whole
+    _assert_nothing_extracted(tmp_path)
+    result = _download(server, tmp_path)
+    assert result.fetched_bytes == len(good) and server.requests[-1] == (PATH, None)
+    assert (tmp_path / INFO.name / "rgb.txt").read_bytes() == b"# good\n"
+
+
 def test_incomplete_existing_folder_is_left_alone(server, tmp_path):
     (tmp_path / INFO.name / "rgb").mkdir(parents=True)
     for f in ("rgb.txt", "depth.txt", "groundtruth.txt"):
