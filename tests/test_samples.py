@@ -138,6 +138,65 @@ def test_window_frames_are_i_then_i_plus_1_and_depth_is_raw_over_5000(desk, tmp_
     assert np.abs(rgb[0].astype(int) - rgb[1]).mean() > 5
 
 
+# Depths around the paper's bound ("depth scaled into [0, 10]"), in metres: no measurement, near, just below, at and
+# just above 10 m, and far beyond it; what the networks must see of each.
+DEPTHS_M = np.array([0.0, 0.05, 5.0, 9.99, 10.0, 10.01, 13.0, 30.0])
+SEEN_M = np.array([0.0, 0.05, 5.0, 9.99, 10.0, 10.0, 10.0, 10.0])
+
+
+@pytest.mark.parametrize("profile", ["base", "paper", "study", "demo", "smoke"])
+def test_every_profile_clips_depth_at_the_papers_10_m(profile):
+    assert load_experiment(REPO / "experiments" / f"{profile}.toml").data.depth_clip_m == 10.0
+
+
+def test_depth_preprocessing_clips_at_10_m_and_keeps_no_measurement_at_0():
+    pre = data.Preprocessing.from_config(load_experiment(BASE))
+    pre = dataclasses.replace(pre, image_height=1, image_width=len(DEPTHS_M))  # no resizing
+    units = data.frame_cache.preprocess_depth_units(DEPTHS_M[None, :], pre)
+    np.testing.assert_array_equal(units[0], np.rint(SEEN_M * 5000).astype(np.uint16))
+
+
+def test_cached_windows_hold_depth_clipped_at_10_m(tmp_path):
+    """Depth PNGs (TUM's 5000 units per metre, written here with OpenCV) holding depths around 10 m: the frame
+    cache and the windows the networks read give each clipped to [0, 10] m, at the profile's size and resized."""
+    folder = tmp_path / "seq"
+    (folder / "rgb").mkdir(parents=True)
+    (folder / "depth").mkdir()
+    depth = np.zeros((480, 640), np.uint16)
+    for k, d in enumerate(DEPTHS_M[:-1]):  # 30 m does not fit a TUM PNG (65535 units = 13.1 m)
+        depth[:, 80 * k : 80 * (k + 1)] = round(d * 5000)
+    rgb = np.full((480, 640, 3), 128, np.uint8)
+    for i in range(2):
+        cv2.imwrite(str(folder / "rgb" / f"{i}.png"), rgb)
+        cv2.imwrite(str(folder / "depth" / f"{i}.png"), depth)
+    for kind in ("rgb", "depth"):
+        (folder / f"{kind}.txt").write_text(f"0.000000 {kind}/0.png\n0.100000 {kind}/1.png\n")
+    frames = data.SequenceFrames(
+        name="seq",
+        folder=folder,
+        frame_stamps_s=np.array([0.0, 0.1]),
+        rgb_files=("rgb/0.png", "rgb/1.png"),
+        depth_files=("depth/0.png", "depth/1.png"),
+        frame_poses=np.tile(np.eye(4), (2, 1, 1)),
+        frame_segment=np.zeros(2, np.int64),
+    )
+    samples = data.SequenceSamples(
+        **{f.name: getattr(frames, f.name) for f in dataclasses.fields(data.SequenceFrames)},
+        pair_first=np.array([0]),
+        pair_targets=np.zeros((1, 6)),
+        pair_imu=np.zeros((1, 10, 6), np.float32),
+        pair_segment=np.zeros(1, np.int64),
+    )
+    for height, width in ((480, 640), (48, 64)):
+        cfg = _cfg(tmp_path, f"data.image_height={height}", f"data.image_width={width}")
+        cache = data.build_frame_cache(samples, data.Preprocessing.from_config(cfg), cfg.data.cache_dir)
+        w = data.WindowSource([samples], [cache], 1, ("depth",)).window_arrays(0, 0)
+        step = width // 8
+        for c in range(2):  # the pair's two depth maps, (H, W) metres each
+            for k, seen in enumerate(SEEN_M[:-1]):
+                np.testing.assert_allclose(w["depth"][0, :, step * k : step * (k + 1), c], seen, rtol=0, atol=1e-6)
+
+
 def test_resized_cache_keeps_the_depth_scale_and_colour(desk, tmp_path):
     cfg = _cfg(tmp_path, "data.image_height=120", "data.image_width=160")
     s = data.load_sequence_samples(desk, cfg)
