@@ -38,6 +38,14 @@ def test_select_frames_breaks_segments_at_holes():
     assert stamps[picks[segments == 1][0]] == pytest.approx(2.0)
 
 
+def test_select_frames_takes_the_earlier_of_two_equally_close_frames():
+    # 8 Hz (a period of 1/8 s, dyadic like the stamps): after frame 0 the candidates 1/8 -+ 1/128 are equally close.
+    d = 1.0 / 128
+    stamps = np.array([0.0, 0.125 - d, 0.125 + d, 0.25 - d])
+    picks, segments = select_frames(stamps, 8.0)
+    assert picks.tolist() == [0, 1, 3] and segments.tolist() == [0, 0, 0]  # the later one would give [0, 2, 3]
+
+
 def _samples(segments_lengths):
     """Fake samples: pairs in segments of the given lengths (pairs of one segment are consecutive)."""
     first, seg, frame_seg, f = [], [], [], 0
