@@ -140,8 +140,9 @@ def select_frames(stamps_s: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.
     """Pick frames about ``1 / rate_hz`` apart from a faster stream.
 
     Walking forward from the first frame, each next frame is the one closest to one period after the
-    previous pick (of two equally close, the earlier, as TUM's association breaks ties). A step further than half a period from the period (a hole in the stream) starts a new
-    segment. Returns (indices into ``stamps_s``, segment id per pick).
+    previous pick (of two equally close, the earlier, as TUM's association breaks ties). A step further than
+    half a period from the period (a hole in the stream) starts a new segment. Returns (indices into
+    ``stamps_s``, segment id per pick).
     """
     period = 1.0 / rate_hz
     if len(stamps_s) == 0:
