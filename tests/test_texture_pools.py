@@ -12,6 +12,7 @@ import shutil
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from paper_repro.cli import main
 from paper_repro.config import MotionConfig, load_experiment
@@ -219,6 +220,76 @@ def test_a_frame_stamped_inside_a_paper_test_recording_is_refused_without_its_gr
     )
     with pytest.raises(CheckFailed, match="a frame of test sequence fr3/long_office_household"):
         check_pools(cfg)
+
+
+def _own_test_sequence(tmp_path, extra=()):
+    """The smoke profile with its test sequence along a trajectory of its own: 20 s at 10 Hz from 1500000000.0,
+    in ``tmp_path/seq/`` (no frames); ``synth.textures`` an empty folder and one small image in the training and
+    the test pools (fast to decode), unless ``extra`` says otherwise."""
+    folder = tmp_path / "seq"
+    (folder / "rgb").mkdir(parents=True)
+    stamps = 1500000000.0 + 0.1 * np.arange(201)
+    rows = [f"{t:.4f} 0 0 0 0 0 0 1" for t in stamps]
+    (folder / "groundtruth.txt").write_text("\n".join(rows) + "\n")
+    (tmp_path / "empty").mkdir()
+    small = [
+        f'synth.textures="{tmp_path / "empty"}"',
+        'synth.texture_pools.train=["skimage:coins"]',
+        "synth.texture_pools.validation=[]",
+        'synth.texture_pools.test=["skimage:page"]',
+    ]
+    cfg = load_experiment(REPO / "experiments" / "smoke.toml", [*small, *extra])
+    sequences = tuple(
+        dataclasses.replace(e, trajectory=str(folder / "groundtruth.txt")) if e.role == "test" else e
+        for e in cfg.synth.sequences
+    )
+    return dataclasses.replace(cfg, synth=dataclasses.replace(cfg.synth, sequences=sequences))
+
+
+@pytest.mark.parametrize(
+    ("offset_s", "refused"),
+    [(0.0, True), (-0.99, True), (20.9, True), (-1.5, False), (21.5, False)],
+    ids=["first-stamp", "0.99s-before", "0.9s-after-last", "1.5s-before", "1.5s-after-last"],
+)
+def test_a_frame_stamped_within_a_second_of_a_test_recording_is_refused(tmp_path, offset_s, refused):
+    """A test recording is refused from its first stamp minus a second to its last plus a second, by the stamp in
+    a frame's name alone (the pixels are nobody's)."""
+    frames = tmp_path / "frames" / "x" / "rgb"
+    frames.mkdir(parents=True)
+    pixels = np.random.default_rng(1).integers(0, 256, (24, 32, 3), dtype=np.uint8)
+    Image.fromarray(pixels).save(frames / f"{1500000000.0 + offset_s:.6f}.png")
+    textures = [f'synth.textures="{tmp_path / "frames"}"', 'synth.texture_pools.validation=["tum:x/rgb/*.png"]']
+    cfg = _own_test_sequence(tmp_path, textures)
+    if refused:
+        with pytest.raises(CheckFailed, match=r"texture pool validation holds 'tum:x/rgb/1[45]\d+.*a frame of test"):
+            check_pools(cfg)
+    else:
+        assert "disjoint" in check_texture_pools(cfg)
+
+
+def test_a_copy_of_a_frame_beside_a_test_trajectory_is_refused_by_its_pixels(tmp_path):
+    """The frames beside a test sequence's trajectory file are searched, not only those under synth.textures."""
+    cfg = _own_test_sequence(tmp_path)
+    frame = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    Image.fromarray(frame).save(tmp_path / "seq" / "rgb" / "frame.png")
+    Image.fromarray(frame).save(tmp_path / "photo.png")
+    assert "disjoint" in check_texture_pools(cfg)
+    pooled = dataclasses.replace(cfg.synth.texture_pools, validation=(f"file:{(tmp_path / 'photo.png').as_posix()}",))
+    cfg = dataclasses.replace(cfg, synth=dataclasses.replace(cfg.synth, texture_pools=pooled))
+    with pytest.raises(
+        CheckFailed, match=r"holds 'file:.*photo.png'.*whose pixels are those of test frame .*frame.png"
+    ):
+        check_pools(cfg)
+
+
+def test_the_split_check_checks_the_pools_of_synthetic_data(tmp_path):
+    from paper_repro.report.check import check_splits
+
+    copy = tmp_path / "my_photo.png"
+    shutil.copyfile(skimage_data_dir() / SKIMAGE_IMAGES["astronaut"].file, copy)  # in the train pool already
+    cfg = load_experiment(REPO / "experiments" / "smoke.toml", [f'synth.texture_pools.test=["file:{copy.as_posix()}"]'])
+    with pytest.raises(CheckFailed, match=r"texture pools train and test share an image"):
+        check_splits(cfg)
 
 
 # --------------------------------------------------------------------------------------------------------
