@@ -3,6 +3,8 @@ into the odometry networks."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -131,3 +133,82 @@ def test_masked_epe_ignores_invalid_cells():
     y_true[0, 1, 1] = [30.0, 40.0, 0.0]  # invalid
     value = float(MaskedEPE()(y_true, np.zeros((1, 2, 2, 2), np.float32)))
     assert value == pytest.approx(5.0, rel=1e-4)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Which sequences pretraining reads
+
+# Two splits that hold sequences out in different roles: tr3 trains in b only; va1 trains in b but validates in a;
+# te2 trains in a but tests in b; te1 tests in a but validates in b. Pretraining trains on frames that no split
+# validates or tests on, and scores on validation sequences that no split tests on.
+PRETRAIN_SPLITS = {
+    "a": {"train": ("tr1", "tr2", "te2"), "validation": ("va1",), "test": ("te1",)},
+    "b": {"train": ("tr2", "tr3", "va1"), "validation": ("va2", "te1"), "test": ("te2",)},
+}
+TRAIN_ONLY, VALIDATION_ONLY = ("tr1", "tr2", "tr3"), ("va1", "va2")
+
+
+def _pretrain_config(tmp_path):
+    from paper_repro.config import load_experiment
+
+    from .conftest import REPO, TINY
+
+    cfg = load_experiment(
+        REPO / "experiments" / "smoke.toml", [*TINY, f'pretrain.out_dir="{tmp_path}"', "pretrain.batch_size=4"]
+    )
+    smoke = cfg.split("smoke")
+    return dataclasses.replace(
+        cfg, splits={name: dataclasses.replace(smoke, **roles) for name, roles in PRETRAIN_SPLITS.items()}
+    )
+
+
+def test_pretraining_sequences_are_those_no_split_holds_out(tmp_path):
+    from paper_repro.pretrain.run import training_sequence_names, validation_sequence_names
+
+    cfg = _pretrain_config(tmp_path)
+    assert training_sequence_names(cfg) == TRAIN_ONLY
+    assert validation_sequence_names(cfg) == VALIDATION_ONLY
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_pretrain_builds_its_training_pairs_and_rgb_mean_from_training_sequences_only(tmp_path, monkeypatch):
+    """The encoder's pretraining reads the pairs of the training sequences (frames of value 10) for its batches and
+    RGB mean, and those of the validation sequences (value 200) only to score: stopped at its first batch."""
+    from paper_repro.pretrain import run
+    from paper_repro.pretrain.pairs import FlowPairs
+
+    cfg = _pretrain_config(tmp_path)
+    h, w = cfg.data.image_height, cfg.data.image_width
+    read = []
+
+    def load_flow_pairs(cfg_, names, *, both_ways, strides):
+        read.append((tuple(names), both_ways))
+        value = 10 if set(names) <= set(TRAIN_ONLY) else 200
+        n = 2 * cfg.pretrain.batch_size
+        return FlowPairs(
+            rgb=np.full((n + 1, h, w, 3), value, np.uint8),
+            depth_m=np.ones((n + 1, h, w), np.float16),
+            first=np.arange(n, dtype=np.int32),
+            second=np.arange(1, n + 1, dtype=np.int32),
+            strides=tuple(strides),
+            targets=tuple(np.zeros((n, h // s, w // s, 3), np.float16) for s in strides),
+        )
+
+    datasets = []
+
+    def dataset(pairs, modality, order, keys, cfg_, rgb_mean, *, train):
+        datasets.append((int(pairs.rgb[0, 0, 0, 0]), np.asarray(rgb_mean), train))
+        raise _Stop
+
+    monkeypatch.setattr(run, "load_flow_pairs", load_flow_pairs)
+    monkeypatch.setattr(run, "_dataset", dataset)
+    scale_weights = [1.0] * len(run.flow_output_strides(run.build_encoder(cfg, "rgb"), cfg.pretrain.output_stride))
+    cfg = dataclasses.replace(cfg, pretrain=dataclasses.replace(cfg.pretrain, scale_weights=tuple(scale_weights)))
+    with pytest.raises(_Stop):
+        run.pretrain_encoder(cfg, "rgb")
+    assert read == [(TRAIN_ONLY, cfg.pretrain.both_ways), (VALIDATION_ONLY, False)]
+    ((frames, mean, train),) = datasets
+    assert frames == 10 and train and mean.tolist() == [10.0, 10.0, 10.0]
