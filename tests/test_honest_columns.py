@@ -235,6 +235,48 @@ def test_identical_seed_or_fused_and_rgbd_trajectories_fail_the_check(tmp_path):
     assert identical_learned_trajectories(_record(_config(overrides=ON_PRIOR), entries)) == []
 
 
+def test_check_network_columns_reads_each_networks_own_config_and_its_trajectories(tmp_path):
+    """The whole check 5 on files: each network's config.toml beside it (shipped first, else trained), not the
+    experiment's; every learned seed; and the trajectories. Each fault alone fails it."""
+    from paper_repro.config import write_resolved
+    from paper_repro.paths import run_dir, shipped_run_dir
+    from paper_repro.report.check import check_network_columns
+
+    roots = [f'train.runs_root="{tmp_path / "runs"}"', f'predict.results_root="{tmp_path / "results"}"']
+    cfg = load_experiment(EXPERIMENTS / "smoke.toml", roots)
+    on_prior = load_experiment(EXPERIMENTS / "smoke.toml", [*roots, *ON_PRIOR])
+    runs = [("fused", 0), ("fused", 1), ("rgbd", 0), ("rgbd", 1)]
+    entries = [{**_entry(m, k, 0.3), "split": "smoke"} for m, k in runs]
+    for e, offset in zip(entries, (0.01, 0.02, 0.03, 0.04), strict=True):
+        e["trajectory"] = str(tmp_path / f"{e['method']}-seed{e['seed']}.txt")
+        write_trajectory(e["trajectory"], _traj(offset))
+    record = {**_record(config_mapping(cfg), entries), "config": str(tmp_path / "experiment.toml")}
+    write_resolved(cfg, tmp_path / "experiment.toml")  # the experiment's config: the paper's networks
+
+    def networks(configs):
+        for (method, seed), network_cfg in configs.items():
+            folder = run_dir(cfg, "smoke", method, seed)
+            folder.mkdir(parents=True, exist_ok=True)
+            write_resolved(network_cfg, folder / "config.toml")
+
+    networks(dict.fromkeys(runs, cfg))
+    check_network_columns(cfg, record)
+    networks({("fused", 1): on_prior})  # one seed's network corrects the classical prior
+    with pytest.raises(CheckFailed, match=r"smoke/synth_fr2_desk/fused-seed1: shown as learned .*classical part"):
+        check_network_columns(cfg, record)
+    networks({("fused", 1): cfg})
+    shipped = shipped_run_dir(cfg, "smoke", "rgbd", 0)  # shipped weights: their config is the one that counts
+    shipped.mkdir(parents=True)
+    write_resolved(on_prior, shipped / "config.toml")
+    with pytest.raises(CheckFailed, match=r"smoke/synth_fr2_desk/rgbd-seed0: shown as learned .*classical part"):
+        check_network_columns(cfg, record)
+    write_resolved(cfg, shipped / "config.toml")
+    check_network_columns(cfg, record)
+    write_trajectory(entries[1]["trajectory"], _traj(0.01))  # fused seed 1 = seed 0, pose for pose
+    with pytest.raises(CheckFailed, match=r"fused seeds 0 and 1 give the same trajectory"):
+        check_network_columns(cfg, record)
+
+
 def test_fused_below_zero_is_a_report_unless_the_config_requires_it(caplog):
     cfg = load_experiment(EXPERIMENTS / "smoke.toml")
     record = _record(
