@@ -157,6 +157,42 @@ def test_refuse_overwriting_inputs_refuses_only_inputs_and_what_is_inside_input_
         refuse_overwriting_inputs(tmp_path / "x" / ".." / "gt.txt", [tmp_path / "gt.txt"])  # missing: by name
 
 
+def test_links_are_resolved_for_outputs_inside_input_folders_and_for_missing_files(tmp_path):
+    frames = tmp_path / "rgb"
+    frames.mkdir()
+    (tmp_path / "alias").symlink_to(frames)  # the frame folder under another name
+    with pytest.raises(PaperReproError, match=r"alias/est\.txt: inside .*rgb, which this command reads"):
+        refuse_overwriting_inputs(tmp_path / "alias" / "est.txt", [frames])
+    with pytest.raises(PaperReproError, match=r"rgb/est\.txt: inside .*alias, which this command reads"):
+        refuse_overwriting_inputs(frames / "est.txt", [tmp_path / "alias"])
+    # neither file there yet (an optional input, named through a link to its folder): the same file all the same
+    with pytest.raises(PaperReproError, match=r"alias/calibration\.json: is .*rgb/calibration\.json, an input"):
+        refuse_overwriting_inputs(tmp_path / "alias" / "calibration.json", [frames / "calibration.json"])
+    (tmp_path / "rgb2").mkdir()  # a folder whose name starts with the input folder's is not inside it
+    refuse_overwriting_inputs(tmp_path / "rgb2" / "est.txt", [frames])
+
+
+def test_a_foreign_output_is_any_existing_entry_the_kit_did_not_write(tmp_path):
+    from paper_repro.user_files import has_header_line, refuse_foreign_file
+
+    ours = has_header_line("estimated trajectory of ", lines=3)
+    for name, text, kit in [
+        ("a.txt", "# estimated trajectory of seq by the rgb network\n1 0 0 0 0 0 0 1\n", True),
+        ("b.txt", "1 0 0 0 0 0 0 1 estimated trajectory of seq\n", False),  # the mark, but not in a comment
+        ("c.txt", "# mine\n# notes\n# more\n# estimated trajectory of seq\n", False),  # past the first lines
+    ]:
+        (tmp_path / name).write_text(text)
+        assert ours(tmp_path / name) == kit, name
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")  # writing there would create the file it names
+    (tmp_path / "folder").mkdir()
+    for path in (tmp_path / "b.txt", tmp_path / "dangling", tmp_path / "folder"):
+        with pytest.raises(PaperReproError, match=r"exists and was not written by paper-repro \(no the header\)"):
+            refuse_foreign_file(path, lambda p: True if p.is_dir() else ours(p), force=False, what="the header")
+        refuse_foreign_file(path, ours, force=True, what="the header")  # --force: replaced
+    refuse_foreign_file(tmp_path / "a.txt", ours, force=False, what="the header")  # the kit's own
+    refuse_foreign_file(tmp_path / "missing.txt", ours, force=False, what="the header")  # nothing there
+
+
 # --------------------------------------------------------------------------------------------------------
 # An existing file the kit did not write is kept unless --force
 
