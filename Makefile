@@ -14,7 +14,7 @@ TUM_ROOT ?= data/tum
 MIRROR ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help venv test test-fast lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
+.PHONY: help venv test test-fast plant-bugs lint download synth imu data model-summary train-rgb train-depth train-imu train-rgbd \
         fuse train pretrain calibrate predict baselines evaluate-all table2 figure5 pipeline check demo bench reproduce-check \
         study study-report study-from-weights study-unseen generalisation curves budget export-weights rehearse
 
@@ -41,6 +41,11 @@ test: $(STAMP)  ## run the test suite (every tier)
 
 test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no training, no rendering of sequences)
 	$(PY) -m pytest -q -m "not slow"
+
+# Off the fast tier: one pytest run per plant (tools/plant_bugs.py; minutes). PLANTS="ck1 sp3" runs some of them.
+PLANTS ?=
+plant-bugs: $(STAMP)  ## plant each bug of tools/plant_bugs.py in a copy of the kit; its fast tests must turn red
+	$(PY) tools/plant_bugs.py $(PLANTS)
 
 lint: $(STAMP)  ## ruff (lint and formatting) and mypy (types of paper_repro/)
 	$(PY) -m ruff check paper_repro tests tools
