@@ -45,7 +45,7 @@ BUGS = [
         "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, image_caches)\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
-        "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"
+        "    _test_caches = [data.training_frame_cache(s, cfg, reverse=False) for s in _test] if needs_images else []\n"
         "    stats = data.input_statistics(samples, _test_caches)\n",
         ["tests/test_samples.py"],
     ),
@@ -63,7 +63,7 @@ BUGS = [
         "paper_repro/train/loop.py",
         "    stats = data.input_statistics(samples, image_caches)\n",
         "    _test = data.load_split_samples(cfg, split_cfg.test)\n"
-        "    _test_caches = [data.build_frame_cache(s, pre, cfg.data.cache_dir) for s in _test] if needs_images else []\n"
+        "    _test_caches = [data.training_frame_cache(s, cfg, reverse=False) for s in _test] if needs_images else []\n"
         "    stats = data.input_statistics(samples + _test, (image_caches + _test_caches) if needs_images else [])\n",
         ["tests/test_samples.py"],
     ),
