@@ -131,7 +131,7 @@ def _validation_loss(cfg, model) -> float:
     from paper_repro.modalities import network_inputs
     from paper_repro.train.loop import _validation_data
 
-    dataset, steps, _ = _validation_data(cfg, cfg.split("smoke"), network_inputs("imu", cfg.model.motion_prior))
+    dataset, steps, _ = _validation_data(cfg, cfg.split("smoke"), network_inputs("imu"))
     loss = PoseLoss(cfg.train.rotation_weight, cfg.train.composed_weight)
     values = [float(loss(y, model(x, training=False))) for x, y in dataset.take(steps)]
     return float(np.mean(values))

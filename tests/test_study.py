@@ -317,7 +317,7 @@ def test_split_check_fails_a_span_sharing_one_stamp_or_seconds_with_a_test_span(
 ):
     from paper_repro.report import check
 
-    monkeypatch.setattr(check, "check_pools", lambda cfg: None)  # the pools are tested on their own
+    monkeypatch.setattr(check, "check_pools", lambda cfg, lookup=None: None)  # the pools are tested on their own
     start_s, duration_s, test_start_s, shared_s = LEAK_CASES[case]
     cfg = _split_config(tmp_path, source, start_s, duration_s, role, test_start_s)
     if shared_s is None:
@@ -331,7 +331,7 @@ def test_split_check_fails_a_span_sharing_one_stamp_or_seconds_with_a_test_span(
 def test_split_check_fails_a_test_sequence_that_trains_in_another_split(tmp_path, monkeypatch):
     from paper_repro.report import check
 
-    monkeypatch.setattr(check, "check_pools", lambda cfg: None)
+    monkeypatch.setattr(check, "check_pools", lambda cfg, lookup=None: None)
     cfg = _split_config(tmp_path, "file", 5.005, 5.0, "train")
     other = dataclasses.replace(cfg.split("smoke"), train=("t",), test=("o",))
     tum = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, source="tum"))  # names are all it compares

@@ -324,8 +324,8 @@ BUGS = [
         "sp2",
         "report/check.py _synthetic_rows: a span's end without the trajectory's first stamp",
         "paper_repro/report/check.py",
-        '    rows = read_data_lines(entry.trajectory)\n    t0 = float(rows[0].split()[0])\n    end = float("inf") if entry.duration_s is None else t0 + entry.start_s + entry.duration_s\n',
-        '    rows = read_data_lines(entry.trajectory)\n    t0 = float(rows[0].split()[0])\n    end = float("inf") if entry.duration_s is None else entry.start_s + entry.duration_s\n',
+        '    rows = read_data_lines(path)\n    t0 = float(rows[0].split()[0])\n    end = float("inf") if entry.duration_s is None else t0 + entry.start_s + entry.duration_s\n',
+        '    rows = read_data_lines(path)\n    t0 = float(rows[0].split()[0])\n    end = float("inf") if entry.duration_s is None else entry.start_s + entry.duration_s\n',
         [
             "tests/test_study.py::test_split_check_fails_a_span_sharing_one_stamp_or_seconds_with_a_test_span",
             "tests/test_study.py::test_split_check_fails_a_test_sequence_that_trains_in_another_split",
@@ -430,8 +430,8 @@ BUGS = [
         "dl2",
         "tum/download/sequence.py: an archive kept from an earlier run used without verification",
         "paper_repro/tum/download/sequence.py",
-        '    note(progress, f"{info.name}: verifying {archive.name}")\n    with _deleted_on_error(archive):\n        digest = sha256_file(archive)\n        check_digest(info, archive, digest, root / CHECKSUMS_FILE)\n',
-        '    note(progress, f"{info.name}: verifying {archive.name}")\n    kept = fetched == 0\n    with _deleted_on_error(archive):\n        digest = sha256_file(archive)\n        if not kept:\n            check_digest(info, archive, digest, root / CHECKSUMS_FILE)\n',
+        "        digest = sha256_file(archive)\n        check_digest(info, archive, digest, root / CHECKSUMS_FILE)\n        contents = check_archive(archive, info)\n",
+        "        digest = sha256_file(archive)\n        if fetched:  # a kept archive trusted\n            check_digest(info, archive, digest, root / CHECKSUMS_FILE)\n        contents = check_archive(archive, info)\n",
         [
             "tests/test_download.py::test_an_archive_already_in_place_is_verified_before_it_is_used",
             "tests/test_download.py::test_a_whole_partial_file_of_other_bytes_is_refused_on_resume",
@@ -603,8 +603,8 @@ BUGS = [
         "tp6",
         "texture_pools.py recordings_of_tests: the profile's own test sequences left out",
         "paper_repro/texture_pools.py",
-        '        if entry.role == "test" or entry.name in tests:\n            span = _stamps_span(Path(entry.trajectory))\n',
-        '        if entry.role == "test" and entry.name not in tests:\n            span = _stamps_span(Path(entry.trajectory))\n',
+        '        if entry.role == "test" or entry.name in tests:\n            path = _trajectory_file(entry, lookup)\n',
+        '        if entry.role == "test" and entry.name not in tests:\n            path = _trajectory_file(entry, lookup)\n',
         [
             "tests/test_texture_pools.py::test_a_frame_of_a_tum_test_sequence_is_refused",
             "tests/test_texture_pools.py::test_a_frame_stamped_within_a_second_of_a_test_recording_is_refused",
@@ -633,8 +633,8 @@ BUGS = [
         "tp9",
         "report/check.py check_splits: the pools checked only for TUM data",
         "paper_repro/report/check.py",
-        '    if cfg.data.source == "synthetic":\n        check_pools(cfg)\n',
-        '    if cfg.data.source == "tum":\n        check_pools(cfg)\n',
+        '    if cfg.data.source == "synthetic":\n        check_pools(cfg, lookup)\n',
+        '    if cfg.data.source == "tum":\n        check_pools(cfg, lookup)\n',
         ["tests/test_texture_pools.py::test_the_split_check_checks_the_pools_of_synthetic_data"],
     ),
     (
@@ -750,10 +750,10 @@ BUGS = [
     ),
     (
         "hc6",
-        "methods.py classical_inputs: the gyro gate not named",
-        "paper_repro/methods.py",
-        '    if prior != "none" and gate > 0 and any(gate_applies(m, prior) for m in modalities):\n',
-        '    if prior != "none" and gate < 0 and any(gate_applies(m, prior) for m in modalities):\n',
+        "config/removed.py classical_parts: a variant named for the networks it does not reach",
+        "paper_repro/config/removed.py",
+        "        if inputs is None or variant.acts_on <= inputs:\n",
+        "        if inputs is None or variant.acts_on >= inputs:\n",
         ["tests/test_honest_columns.py::test_classical_inputs_name_each_part_for_the_networks_it_reaches"],
     ),
     (
