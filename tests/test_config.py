@@ -213,8 +213,8 @@ def test_a_resolved_config_of_before_the_removal_loads_where_the_variants_were_o
 
 
 def test_every_shipped_runs_config_still_loads():
-    """The committed runs (the study's weights and pretrained encoders, the demo and study results) were written
-    before issue 41, with the removed keys at their neutral values."""
+    """The committed runs load: the study's weights and pretrained encoders and its results were written before
+    issue 41, with the removed keys at their neutral values; the demo's results since."""
     shipped = [
         *sorted((REPO / "results" / "study" / "weights").glob("*/*/seed*/config.toml")),
         REPO / "results" / "study" / "pretrained" / "config.toml",
@@ -222,6 +222,7 @@ def test_every_shipped_runs_config_still_loads():
         REPO / "results" / "demo" / "config.toml",
     ]
     assert len(shipped) == 45 + 3
+    written_before = [p for p in shipped if 'motion_prior = "none"' in p.read_text()]
+    assert len(written_before) >= 45, "the old keys' path is exercised by the study's weights"
     for path in shipped:
-        assert 'motion_prior = "none"' in path.read_text(), path
         load_experiment(path)
