@@ -39,7 +39,7 @@ def main(argv=None) -> int:
                 model = load_trained(cfg, split, modality, seed)
                 for sequence in cfg.split(split).validation:
                     folder = sequence_dir(cfg.data.root, sequence)
-                    source = prediction_source(cfg, folder, tuple(model.input_names), sequence, None, 0.0)
+                    source = prediction_source(cfg, folder, tuple(model.input_names), sequence)
                     est = predict_sequence(cfg, model, source, None, "").trajectory
                     gt = read_groundtruth(folder / "groundtruth.txt")
                     zero = Trajectory.from_poses(est.timestamps_s, np.tile(np.eye(4), (len(est), 1, 1)))
