@@ -1,6 +1,6 @@
 """Score trained networks on one validation sequence: ATE, per-frame RPE and the error-budget decomposition.
 
-    python tools/validation_probe.py --sequence data/study/val_fr1_desk2 --out results/study/selection/composed \\
+    python tools/validation_probe.py --sequence data/study/val_fr1_desk2 --out runs/probes/composed \\
         NAME=MODEL.keras [NAME=MODEL.keras ...]
 
 Each model runs through ``paper-repro odometry`` (its own saved config), and its trajectory is scored against the
@@ -11,7 +11,8 @@ least-squares scale of the estimate's translations on this sequence
 on the same sequence: an optimistic figure), and with ``--translation-scales`` the ATE at each scale given (say, one
 fitted on another sequence). Writes ``validation.json`` and, beside it, each model's run files (``config.toml``,
 ``history.csv``, ``summary.json``) under ``<out>/<NAME>/`` unless the model is under ``results/`` already. For
-choices made on validation sequences only (issue 13); never point it at a test sequence.
+choices made on validation sequences only (issue 13); never point it at a test sequence. A choice's figures go
+into its row of results/study/selection/README.md, not its raw files.
 """
 
 from __future__ import annotations

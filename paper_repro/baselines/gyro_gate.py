@@ -4,11 +4,11 @@ least-squares motion checked against the gyro (until issue 41 also the fused net
 
 The least-squares motion (:mod:`paper_repro.baselines.least_squares`; "prior" below, its name when networks
 corrected it) is accurate on almost every pair, but on a few fast ones its flow breaks and it is off by decimetres
-and tens of degrees. The gyro sees most such failures: the rotation
-its samples give for a pair disagrees with a good prior by the gyro's own error (about 1.5 deg per 10 Hz pair at
-sigma 0.5 rad/s), and with a failed one by 10-30 deg (``results/study/selection/prior_gyro``). The gate flags a
-pair whose prior's rotation is more than the threshold from the gyro's and puts in its place the gyro's rotation
-and the translation of its nearest unflagged neighbours (constant velocity across the 0.1 s steps between them).
+and tens of degrees. The gyro sees most such failures: the rotation its samples give for a pair disagrees with a
+good prior by the gyro's own error (about 1.5 deg per 10 Hz pair at sigma 0.5 rad/s), and with a failed one by
+10-30 deg (``results/study/selection/README.md``, row ``prior_gyro``). The gate flags a pair whose prior's rotation
+is more than the threshold from the gyro's and puts in its place the gyro's rotation and the translation of its
+nearest unflagged neighbours (constant velocity across the 0.1 s steps between them).
 Pure numpy.
 """
 
