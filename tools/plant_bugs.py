@@ -17,8 +17,9 @@ end names, per plant, the first red test and why it is red.
     python tools/plant_bugs.py 1a x9 ck1       # some of them
     python tools/plant_bugs.py --json FILE     # the table as JSON too
 
-Nothing in the test suite reads this file: a line rewritten with the same behaviour makes its plant stale here,
-and fails no test of ``make test``; update the plant's text.
+The test suite checks only this table's shape (``tests/test_plant_bugs.py``: ids, files, test paths), never the
+texts: a line rewritten with the same behaviour makes its plant stale here, and fails no test of ``make test``;
+update the plant's text.
 """
 
 # ruff: noqa: E501  (the planted lines are quoted whole)
