@@ -17,7 +17,7 @@ MIRROR ?=
 .PHONY: help venv test test-fast plant-bugs lint download inputs fetch-inputs synth imu data model-summary train-rgb train-depth \
         train-imu train-rgbd fuse train pretrain calibrate predict baselines evaluate-all table2 figure5 pipeline check \
         demo bench reproduce-check study study-report study-from-weights study-unseen generalisation curves budget \
-        export-weights rehearse
+        export-weights rehearse size
 
 help:  ## list the targets
 	@grep -E '^[a-z0-9-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 20
@@ -47,6 +47,10 @@ test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no training, 
 PLANTS ?=
 plant-bugs: $(STAMP)  ## plant each bug of tools/plant_bugs.py in a copy of the kit; its fast tests must turn red
 	$(PY) tools/plant_bugs.py $(PLANTS)
+
+# No venv needed: git and the standard library. Exit 1 where results/ is over its budget or holds weights elsewhere.
+size:  ## the git pack, the tracked files and results/ (its largest items) against results/'s budget
+	$(PYTHON) tools/repo_size.py
 
 lint: $(STAMP)  ## ruff (lint and formatting) and mypy (types of paper_repro/)
 	$(PY) -m ruff check paper_repro tests tools
