@@ -9,7 +9,7 @@
 
 A trajectory file is named by its method: ``<modality>-seed<k>`` for a network (:func:`method_name`), the bare
 name for a baseline (``opencv``, ``zero``); :func:`parse_method` reads either back. A network's calibrated
-trajectory (:mod:`paper_repro.calibration`) is the method ``<modality>_cal`` (:func:`calibrated_method`). Where the
+trajectory (:mod:`paper_repro.scoring.gains`) is the method ``<modality>_cal`` (:func:`calibrated_method`). Where the
 sequences themselves live is :mod:`paper_repro.tum.layout`.
 """
 
@@ -71,7 +71,8 @@ def parse_method(stem: str) -> tuple[str, int | None]:
 
 
 def weights_dir(cfg: ExperimentConfig) -> Path:
-    """The shipped weights of the experiment (:mod:`paper_repro.weights`), with their ``MANIFEST.sha256``."""
+    """The shipped weights of the experiment (:mod:`paper_repro.scoring.shipped_weights`), with their
+    ``MANIFEST.sha256``."""
     return results_dir(cfg) / "weights"
 
 

@@ -148,7 +148,7 @@ def check_output(
 
 ODOMETRY_MARK = "estimated trajectory of "  # the first header line of every trajectory run_odometry writes
 MODEL_CONFIG = "config.toml"  # the experiment config saved beside a trained model.keras
-MODEL_CALIBRATION = "calibration.json"  # the gains fitted for it (paper_repro.calibration)
+MODEL_CALIBRATION = "calibration.json"  # the gains fitted for it (paper_repro.scoring.gains)
 
 
 def coverage_path(trajectory_path: PathLike) -> Path:

@@ -1,4 +1,5 @@
-"""The error budget (paper_repro.budget): perturbation, the ATE curve, the crossing, the gyro limit, decomposition."""
+"""The error budget (paper_repro.report.budget) and the motion scores (paper_repro.scoring.motion_scores): perturbation,
+the ATE curve, the crossing, the gyro limit, decomposition."""
 
 from __future__ import annotations
 
@@ -10,24 +11,26 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from paper_repro.budget import (
+from paper_repro.config import load_experiment
+from paper_repro.errors import ConfigError, PaperReproError
+from paper_repro.geometry import integrate_relative, relative_poses
+from paper_repro.imu import ideal_imu
+from paper_repro.report.budget import (
     ATECurve,
     ate_curve,
-    decompose,
-    fitted_translation_scale,
-    groundtruth_at,
     gyro_relative_rotations,
+    make_budget,
     perturbed_trajectory,
     required_rpe,
     with_rotations,
+)
+from paper_repro.scoring.motion_scores import (
+    decompose,
+    fitted_translation_scale,
+    groundtruth_at,
     with_translation_scale,
 )
-from paper_repro.config import load_experiment
-from paper_repro.errors import ConfigError, PaperReproError
-from paper_repro.evaluate import absolute_trajectory_error, evaluate_trajectory, relative_pose_error
-from paper_repro.geometry import integrate_relative, relative_poses
-from paper_repro.imu import ideal_imu
-from paper_repro.report.budget import make_budget
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error, evaluate_trajectory, relative_pose_error
 from paper_repro.tum.files import Trajectory, read_groundtruth, write_trajectory
 
 BASE = Path(__file__).resolve().parents[1] / "experiments" / "base.toml"

@@ -1,4 +1,4 @@
-"""Gain calibration (paper_repro.calibration): the fit, its inverse on trajectories, the file it is kept in, the
+"""Gain calibration (paper_repro.scoring.gains): the fit, its inverse on trajectories, the file it is kept in, the
 Table II columns it adds; the stage itself (calibrate, predict, odometry) runs in tests/test_odometry.py."""
 
 from __future__ import annotations
@@ -8,8 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from paper_repro.budget import decompose
-from paper_repro.calibration import (
+from paper_repro.errors import PaperReproError
+from paper_repro.geometry import integrate_relative, pose_to_vector, random_poses, relative_poses, vector_to_pose
+from paper_repro.paths import calibrated_method, method_modality, parse_method
+from paper_repro.report.table2 import build_rows, render_csv, render_markdown
+from paper_repro.scoring.gains import (
     Calibration,
     calibrate_relative,
     calibrated_trajectory,
@@ -17,10 +20,7 @@ from paper_repro.calibration import (
     read_calibration,
     read_model_calibration,
 )
-from paper_repro.errors import PaperReproError
-from paper_repro.geometry import integrate_relative, pose_to_vector, random_poses, relative_poses, vector_to_pose
-from paper_repro.paths import calibrated_method, method_modality, parse_method
-from paper_repro.report.table2 import build_rows, render_csv, render_markdown
+from paper_repro.scoring.motion_scores import decompose
 from paper_repro.tum.files import Trajectory
 
 GAINS = np.array([0.5, 0.3, 0.9, 0.8, 1.2, 0.6])

@@ -8,7 +8,7 @@ import pytest
 from paper_repro import geometry
 from paper_repro.data import SequenceSamples, epoch_orders, select_frames, training_windows
 from paper_repro.errors import PaperReproError
-from paper_repro.predict import trajectory_from_relative
+from paper_repro.scoring.relative_poses import trajectory_from_relative
 from paper_repro.tum.files import read_frame_list
 
 

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from paper_repro import geometry as g
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import absolute_trajectory_error, relative_pose_error
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error, relative_pose_error
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 
 from .conftest import REPO

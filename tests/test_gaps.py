@@ -23,10 +23,10 @@ from paper_repro.data import (
     load_sequence_frames,
     load_sequence_samples,
 )
-from paper_repro.evaluate import evaluate_trajectory
-from paper_repro.generalisation import pair_rpe
 from paper_repro.imu import bridge_gaps, bridge_rng, ideal_imu, imu_covers
-from paper_repro.predict import trajectory_from_relative
+from paper_repro.scoring.pair_rpe import pair_rpe
+from paper_repro.scoring.relative_poses import trajectory_from_relative
+from paper_repro.scoring.trajectory_errors import evaluate_trajectory
 from paper_repro.tum.files import FrameList, Trajectory, read_groundtruth, write_frame_list, write_trajectory
 
 from .conftest import REPO
@@ -255,7 +255,7 @@ def test_pair_rpe_ignores_pairs_without_a_target():
 
 
 def test_coverage_sidecar_path_and_header_name_the_bridged_spans():
-    from paper_repro.predict import SequencePrediction, coverage_path
+    from paper_repro.scoring.sequence_estimate import SequencePrediction, coverage_path
 
     assert coverage_path("a/b/imu-seed0.txt").name == "imu-seed0.coverage.json"
     coverage = {

@@ -345,7 +345,7 @@ def short_sequence(tmp_path_factory, tum):
 def test_flow_depth_baseline_recovers_the_motion_of_every_frame(short_sequence):
     from paper_repro import data
     from paper_repro.baselines import flow_depth_trajectory
-    from paper_repro.evaluate import evaluate_trajectory
+    from paper_repro.scoring.trajectory_errors import evaluate_trajectory
     from paper_repro.tum.files import read_groundtruth
 
     cfg = short_sequence

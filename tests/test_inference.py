@@ -200,7 +200,7 @@ def _source(rng, modality, segment_lengths):
 def test_stream_relative_replays_predict_relative(tiny, rng):
     """Prediction's windows (every train.window pairs, state from zeros, each segment's last window moved back)
     in the streaming mode: the Keras model's poses on every pair."""
-    from paper_repro.predict import predict_relative, stream_relative
+    from paper_repro.scoring.relative_poses import predict_relative, stream_relative
 
     model = _model(tiny, "fused")
     network = InferenceNetwork(model, "float32")
@@ -325,7 +325,7 @@ def test_config_takes_bfloat16_for_prediction_only():
 
 
 def test_inference_model_per_policy(tiny):
-    from paper_repro.predict import inference_model, inference_policy
+    from paper_repro.scoring.relative_poses import inference_model, inference_policy
 
     model = _model(tiny, "rgb")
     assert inference_model(model, inference_policy(model, "trained")) is model

@@ -68,7 +68,9 @@ HEAVY = {"tensorflow", "keras", "matplotlib", "cv2", "trimesh"}
         ("paper_repro.cli", HEAVY | {"scipy", "pandas", "evo"}),  # paper-repro --help and the parser
         ("paper_repro.report.table2", HEAVY | {"evo"}),  # table2
         ("paper_repro.report.check", HEAVY),  # check --committed
-        ("paper_repro.evaluate", HEAVY),  # evaluate
+        ("paper_repro.scoring.trajectory_errors", HEAVY),  # evaluate
+        ("paper_repro.scoring.gains", HEAVY),  # check --committed reads calibration.json
+        ("paper_repro.scoring.shipped_weights", HEAVY),  # check --committed verifies the shipped weights
         ("paper_repro.tum.sequences", HEAVY | {"scipy"}),  # download
     ],
 )

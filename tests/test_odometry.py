@@ -193,7 +193,7 @@ def test_odometry_runs_a_shipped_network_whose_config_names_the_removed_variants
 def _calibrated_run(setup, tmp_path, gains, sha=None):
     """A copy of the constant rgb network's run folder with a calibration.json beside it."""
     from paper_repro.atomic import sha256_file
-    from paper_repro.calibration import Calibration
+    from paper_repro.scoring.gains import Calibration
 
     run = tmp_path / "weights" / "smoke" / "rgb" / "seed0"
     shutil.copytree(setup["models"]["rgb"].parent, run)
@@ -236,11 +236,11 @@ def test_calibrate_fits_on_validation_and_predict_writes_the_calibrated_trajecto
     """calibrate reads the split's validation sequences only; predict then writes <modality>_cal beside the raw."""
     import dataclasses
 
-    from paper_repro.budget import paired_motions
-    from paper_repro.calibration import fit_gains, read_calibration
     from paper_repro.geometry import pose_to_vector
     from paper_repro.predict import predict
     from paper_repro.predict.calibrate import calibrate_trained
+    from paper_repro.scoring.gains import fit_gains, read_calibration
+    from paper_repro.scoring.motion_scores import paired_motions
     from paper_repro.tum.files import read_groundtruth, read_trajectory
 
     base = setup["cfg"]

@@ -672,7 +672,8 @@ def test_imu_network_estimates_every_frame_of_a_gapped_copy(smoke_root, tmp_path
 
     from paper_repro.data import load_prediction_samples
     from paper_repro.imu import write_sequence_imu
-    from paper_repro.predict import coverage_path, run_odometry
+    from paper_repro.predict import run_odometry
+    from paper_repro.scoring.sequence_estimate import coverage_path
     from paper_repro.train import train
     from paper_repro.tum.files import read_trajectory
 

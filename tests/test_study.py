@@ -346,8 +346,8 @@ def test_split_check_fails_a_test_sequence_that_trains_in_another_split(tmp_path
 
 
 def test_pair_rpe_matches_the_trajectory_rpe(rng):
-    from paper_repro.evaluate import evaluate_trajectory
-    from paper_repro.generalisation import pair_rpe
+    from paper_repro.scoring.pair_rpe import pair_rpe
+    from paper_repro.scoring.trajectory_errors import evaluate_trajectory
     from paper_repro.tum.files import Trajectory
 
     gt = geometry.random_poses(rng, 40, translation_scale_m=0.3)
@@ -367,7 +367,7 @@ def test_pair_rpe_matches_the_trajectory_rpe(rng):
 
 
 def test_manifest_round_trip_and_tampering(tmp_path):
-    from paper_repro.weights import verify_manifest, write_manifest
+    from paper_repro.scoring.shipped_weights import verify_manifest, write_manifest
 
     (tmp_path / "fr1" / "rgb").mkdir(parents=True)
     (tmp_path / "fr1" / "rgb" / "model.keras").write_bytes(b"weights")

@@ -1,4 +1,4 @@
-"""Would gains fitted on validation (paper_repro.calibration) lower the ATE? Validation sequences only.
+"""Would gains fitted on validation (paper_repro.scoring.gains) lower the ATE? Validation sequences only.
 
     python tools/calibration_probe.py --experiment experiments/study.toml --out results/study/selection/calibration
 
@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import paired_motions
-from paper_repro.calibration import calibrated_trajectory, fit_gains
 from paper_repro.config import load_experiment
-from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.geometry import integrate_relative, pose_to_vector, vector_to_pose
 from paper_repro.modalities import MODALITIES
 from paper_repro.paths import shipped_run_dir
+from paper_repro.scoring.gains import calibrated_trajectory, fit_gains
+from paper_repro.scoring.motion_scores import paired_motions
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 from paper_repro.tum.layout import sequence_dir
 

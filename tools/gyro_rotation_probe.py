@@ -6,11 +6,11 @@
 Each split's fused networks (every seed under ``--weights``) run through ``paper-repro odometry`` on that split's
 validation sequences (``splits.<name>.validation`` of the experiment saved beside the model). Each trajectory's
 per-pair rotations are then moved toward the rotation the gyro alone gives for that pair
-(:func:`paper_repro.budget.gyro_relative_rotations`, the samples the networks get), by each weight of
+(:func:`paper_repro.report.budget.gyro_relative_rotations`, the samples the networks get), by each weight of
 ``--gyro-weights`` (0: the network's own, 1: the gyro's), the translations kept, and the result scored (ATE).
 Beside it, the ATE of the true motion with only the network's rotations or only its translations
-(:func:`paper_repro.budget.decompose`) says which of the two limits it. Writes ``gyro_rotation.json``. The
-sequences come from the validation lists only, never a test sequence.
+(:func:`paper_repro.scoring.motion_scores.decompose`) says which of the two limits it. Writes ``gyro_rotation.json``.
+The sequences come from the validation lists only, never a test sequence.
 """
 
 from __future__ import annotations
@@ -25,12 +25,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import decompose, gyro_relative_rotations, paired_motions
 from paper_repro.config import ExperimentConfig, load_experiment
-from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.geometry import integrate_relative
 from paper_repro.imu import imu_samples_per_step
 from paper_repro.predict.run import run_odometry
+from paper_repro.report.budget import gyro_relative_rotations
+from paper_repro.scoring.motion_scores import decompose, paired_motions
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_imu, read_trajectory
 
 

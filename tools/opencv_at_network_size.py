@@ -7,9 +7,9 @@ Each sequence's 10 Hz frames are resized exactly as the networks get them (``dat
 ``data.preprocess_depth_units``, ``data.image_height`` x ``data.image_width``), the camera is scaled to that
 size (``Camera.resized``), and the kit's ``RGBDOdometry`` registers each consecutive pair (RGB_DEPTH: photometric +
 ICP, the baseline's; DEPTH: ICP alone; RGB: photometric alone, with the first frame's depth). The chained
-trajectory is scored like a network's (:func:`paper_repro.evaluate.evaluate_trajectory`,
-:func:`paper_repro.budget.decompose`), with zero motion beside it. ``--size HxW`` runs another size. Writes
-``opencv.json``. A diagnostic for choices made on validation sequences (issue 13); never point it at a test
+trajectory is scored like a network's (:func:`paper_repro.scoring.trajectory_errors.evaluate_trajectory`,
+:func:`paper_repro.scoring.motion_scores.decompose`), with zero motion beside it. ``--size HxW`` runs another size.
+Writes ``opencv.json``. A diagnostic for choices made on validation sequences (issue 13); never point it at a test
 sequence.
 """
 
@@ -23,11 +23,11 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.bench.machine import machine_info
-from paper_repro.budget import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
 from paper_repro.report.probe import probe_report, write_report
 from paper_repro.rgbd_odometry import ODOMETRY_TYPES, OdometryError, RGBDOdometry
+from paper_repro.scoring.motion_scores import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir

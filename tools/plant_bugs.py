@@ -118,7 +118,7 @@ BUGS = [
     (
         "5",
         "evaluate.py: association window 10x --max-diff",
-        "paper_repro/evaluate.py",
+        "paper_repro/scoring/trajectory_errors.py",
         "pairs = associate(gt.timestamps_s, est.timestamps_s, max_difference_s=max_diff_s)",
         "pairs = associate(gt.timestamps_s, est.timestamps_s, max_difference_s=10 * max_diff_s)",
         ["tests/test_evaluate.py"],
@@ -134,7 +134,7 @@ BUGS = [
     (
         "7a",
         "evaluate.py: rpe_trans_m_per_s = the rotation figure",
-        "paper_repro/evaluate.py",
+        "paper_repro/scoring/trajectory_errors.py",
         'metrics["rpe_trans_m_per_s"] = per_second.trans_rmse_m',
         'metrics["rpe_trans_m_per_s"] = per_second.rot_rmse_deg',
         ["tests/test_evaluate.py"],
@@ -142,7 +142,7 @@ BUGS = [
     (
         "7b",
         "evaluate.py: ate_mean_m = the median",
-        "paper_repro/evaluate.py",
+        "paper_repro/scoring/trajectory_errors.py",
         '"ate_mean_m": ate.ate_mean_m,',
         '"ate_mean_m": ate.ate_median_m,',
         ["tests/test_evaluate.py"],
@@ -182,16 +182,16 @@ BUGS = [
     ),
     (
         "x5",
-        "predict/relative.py: relative motions chained the wrong way round",
-        "paper_repro/predict/relative.py",
+        "scoring/relative_poses.py: relative motions chained the wrong way round",
+        "paper_repro/scoring/relative_poses.py",
         "rel[pair_first] = geometry.vector_to_pose(rel_vectors, rotation)",
         "rel[pair_first] = geometry.invert(geometry.vector_to_pose(rel_vectors, rotation))",
         ["tests/test_odometry.py"],
     ),
     (
         "x6",
-        "predict/sequence.py: fallback ignored for pairs without IMU",
-        "paper_repro/predict/sequence.py",
+        "scoring/sequence_estimate.py: fallback ignored for pairs without IMU",
+        "paper_repro/scoring/sequence_estimate.py",
         "rel[missing] = predict_relative(fallback_model, fb_source, 0, cfg.train.window, cfg.predict.batch_size)[missing]",
         "rel[missing] = 0.0",
         ["tests/test_odometry.py"],
@@ -255,7 +255,7 @@ BUGS = [
     (
         "x13",
         "evaluate.py: per-second RPE over 2 s",
-        "paper_repro/evaluate.py",
+        "paper_repro/scoring/trajectory_errors.py",
         "per_second = relative_pose_error(gt, est, delta_s=1.0, max_diff_s=max_diff_s)",
         "per_second = relative_pose_error(gt, est, delta_s=2.0, max_diff_s=max_diff_s)",
         ["tests/test_evaluate.py"],

@@ -4,15 +4,14 @@
         NAME=MODEL.keras [NAME=MODEL.keras ...]
 
 Each model runs through ``paper-repro odometry`` (its own saved config), and its trajectory is scored against the
-sequence's ground truth with :func:`paper_repro.evaluate.evaluate_trajectory` and
-:func:`paper_repro.budget.decompose`; zero motion is scored on the same frames. Each record also holds the
-least-squares scale of the estimate's translations on this sequence
-(:func:`paper_repro.budget.fitted_translation_scale`) and the ATE with the translations so scaled (fitted and scored
-on the same sequence: an optimistic figure), and with ``--translation-scales`` the ATE at each scale given (say, one
-fitted on another sequence). Writes ``validation.json`` and, beside it, each model's run files (``config.toml``,
-``history.csv``, ``summary.json``) under ``<out>/<NAME>/`` unless the model is under ``results/`` already. For
-choices made on validation sequences only (issue 13); never point it at a test sequence.
-"""
+sequence's ground truth with :func:`paper_repro.scoring.trajectory_errors.evaluate_trajectory` and
+:func:`paper_repro.scoring.motion_scores.decompose`; zero motion is scored on the same frames. Each record also holds
+the least-squares scale of the estimate's translations on this sequence
+(:func:`paper_repro.scoring.motion_scores.fitted_translation_scale`) and the ATE with the translations so scaled (fitted
+and scored on the same sequence: an optimistic figure), and with ``--translation-scales`` the ATE at each scale given
+(say, one fitted on another sequence). Writes ``validation.json`` and, beside it, each model's run files
+(``config.toml``, ``history.csv``, ``summary.json``) under ``<out>/<NAME>/`` unless the model is under ``results/``
+already. For choices made on validation sequences only (issue 13); never point it at a test sequence."""
 
 from __future__ import annotations
 
@@ -27,10 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import fitted_translation_scale, trajectory_scores, with_translation_scale
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import absolute_trajectory_error
+from paper_repro.scoring.motion_scores import fitted_translation_scale, trajectory_scores, with_translation_scale
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory
 
 RESULTS = (Path(__file__).resolve().parent.parent / "results").resolve()

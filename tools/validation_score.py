@@ -25,9 +25,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from paper_repro.config import load_experiment
-    from paper_repro.evaluate import evaluate_trajectory
-    from paper_repro.predict.sequence import predict_sequence, prediction_source
-    from paper_repro.train.networks import load_trained
+    from paper_repro.scoring.sequence_estimate import predict_sequence, prediction_source
+    from paper_repro.scoring.trained_network import load_trained
+    from paper_repro.scoring.trajectory_errors import evaluate_trajectory
     from paper_repro.tum.files import Trajectory, read_groundtruth
     from paper_repro.tum.layout import sequence_dir
 

@@ -17,16 +17,17 @@ import numpy as np
 from paper_repro.atomic import sha256_file
 from paper_repro.bench.timing import log
 from paper_repro.config import ExperimentConfig
-from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.modalities import MODALITIES
 from paper_repro.models import InferenceNetwork, with_dtype_policy
 from paper_repro.paths import results_dir
-from paper_repro.predict import predict_relative, predicted_trajectory, sequence_source, stream_relative
 from paper_repro.report.record import read_metrics
-from paper_repro.train import load_trained
+from paper_repro.scoring.relative_poses import predict_relative, stream_relative
+from paper_repro.scoring.sequence_estimate import predicted_trajectory, sequence_source
+from paper_repro.scoring.shipped_weights import trained_model_path
+from paper_repro.scoring.trained_network import load_trained
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error
 from paper_repro.tum.files import read_groundtruth
 from paper_repro.tum.layout import sequence_dir
-from paper_repro.weights import trained_model_path
 
 
 def bench_bf16_ate(cfg: ExperimentConfig) -> dict | None:

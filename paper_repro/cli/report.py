@@ -42,7 +42,7 @@ EVALUATE_KEYS = ("groundtruth", "estimate", "ate_rmse_m")  # what every evaluate
 
 def _run_evaluate(args: argparse.Namespace) -> int:
     from paper_repro.atomic import atomic_write_text
-    from paper_repro.evaluate import evaluate_trajectory
+    from paper_repro.scoring.trajectory_errors import evaluate_trajectory
     from paper_repro.tum.files import read_groundtruth, read_trajectory
     from paper_repro.user_files import check_output, has_json_keys
 
@@ -67,7 +67,7 @@ def _run_evaluate(args: argparse.Namespace) -> int:
 add_export_weights = experiment_command(
     "export-weights",
     "copy the experiment's trained networks into results/<experiment>/weights/ with a sha256 manifest",
-    "paper_repro.weights:export_weights",
+    "paper_repro.scoring.shipped_weights:export_weights",
 )
 add_curves = experiment_command(
     "curves",

@@ -14,18 +14,11 @@ The IMU networks (imu, fused) where the ground truth, hence the synthesised IMU,
 (``fallback_model``). What was bridged and handed over is written to a sidecar ``<method>.coverage.json`` and
 summarised in the trajectory's header.
 
-Modules: :mod:`~.relative` (a network's per-pair poses over windows or streamed, under a dtype policy),
-:mod:`~.sequence` (one sequence's estimate, fallback and coverage record), :mod:`~.run` (``predict`` over
-trained runs, ``odometry`` on any folder).
+Modules: :mod:`~.run` (``predict`` over trained runs, ``odometry`` on any folder), :mod:`~.calibrate` (the gains of
+each network fitted on the validation sequences). Running a network over a sequence is
+:mod:`paper_repro.scoring.sequence_estimate`, below both this package and :mod:`paper_repro.train`.
 """
 
-from paper_repro.predict.relative import (
-    inference_model,
-    inference_policy,
-    predict_relative,
-    stream_relative,
-    trajectory_from_relative,
-)
 from paper_repro.predict.run import (
     PredictResult,
     load_model_file,
@@ -34,35 +27,12 @@ from paper_repro.predict.run import (
     predict_trained,
     run_odometry,
 )
-from paper_repro.predict.sequence import (
-    SequencePrediction,
-    coverage_path,
-    pairs_without_imu,
-    predict_sequence,
-    predicted_trajectory,
-    prediction_source,
-    sequence_source,
-    write_prediction,
-)
 
 __all__ = [
     "PredictResult",
-    "SequencePrediction",
-    "coverage_path",
-    "inference_model",
-    "inference_policy",
     "load_model_file",
     "model_config_path",
-    "pairs_without_imu",
     "predict",
-    "predict_relative",
-    "predict_sequence",
     "predict_trained",
-    "predicted_trajectory",
-    "prediction_source",
     "run_odometry",
-    "sequence_source",
-    "stream_relative",
-    "trajectory_from_relative",
-    "write_prediction",
 ]

@@ -1,5 +1,5 @@
 """``paper-repro calibrate``: fit each trained network's per-pair gains on its split's validation sequences and
-write them to ``calibration.json`` beside its model (:mod:`paper_repro.calibration`); ``predict`` then writes the
+write them to ``calibration.json`` beside its model (:mod:`paper_repro.scoring.gains`); ``predict`` then writes the
 calibrated test trajectory beside the raw one.
 
 Only the split's validation sequences are read: the test sequences never enter a calibration.
@@ -15,8 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.budget import paired_motions
-from paper_repro.calibration import AXES, Calibration, calibration_path, fit_gains
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.geometry import pose_to_vector
@@ -24,9 +22,11 @@ from paper_repro.memory import release_memory
 from paper_repro.modalities import check_modality
 from paper_repro.paths import weights_dir
 from paper_repro.predict.run import split_prediction
+from paper_repro.scoring.gains import AXES, Calibration, calibration_path, fit_gains
+from paper_repro.scoring.motion_scores import paired_motions
+from paper_repro.scoring.shipped_weights import trained_model_path, write_manifest
 from paper_repro.tum.files import read_groundtruth
 from paper_repro.tum.layout import sequence_dir
-from paper_repro.weights import trained_model_path, write_manifest
 
 _logger = logging.getLogger(__name__)
 

@@ -13,7 +13,6 @@ import keras
 
 from paper_repro import data
 from paper_repro.atomic import sha256_file
-from paper_repro.calibration import calibrated_trajectory, read_model_calibration
 from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.memory import release_memory
@@ -21,18 +20,19 @@ from paper_repro.methods import network_description, read_network_config
 from paper_repro.modalities import MODALITIES, check_modality
 from paper_repro.models import OdometryModel  # importing paper_repro.models registers its layers for load_model
 from paper_repro.paths import calibrated_method, method_name, trajectory_dir
-from paper_repro.predict.relative import inference_model, inference_policy
-from paper_repro.predict.sequence import (
+from paper_repro.scoring.gains import calibrated_trajectory, read_model_calibration
+from paper_repro.scoring.relative_poses import inference_model, inference_policy
+from paper_repro.scoring.sequence_estimate import (
     SequencePrediction,
     pairs_without_imu,
     predict_sequence,
     prediction_source,
     write_prediction,
 )
-from paper_repro.train.networks import load_trained  # the module, not the package: train imports predict
+from paper_repro.scoring.shipped_weights import trained_model_path
+from paper_repro.scoring.trained_network import load_trained
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.user_files import MODEL_CONFIG, ODOMETRY_MARK, check_odometry_output
-from paper_repro.weights import trained_model_path
 
 _logger = logging.getLogger(__name__)
 
@@ -196,7 +196,7 @@ def run_odometry(
     ``fallback_model_file`` (an rgbd network), or refused with a one-line error without one. Frames must be
     640x480, as TUM's (and the kit's synthetic ones) are. A ``<out stem>.coverage.json`` sidecar records what was
     bridged and handed over. With ``calibrated``, the per-pair motion is divided by the gains of the
-    ``calibration.json`` beside the model (:mod:`paper_repro.calibration`, fitted on validation sequences; a
+    ``calibration.json`` beside the model (:mod:`paper_repro.scoring.gains`, fitted on validation sequences; a
     deviation, so not by default), and the header says so.
 
     The frame cache goes to ``cache_dir`` if given, else to the config's ``data.cache_dir`` if it is absolute, else

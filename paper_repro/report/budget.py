@@ -3,13 +3,13 @@
 For each test sequence in ``results/<experiment>/metrics.json`` that has an ATE goal (``[budget] goal_ate_m``):
 
 - the per-frame accuracy the goal needs: ATE against per-frame RPE for independent Gaussian errors per pair
-  (:func:`paper_repro.budget.ate_curve`), rotation and translation errors separately, and where the median
+  (:func:`ate_curve`), rotation and translation errors separately, and where the median
   crosses the goal (an upper bound on a network's allowed error: its errors are biased, not independent);
 - what the paper's IMU allows without learning: the gyro's own rotation between frames and the ATE of the
   true motion with those rotations;
 - where each learned method stands: its per-frame RPE (from metrics.json), the gain of its motion on the true
-  one, and the ATE its rotations alone and its translations alone cause (:func:`paper_repro.budget.decompose`),
-  median over seeds.
+  one, and the ATE its rotations alone and its translations alone cause
+  (:func:`paper_repro.scoring.motion_scores.decompose`), median over seeds.
 
 Every number is computed here from the trajectory files metrics.json lists and the sequence's ``imu.txt``; the
 random draws come from ``[budget] seed``.
@@ -20,35 +20,133 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import zlib
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from scipy.spatial.transform import Rotation
 
 from paper_repro.atomic import atomic_write_text
-from paper_repro.budget import (
-    ATECurve,
-    ate_curve,
-    decompose,
-    groundtruth_at,
-    gyro_relative_rotations,
-    required_rpe,
-    with_rotations,
-)
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import absolute_trajectory_error, relative_pose_error
-from paper_repro.imu import IMU_FILE, imu_samples_per_step
+from paper_repro.geometry import integrate_relative, relative_poses
+from paper_repro.imu import IMU_FILE, chained_gyro, imu_samples_per_step, imu_window_indices
 from paper_repro.paths import calibrated_method, results_dir
 from paper_repro.report.record import read_metrics
 from paper_repro.reproducible import save_figure
-from paper_repro.tum.files import read_groundtruth, read_imu, read_trajectory
+from paper_repro.scoring.motion_scores import decompose, groundtruth_at
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error, relative_pose_error
+from paper_repro.tum.files import IMUData, Trajectory, read_groundtruth, read_imu, read_trajectory
 
 log = logging.getLogger(__name__)
 
+SQRT3 = math.sqrt(3.0)  # rms norm of a 3-vector of independent unit-variance components
+
+
+def perturbed_trajectory(
+    reference: Trajectory, rotation_sigma_rad: float, translation_sigma_m: float, rng: np.random.Generator
+) -> Trajectory:
+    """``reference``'s relative motions with independent Gaussian errors per pair, integrated from its first pose."""
+    poses = reference.poses
+    rel = relative_poses(poses)
+    n = len(rel)
+    noise = np.tile(np.eye(4), (n, 1, 1))
+    noise[:, :3, :3] = Rotation.from_rotvec(rng.normal(0.0, rotation_sigma_rad, (n, 3))).as_matrix()
+    noise[:, :3, 3] = rng.normal(0.0, translation_sigma_m, (n, 3))
+    return Trajectory.from_poses(reference.timestamps_s, integrate_relative(rel @ noise, poses[0]))
+
+
+@dataclasses.dataclass(frozen=True)
+class ATECurve:
+    """ATE against per-frame RPE for one kind of error (``"rotation"``: deg; ``"translation"``: m).
+
+    rpe: (K,) the per-frame RPE (rms over pairs, median over draws) of each grid point, in the kind's unit.
+    ate_median_m, ate_low_m, ate_high_m: (K,) median and 10th / 90th percentile ATE RMSE over the draws.
+    """
+
+    kind: str
+    rpe: np.ndarray
+    ate_median_m: np.ndarray
+    ate_low_m: np.ndarray
+    ate_high_m: np.ndarray
+    draws: int
+
+
+def ate_curve(
+    gt: Trajectory, reference: Trajectory, kind: str, rpe_grid: np.ndarray, draws: int, rng: np.random.Generator
+) -> ATECurve:
+    """ATE of ``draws`` perturbed copies of ``reference`` per RPE in ``rpe_grid`` (deg or m), scored on ``gt``."""
+    if kind not in ("rotation", "translation"):
+        raise ValueError(f"kind must be 'rotation' or 'translation'. Received: {kind!r}")
+    grid = np.asarray(rpe_grid, dtype=np.float64)
+    rpe, median, low, high = [], [], [], []
+    for value in grid:
+        sigma = value / SQRT3
+        rot_sigma = math.radians(sigma) if kind == "rotation" else 0.0
+        trans_sigma = sigma if kind == "translation" else 0.0
+        ates, rpes = [], []
+        for _ in range(draws):
+            est = perturbed_trajectory(reference, rot_sigma, trans_sigma, rng)
+            ates.append(absolute_trajectory_error(gt, est).ate_rmse_m)
+            # Against the reference at the same stamps, so the association is exact: the error that was put in.
+            measured = relative_pose_error(reference, est)
+            rpes.append(measured.rot_rmse_deg if kind == "rotation" else measured.trans_rmse_m)
+        rpe.append(float(np.median(rpes)))
+        median.append(float(np.median(ates)))
+        low.append(float(np.percentile(ates, 10)))
+        high.append(float(np.percentile(ates, 90)))
+    return ATECurve(kind, np.array(rpe), np.array(median), np.array(low), np.array(high), draws)
+
+
+def required_rpe(curve: ATECurve, goal_ate_m: float) -> float | None:
+    """The per-frame RPE at which the curve's median ATE reaches ``goal_ate_m`` (log-log interpolation).
+
+    None when even the grid's smallest RPE misses the goal; the grid's largest when every point meets it
+    (the bound is then at least that).
+    """
+    ate = curve.ate_median_m
+    meets = ate <= goal_ate_m
+    if not meets[0]:
+        return None
+    if meets.all():
+        return float(curve.rpe[-1])
+    k = int(np.argmin(meets)) - 1  # last point meeting the goal before the first that misses it
+    x0, x1 = np.log(curve.rpe[k]), np.log(curve.rpe[k + 1])
+    y0, y1 = np.log(ate[k]), np.log(ate[k + 1])
+    fraction = (np.log(goal_ate_m) - y0) / (y1 - y0) if y1 != y0 else 0.0
+    return float(np.exp(x0 + fraction * (x1 - x0)))
+
+
+def gyro_relative_rotations(
+    imu: IMUData, timestamps_s: np.ndarray, samples_per_step: int
+) -> tuple[Rotation, np.ndarray]:
+    """Rotation between consecutive stamps from the gyro alone: the ``samples_per_step`` samples the networks get
+    for each frame interval (:func:`paper_repro.imu.imu_window_indices`), chained with the rectangle rule.
+
+    Returns the (M,) rotations and the (M,) indices ``i`` of the pairs the IMU covers (pairs it does not, e.g.
+    across a ground-truth gap, are left out).
+    """
+    stamps = np.asarray(timestamps_s, dtype=np.float64)
+    indices, covered = imu_window_indices(imu, stamps[:-1], stamps[1:], samples_per_step)
+    pairs = np.flatnonzero(covered)
+    dt = (stamps[pairs + 1] - stamps[pairs]) / samples_per_step
+    return chained_gyro(imu.gyro_radps[indices[pairs]], dt), pairs
+
+
+def with_rotations(reference: Trajectory, rotations: Rotation, pairs: np.ndarray) -> Trajectory:
+    """``reference`` with the rotation of each relative motion ``pairs[k]`` replaced by ``rotations[k]``.
+
+    Pairs not listed keep their true motion; translations are the true ones throughout.
+    """
+    rel = relative_poses(reference.poses)
+    rel[np.asarray(pairs, dtype=int), :3, :3] = rotations.as_matrix()
+    return Trajectory.from_poses(reference.timestamps_s, integrate_relative(rel, reference.poses[0]))
+
+
 LEARNED_ORDER = ("fused", "rgbd", "rgb", "depth", "imu")
-# each network's calibrated trajectories too, where metrics.json has them (paper_repro.calibration)
+# each network's calibrated trajectories too, where metrics.json has them (paper_repro.scoring.gains)
 METHOD_ORDER = (*LEARNED_ORDER, *(calibrated_method(m) for m in LEARNED_ORDER))
 DECOMPOSITION_FIELDS = (
     "ate_rmse_m",

@@ -34,20 +34,20 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import sha256_file
-from paper_repro.calibration import calibration_path
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import ConfigError, PaperReproError
-from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.methods import GROUP_LEARNED, LEARNED_TITLES, classical_inputs, read_network_config
 from paper_repro.motion import motion_path, motion_trajectory
 from paper_repro.paths import method_modality, results_dir, run_dir, shipped_run_dir, weights_dir
 from paper_repro.report.metrics import rows_between, rows_sha256
 from paper_repro.report.record import read_metrics
 from paper_repro.report.table2 import build_rows, method_info, render_markdown
+from paper_repro.scoring.gains import calibration_path
+from paper_repro.scoring.shipped_weights import verify_manifest
+from paper_repro.scoring.trajectory_errors import evaluate_trajectory
 from paper_repro.texture_pools import TexturePoolError, check_texture_pools
 from paper_repro.tum.files import TIMESTAMP_FORMAT, Trajectory, read_data_lines, read_groundtruth, read_trajectory
 from paper_repro.tum.trajectories import TrajectoryLookup
-from paper_repro.weights import verify_manifest
 
 _logger = logging.getLogger(__name__)
 

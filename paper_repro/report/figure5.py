@@ -17,12 +17,12 @@ import numpy as np
 
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import absolute_trajectory_error
 from paper_repro.methods import config_mapping, method_group, method_title
 from paper_repro.paths import method_name, results_dir, trajectory_dir
 from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.report.record import read_metrics
 from paper_repro.reproducible import save_figure
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error
 from paper_repro.tum.associate import associate
 from paper_repro.tum.files import Trajectory, read_frame_list, read_groundtruth, read_trajectory
 from paper_repro.tum.images import load_depth, load_rgb

@@ -14,19 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.calibration import (
-    CALIBRATED_HEADER,
-    calibrated_trajectory,
-    calibration_path,
-    read_model_calibration,
-)
 from paper_repro.config import ROLES, load_experiment
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import evaluate_trajectory
-from paper_repro.generalisation import generalisation_report
 from paper_repro.modalities import MODALITIES
 from paper_repro.paths import results_dir
 from paper_repro.predict import model_config_path, run_odometry
+from paper_repro.scoring.gains import CALIBRATED_HEADER, calibrated_trajectory, calibration_path, read_model_calibration
+from paper_repro.scoring.pair_rpe import generalisation_report
+from paper_repro.scoring.shipped_weights import trained_model_path
+from paper_repro.scoring.trajectory_errors import evaluate_trajectory
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
 from paper_repro.user_files import (
     MODEL_CALIBRATION,
@@ -37,7 +33,6 @@ from paper_repro.user_files import (
     has_json_keys,
     sequence_inputs,
 )
-from paper_repro.weights import trained_model_path
 
 _logger = logging.getLogger(__name__)
 

@@ -19,10 +19,10 @@ from typing import Any
 from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, method_deviations, write_resolved
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import evaluate_trajectory
 from paper_repro.methods import config_mapping, methods_record
 from paper_repro.paths import parse_method, results_dir, trajectory_dir
 from paper_repro.report.record import METRICS_VERSION
+from paper_repro.scoring.trajectory_errors import evaluate_trajectory
 from paper_repro.tum.files import read_data_lines, read_groundtruth, read_trajectory
 from paper_repro.tum.layout import SYNTH_METADATA, sequence_dir
 

@@ -2,7 +2,7 @@
 and one JSON file written whole.
 
 The probes score variants of a stage (OpenCV's odometry at the networks' size) on validation sequences with
-:func:`paper_repro.budget.trajectory_scores`; this is the part around that which each of them repeats.
+:func:`paper_repro.scoring.motion_scores.trajectory_scores`; this is the part around that which each of them repeats.
 """
 
 from __future__ import annotations

@@ -15,8 +15,8 @@ dropout seeds are reset from (seed, epoch) at the start of every epoch
 (:class:`paper_repro.keras_training.EpochSeeds`).
 
 Modules: :mod:`~.loop` (one run: data, model, ``fit``, what is written), :mod:`~.networks` (building a
-network for an experiment, loading a trained one), :mod:`~.run_folder` (what a run folder holds, the checks
-before resuming or skipping it, ``--force``'s removal).
+network for an experiment; a trained one is loaded by :mod:`paper_repro.scoring.trained_network`),
+:mod:`~.run_folder` (what a run folder holds, the checks before resuming or skipping it, ``--force``'s removal).
 """
 
 from paper_repro.train.loop import AUGMENT_KEY_STRIDE, TrainResult, train, train_runs, window_stride
@@ -25,7 +25,6 @@ from paper_repro.train.networks import (
     build_experiment_model,
     encoder_sources,
     inference_model,
-    load_trained,
     pose_loss,
     pretrained_sources,
 )
@@ -48,7 +47,6 @@ __all__ = [
     "build_experiment_model",
     "check_same_training",
     "inference_model",
-    "load_trained",
     "pose_loss",
     "remove_run_folder",
     "train",

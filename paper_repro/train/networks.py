@@ -1,16 +1,13 @@
-"""The networks of an experiment: built untrained at its input size, or loaded from a trained run."""
+"""The networks of an experiment, built untrained at its input size (a trained one is loaded by
+:func:`paper_repro.scoring.trained_network.load_trained`)."""
 
 from __future__ import annotations
 
 import dataclasses
 
-import keras
-
 from paper_repro import models  # registers the kit's layers for load_model
 from paper_repro.config import DTypePolicy, ExperimentConfig
-from paper_repro.errors import PaperReproError
 from paper_repro.keras_training import PoseLoss
-from paper_repro.weights import trained_model_path
 
 # The paper's procedure: the single-modality networks first, their encoders the fusion networks' start.
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
@@ -63,15 +60,3 @@ def inference_model(model):
     for target, source in zip(clone.weights, model.weights, strict=True):
         target.assign(source)
     return clone
-
-
-def load_trained(cfg: ExperimentConfig, split: str, modality: str, seed: int):
-    """The trained ``model.keras`` of a run, or a clear error naming the run and how to make it."""
-    path = trained_model_path(cfg, split, modality, seed)  # runs/ first, then the shipped copy under results/
-    if not path.is_file():
-        target = {"rgb": "train-rgb", "depth": "train-depth", "imu": "train-imu"}.get(modality, f"train-{modality}")
-        raise PaperReproError(
-            f"no trained {modality} model at {path}; train it first: "
-            f"`paper-repro train --experiment <config> --split {split} --modality {modality}` (make {target})"
-        )
-    return keras.models.load_model(path, compile=False)

@@ -16,8 +16,9 @@ import dataclasses
 import numpy as np
 
 from paper_repro import geometry
-from paper_repro.predict import predict_relative, sequence_source
-from paper_repro.train import load_trained
+from paper_repro.scoring.relative_poses import predict_relative
+from paper_repro.scoring.sequence_estimate import sequence_source
+from paper_repro.scoring.trained_network import load_trained
 
 
 @dataclasses.dataclass(frozen=True)

@@ -3,7 +3,7 @@
 Each run folder ``<split>/<modality>/seed<k>/`` keeps what is needed to use and to judge the network without
 training it again: ``model.keras``, the resolved ``config.toml`` it was trained with (``paper-repro odometry``
 reads it), ``history.csv`` (the learning curves), ``summary.json`` and, for a calibrated network, ``calibration.json``
-(:mod:`paper_repro.calibration`). ``MANIFEST.sha256`` lists the sha256 of
+(:mod:`paper_repro.scoring.gains`). ``MANIFEST.sha256`` lists the sha256 of
 every file, in ``sha256sum`` format, so ``sha256sum -c MANIFEST.sha256`` (or :func:`verify_manifest`) checks them.
 
 Prediction uses a run's own ``runs/`` model when it exists and the shipped copy otherwise

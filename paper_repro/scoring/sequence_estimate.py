@@ -14,7 +14,7 @@ from paper_repro.atomic import atomic_write_text
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.modalities import network_inputs
-from paper_repro.predict.relative import predict_relative, trajectory_from_relative
+from paper_repro.scoring.relative_poses import predict_relative, trajectory_from_relative
 from paper_repro.tum.files import Trajectory, write_trajectory
 from paper_repro.tum.layout import sequence_dir
 from paper_repro.user_files import coverage_path
