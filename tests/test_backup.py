@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import (
+from paper_repro.memory import release_memory
+from paper_repro.train import loop
+from paper_repro.train.keras_objects import (
     AtomicBackupAndRestore,
     AtomicModelCheckpoint,
     DiskSpaceGuard,
@@ -21,8 +23,6 @@ from paper_repro.keras_training import (
     tensorflow_disk_errors,
     weights_file_bytes,
 )
-from paper_repro.memory import release_memory
-from paper_repro.train import loop
 
 
 def _model(seed: int = 0) -> keras.Model:

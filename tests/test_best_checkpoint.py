@@ -66,7 +66,7 @@ def _feed(checkpoint, model, losses, first_epoch: int = 1) -> None:
 
 
 def test_the_loops_checkpoint_keeps_the_epoch_of_least_validation_loss(tmp_path):
-    from paper_repro.keras_training import best_validation_checkpoint
+    from paper_repro.train.keras_objects import best_validation_checkpoint
 
     val = [3.0, 2.0, 2.0, 0.5, 4.0, 1.0]  # best epoch 4; the worst (5) and the last (6) come after it
     model, best = _tiny_model(), tmp_path / "best.weights.h5"
@@ -127,8 +127,8 @@ def tiny_imu_run(tmp_path_factory, tum):
 
 def _validation_loss(cfg, model) -> float:
     """The mean pose loss of ``model`` over the split's validation windows, as Keras' validation computes it."""
-    from paper_repro.keras_training import PoseLoss
     from paper_repro.modalities import network_inputs
+    from paper_repro.train.keras_objects import PoseLoss
     from paper_repro.train.loop import _validation_data
 
     dataset, steps, _ = _validation_data(cfg, cfg.split("smoke"), network_inputs("imu"))

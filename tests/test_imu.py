@@ -25,7 +25,7 @@ from paper_repro.imu import (
     sequence_name,
     write_sequence_imu,
 )
-from paper_repro.imu_check import compare_accelerometer, gravity_candidates
+from paper_repro.imu.accelerometer_check import compare_accelerometer, gravity_candidates
 from paper_repro.tum.files import IMUData, Trajectory, read_accelerometer, read_groundtruth, read_imu
 
 REPO = Path(__file__).resolve().parents[1]

@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from paper_repro.rgbd_odometry import RGBDOdometry
+from paper_repro.baselines.opencv_rgbd import RGBDOdometry
 from paper_repro.tum.sequences import CAMERAS
 
 from .conftest import REPO, load_tool

@@ -235,7 +235,7 @@ def test_a_full_disk_stops_training_cleanly_and_the_rerun_resumes_to_the_same_by
 
     import keras
 
-    from paper_repro.keras_training import weights_file_bytes
+    from paper_repro.train.keras_objects import weights_file_bytes
     from paper_repro.train.networks import build_experiment_model
 
     disk = tmp_path / "disk"

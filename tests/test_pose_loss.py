@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from paper_repro.config import load_experiment
 from paper_repro.errors import ConfigError
 from paper_repro.geometry import integrate_relative, vector_to_pose
-from paper_repro.keras_training import PoseLoss, composed_motions, rotvec_to_matrix
+from paper_repro.train.keras_objects import PoseLoss, composed_motions, rotvec_to_matrix
 
 BASE = Path(__file__).resolve().parents[1] / "experiments" / "base.toml"
 

@@ -13,8 +13,8 @@ import pytest
 
 from paper_repro.errors import PaperReproError
 from paper_repro.paths import parse_method
-from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
 from paper_repro.report.metrics import rows_between, rows_sha256
+from paper_repro.report.point_cloud import backproject, voxel_downsample, write_ply
 from paper_repro.report.table2 import build_rows, render_csv, render_markdown, render_tex, write_table2
 from paper_repro.tum.sequences import CAMERAS
 

@@ -226,11 +226,12 @@ def test_every_config_choice_is_its_modules():
     values. A new Literal needs a row here."""
     import typing
 
-    from paper_repro import distribute, geometry, motion, texture_pools
+    from paper_repro import geometry, motion, texture_pools
     from paper_repro.baselines import flow
     from paper_repro.config import schema
     from paper_repro.models import base, odometry
     from paper_repro.report import generalisation
+    from paper_repro.train import distribute
     from paper_repro.tum.sequences import CAMERAS
 
     literals = {n: v for n, v in vars(schema).items() if typing.get_origin(v) is typing.Literal}
@@ -249,7 +250,7 @@ def test_every_config_choice_is_its_modules():
         "FlowPreset": tuple(flow.FLOW_PRESET_IDS),
     }
     unchecked = {  # Literal -> why no module holds a list of it
-        "Source": "data.source: sources.py branches on the two names",
+        "Source": "data.source: data/prepare.py branches on the two names",
         "Checkpoint": "train.checkpoint: train/loop.py branches on the two names",
         "LossScale": "train.loss_scale: train/loop.py branches on the two names",
         "FusedInit": "train.fused_init: train/networks.py branches on the two names",

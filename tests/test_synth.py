@@ -12,10 +12,10 @@ import cv2
 import numpy as np
 import pytest
 
+from paper_repro.baselines.opencv_rgbd import RGBDOdometry, estimate_relative_pose
 from paper_repro.cli import main
 from paper_repro.config import load_experiment
 from paper_repro.geometry import interpolate_poses, invert, rotation_angle_rad
-from paper_repro.rgbd_odometry import RGBDOdometry, estimate_relative_pose
 from paper_repro.synth import (
     SynthError,
     load_texture_photos,

@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro import data, geometry
+from paper_repro.baselines.opencv_rgbd import ODOMETRY_TYPES, OdometryError, RGBDOdometry
 from paper_repro.bench.machine import machine_info
 from paper_repro.config import load_experiment
 from paper_repro.data.frame_cache import DEPTH_UNITS_PER_M
 from paper_repro.report.probe import probe_report, write_report
-from paper_repro.rgbd_odometry import ODOMETRY_TYPES, OdometryError, RGBDOdometry
 from paper_repro.scoring.motion_scores import score_line, trajectory_scores, zero_motion_scores
 from paper_repro.tum.files import Trajectory, read_groundtruth
 from paper_repro.tum.images import load_depth, load_rgb

@@ -214,8 +214,8 @@ BUGS = [
     ),
     (
         "x9",
-        "rgbd_odometry.py: OpenCV's Rt returned as is",
-        "paper_repro/rgbd_odometry.py",
+        "baselines/opencv_rgbd.py: OpenCV's Rt returned as is",
+        "paper_repro/baselines/opencv_rgbd.py",
         "return np.linalg.inv(np.asarray(rt, dtype=np.float64))",
         "return np.asarray(rt, dtype=np.float64)",
         ["tests/test_synth.py::test_odometry_wrapper_returns_the_kits_relative_pose_convention"],
@@ -263,8 +263,8 @@ BUGS = [
     # issue 42: the checks that guard the result itself
     (
         "ck1",
-        "keras_training.py: best checkpoint in max mode (the highest validation loss kept)",
-        "paper_repro/keras_training.py",
+        "train/keras_objects.py: best checkpoint in max mode (the highest validation loss kept)",
+        "paper_repro/train/keras_objects.py",
         'path, monitor=monitor, mode="min", save_best_only=True, initial_value_threshold=best_so_far',
         'path, monitor=monitor, mode="max", save_best_only=True, initial_value_threshold=best_so_far',
         ["tests/test_best_checkpoint.py"],

@@ -30,9 +30,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from paper_repro.baselines.opencv_rgbd import OdometryError, RGBDOdometry  # noqa: E402
 from paper_repro.config import load_experiment  # noqa: E402
 from paper_repro.geometry import interpolate_poses, invert, rotation_angle_rad  # noqa: E402
-from paper_repro.rgbd_odometry import OdometryError, RGBDOdometry  # noqa: E402
 from paper_repro.synth import load_texture_photos, load_texture_pools, synthesize_sequence  # noqa: E402
 from paper_repro.tum.associate import associate  # noqa: E402
 from paper_repro.tum.files import read_frame_list, read_groundtruth  # noqa: E402

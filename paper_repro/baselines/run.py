@@ -20,11 +20,11 @@ import numpy as np
 
 from paper_repro import data, geometry
 from paper_repro.baselines.flow_depth import flow_depth_header, flow_depth_trajectory
+from paper_repro.baselines.opencv_rgbd import OdometryError, RGBDOdometry
 from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.methods import BASELINE_TITLES, BASELINES
 from paper_repro.paths import trajectory_dir
-from paper_repro.rgbd_odometry import OdometryError, RGBDOdometry
 from paper_repro.tum.files import Trajectory, write_trajectory
 from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir

@@ -121,7 +121,7 @@ def import_tensorflow_quietly() -> None:
     if "tensorflow" in sys.modules or os.environ.get("TF_CPP_MIN_LOG_LEVEL") == "0":
         return
     # Import only: starting a device here would fix TensorFlow's device list before a "mirrored" training run
-    # splits the CPU into logical devices (paper_repro.distribute), which must come first.
+    # splits the CPU into logical devices (paper_repro.train.distribute), which must come first.
     with held_stderr():
         import tensorflow  # noqa: F401
 

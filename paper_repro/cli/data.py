@@ -282,7 +282,7 @@ def add_prepare(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_prepare(args: argparse.Namespace) -> int:
-    from paper_repro.sources import prepare_experiment
+    from paper_repro.data.prepare import prepare_experiment
 
     prepare_experiment(
         load_config(args),
@@ -387,7 +387,7 @@ def add_imu_check(sub: argparse._SubParsersAction) -> None:
 def _run_imu_check(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from paper_repro.imu_check import imu_check_lines
+    from paper_repro.imu.accelerometer_check import imu_check_lines
 
     config = load_config(args).imu
     if args.bandwidth is not None:

@@ -1,6 +1,7 @@
 """Pretraining of the encoders on exact optical flow (``paper-repro pretrain``; a deviation from the paper).
 
 :mod:`~paper_repro.pretrain.pairs` makes the frame pairs and their flow (numpy), :mod:`~paper_repro.pretrain.flow_net`
-the FlowNetS-style network around an encoder (Keras), :mod:`~paper_repro.pretrain.run` the command (files). Importing
+the FlowNetS-style network around an encoder (Keras), :mod:`~paper_repro.pretrain.run` the command (files); the
+encoder files it writes are read back by :mod:`paper_repro.train.pretrained_encoder`. Importing
 this package loads neither TensorFlow nor Keras.
 """

@@ -25,17 +25,17 @@ from paper_repro import data
 from paper_repro.atomic import atomic_write_text, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import (
+from paper_repro.models.encoders import DepthEncoder, RGBEncoder
+from paper_repro.pretrain.flow_net import MaskedEPE, build_flow_network, flow_output_strides
+from paper_repro.pretrain.pairs import FlowPairs, build_flow_pairs, zero_flow_epe_px
+from paper_repro.train.keras_objects import (
     AtomicBackupAndRestore,
     DiskSpaceGuard,
     NamedCSVLogger,
     save_weights_atomically,
     tensorflow_disk_errors,
 )
-from paper_repro.models.encoders import DepthEncoder, RGBEncoder
-from paper_repro.pretrain.flow_net import MaskedEPE, build_flow_network, flow_output_strides
-from paper_repro.pretrain.pairs import FlowPairs, build_flow_pairs, zero_flow_epe_px
-from paper_repro.pretrain.weights import MANIFEST, WEIGHTS_NAME
+from paper_repro.train.pretrained_encoder import MANIFEST, WEIGHTS_NAME
 from paper_repro.train.run_folder import initial_epoch
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
 from paper_repro.tum.layout import sequence_camera, sequence_dir
@@ -259,7 +259,7 @@ def pretrain_encoder(
 
 def save_encoder_weights(encoder, path: Path) -> Path:
     """``encoder``'s weights at ``path`` (``*.weights.h5``), written under Keras' partial name and renamed when
-    complete, the free space checked first (:func:`~paper_repro.keras_training.save_weights_atomically`)."""
+    complete, the free space checked first (:func:`~paper_repro.train.keras_objects.save_weights_atomically`)."""
     return save_weights_atomically(encoder, path, what="the pretrained encoder")
 
 

@@ -19,7 +19,7 @@ from paper_repro.config import ExperimentConfig
 from paper_repro.errors import PaperReproError
 from paper_repro.methods import config_mapping, method_group, method_title
 from paper_repro.paths import method_name, results_dir, trajectory_dir
-from paper_repro.reconstruct import backproject, voxel_downsample, write_ply
+from paper_repro.report.point_cloud import backproject, voxel_downsample, write_ply
 from paper_repro.report.record import read_metrics
 from paper_repro.reproducible import save_figure
 from paper_repro.scoring.trajectory_errors import absolute_trajectory_error

@@ -12,7 +12,7 @@ rgb+depth) network then starts from their encoders. Everything a run writes goes
 Resuming is exact when ``train.deterministic`` is on: the batch order of each epoch depends only on
 (seed, epoch) (:func:`paper_repro.data.epoch_orders`), the optimizer state is in the backup, and the
 dropout seeds are reset from (seed, epoch) at the start of every epoch
-(:class:`paper_repro.keras_training.EpochSeeds`).
+(:class:`paper_repro.train.keras_objects.EpochSeeds`).
 
 Modules: :mod:`~.loop` (one run: data, model, ``fit``, what is written), :mod:`~.networks` (building a
 network for an experiment; a trained one is loaded by :mod:`paper_repro.scoring.trained_network`),

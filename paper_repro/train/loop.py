@@ -18,12 +18,20 @@ import keras
 import numpy as np
 import tensorflow as tf
 
-from paper_repro import data, distribute, models
+from paper_repro import data, models
 from paper_repro.atomic import atomic_write_text, output_lock, sha256_file
 from paper_repro.config import ExperimentConfig, write_resolved
 from paper_repro.data.pipeline import make_dataset
 from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import (
+from paper_repro.memory import release_memory
+from paper_repro.modalities import check_modality, network_inputs
+from paper_repro.paths import run_dir
+from paper_repro.reproducible import save_keras_model
+from paper_repro.scoring.sequence_estimate import predict_sequence, prediction_source
+from paper_repro.scoring.trained_network import load_trained
+from paper_repro.scoring.trajectory_errors import absolute_trajectory_error
+from paper_repro.train import distribute
+from paper_repro.train.keras_objects import (
     AtomicBackupAndRestore,
     DiskSpaceGuard,
     EpochSeeds,
@@ -33,15 +41,8 @@ from paper_repro.keras_training import (
     save_weights_atomically,
     tensorflow_disk_errors,
 )
-from paper_repro.memory import release_memory
-from paper_repro.modalities import check_modality, network_inputs
-from paper_repro.paths import run_dir
-from paper_repro.pretrain.weights import load_pretrained_encoder
-from paper_repro.reproducible import save_keras_model
-from paper_repro.scoring.sequence_estimate import predict_sequence, prediction_source
-from paper_repro.scoring.trained_network import load_trained
-from paper_repro.scoring.trajectory_errors import absolute_trajectory_error
 from paper_repro.train.networks import build_experiment_model, encoder_sources, inference_model, pretrained_sources
+from paper_repro.train.pretrained_encoder import load_pretrained_encoder
 from paper_repro.train.run_folder import (
     CHECKPOINT_MONITOR,
     best_epoch,

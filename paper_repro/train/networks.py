@@ -7,7 +7,7 @@ import dataclasses
 
 from paper_repro import models  # registers the kit's layers for load_model
 from paper_repro.config import DTypePolicy, ExperimentConfig
-from paper_repro.keras_training import PoseLoss
+from paper_repro.train.keras_objects import PoseLoss
 
 # The paper's procedure: the single-modality networks first, their encoders the fusion networks' start.
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
@@ -48,7 +48,7 @@ def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy
 
 
 def pose_loss(rotation_weight: float):
-    """The training loss, :class:`paper_repro.keras_training.PoseLoss`."""
+    """The training loss, :class:`paper_repro.train.keras_objects.PoseLoss`."""
     return PoseLoss(rotation_weight)
 
 

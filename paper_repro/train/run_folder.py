@@ -120,7 +120,7 @@ def history_rows(path: Path) -> list[dict[str, str]]:
 
 
 # train.checkpoint = "best_validation" keeps the epoch of least validation loss: the one quantity, the one direction,
-# for the checkpoint callback (paper_repro.keras_training.best_validation_checkpoint), a resumed run's bar
+# for the checkpoint callback (paper_repro.train.keras_objects.best_validation_checkpoint), a resumed run's bar
 # (best_so_far) and the summary's best_epoch (best_epoch).
 CHECKPOINT_MONITOR = "val_loss"
 

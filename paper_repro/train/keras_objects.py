@@ -5,9 +5,8 @@ A full disk stops training cleanly at an epoch's end (:class:`DiskSpaceGuard`, :
 one ``PATH: No space left on device (...)`` line, nothing half-written left, and the backup of the last epoch
 that was saved kept for the resume.
 
-Defined and registered once, at import (``paper_repro>PoseLoss`` in saved models). This module imports Keras,
-so :mod:`paper_repro.train` imports it only where it trains, and importing ``train`` alone never loads
-TensorFlow.
+Defined and registered once, at import (``paper_repro>PoseLoss`` in saved models). Used by the pose training
+(:mod:`paper_repro.train.loop`) and the flow pretraining (:mod:`paper_repro.pretrain.run`).
 """
 
 from __future__ import annotations

@@ -1,4 +1,8 @@
-"""Where the pretrained encoders live and how an odometry network loads one (no TensorFlow import here)."""
+"""Where the pretrained encoders live and how an odometry network loads one (no TensorFlow import here).
+
+Written by :mod:`paper_repro.pretrain.run` (``paper-repro pretrain``, which imports the file names from here), read by
+the training (``train.pretrained_encoders``): pretraining sits above training, which never imports it.
+"""
 
 from __future__ import annotations
 
