@@ -128,10 +128,10 @@ def tiny_imu_run(tmp_path_factory, tum):
 def _validation_loss(cfg, model) -> float:
     """The mean pose loss of ``model`` over the split's validation windows, as Keras' validation computes it."""
     from paper_repro.modalities import network_inputs
+    from paper_repro.train.datasets import validation_data
     from paper_repro.train.keras_objects import PoseLoss
-    from paper_repro.train.loop import _validation_data
 
-    dataset, steps, _ = _validation_data(cfg, cfg.split("smoke"), network_inputs("imu"))
+    dataset, steps, _ = validation_data(cfg, cfg.split("smoke"), network_inputs("imu"))
     loss = PoseLoss(cfg.train.rotation_weight, cfg.train.composed_weight)
     values = [float(loss(y, model(x, training=False))) for x, y in dataset.take(steps)]
     return float(np.mean(values))

@@ -521,7 +521,7 @@ def test_an_rgbd_network_started_from_trained_encoders_keeps_the_start_unless_tr
     # the best epoch by validation loss against the start by validation ATE; the kept model scores what was kept
     kept_start = start["val_ate_m"] <= summary["start"]["kept_epoch_val_ate_m"]
     assert summary["kept_epoch"] == (0 if kept_start else summary["best_epoch"])
-    from paper_repro.train.loop import validation_ate_m
+    from paper_repro.train.validation import validation_ate_m
 
     kept_ate = start["val_ate_m"] if kept_start else summary["start"]["kept_epoch_val_ate_m"]
     loaded = keras.models.load_model(result.model_path, compile=False)

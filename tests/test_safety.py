@@ -251,7 +251,7 @@ def test_every_config_choice_is_its_modules():
     }
     unchecked = {  # Literal -> why no module holds a list of it
         "Source": "data.source: data/prepare.py branches on the two names",
-        "Checkpoint": "train.checkpoint: train/loop.py branches on the two names",
+        "Checkpoint": "train.checkpoint: train/loop.py and train/validation.py branch on the two names",
         "LossScale": "train.loss_scale: train/loop.py branches on the two names",
         "FusedInit": "train.fused_init: train/networks.py branches on the two names",
         "PredictDTypePolicy": '"trained" plus DTypePolicy and InferencePolicy',

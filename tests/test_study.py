@@ -437,12 +437,12 @@ def test_a_run_is_checked_only_on_the_settings_its_network_reads():
 def test_a_resumed_run_reads_back_its_starts_score(tmp_path):
     """train.checkpoint_start: a run resumed after a kill keeps the start it scored before its first epoch (the
     start's weights are gone from the model by then); scoring again would need a model, and none is given here."""
-    from paper_repro.train.loop import START_WEIGHTS, _score_start
+    from paper_repro.train.validation import START_WEIGHTS, score_start
 
     record = {"val_loss": 3.1e-4, "val_ate_m": 0.145}
     (tmp_path / "start.json").write_text(json.dumps(record))
     (tmp_path / START_WEIGHTS).write_bytes(b"weights")
-    assert _score_start(None, None, None, None, tmp_path, initial=2) == record
+    assert score_start(None, None, None, None, tmp_path, initial=2) == record
     (tmp_path / START_WEIGHTS).unlink()  # a record without its weights is not a start to keep: scored again
     with pytest.raises(AttributeError):
-        _score_start(None, None, None, None, tmp_path, initial=2)
+        score_start(None, None, None, None, tmp_path, initial=2)

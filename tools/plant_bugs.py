@@ -287,8 +287,8 @@ BUGS = [
     ),
     (
         "ck4",
-        "train/loop.py: the best weights never loaded (the last epoch kept)",
-        "paper_repro/train/loop.py",
+        "train/validation.py: the best weights never loaded (the last epoch kept)",
+        "paper_repro/train/validation.py",
         "        model.load_weights(str(best_path))\n",
         "        pass\n",
         ["tests/test_best_checkpoint.py::test_a_trained_run_keeps_the_model_of_least_validation_loss"],

@@ -19,7 +19,8 @@ network for an experiment; a trained one is loaded by :mod:`paper_repro.scoring.
 :mod:`~.run_folder` (what a run folder holds, the checks before resuming or skipping it, ``--force``'s removal).
 """
 
-from paper_repro.train.loop import AUGMENT_KEY_STRIDE, TrainResult, train, train_runs, window_stride
+from paper_repro.train.datasets import AUGMENT_KEY_STRIDE
+from paper_repro.train.loop import TrainResult, train, train_runs, window_stride
 from paper_repro.train.networks import (
     PRETRAINED_SOURCES,
     build_experiment_model,

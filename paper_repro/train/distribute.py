@@ -1,4 +1,5 @@
-"""tf.distribute strategies for training: ``default``, ``mirrored`` (one machine, several devices) and
+"""The TensorFlow side of a training process: its devices, seed, determinism and tf.distribute strategy. The
+strategies: ``default``, ``mirrored`` (one machine, several devices) and
 ``multi_worker`` (several processes or machines, described by the ``TF_CONFIG`` environment variable).
 
 Keras 3's ``fit`` does not yet run under ``MultiWorkerMirroredStrategy`` as shipped (keras-team/keras#20585):
@@ -11,7 +12,9 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
+import keras
 import tensorflow as tf
 from keras.src.backend.tensorflow import trainer as keras_tf_trainer
 
@@ -83,3 +86,35 @@ def prepare_model_for_strategy(model, strategy, dataset) -> None:
     model._maybe_symbolic_build = symbolic_build
     # Logs (loss, metrics) are then averaged over this worker's replicas only; gradients stay global.
     keras_tf_trainer._collective_all_reduce_multi_worker = lambda _strategy: False
+
+
+def make_deterministic(jit_compile: bool) -> None:
+    """Make training deterministic on this machine (``train.deterministic``).
+
+    Without XLA: TensorFlow's op determinism. With XLA (``train.jit_compile``) Keras would turn XLA off under op
+    determinism, and XLA's CPU code needs none: the same run twice gives the same weights bit for bit
+    (tests/test_train.py; REPRODUCE.md section 11). XLA's GPU code is not deterministic by default, so that
+    combination is refused where a GPU is visible.
+    """
+    if not jit_compile:
+        tf.config.experimental.enable_op_determinism()
+    elif tf.config.list_physical_devices("GPU"):
+        raise PaperReproError(
+            "train.deterministic with train.jit_compile is deterministic on CPUs only (XLA's GPU kernels are not); "
+            "set train.jit_compile = false on a GPU machine, or train.deterministic = false"
+        )
+
+
+def start_training_process(cfg, seed: int, out: Path):
+    """The devices, the seed, determinism and the distribution strategy; returns (strategy, the folder this process
+    writes)."""
+    configure_devices(cfg.train.strategy, cfg.train.cpu_replicas)  # before any TensorFlow op
+    keras.utils.set_random_seed(seed)
+    if cfg.train.deterministic:
+        make_deterministic(cfg.train.jit_compile)
+    strategy = make_strategy(cfg.train.strategy)
+    chief = is_chief()
+    # Non-chief workers of a multi-worker run write into a private folder, as tf.distribute requires.
+    write_dir = out if chief else out / f".worker{worker_index()}"
+    write_dir.mkdir(parents=True, exist_ok=True)
+    return strategy, write_dir
