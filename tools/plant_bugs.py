@@ -117,7 +117,7 @@ BUGS = [
     ),
     (
         "5",
-        "evaluate.py: association window 10x --max-diff",
+        "scoring/trajectory_errors.py: association window 10x --max-diff",
         "paper_repro/scoring/trajectory_errors.py",
         "pairs = associate(gt.timestamps_s, est.timestamps_s, max_difference_s=max_diff_s)",
         "pairs = associate(gt.timestamps_s, est.timestamps_s, max_difference_s=10 * max_diff_s)",
@@ -133,7 +133,7 @@ BUGS = [
     ),
     (
         "7a",
-        "evaluate.py: rpe_trans_m_per_s = the rotation figure",
+        "scoring/trajectory_errors.py: rpe_trans_m_per_s = the rotation figure",
         "paper_repro/scoring/trajectory_errors.py",
         'metrics["rpe_trans_m_per_s"] = per_second.trans_rmse_m',
         'metrics["rpe_trans_m_per_s"] = per_second.rot_rmse_deg',
@@ -141,7 +141,7 @@ BUGS = [
     ),
     (
         "7b",
-        "evaluate.py: ate_mean_m = the median",
+        "scoring/trajectory_errors.py: ate_mean_m = the median",
         "paper_repro/scoring/trajectory_errors.py",
         '"ate_mean_m": ate.ate_mean_m,',
         '"ate_mean_m": ate.ate_median_m,',
@@ -254,7 +254,7 @@ BUGS = [
     ),
     (
         "x13",
-        "evaluate.py: per-second RPE over 2 s",
+        "scoring/trajectory_errors.py: per-second RPE over 2 s",
         "paper_repro/scoring/trajectory_errors.py",
         "per_second = relative_pose_error(gt, est, delta_s=1.0, max_diff_s=max_diff_s)",
         "per_second = relative_pose_error(gt, est, delta_s=2.0, max_diff_s=max_diff_s)",
