@@ -14,9 +14,12 @@ Resuming is exact when ``train.deterministic`` is on: the batch order of each ep
 dropout seeds are reset from (seed, epoch) at the start of every epoch
 (:class:`paper_repro.train.keras_objects.EpochSeeds`).
 
-Modules: :mod:`~.loop` (one run: data, model, ``fit``, what is written), :mod:`~.networks` (building a
-network for an experiment; a trained one is loaded by :mod:`paper_repro.scoring.trained_network`),
-:mod:`~.run_folder` (what a run folder holds, the checks before resuming or skipping it, ``--force``'s removal).
+Modules: :mod:`~.loop` (one run: data, model, ``fit``, what is written), :mod:`~.datasets` (the training windows
+in their per-epoch order, the validation windows), :mod:`~.validation` (the validation ATE, the starting weights'
+score, the weights kept), :mod:`~.networks` (building a network for an experiment; a trained one is loaded by
+:mod:`paper_repro.scoring.trained_network`), :mod:`~.run_folder` (what a run folder holds, the checks before
+resuming or skipping it, ``--force``'s removal), :mod:`~.keras_objects` (the loss and callbacks), :mod:`~.distribute`
+(devices, determinism, strategies), :mod:`~.pretrained_encoder` (the encoders of ``paper-repro pretrain``).
 """
 
 from paper_repro.train.datasets import AUGMENT_KEY_STRIDE
