@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from paper_repro import models  # registers the kit's layers for load_model
+from paper_repro import models
 from paper_repro.config import DTypePolicy, ExperimentConfig
 from paper_repro.train.keras_objects import PoseLoss
 
