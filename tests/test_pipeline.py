@@ -235,7 +235,7 @@ def test_a_full_disk_stops_training_cleanly_and_the_rerun_resumes_to_the_same_by
 
     import keras
 
-    from paper_repro.keras_training import weights_file_bytes
+    from paper_repro.train.keras_objects import weights_file_bytes
     from paper_repro.train.networks import build_experiment_model
 
     disk = tmp_path / "disk"
@@ -521,7 +521,7 @@ def test_an_rgbd_network_started_from_trained_encoders_keeps_the_start_unless_tr
     # the best epoch by validation loss against the start by validation ATE; the kept model scores what was kept
     kept_start = start["val_ate_m"] <= summary["start"]["kept_epoch_val_ate_m"]
     assert summary["kept_epoch"] == (0 if kept_start else summary["best_epoch"])
-    from paper_repro.train.loop import validation_ate_m
+    from paper_repro.train.validation import validation_ate_m
 
     kept_ate = start["val_ate_m"] if kept_start else summary["start"]["kept_epoch_val_ate_m"]
     loaded = keras.models.load_model(result.model_path, compile=False)
@@ -672,7 +672,8 @@ def test_imu_network_estimates_every_frame_of_a_gapped_copy(smoke_root, tmp_path
 
     from paper_repro.data import load_prediction_samples
     from paper_repro.imu import write_sequence_imu
-    from paper_repro.predict import coverage_path, run_odometry
+    from paper_repro.predict import run_odometry
+    from paper_repro.scoring.sequence_estimate import coverage_path
     from paper_repro.train import train
     from paper_repro.tum.files import read_trajectory
 

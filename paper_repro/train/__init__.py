@@ -12,20 +12,23 @@ rgb+depth) network then starts from their encoders. Everything a run writes goes
 Resuming is exact when ``train.deterministic`` is on: the batch order of each epoch depends only on
 (seed, epoch) (:func:`paper_repro.data.epoch_orders`), the optimizer state is in the backup, and the
 dropout seeds are reset from (seed, epoch) at the start of every epoch
-(:class:`paper_repro.keras_training.EpochSeeds`).
+(:class:`paper_repro.train.keras_objects.EpochSeeds`).
 
-Modules: :mod:`~.loop` (one run: data, model, ``fit``, what is written), :mod:`~.networks` (building a
-network for an experiment, loading a trained one), :mod:`~.run_folder` (what a run folder holds, the checks
-before resuming or skipping it, ``--force``'s removal).
+Modules: :mod:`~.loop` (one run: data, model, ``fit``, what is written), :mod:`~.datasets` (the training windows
+in their per-epoch order, the validation windows), :mod:`~.validation` (the validation ATE, the starting weights'
+score, the weights kept), :mod:`~.networks` (building a network for an experiment; a trained one is loaded by
+:mod:`paper_repro.scoring.trained_network`), :mod:`~.run_folder` (what a run folder holds, the checks before
+resuming or skipping it, ``--force``'s removal), :mod:`~.keras_objects` (the loss and callbacks), :mod:`~.distribute`
+(devices, determinism, strategies), :mod:`~.pretrained_encoder` (the encoders of ``paper-repro pretrain``).
 """
 
-from paper_repro.train.loop import AUGMENT_KEY_STRIDE, TrainResult, train, train_runs, window_stride
+from paper_repro.train.datasets import AUGMENT_KEY_STRIDE
+from paper_repro.train.loop import TrainResult, train, train_runs, window_stride
 from paper_repro.train.networks import (
     PRETRAINED_SOURCES,
     build_experiment_model,
     encoder_sources,
     inference_model,
-    load_trained,
     pose_loss,
     pretrained_sources,
 )
@@ -48,7 +51,6 @@ __all__ = [
     "build_experiment_model",
     "check_same_training",
     "inference_model",
-    "load_trained",
     "pose_loss",
     "remove_run_folder",
     "train",
