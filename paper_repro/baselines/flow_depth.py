@@ -30,11 +30,10 @@ from paper_repro.baselines.flow import FlowComputer, resize_flow, warp_refined_f
 from paper_repro.baselines.gyro_gate import sequence_gate
 from paper_repro.baselines.least_squares import motions_from_flow, pose_from_full_flow
 from paper_repro.config import ExperimentConfig
-from paper_repro.data.frame_cache import computed_runs, frames_key
+from paper_repro.data.frame_cache import FrameFiles, frames_key, logged_runs
 from paper_repro.data.samples import SequenceFrames
 from paper_repro.methods import BASELINE_TITLES
 from paper_repro.tum.files import DEPTH_UNITS_PER_M, Trajectory
-from paper_repro.tum.images import load_depth, load_rgb
 from paper_repro.tum.layout import sequence_camera, sequence_dir
 from paper_repro.tum.sequences import Camera
 
@@ -111,22 +110,14 @@ class FlowDepthSettings:
         return data.Preprocessing(self.image_height, self.image_width, self.depth_clip_m)
 
 
-@dataclasses.dataclass(frozen=True)
-class _FlowJob:
-    """What a worker needs to compute the flow of a run of frames (inherited through fork, not pickled)."""
-
-    folder: Path
-    rgb_files: tuple[str, ...]
-    depth_files: tuple[str, ...]
-    settings: FlowDepthSettings
-    camera: Camera  # the sequence's full-frame camera
-
-
-def _run_flows(job: _FlowJob, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+def _run_flows(
+    files: FrameFiles, settings: FlowDepthSettings, camera: Camera, start: int, stop: int
+) -> tuple[np.ndarray, np.ndarray]:
     """(flow, depth units) of frames ``start .. stop - 1``: the float16 ``(P, H, W, 2)`` flow of the pairs that end
     in them (``k - 1 -> k`` for ``k`` in ``max(start, 1) .. stop - 1``; frame ``start - 1`` is decoded again for the
-    first), after the warp passes, at the solve size; and the ``(stop - start, H, W)`` uint16 depth of the frames."""
-    s = job.settings
+    first), after the warp passes, at the solve size; and the ``(stop - start, H, W)`` uint16 depth of the frames.
+    ``camera``: the sequence's full-frame camera."""
+    s = settings
     pre = s.depth_preprocessing()
     h, w = s.image_height, s.image_width
     depth = np.empty((stop - start, h, w), np.uint16)
@@ -134,16 +125,16 @@ def _run_flows(job: _FlowJob, start: int, stop: int) -> tuple[np.ndarray, np.nda
     flow = np.zeros((stop - first_pair, h, w, 2), np.float16)
     computer = s.flow_computer()
     warp_computer = s.flow_computer(s.warp_finest_scale) if s.warps else None
-    small = job.camera.resized(h, w)
+    small = camera.resized(h, w)
     small_camera = np.array([small.fx, small.fy, small.cx, small.cy])
     previous_gray = previous_depth_m = previous_units = None
     if start > 0:
-        previous_gray = computer.gray(load_rgb(job.folder / job.rgb_files[start - 1]))
-        previous_depth_m = load_depth(job.folder / job.depth_files[start - 1])
+        previous_gray = computer.gray(files.rgb(start - 1))
+        previous_depth_m = files.depth_m(start - 1)
         previous_units = data.preprocess_depth_units(previous_depth_m, pre)
     for k in range(start, stop):
-        gray = computer.gray(load_rgb(job.folder / job.rgb_files[k]))
-        depth_m = load_depth(job.folder / job.depth_files[k])
+        gray = computer.gray(files.rgb(k))
+        depth_m = files.depth_m(k)
         depth[k - start] = data.preprocess_depth_units(depth_m, pre)
         if previous_gray is not None:
             full_flow = computer.full(previous_gray, gray)
@@ -153,7 +144,7 @@ def _run_flows(job: _FlowJob, start: int, stop: int) -> tuple[np.ndarray, np.nda
                 small_depth_m = previous_units.astype(np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)
                 solve = functools.partial(pose_from_full_flow, depth_m=small_depth_m, camera=small_camera, **s.solver())
                 full_flow = warp_refined_flow(
-                    warp_computer.full, previous_gray, gray, full_flow, clipped, job.camera, solve, s.warps
+                    warp_computer.full, previous_gray, gray, full_flow, clipped, camera, solve, s.warps
                 )
             flow[k - first_pair] = resize_flow(full_flow, h, w)
         previous_gray, previous_depth_m, previous_units = gray, depth_m, depth[k - start]
@@ -165,22 +156,14 @@ def _solved_motions(frames: SequenceFrames, settings: FlowDepthSettings, workers
     n = len(frames.frame_stamps_s)
     h, w = settings.image_height, settings.image_width
     camera = sequence_camera(frames.folder, frames.name)
-    job = _FlowJob(frames.folder, tuple(frames.rgb_files), tuple(frames.depth_files), settings, camera)
     flow = np.zeros((max(n - 1, 0), h, w, 2), np.float16)
     depth = np.empty((n, h, w), np.uint16)
-    start, done, logged = time.monotonic(), 0, 0
-    for a, (flow_run, depth_run) in computed_runs(functools.partial(_run_flows, job), n, workers):
+    compute = functools.partial(_run_flows, FrameFiles.of(frames), settings, camera)
+    detail = f", {settings.warps} warp pass(es)"
+    for a, (flow_run, depth_run) in logged_runs(compute, n, workers, f"flow_depth {frames.name}", detail):
         depth[a : a + len(depth_run)] = depth_run
         first_pair = max(a, 1) - 1
         flow[first_pair : first_pair + len(flow_run)] = flow_run
-        done += len(depth_run)
-        if done - logged >= 200 or done == n:
-            logged = done
-            _logger.info(
-                f"  flow_depth {frames.name}: {done}/{n} frames ({done / (time.monotonic() - start):.0f}/s"
-                + (f", {workers} processes" if workers > 1 else "")
-                + f", {settings.warps} warp pass(es))"
-            )
     small = camera.resized(h, w)
     vector = np.array([small.fx, small.fy, small.cx, small.cy])
     depth_m = depth.astype(np.float32) * np.float32(1.0 / DEPTH_UNITS_PER_M)

@@ -142,13 +142,25 @@ class FrameCache:
 
 
 @dataclasses.dataclass(frozen=True)
-class _CacheJob:
-    """What a worker needs to preprocess a run of frames (inherited through fork, not pickled)."""
+class FrameFiles:
+    """The frame files of a sequence, what a worker needs to decode a run of them (inherited through fork, not
+    pickled): the frame cache's and the flow-depth baselines' (:mod:`paper_repro.baselines.flow_depth`)."""
 
     folder: Path
     rgb_files: tuple[str, ...]
     depth_files: tuple[str, ...]
-    pre: Preprocessing
+
+    @classmethod
+    def of(cls, frames: SequenceFrames) -> FrameFiles:
+        return cls(frames.folder, tuple(frames.rgb_files), tuple(frames.depth_files))
+
+    def rgb(self, k: int) -> np.ndarray:
+        """Colour frame ``k``, decoded (:func:`~paper_repro.tum.images.load_rgb`)."""
+        return load_rgb(self.folder / self.rgb_files[k])
+
+    def depth_m(self, k: int) -> np.ndarray:
+        """Depth frame ``k`` in metres (:func:`~paper_repro.tum.images.load_depth`)."""
+        return load_depth(self.folder / self.depth_files[k])
 
 
 _WORKER_COMPUTE: Callable[[int, int], Any] | None = None
@@ -159,15 +171,14 @@ def _init_worker(compute: Callable[[int, int], Any]) -> None:
     _WORKER_COMPUTE = compute
 
 
-def _preprocess_run(job: _CacheJob, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+def _preprocess_run(files: FrameFiles, pre: Preprocessing, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
     """Frames ``start .. stop - 1`` resized: (rgb, depth units)."""
-    pre = job.pre
     n = stop - start
     rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
     depth = np.empty((n, pre.image_height, pre.image_width), np.uint16)
     for k in range(start, stop):
-        rgb[k - start] = preprocess_rgb(load_rgb(job.folder / job.rgb_files[k]), pre)
-        depth[k - start] = preprocess_depth_units(load_depth(job.folder / job.depth_files[k]), pre)
+        rgb[k - start] = preprocess_rgb(files.rgb(k), pre)
+        depth[k - start] = preprocess_depth_units(files.depth_m(k), pre)
     return rgb, depth
 
 
@@ -199,6 +210,22 @@ def computed_runs(compute: Callable[[int, int], Any], n: int, workers: int, run_
         cv2.setNumThreads(threads)
 
 
+def logged_runs(compute: Callable[[int, int], Any], n: int, workers: int, label: str, detail: str = ""):
+    """:func:`computed_runs` (runs of :data:`CACHE_RUN_FRAMES` frames), logging the progress every 200 frames and at
+    the end: ``  <label>: <done>/<n> frames (<rate>/s[, <workers> processes]<detail>)``."""
+    start, logged, run_frames = time.monotonic(), 0, CACHE_RUN_FRAMES
+    for a, value in computed_runs(compute, n, workers, run_frames):
+        yield a, value
+        done = min(a + run_frames, n)  # the runs come in order
+        if done - logged >= 200 or done == n:
+            logged = done
+            _logger.info(
+                f"  {label}: {done}/{n} frames ({done / (time.monotonic() - start):.0f}/s"
+                + (f", {workers} processes" if workers > 1 else "")
+                + f"{detail})"
+            )
+
+
 def build_frame_cache(
     samples: SequenceFrames, pre: Preprocessing, cache_dir: str | os.PathLike, workers: int = 1
 ) -> FrameCache:
@@ -214,18 +241,9 @@ def build_frame_cache(
         n = len(samples.frame_stamps_s)
         rgb = np.empty((n, pre.image_height, pre.image_width, 3), np.uint8)
         depth = np.empty((n, pre.image_height, pre.image_width), np.uint16)
-        job = _CacheJob(samples.folder, tuple(samples.rgb_files), tuple(samples.depth_files), pre)
-        start, done, logged = time.monotonic(), 0, 0
-        for a, (rgb_run, depth_run) in computed_runs(functools.partial(_preprocess_run, job), n, workers):
+        compute = functools.partial(_preprocess_run, FrameFiles.of(samples), pre)
+        for a, (rgb_run, depth_run) in logged_runs(compute, n, workers, f"cache {samples.name}"):
             rgb[a : a + len(rgb_run)], depth[a : a + len(rgb_run)] = rgb_run, depth_run
-            done += len(rgb_run)
-            if done - logged >= 200 or done == n:
-                logged = done
-                _logger.info(
-                    f"  cache {samples.name}: {done}/{n} frames ({done / (time.monotonic() - start):.0f}/s"
-                    + (f", {workers} processes" if workers > 1 else "")
-                    + ")"
-                )
         for path, array in ((depth_path, depth), (rgb_path, rgb)):  # rgb last: its presence marks completion
             with atomic_output_path(path) as tmp:
                 np.save(tmp, array)
