@@ -16,6 +16,32 @@ from paper_repro.errors import PaperReproError
 TUM_HOST = "https://vision.in.tum.de"
 TUM_MIRROR_HOST = "https://cvg.cit.tum.de"
 ARCHIVE_SIZE_FACTOR = 1.5  # SequenceInfo.max_archive_bytes
+ARCHIVE_PREFIX = "rgbd_dataset_"  # of TUM's archive folders and file names
+
+
+# --------------------------------------------------------------------------------------------------------
+# TUM's names: the sequences' and ground-truth trajectories' (paper_repro.tum.trajectories) alike
+
+
+def sequence_name(camera_number: str, rest: str) -> str:
+    """TUM's name of a sequence of the Freiburg camera ``camera_number``: ``freiburg1_room`` for ``1``, ``room``."""
+    return f"freiburg{camera_number}_{rest}"
+
+
+def freiburg_folder(sequence: str) -> str:
+    """The folder of TUM's server holding a sequence's files: ``freiburg1`` for ``freiburg1_room``."""
+    return sequence.split("_", 1)[0]
+
+
+def archive_name(sequence: str) -> str:
+    """TUM's top folder in a sequence's archive, and the stem of its file names: ``rgbd_dataset_freiburg1_room``."""
+    return f"{ARCHIVE_PREFIX}{sequence}"
+
+
+def dataset_url(host: str, sequence: str, file_name: str) -> str:
+    """Where TUM's server (or a mirror at ``host``) has a file of a sequence:
+    ``<host>/rgbd/dataset/freiburg1/<file_name>``."""
+    return f"{host.rstrip('/')}/rgbd/dataset/{freiburg_folder(sequence)}/{file_name}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +106,7 @@ class SequenceInfo:
 
     @property
     def freiburg(self) -> str:
-        return self.name.split("_", 1)[0]
+        return freiburg_folder(self.name)
 
     @property
     def short_name(self) -> str:
@@ -88,10 +114,10 @@ class SequenceInfo:
 
     @property
     def archive_folder(self) -> str:
-        return f"rgbd_dataset_{self.name}"
+        return archive_name(self.name)
 
     def archive_url(self, host: str = TUM_HOST) -> str:
-        return f"{host.rstrip('/')}/rgbd/dataset/{self.freiburg}/{self.archive_folder}.tgz"
+        return dataset_url(host, self.name, f"{self.archive_folder}.tgz")
 
     @property
     def intrinsics(self) -> Camera:
@@ -128,10 +154,9 @@ PAPER_SEQUENCES = tuple(name for name, s in SEQUENCES.items() if s.role in ("tra
 
 def get_sequence(name: str) -> SequenceInfo:
     """Look a sequence up by ``freiburg1_room``, ``rgbd_dataset_freiburg1_room`` or ``fr1/room``."""
-    key = name.strip().removeprefix("rgbd_dataset_")
+    key = name.strip().removeprefix(ARCHIVE_PREFIX)
     if key.startswith("fr") and "/" in key:
-        number, rest = key[2:].split("/", 1)
-        key = f"freiburg{number}_{rest}"
+        key = sequence_name(*key[2:].split("/", 1))
     if key not in SEQUENCES:
         known = ", ".join(sorted(SEQUENCES))
         raise PaperReproError(f"unknown TUM sequence {name!r}; expected one of: {known}")

@@ -40,6 +40,7 @@ from typing import TextIO
 from paper_repro.atomic import output_lock
 from paper_repro.errors import DownloadError, InputFileError, PaperReproError
 from paper_repro.tum.download.transfer import fetch
+from paper_repro.tum.sequences import archive_name, dataset_url, freiburg_folder, sequence_name
 from paper_repro.tum.text import read_text_bytes
 
 REFERENCE_PREFIX = "tum:"
@@ -86,7 +87,7 @@ class PinnedTrajectory:
         """TUM's sequence name: ``freiburg1_360``."""
         m = _ID.match(self.id)
         assert m is not None, self.id
-        return f"freiburg{m.group(1)}_{m.group(2)}"
+        return sequence_name(m.group(1), m.group(2))
 
     @property
     def file_name(self) -> str:
@@ -96,11 +97,11 @@ class PinnedTrajectory:
     @property
     def tum_file_name(self) -> str:
         """TUM's name for the file: ``rgbd_dataset_freiburg1_360-groundtruth.txt``."""
-        return f"rgbd_dataset_{self.sequence}-groundtruth.txt"
+        return f"{archive_name(self.sequence)}-groundtruth.txt"
 
     def url(self, host: str) -> str:
         """Where TUM's server has it: ``<host>/rgbd/dataset/freiburg1/rgbd_dataset_freiburg1_360-groundtruth.txt``."""
-        return f"{host.rstrip('/')}/rgbd/dataset/{self.sequence.split('_', 1)[0]}/{self.tum_file_name}"
+        return dataset_url(host, self.sequence, self.tum_file_name)
 
     def mirror_paths(self) -> tuple[str, ...]:
         """The paths, relative to a mirror folder, where the file is looked for, in order."""
@@ -110,9 +111,9 @@ class PinnedTrajectory:
             f"{self.id}/groundtruth.txt",  # ../shared/tum/fr1_xyz/, fr2_desk/
             self.file_name,  # data/inputs/tum (fetched)
             self.tum_file_name,
-            f"{self.sequence.split('_', 1)[0]}/{self.tum_file_name}",  # a copy of TUM's rgbd/dataset/
+            f"{freiburg_folder(self.sequence)}/{self.tum_file_name}",  # a copy of TUM's rgbd/dataset/
             f"{self.sequence}/groundtruth.txt",  # an extracted archive (make download)
-            f"rgbd_dataset_{self.sequence}/groundtruth.txt",
+            f"{archive_name(self.sequence)}/groundtruth.txt",
         )
 
 
