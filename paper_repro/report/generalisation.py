@@ -187,6 +187,12 @@ def check_unseen_outputs(
         check_output(path, inputs, test, force=force, what=what)
 
 
+def _unseen_row(tag: str, path: Path, est: Trajectory, gt: Trajectory, max_diff_s: float, **first: str) -> dict:
+    """One row of the unseen record: ``first`` (the model, its calibration), the tag, the trajectory file and the
+    ATE and RPE of ``est`` against ``gt``, in that order."""
+    return {**first, "tag": tag, "trajectory": str(path), **evaluate_trajectory(gt, est, max_diff_s)}
+
+
 def unseen_report(
     model_files: list[Path],
     folder: Path,
@@ -229,28 +235,19 @@ def unseen_report(
         )
         est = read_trajectory(est_path)
         stamps = est.timestamps_s
-        rows.append(
-            {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, max_diff_s)}
-        )
+        rows.append(_unseen_row(tag, est_path, est, gt, max_diff_s, model=str(model)))
         if calibration_path(model).is_file():  # and calibrated by the gains fitted on its validation sequences
             cal_file = calibration_path(model)
             calibration, line = read_model_calibration(model, sha256_file(model), "")
             cal_est = calibrated_trajectory(est, calibration.gains)
             cal_path = write_trajectory(o["calibrated"], cal_est, header=[f"{est_path.name}: {line}"])
-            rows.append(
-                {
-                    "model": str(model),
-                    "calibration": str(cal_file),
-                    "tag": f"{tag}-cal",
-                    "trajectory": str(cal_path),
-                    **evaluate_trajectory(gt, cal_est, max_diff_s),
-                }
-            )
+            extra = {"model": str(model), "calibration": str(cal_file)}
+            rows.append(_unseen_row(f"{tag}-cal", cal_path, cal_est, gt, max_diff_s, **extra))
     if stamps is None:  # unreachable: model_files is not empty
         raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
     zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=[ZERO_HEADER])
-    zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, max_diff_s)}
+    zero_row = _unseen_row("zero", zero_path, zero, gt, max_diff_s)
     record = {"sequence": str(folder), "models": rows, "zero": zero_row}
     path = atomic_write_text(out_dir / f"{folder.name}.json", json.dumps(record, indent=1) + "\n")
     lines = [
