@@ -228,20 +228,20 @@ def test_every_config_choice_is_its_modules():
 
     from paper_repro import distribute, geometry, motion, texture_pools
     from paper_repro.baselines import flow
-    from paper_repro.config import schema
+    from paper_repro.config import choices
     from paper_repro.models import base, odometry
     from paper_repro.report import generalisation
     from paper_repro.tum.sequences import CAMERAS
 
-    literals = {n: v for n, v in vars(schema).items() if typing.get_origin(v) is typing.Literal}
-    taken = {  # Literal -> (the module's tuple, the schema's): one object
-        "Strategy": (distribute.STRATEGIES, schema.STRATEGIES),
-        "FeatureReduction": (odometry.FEATURE_REDUCTIONS, schema.FEATURE_REDUCTIONS),
-        "RGBDFusion": (odometry.RGBD_FUSIONS, schema.RGBD_FUSIONS),
-        "DTypePolicy": (base.DTYPE_POLICIES, schema.DTYPE_POLICIES),
-        "InferencePolicy": (base.INFERENCE_POLICIES, schema.INFERENCE_POLICIES),
-        "MotionKind": (motion.MOTION_KINDS, schema.MOTION_KINDS),
-        "Role": (generalisation.ROLES, schema.ROLES),
+    literals = {n: v for n, v in vars(choices).items() if typing.get_origin(v) is typing.Literal}
+    taken = {  # Literal -> (the module's tuple, the config's): one object
+        "Strategy": (distribute.STRATEGIES, choices.STRATEGIES),
+        "FeatureReduction": (odometry.FEATURE_REDUCTIONS, choices.FEATURE_REDUCTIONS),
+        "RGBDFusion": (odometry.RGBD_FUSIONS, choices.RGBD_FUSIONS),
+        "DTypePolicy": (base.DTYPE_POLICIES, choices.DTYPE_POLICIES),
+        "InferencePolicy": (base.INFERENCE_POLICIES, choices.INFERENCE_POLICIES),
+        "MotionKind": (motion.MOTION_KINDS, choices.MOTION_KINDS),
+        "Role": (generalisation.ROLES, choices.ROLES),
     }
     kept = {  # Literal -> the module's own choices (a module the config may not import)
         "Rotation": geometry.ROTATION_PARAMETERISATIONS,
@@ -260,7 +260,7 @@ def test_every_config_choice_is_its_modules():
         assert values is own and values == typing.get_args(literals[name]), name
     for name, values in kept.items():
         assert set(values) == set(typing.get_args(literals[name])), name
-    assert texture_pools.POOL_ROLES == typing.get_args(schema.Role)  # below the config too
+    assert texture_pools.POOL_ROLES == typing.get_args(choices.Role)  # below the config too
 
 
 def test_every_profile_still_loads():

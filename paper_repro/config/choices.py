@@ -1,9 +1,9 @@
 """The config's choices: each ``Literal`` is the one list of its values, checked at load (``loader._build``).
 
-Kept in the config (and re-exported by :mod:`paper_repro.config.schema`) so that loading a config imports neither
-TensorFlow nor scipy. The modules above the config take their tuples from here (models, distribute, motion,
-report); the few below it (geometry, tum.sequences, texture_pools, baselines.flow) keep their own, and
-tests/test_safety.py checks every Literal against its module's.
+Kept in the config (:mod:`paper_repro.config` and :mod:`~paper_repro.config.schema` offer them) so that loading
+a config imports neither TensorFlow nor scipy. The modules above the config take their tuples from here (models,
+distribute, motion, report); the few below it (geometry, tum.sequences, texture_pools, baselines.flow) keep their
+own, and tests/test_safety.py checks every Literal against its module's.
 """
 
 from __future__ import annotations

@@ -14,7 +14,8 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from paper_repro.config.schema import ExperimentConfig, legacy_texture_pools
+from paper_repro.config.schema import ExperimentConfig
+from paper_repro.config.synth_schema import legacy_texture_pools
 from paper_repro.errors import ConfigError
 from paper_repro.modalities import MODALITIES
 from paper_repro.texture_pools import check_pool_ids

@@ -1,7 +1,8 @@
 """The experiment schema: frozen dataclasses naming every key and its type, and the ``Literal`` choices.
 
 The choices are written in :mod:`~paper_repro.config.choices` and ``[synth]``'s dataclasses in
-:mod:`~paper_repro.config.synth_schema`; both are re-exported here, where the config's types are named from.
+:mod:`~paper_repro.config.synth_schema` (:mod:`paper_repro.config` offers them all); the tuples the modules above
+the config take, and ``SynthTexturePoolsConfig``, are importable from here too.
 
 Every hyperparameter lives in a TOML file, never in code: the dataclasses below declare only names and
 types, and ``experiments/base.toml`` gives every value (:mod:`paper_repro.config.loader` reads it,
@@ -13,47 +14,27 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-# The choices and [synth]'s dataclasses are re-exported: the config's types are named from here.
-from paper_repro.config.choices import (  # noqa: F401
-    CAMERA_NAMES,
-    CHECKPOINTS,
-    DTYPE_POLICIES,
-    FEATURE_REDUCTIONS,
-    FLOW_PRESETS,
-    FUSED_INITS,
-    INFERENCE_POLICIES,
-    LOSS_SCALES,
-    MOTION_KINDS,
-    RGBD_FUSIONS,
-    ROLES,
-    ROTATIONS,
-    SOURCES,
-    STRATEGIES,
-    CameraName,
+from paper_repro.config.choices import DTYPE_POLICIES as DTYPE_POLICIES
+from paper_repro.config.choices import FEATURE_REDUCTIONS as FEATURE_REDUCTIONS
+from paper_repro.config.choices import INFERENCE_POLICIES as INFERENCE_POLICIES
+from paper_repro.config.choices import MOTION_KINDS as MOTION_KINDS
+from paper_repro.config.choices import RGBD_FUSIONS as RGBD_FUSIONS
+from paper_repro.config.choices import STRATEGIES as STRATEGIES
+from paper_repro.config.choices import (
     Checkpoint,
     DTypePolicy,
     FeatureReduction,
     FlowPreset,
     FusedInit,
-    InferencePolicy,
     LossScale,
-    MotionKind,
     PredictDTypePolicy,
     RGBDFusion,
-    Role,
     Rotation,
     Source,
     Strategy,
 )
-from paper_repro.config.synth_schema import (  # noqa: F401
-    MotionConfig,
-    SynthConfig,
-    SynthSceneConfig,
-    SynthSensorConfig,
-    SynthSequenceConfig,
-    SynthTexturePoolsConfig,
-    legacy_texture_pools,
-)
+from paper_repro.config.synth_schema import SynthConfig
+from paper_repro.config.synth_schema import SynthTexturePoolsConfig as SynthTexturePoolsConfig
 from paper_repro.errors import ConfigError
 
 # --------------------------------------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 """The schema of ``[synth]``: the synthetic sequences, the rooms drawn around them and the sensor model, the
-generated motions and the texture pools (re-exported by :mod:`paper_repro.config.schema`, whose rules hold here:
-names and types only, every value in ``experiments/base.toml``).
+generated motions and the texture pools (offered by :mod:`paper_repro.config`; the rules of
+:mod:`~paper_repro.config.schema` hold here: names and types only, every value in ``experiments/base.toml``).
 """
 
 from __future__ import annotations
