@@ -13,9 +13,9 @@ from typing import Literal
 
 Source = Literal["tum", "synthetic"]
 Rotation = Literal["rotvec", "euler"]  # paper_repro.geometry.ROTATION_PARAMETERISATIONS
-Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.distribute
+Strategy = Literal["default", "mirrored", "multi_worker"]  # paper_repro.train.distribute
 Checkpoint = Literal["last", "best_validation"]
-LossScale = Literal["physical", "standardized"]  # paper_repro.keras_training.PoseLoss
+LossScale = Literal["physical", "standardized"]  # paper_repro.train.keras_objects.PoseLoss
 FusedInit = Literal["encoders", "rgbd"]  # paper_repro.train.networks
 FeatureReduction = Literal["flatten", "avgpool"]  # paper_repro.models.odometry
 RGBDFusion = Literal["late", "early"]  # paper_repro.models.odometry

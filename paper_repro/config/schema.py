@@ -242,7 +242,7 @@ class CheckConfig:
 
 @dataclasses.dataclass(frozen=True)
 class BudgetConfig:
-    """``paper-repro budget``: the per-frame accuracy an ATE goal needs (paper_repro.budget)."""
+    """``paper-repro budget``: the per-frame accuracy an ATE goal needs (paper_repro.report.budget)."""
 
     goal_ate_m: dict[str, float]  # test sequence -> the ATE goal it is judged against (none: no budget)
     rotation_rpe_deg: tuple[float, ...]  # [min, max] of the per-frame rotation RPE grid (log-spaced)
@@ -259,7 +259,7 @@ def _no_budget() -> BudgetConfig:
 @dataclasses.dataclass(frozen=True)
 class CalibrateConfig:
     """``paper-repro calibrate``: gains of each network's per-pair motion fitted on its split's validation sequences
-    (paper_repro.calibration; a deviation). Each calibrated network's test trajectory is written beside its raw one
+    (paper_repro.scoring.gains; a deviation). Each calibrated network's test trajectory is written beside its raw one
     as the method ``<modality>_cal``."""
 
     modalities: tuple[str, ...]  # the networks calibrated; none: no calibration (the paper)

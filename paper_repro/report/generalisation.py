@@ -2,7 +2,7 @@
 sequences beside zero motion's -> ``results/<experiment>/generalisation.{json,md}``.
 
 A network that beats zero motion on its training rooms and loses to it on new ones has memorised its rooms; one
-that beats it on validation and test rooms measures motion. See :mod:`paper_repro.generalisation`.
+that beats it on validation and test rooms measures motion. See :mod:`paper_repro.scoring.pair_rpe`.
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ BASELINE_COLUMNS = list(BASELINE_TITLES.items())
 MEASURED_COLUMNS = [*LEARNED_COLUMNS, *BASELINE_COLUMNS]
 LEARNED = tuple(m for m, _ in LEARNED_COLUMNS)
 QUOTED_COLUMNS = list(QUOTED_ATE_RMSE_M)
-# A network's calibrated trajectory (paper_repro.calibration; a deviation), shown only where metrics.json has one.
+# A network's calibrated trajectory (paper_repro.scoring.gains; a deviation), shown only where metrics.json has one.
 CALIBRATED_COLUMNS = [(calibrated_method(m), f"{t}, gains fitted on validation") for m, t in LEARNED_COLUMNS]
 _ORDER = [m for m, _ in [*LEARNED_COLUMNS, *CALIBRATED_COLUMNS, *BASELINE_COLUMNS]]
 
