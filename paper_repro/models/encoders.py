@@ -19,60 +19,16 @@ read ``rgb_encoder/conv3_1/kernel``.
 
 from __future__ import annotations
 
-import math
-import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import keras
 
 from paper_repro.errors import ModelError
 from paper_repro.models.base import PaperModel, check_positive_int, resolve_dtype
+from paper_repro.models.spec import conv_layer_specs, conv_steps, imu_lstm_names, total_stride
 
-_LAYER_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-_SPEC_KEYS = ("name", "kernel", "stride", "channels")
-
-
-def conv_layer_specs(layers: Sequence[Any], key: str) -> list[dict]:
-    """Validate a convolution layer list and return it as plain dicts ``{name, kernel, stride, channels}``.
-
-    ``layers`` holds mappings or objects with those attributes (``paper_repro.config.ConvLayerConfig``);
-    ``key`` names the list in messages (``model.rgb_layers``).
-    """
-    if isinstance(layers, str | bytes | Mapping) or not isinstance(layers, Sequence) or len(layers) == 0:
-        raise ModelError(f"{key} must be a non-empty list of convolution layers. Received: {key}={layers!r}")
-    specs = []
-    for i, layer in enumerate(layers):
-        where = f"{key}[{i}]"
-        if isinstance(layer, Mapping):
-            spec = dict(layer)
-        else:
-            spec = {k: getattr(layer, k) for k in _SPEC_KEYS if hasattr(layer, k)}
-        missing = [k for k in _SPEC_KEYS if k not in spec]
-        extra = sorted(set(spec) - set(_SPEC_KEYS))
-        if missing or extra:
-            raise ModelError(
-                f"{where} must have exactly the keys {', '.join(_SPEC_KEYS)}"
-                f"{'; missing ' + ', '.join(missing) if missing else ''}"
-                f"{'; unknown ' + ', '.join(extra) if extra else ''}. Received: {layer!r}"
-            )
-        name = spec["name"]
-        if not isinstance(name, str) or not _LAYER_NAME.match(name):
-            raise ModelError(
-                f"{where}.name must be a letter followed by letters, digits or underscores. Received: name={name!r}"
-            )
-        for field in ("kernel", "stride", "channels"):
-            check_positive_int(spec[field], f"{where}.{field}")
-        specs.append({k: spec[k] for k in _SPEC_KEYS})
-    names = [s["name"] for s in specs]
-    duplicated = sorted({n for n in names if names.count(n) > 1})
-    if duplicated:
-        raise ModelError(f"{key} layer names must be unique. Received: {duplicated[0]!r} more than once in {names}")
-    return specs
-
-
-def total_stride(specs: Sequence[Mapping]) -> int:
-    return math.prod(s["stride"] for s in specs)
+__all__ = ["ConvEncoder", "DepthEncoder", "IMUEncoder", "RGBDEncoder", "RGBEncoder", "conv_layer_specs"]
 
 
 class ConvEncoder(PaperModel):
@@ -127,20 +83,20 @@ class ConvEncoder(PaperModel):
         inputs = keras.Input(shape=(image_height, image_width, channels), name="frames")
         x = inputs
         with keras.name_scope(name):
-            for i, spec in enumerate(specs):
+            for step in conv_steps(specs, batch_norm):
                 x = keras.layers.Conv2D(
-                    spec["channels"],
-                    spec["kernel"],
-                    strides=spec["stride"],
+                    step.channels,
+                    step.kernel,
+                    strides=step.stride,
                     padding="same",
-                    use_bias=not batch_norm,
-                    name=spec["name"],
+                    use_bias=step.batch_norm is None,
+                    name=step.name,
                     dtype=dtype_policy,
                 )(x)
-                if batch_norm:
-                    x = keras.layers.BatchNormalization(name=f"{spec['name']}_bn", dtype=dtype_policy)(x)
-                if i < len(specs) - 1:  # the paper: ReLU after every layer except the last (Conv6)
-                    x = keras.layers.ReLU(name=f"{spec['name']}_relu", dtype=dtype_policy)(x)
+                if step.batch_norm is not None:
+                    x = keras.layers.BatchNormalization(name=step.batch_norm, dtype=dtype_policy)(x)
+                if step.relu is not None:  # the paper: ReLU after every layer except the last (Conv6)
+                    x = keras.layers.ReLU(name=step.relu, dtype=dtype_policy)(x)
         super().__init__(inputs=inputs, outputs=x, name=name, **kwargs)
         self.dtype_policy = dtype_policy  # Functional.__init__ ignores dtype=
 
@@ -230,10 +186,8 @@ class IMUEncoder(PaperModel):
         inputs = keras.Input(shape=(imu_samples, 6), name="samples")
         x = inputs
         with keras.name_scope(name):
-            for i in range(num_layers):
-                x = keras.layers.LSTM(
-                    units, return_sequences=i < num_layers - 1, name=f"lstm_{i + 1}", dtype=dtype_policy
-                )(x)
+            for i, lstm_name in enumerate(imu_lstm_names(num_layers)):
+                x = keras.layers.LSTM(units, return_sequences=i < num_layers - 1, name=lstm_name, dtype=dtype_policy)(x)
         super().__init__(inputs=inputs, outputs=x, name=name, **kwargs)
         self.dtype_policy = dtype_policy
 
