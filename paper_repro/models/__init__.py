@@ -7,11 +7,12 @@ Importing this package registers every class with Keras (package ``paper_repro``
 from paper_repro.modalities import MODALITIES, MODALITY_INPUTS
 from paper_repro.models.base import DTYPE_POLICIES, INFERENCE_POLICIES, PaperModel
 from paper_repro.models.encoders import ConvEncoder, DepthEncoder, IMUEncoder, RGBEncoder, conv_layer_specs
-from paper_repro.models.inference import INFERENCE_DTYPES, InferenceNetwork, StreamingOdometry
+from paper_repro.models.inference import INFERENCE_DTYPES, InferenceNetwork
 from paper_repro.models.layers import ChannelNormalization, FoldTime, UnfoldTime
 from paper_repro.models.odometry import (
     ENCODER_NAMES,
     FEATURE_REDUCTIONS,
+    NetworkSpec,
     OdometryModel,
     build_model,
     imu_samples_per_step,
@@ -20,6 +21,7 @@ from paper_repro.models.odometry import (
     set_input_statistics,
     with_dtype_policy,
 )
+from paper_repro.models.streaming import StreamingOdometry
 
 __all__ = [
     "DTYPE_POLICIES",
@@ -35,6 +37,7 @@ __all__ = [
     "FoldTime",
     "IMUEncoder",
     "InferenceNetwork",
+    "NetworkSpec",
     "OdometryModel",
     "PaperModel",
     "RGBEncoder",

@@ -51,15 +51,8 @@ import tensorflow as tf
 
 from paper_repro.errors import ModelError
 from paper_repro.models.inference_weights import ConvWeights, LSTMWeights, WeightStore, float32_value
-from paper_repro.models.odometry import (
-    DEPTH_CHANNELS,
-    ENCODER_NAMES,
-    IMU_CHANNELS,
-    POSE_SIZE,
-    RGB_CHANNELS,
-    STATISTICS_NAMES,
-    OdometryModel,
-)
+from paper_repro.models.odometry import OdometryModel
+from paper_repro.models.spec import NetworkGraph
 
 INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # How the LSTM weights are stored: "ab" (F, 4U) as Keras holds them, "ba" (4U, F) multiplied with transpose_b.
@@ -69,7 +62,7 @@ INFERENCE_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 # against 6.3 pairs/s, windowed float32 4.85 against 4.29). The bench measures both (its choice says which).
 WEIGHT_LAYOUTS: tuple[str, ...] = ("auto", "ab", "ba")
 
-__all__ = ["INFERENCE_DTYPES", "WEIGHT_LAYOUTS", "InferenceNetwork", "StreamingOdometry"]
+__all__ = ["INFERENCE_DTYPES", "WEIGHT_LAYOUTS", "InferenceNetwork"]
 
 
 class InferenceNetwork:
@@ -102,46 +95,19 @@ class InferenceNetwork:
         self.jit_compile = bool(jit_compile)
         self.modality = model.modality
         self.input_names = tuple(model.input_names)
+        self.graph: NetworkGraph = model.network_graph  # the stages computed, the Keras model's own
         self.image_height, self.image_width = model.image_height, model.image_width
         self.imu_samples = model.imu_samples
         self.feature_reduction = model.feature_reduction
         self.source_name = model.name
         weights = WeightStore(self.compute_dtype, self.weight_layout)
         self._variables = weights.variables  # the store appends to this list
-
-        self._rgb_mean = None
-        if "rgb" in self.input_names:
-            self._rgb_mean = weights.keep(float32_value(model.get_layer(STATISTICS_NAMES["rgb"]).mean), "rgb_mean")
-        self._convs: dict[str, list[ConvWeights]] = {}  # per encoder: "rgb", "depth", or "rgbd" (early fusion)
-        images: list[str] = [key for key in ("rgb", "depth") if key in self.input_names]
-        self._early_depth_scale = None
-        if model.rgbd_fusion == "early" and len(images) == 2:
-            images, self._early_depth_scale = ["rgbd"], model.early_depth_scale
-        for key in images:
-            self._convs[key] = weights.conv_stack(model.get_layer(ENCODER_NAMES[key]), key)
-        self._imu_lstm: list[LSTMWeights] = []
-        if "imu" in self.input_names:
-            stats = model.get_layer(STATISTICS_NAMES["imu"])
-            self._imu_mean = weights.keep(float32_value(stats.mean), "imu_mean")
-            self._imu_std = weights.keep(float32_value(stats.std), "imu_std")
-            encoder = model.get_layer(ENCODER_NAMES["imu"])
-            self._imu_lstm = [
-                weights.lstm(encoder.get_layer(f"lstm_{i + 1}"), f"imu_lstm_{i + 1}") for i in range(encoder.num_layers)
-            ]
-        self._pose_lstm = [
-            weights.lstm(model.get_layer(f"pose_lstm_{i + 1}"), f"pose_lstm_{i + 1}")
-            for i in range(model.pose_lstm_layers)
-        ]
-        head = model.get_layer("pose_head")
-        self._head_kernel = weights.keep(float32_value(head.kernel), "pose_head_kernel")
-        self._head_bias = weights.keep(float32_value(head.bias), "pose_head_bias")
-        pose = model.get_layer(STATISTICS_NAMES["pose"])
-        self._pose_mean = weights.keep(float32_value(pose.mean), "pose_mean")
-        self._pose_std = weights.keep(float32_value(pose.std), "pose_std")
-        n_features = sum(self._feature_sizes().values())
+        self._read_weights(model, weights)
+        n_features = sum(self.graph.feature_sizes().values())
         if self._pose_lstm[0].inputs != n_features:
             raise ModelError(
-                f"{model.name}: pose_lstm_1 takes {self._pose_lstm[0].inputs} features, the encoders give {n_features}"
+                f"{model.name}: {self.graph.pose.lstm_names[0]} takes {self._pose_lstm[0].inputs} features, the "
+                f"encoders give {n_features}"
             )
         self._windowed_fns: dict[int, Any] = {}
         self._step_fns: dict[tuple[str, int], Any] = {}  # (kind, batch) -> traced streaming function
@@ -154,6 +120,34 @@ class InferenceNetwork:
 
     # ----------------------------------------------------------------------------------------------------
     # Weights (made by paper_repro.models.inference_weights.WeightStore) and state
+
+    def _read_weights(self, model: OdometryModel, weights: WeightStore) -> None:
+        """Each stage's weights, read from the Keras layers the graph names, in the graph's order."""
+        graph = self.graph
+        self._means: dict[str, tf.Variable] = {}  # per image input with its mean subtracted ("rgb")
+        for image in graph.images:
+            if image.mean is not None:
+                self._means[image.name] = weights.keep(float32_value(model.get_layer(image.mean).mean), image.mean_name)
+        self._convs: list[list[ConvWeights]] = [  # per branch: "rgb", "depth", or "rgbd" (early fusion)
+            weights.conv_stack(model.get_layer(branch.encoder), branch) for branch in graph.convs
+        ]
+        self._imu_lstm: list[LSTMWeights] = []
+        if graph.imu is not None:
+            stats = model.get_layer(graph.imu.normalization)
+            self._imu_mean = weights.keep(float32_value(stats.mean), f"{graph.imu.name}_mean")
+            self._imu_std = weights.keep(float32_value(stats.std), f"{graph.imu.name}_std")
+            encoder = model.get_layer(graph.imu.encoder)
+            self._imu_lstm = [
+                weights.lstm(encoder.get_layer(name), f"{graph.imu.name}_{name}") for name in graph.imu.lstm_names
+            ]
+        pose = graph.pose
+        self._pose_lstm = [weights.lstm(model.get_layer(name), name) for name in pose.lstm_names]
+        head = model.get_layer(pose.head)
+        self._head_kernel = weights.keep(float32_value(head.kernel), f"{pose.head}_kernel")
+        self._head_bias = weights.keep(float32_value(head.bias), f"{pose.head}_bias")
+        statistics = model.get_layer(pose.statistics)
+        self._pose_mean = weights.keep(float32_value(statistics.mean), f"{pose.statistics}_mean")
+        self._pose_std = weights.keep(float32_value(statistics.std), f"{pose.statistics}_std")
 
     @property
     def variables(self) -> tuple[tf.Variable, ...]:
@@ -179,26 +173,11 @@ class InferenceNetwork:
     # ----------------------------------------------------------------------------------------------------
     # Sizes and multiply-accumulates
 
-    def _map_size(self, key: str) -> tuple[int, int, int]:
-        h, w = self.image_height, self.image_width
-        for conv in self._convs[key]:
-            h, w = -(-h // conv.stride), -(-w // conv.stride)
-        return h, w, int(self._convs[key][-1].kernel.shape[-1])
-
-    def _feature_sizes(self) -> dict[str, int]:
-        sizes = {}
-        for key in self._convs:
-            h, w, c = self._map_size(key)
-            sizes[key] = h * w * c if self.feature_reduction == "flatten" else c
-        if self._imu_lstm:
-            sizes["imu"] = self._imu_lstm[-1].units
-        return sizes
-
     def macs_per_pair(self) -> int:
         """Multiply-accumulates per frame pair (convolutions, LSTMs, head), as ``bench.model_macs_per_pair``."""
         macs = 0
-        for convs in self._convs.values():
-            h, w = self.image_height, self.image_width
+        for branch, convs in zip(self.graph.convs, self._convs, strict=True):
+            h, w = branch.image_height, branch.image_width
             for conv in convs:
                 h, w = -(-h // conv.stride), -(-w // conv.stride)
                 kh, kw, c_in, c_out = conv.kernel.shape
@@ -213,38 +192,33 @@ class InferenceNetwork:
     # The computation (traced)
 
     def _input_shape(self, key: str) -> tuple[int, ...]:
-        if key == "imu":
-            return (self.imu_samples, IMU_CHANNELS)
-        return (self.image_height, self.image_width, RGB_CHANNELS if key == "rgb" else DEPTH_CHANNELS)
+        return self.graph.step_shape(key)
 
     def _features(self, inputs: Mapping[str, tf.Tensor]) -> tf.Tensor:
         """``(N, ...)`` per-pair inputs -> ``(N, F)`` features in the compute dtype (the pose LSTM's input)."""
         cdt = self.compute_dtype
-        parts = []
         frames: dict[str, tf.Tensor] = {}
-        for key in ("rgb", "depth"):
-            if key not in self.input_names:
-                continue
-            x = inputs[key]
-            if key == "rgb":
-                x = x - tf.tile(self._rgb_mean, (2,))
-            frames[key] = x
-        if self._early_depth_scale is not None:
-            frames = {"rgbd": tf.concat([frames["rgb"], frames["depth"] * self._early_depth_scale], axis=-1)}
-        for key, convs in self._convs.items():
-            x = tf.cast(frames[key], cdt)
+        for image in self.graph.images:
+            x = inputs[image.name]
+            if image.mean is not None:
+                x = x - tf.tile(self._means[image.name], (image.mean_groups,))
+            frames[image.name] = x
+        parts = []
+        for branch, convs in zip(self.graph.convs, self._convs, strict=True):
+            stack = [frames[k] if branch.scale_of(k) is None else frames[k] * branch.scale_of(k) for k in branch.stack]
+            x = tf.cast(stack[0] if len(stack) == 1 else tf.concat(stack, axis=-1), cdt)
             for conv in convs:
                 x = tf.nn.conv2d(x, conv.kernel, strides=conv.stride, padding="SAME")
                 x = tf.nn.bias_add(x, conv.bias)
                 if conv.relu:
                     x = tf.nn.relu(x)
-            if self.feature_reduction == "flatten":
+            if branch.reduction == "flatten":
                 x = tf.reshape(x, (-1, int(np.prod(x.shape[1:]))))
             else:
                 x = tf.cast(tf.reduce_mean(tf.cast(x, tf.float32), axis=(1, 2)), cdt)
             parts.append(x)
-        if self._imu_lstm:
-            x = tf.cast((inputs["imu"] - self._imu_mean) / self._imu_std, cdt)
+        if self.graph.imu is not None:
+            x = tf.cast((inputs[self.graph.imu.name] - self._imu_mean) / self._imu_std, cdt)
             n = tf.shape(x)[0]
             for i, lstm in enumerate(self._imu_lstm):
                 zeros = tf.zeros((n, lstm.units), tf.float32)
@@ -290,7 +264,7 @@ class InferenceNetwork:
             new_state += [h, c]
         hidden = tf.reshape(tf.cast(x, tf.float32), (-1, self._pose_lstm[-1].units))
         pose = (tf.matmul(hidden, self._head_kernel) + self._head_bias) * self._pose_std + self._pose_mean
-        return tf.reshape(pose, (batch, steps, POSE_SIZE)), tuple(new_state)
+        return tf.reshape(pose, (batch, steps, self.graph.pose.size)), tuple(new_state)
 
     def _pending(self, pair: Mapping[str, tf.Tensor]) -> tuple[tf.Tensor, ...]:
         """One frame pair ``{name: (B, ...)}`` -> what its pose LSTM step needs: ``(features,)``, ``(B, F)`` in the
@@ -411,91 +385,3 @@ class InferenceNetwork:
         inputs = self._as_inputs(pair)
         fn = self.pipelined_step_function(int(inputs[self.input_names[0]].shape[0]))
         return fn(inputs, tuple(pending), tuple(state))
-
-
-class StreamingOdometry:
-    """One frame pair per call, the pose LSTM state carried from the previous pair (what a robot at 10 Hz runs).
-
-    Args:
-        network: an :class:`InferenceNetwork`.
-        batch_size: independent streams run together (1 for a robot).
-        reset_every: reset the state to zeros every ``reset_every`` pairs; ``None`` carries it for ever.
-        pipelined: run pair ``t``'s encoders and pair ``t - 1``'s pose LSTM in one call
-            (:meth:`InferenceNetwork.pipelined_step_function`). A call then returns the pose of the pair before
-            (``None`` on the first call after :meth:`flush`), one frame later (100 ms at 10 Hz); :meth:`flush`
-            returns the last one. The poses are those of the plain stream.
-
-    What a stream equals:
-
-    - the first ``T`` poses after a reset are exactly :meth:`InferenceNetwork.windowed` (and the Keras model)
-      on those ``T`` pairs;
-    - with ``reset_every = train.window`` a stream over a segment equals :func:`paper_repro.predict.predict`'s
-      windows on every pair except the segment's last, partial window (prediction moves that window back to
-      end on the segment's last pair and runs it again from zeros; a live stream cannot know where the segment
-      ends). :func:`paper_repro.predict.stream_relative` replays prediction's windows exactly, state reset at
-      each window's first pair;
-    - with ``reset_every = None`` the state runs on over the whole sequence: a different function from the one
-      the network was trained on (windows of ``train.window`` pairs from a zero state).
-    """
-
-    def __init__(
-        self,
-        network: InferenceNetwork,
-        *,
-        batch_size: int = 1,
-        reset_every: int | None = None,
-        pipelined: bool = False,
-    ):
-        if reset_every is not None and (isinstance(reset_every, bool) or not isinstance(reset_every, int)):
-            raise ModelError(f"reset_every must be a positive integer or None. Received: {reset_every!r}")
-        if reset_every is not None and reset_every < 1:
-            raise ModelError(f"reset_every must be a positive integer or None. Received: {reset_every!r}")
-        self.network = network
-        self.batch_size = batch_size
-        self.reset_every = reset_every
-        self.pipelined = bool(pipelined)
-        self._pending: tuple[tuple[tf.Tensor, ...], bool] | None = None  # pipelined: a pair's input, fresh start
-        self.state = network.initial_state(batch_size)
-        self.pairs_since_reset = 0
-        self._fresh = True
-
-    def reset(self) -> None:
-        """Start the next pair from the zero state (a new segment). A pair still pending (pipelined) keeps the
-        state of the segment it belongs to."""
-        self._fresh = True
-
-    def _starts_fresh(self) -> bool:
-        """Whether the pair now arriving starts from the zero state (a reset, or ``reset_every`` pairs since one)."""
-        if self.reset_every is not None and self.pairs_since_reset == self.reset_every:
-            self._fresh = True
-        fresh, self._fresh = self._fresh, False
-        self.pairs_since_reset = 1 if fresh else self.pairs_since_reset + 1
-        return fresh
-
-    def _state_for(self, fresh: bool) -> tuple[tf.Tensor, ...]:
-        return self.network.initial_state(self.batch_size) if fresh else self.state
-
-    def __call__(self, pair: Mapping[str, Any]) -> np.ndarray | None:
-        """The pose ``(B, 6)`` of one frame pair ``{name: (B, ...)}`` (pipelined: of the pair before, or
-        ``None`` when there is none); the state moves on one pair."""
-        fresh = self._starts_fresh()
-        if not self.pipelined:
-            pose, self.state = self.network.step(pair, self._state_for(fresh))
-            return pose.numpy()
-        if self._pending is None:
-            self._pending = (self.network.pending(pair), fresh)
-            return None
-        pending, pending_fresh = self._pending
-        pose, next_pending, self.state = self.network.pipelined_step(pair, pending, self._state_for(pending_fresh))
-        self._pending = (next_pending, fresh)
-        return pose.numpy()
-
-    def flush(self) -> np.ndarray | None:
-        """Pipelined: the pose of the pair still pending (``None`` if there is none, and always when not
-        pipelined, where no pair waits)."""
-        if self._pending is None:
-            return None
-        pending, fresh = self._pending
-        pose, self.state = self.network.pending_pose(pending, self._state_for(fresh))
-        self._pending = None
-        return pose.numpy()

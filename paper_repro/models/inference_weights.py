@@ -12,6 +12,7 @@ import dataclasses
 import tensorflow as tf
 
 from paper_repro.errors import ModelError
+from paper_repro.models.spec import ConvBranch
 
 # Above this many elements a weight is cast to the inference dtype in row blocks, so the paper's 574 M-weight
 # LSTM kernel never needs a second float32 copy (2.3 GB) while it is cast.
@@ -98,28 +99,29 @@ class WeightStore:
         self.variables.append(variable)
         return variable
 
-    def conv_stack(self, encoder, key: str) -> list[ConvWeights]:
+    def conv_stack(self, encoder, branch: ConvBranch) -> list[ConvWeights]:
+        """The convolutions of ``branch`` (a :class:`~paper_repro.models.spec.ConvBranch`) read from its Keras
+        ``encoder``, batch normalisation folded in."""
         layers = []
-        specs = encoder.conv_layers
-        for i, spec in enumerate(specs):
-            conv = encoder.get_layer(spec["name"])
+        for step in branch.steps:
+            conv = encoder.get_layer(step.name)
             kernel = float32_value(conv.kernel)
             bias = float32_value(conv.bias) if conv.use_bias else tf.zeros(kernel.shape[-1])
-            if encoder.batch_norm:  # inference batch norm: x * gamma / sqrt(var + eps) + (beta - mean * ...)
-                bn = encoder.get_layer(f"{spec['name']}_bn")
+            if step.batch_norm is not None:  # inference batch norm: x * gamma / sqrt(var + eps) + (beta - mean * ...)
+                bn = encoder.get_layer(step.batch_norm)
                 inv = tf.math.rsqrt(float32_value(bn.moving_variance) + bn.epsilon)
                 if bn.scale:
                     inv = inv * float32_value(bn.gamma)
                 shift = float32_value(bn.beta) if bn.center else tf.zeros_like(inv)
                 kernel = kernel * inv
                 bias = (bias - float32_value(bn.moving_mean)) * inv + shift
-            name = f"{key}_{spec['name']}"
+            name = f"{branch.key}_{step.name}"
             layers.append(
                 ConvWeights(
                     kernel=self.keep(kernel, f"{name}_kernel", self.compute_dtype),
                     bias=self.keep(bias, f"{name}_bias", self.compute_dtype),
-                    stride=int(spec["stride"]),
-                    relu=i < len(specs) - 1,
+                    stride=step.stride,
+                    relu=step.relu is not None,
                 )
             )
         return layers
