@@ -19,6 +19,8 @@ from paper_repro.models import (
     MODALITIES,
     MODALITY_INPUTS,
     InferenceNetwork,
+    NetworkSpec,
+    OdometryModel,
     StreamingOdometry,
     build_model,
     imu_samples_per_step,
@@ -43,6 +45,10 @@ def _model(cfg, modality, seed=0, **changes):
         imu_samples=imu_samples_per_step(cfg.imu.rate_hz, cfg.data.frame_rate_hz),
         modality=modality,
     )
+    return _trained_looking(model, seed)
+
+
+def _trained_looking(model, seed=0):
     rng = np.random.default_rng(seed)
     for v in model.weights:  # trained-looking weights: batch-norm statistics and input / output statistics set
         value = rng.normal(0, 0.1, v.shape)
@@ -99,6 +105,40 @@ def test_windowed_float32_other_architectures(tiny, rng, changes):
     model = _model(tiny, "fused", **changes)
     x = _inputs(rng, "fused", 4)
     np.testing.assert_allclose(InferenceNetwork(model, "float32").windowed(x), _keras(model, x), rtol=RTOL, atol=ATOL)
+
+
+@dataclasses.dataclass(frozen=True)
+class _ToySpec(NetworkSpec):
+    """A graph change made once, in the spec: an extra 1x1 convolution of other channels after the RGB CNN's last
+    layer (which then gets a ReLU), and a third pose LSTM layer, the three of different widths."""
+
+    def graph(self):
+        graph = super().graph()
+        rgb = graph.convs[0]
+        layers = (*rgb.layers, {"name": "conv7", "kernel": 1, "stride": 1, "channels": 5})
+        pose = dataclasses.replace(graph.pose, units=(24, 12, 8))
+        return dataclasses.replace(graph, convs=(dataclasses.replace(rgb, layers=layers), *graph.convs[1:]), pose=pose)
+
+
+def test_a_graph_change_in_the_spec_reaches_both_the_keras_model_and_the_inference_network(tiny, rng):
+    from paper_repro.bench.roofline import model_macs_per_pair
+
+    spec = _ToySpec(**_model(tiny, "fused").spec.arguments())
+    model = _trained_looking(OdometryModel(spec=spec))
+    encoder = model.get_layer("rgb_encoder")
+    assert encoder.get_layer("conv7").kernel.shape[-1] == 5 and encoder.get_layer("conv6_relu")
+    assert [model.get_layer(f"pose_lstm_{i}").units for i in (1, 2, 3)] == [24, 12, 8]
+    x = _inputs(rng, "fused", 4)
+    expected = _keras(model, x)
+    network = InferenceNetwork(model, "float32")
+    assert [c.kernel.shape[-1] for c in network._convs[0]][-2:] == [spec.rgb_layers[-1]["channels"], 5]
+    assert network.state_units == (24, 12, 8)
+    np.testing.assert_allclose(network.windowed(x), expected, rtol=RTOL, atol=ATOL)
+    bf16 = InferenceNetwork(model, "bfloat16").windowed(x).numpy()
+    assert np.abs(bf16 - expected).max() < 0.02 * np.abs(expected).max()
+    assert network.macs_per_pair() == model_macs_per_pair(model)
+    with pytest.raises(ModelError, match="either spec or its arguments"):
+        OdometryModel(spec=spec, modality="rgb")
 
 
 def test_both_weight_layouts_compute_the_same_function(tiny, rng):
