@@ -19,6 +19,7 @@ from paper_repro.models import (
     MODALITY_INPUTS,
     DepthEncoder,
     IMUEncoder,
+    NetworkSpec,
     OdometryModel,
     RGBEncoder,
     build_model,
@@ -351,6 +352,26 @@ def test_bad_arguments_are_clear_errors(tiny, changes, expected):
     }
     with pytest.raises(ModelError, match=expected):
         OdometryModel(**kwargs)
+
+
+def test_the_network_spec_is_the_saved_config_and_its_graph_names_the_layers(tiny):
+    model = _build(tiny, "fused", rgbd_fusion="early")
+    spec = model.spec
+    assert isinstance(spec, NetworkSpec) and spec.modality == "fused" and model.rgbd_fusion == "early"
+    assert model.get_config() == {"name": model.name, "trainable": True, **spec.arguments(), "dtype": "float32"}
+    assert OdometryModel.from_config(model.get_config()).spec == spec
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        spec.dropout = 0.5  # type: ignore[misc]
+    graph = model.network_graph
+    assert graph.input_names == ("rgb", "depth", "imu") and [b.key for b in graph.convs] == ["rgbd"]
+    names = {layer.name for layer in model.layers}
+    assert {b.encoder for b in graph.convs} | {graph.imu.encoder, graph.pose.head, *graph.pose.lstm_names} <= names
+    encoder = model.get_layer("rgbd_encoder")
+    for step in graph.convs[0].steps:
+        assert all(encoder.get_layer(n) for n in (step.name, step.batch_norm, step.relu) if n is not None)
+    assert graph.convs[0].steps[-1].relu is None  # no ReLU after conv6
+    h, w, c = graph.convs[0].map_size()
+    assert model.get_layer("feature_concat").output.shape[-1] == h * w * c + spec.imu_lstm_units
 
 
 def test_build_model_rejects_unknown_modality_and_imu_rate(tiny):

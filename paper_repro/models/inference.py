@@ -6,7 +6,9 @@ precision, for accuracy checks). Nothing is cast per call: Keras' ``mixed_bfloat
 variables and casts every one of them to bfloat16 on every call (2.4 GB read per frame pair for the paper's
 fused network), while here each call reads the bfloat16 weights alone (1.2 GB).
 
-What is computed is the Keras model's function at inference (dropout off), layer for layer:
+What is computed is the Keras model's function at inference (dropout off), stage for stage of the model's own
+:class:`~paper_repro.models.spec.NetworkGraph` (the stages the Keras model was built from), its weights read by
+the graph's layer names:
 
 - convolutions with batch normalisation folded into their kernel and bias (float32 arithmetic, then cast), so
   one convolution and one bias add per layer; "same" padding; ReLU after every layer but the last;
@@ -30,14 +32,14 @@ Two modes, each a ``tf.function`` with a fixed input signature (batch ``None``):
   starting from zeros as in the Keras model; output ``(B, T, 6)``. ``network(inputs, training=False)`` is
   the same call, so :func:`paper_repro.predict.predict_relative` runs it in place of the Keras model.
   One traced function per window length.
-- :meth:`InferenceNetwork.step`: one frame pair ``(B, ...)`` and the pose LSTM's state (``h, c`` of each
-  layer) -> the pair's pose ``(B, 6)`` and the new state. :class:`StreamingOdometry` carries the state from
-  pair to pair. Stepping through ``T`` pairs from :meth:`InferenceNetwork.initial_state` gives the windowed
-  (and Keras) output of those ``T`` pairs; what a stream over a whole sequence equals depends on where the
-  state is reset (:class:`StreamingOdometry`). :meth:`InferenceNetwork.pipelined_step_function` is the same
-  step split in two halves (the encoders, :meth:`~InferenceNetwork.pending_function`; the pose LSTM and head,
-  :meth:`~InferenceNetwork.pending_pose_function`) and run one pair apart in one call: pair ``t``'s encoders
-  beside pair ``t - 1``'s pose LSTM, so the memory-bound projection can overlap the convolutions
+- :meth:`InferenceNetwork.step`: one frame pair ``(B, ...)`` and the pose LSTM's state (``h, c`` of each layer) -> the
+  pair's pose ``(B, 6)`` and the new state. :class:`~paper_repro.models.streaming.StreamingOdometry` carries the state
+  from pair to pair. Stepping through ``T`` pairs from :meth:`InferenceNetwork.initial_state` gives the windowed (and
+  Keras) output of those ``T`` pairs; what a stream over a whole sequence equals depends on where the state is reset
+  (:class:`StreamingOdometry`). :meth:`InferenceNetwork.pipelined_step_function` is the same step split in two halves
+  (the encoders, :meth:`~InferenceNetwork.pending_function`; the pose LSTM and head,
+  :meth:`~InferenceNetwork.pending_pose_function`) and run one pair apart in one call: pair ``t``'s encoders beside
+  pair ``t - 1``'s pose LSTM, so the memory-bound projection can overlap the convolutions
   (``StreamingOdometry(pipelined=True)``, one frame of latency).
 """
 
