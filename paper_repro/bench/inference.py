@@ -117,8 +117,7 @@ def bench_inference_modes(
     }
     for mode in modes:
         out[mode] = {"pairs_per_call": 1 if mode == "streaming" else steps, "rows": []}
-    if "windowed" in modes:
-        keras_poses = np.asarray(model(window, training=False))
+    keras_poses = np.asarray(model(window, training=False)) if "windowed" in modes else None
     references: dict[str, np.ndarray] = {}
     for dtype, layout in ((d, lay) for d in dtypes for lay in layouts):
         network = InferenceNetwork(model, dtype, weight_layout=layout)
@@ -128,34 +127,20 @@ def bench_inference_modes(
                 row: dict[str, Any] = {"dtype": dtype, "layout": layout, "variant": variant, "peak_dtype": dtype}
                 if mode == "streaming":
                     row["pipelined"] = piped
-                try:
-                    call, probe = _mode_call(network, mode, piped, pair, window, steps)
-                    if (mode, dtype, layout, variant) == ("windowed", "float32", "ab", "graph"):
-                        row["max_abs_diff_vs_keras"] = float(np.abs(probe - keras_poses).max())
-                    t = timed(call, warmup=2, repeats=repeats)
-                except Exception as e:  # XLA may not support an op on this backend: record, don't fail
-                    row["error"] = f"{type(e).__name__}: {str(e)[:200]}"
-                    out[mode]["rows"].append(row)
-                    log(f"  {mode} {_label(row)}: {row['error']}")
-                    continue
-                references.setdefault(mode, probe)  # the first variant: float32, Keras' layout, graph, not pipelined
-                pairs = out[mode]["pairs_per_call"]
-                row.update(
-                    {
-                        "frame_pairs_per_s": pairs / t["median_s"],
-                        "pairs_per_call": pairs,
-                        "flop_per_pair": 2 * network.macs_per_pair(),
-                        "weight_bytes_per_call": network.weight_bytes(),
-                        "max_relative_diff_vs_float32": _max_relative(probe, references[mode]),
-                        **t,
-                    }
+                _measure_mode(
+                    row,
+                    network,
+                    mode,
+                    piped,
+                    modality=modality,
+                    inputs=(pair, window, steps),
+                    pairs=out[mode]["pairs_per_call"],
+                    repeats=repeats,
+                    references=references,
+                    keras_poses=keras_poses,
+                    limits=(peaks, bandwidth),
                 )
-                with_roofline(row, peaks, bandwidth)
                 out[mode]["rows"].append(row)
-                log(
-                    f"  {mode:9s} {modality} {_label(row):24s}: {row['frame_pairs_per_s']:7.2f} frame pairs/s, "
-                    f"{row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit {row['limit_pairs_per_s']:.2f}"
-                )
         del network
         gc.collect()
     for mode in modes:
@@ -163,6 +148,50 @@ def bench_inference_modes(
     del model
     keras.backend.clear_session()
     return out
+
+
+def _measure_mode(
+    row: dict[str, Any],
+    network: InferenceNetwork,
+    mode: str,
+    piped: bool,
+    *,
+    modality: str,
+    inputs: tuple[dict, dict, int],
+    pairs: int,
+    repeats: int,
+    references: dict[str, np.ndarray],
+    keras_poses: np.ndarray | None,
+    limits: tuple[dict, dict],
+) -> None:
+    """Fills ``row`` with one variant's figures in one mode (``inputs``: the probe pair, window and its length), or
+    with its error; the first variant measured in a mode becomes its reference in ``references``."""
+    pair, window, steps = inputs
+    try:
+        call, probe = _mode_call(network, mode, piped, pair, window, steps)
+        if (mode, row["dtype"], row["layout"], row["variant"]) == ("windowed", "float32", "ab", "graph"):
+            row["max_abs_diff_vs_keras"] = float(np.abs(probe - keras_poses).max())
+        t = timed(call, warmup=2, repeats=repeats)
+    except Exception as e:  # XLA may not support an op on this backend: record, don't fail
+        row["error"] = f"{type(e).__name__}: {str(e)[:200]}"
+        log(f"  {mode} {_label(row)}: {row['error']}")
+        return
+    references.setdefault(mode, probe)  # the first variant: float32, Keras' layout, graph, not pipelined
+    row.update(
+        {
+            "frame_pairs_per_s": pairs / t["median_s"],
+            "pairs_per_call": pairs,
+            "flop_per_pair": 2 * network.macs_per_pair(),
+            "weight_bytes_per_call": network.weight_bytes(),
+            "max_relative_diff_vs_float32": _max_relative(probe, references[mode]),
+            **t,
+        }
+    )
+    with_roofline(row, *limits)
+    log(
+        f"  {mode:9s} {modality} {_label(row):24s}: {row['frame_pairs_per_s']:7.2f} frame pairs/s, "
+        f"{row['fraction_of_limit']:.0%} of its {row['bound']}-bound limit {row['limit_pairs_per_s']:.2f}"
+    )
 
 
 def _mode_call(network: InferenceNetwork, mode: str, piped: bool, pair: dict, window: dict, steps: int):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -23,7 +24,7 @@ from paper_repro.bench.roofline import (
 )
 from paper_repro.bench.timing import log, peak_dtype
 from paper_repro.bench.training import bench_train_bf16, bench_train_xla, bench_training
-from paper_repro.config import load_experiment
+from paper_repro.config import ExperimentConfig, load_experiment
 from paper_repro.modalities import MODALITIES
 from paper_repro.tum.trajectories import TrajectoryLookup
 
@@ -68,27 +69,81 @@ def run_bench(
         )
     inference_sections = {"inference", *INFERENCE_MODES} & set(sections)
     measure_peak = "training" in sections or bool(inference_sections) or "matmul_peak" not in record
-    peak_sizes = (128, 256) if small else (1024, 2048, 4096)
-    conv_shape = (8, 8, 16) if small else (56, 80, 256)  # the paper's conv3_2 at 640x448
-
-    def peak(dtype: str) -> dict:
-        return compute_peak_gflops(dtype, sizes=peak_sizes, conv_shape=conv_shape, repeats=repeats)
-
-    bandwidth_mib = 16 if small else 1024
-    if measure_peak:  # the denominator of every fraction_of_peak; measured again after the timed sections
-        record["matmul_peak"] = {dtype: peak(dtype) for dtype in ("float32", "bfloat16")}
-    record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
-    for dtype, r in record["matmul_peak"].items():
-        log(f"  compute peak {dtype}: {r['gflops']:.1f} GFLOP/s ({_peak_text(r)})")
     measure_bandwidth = bool(inference_sections) or "memory_bandwidth" not in record
-    if measure_bandwidth:  # the roofline's other denominator
-        record["memory_bandwidth"] = memory_bandwidth_gbs(size_mib=bandwidth_mib, repeats=repeats)
-        if not small:
-            record["onednn"] = onednn_kernels()
-    bw = record["memory_bandwidth"]
-    log(f"  memory bandwidth: {bw['gbs']:.1f} GB/s ({bw['probe']})")
-    if "onednn" in record:
-        log(f"  oneDNN: {record['onednn'].get('isa')}; bf16 on AMX: {record['onednn'].get('bf16_uses_amx')}")
+    limits = _Limits(small, repeats)
+    limits.before(record, peak=measure_peak, bandwidth=measure_bandwidth)
+    modes = _inference_sections(record, sections, paper_cfg, demo_cfg, repeats=repeats, window=window)
+    limits.after(record, peak=measure_peak, bandwidth=measure_bandwidth and bool(inference_sections))
+    if measure_peak:
+        _set_fractions_of_peak(record, {"inference", "training", *modes} & set(sections))
+    _later_sections(record, sections, paper_cfg, demo_cfg, quick=quick, small=small)
+    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    # When each section was measured (a run of some --sections keeps the others' figures and times).
+    measured = record.setdefault("measured", {})
+    names = (
+        *sections,
+        *(("matmul_peak",) if measure_peak else ()),
+        *(("memory_bandwidth",) if measure_bandwidth else ()),
+    )
+    measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in names})
+    atomic_write_text(out, json.dumps(record, indent=2) + "\n")
+    return record
+
+
+@dataclasses.dataclass(frozen=True)
+class _Limits:
+    """The probes of the machine's limits, the denominators of every fraction of peak and roofline: the compute
+    peak per dtype and the memory bandwidth, at the sizes of a ``small`` bench or a full one."""
+
+    small: bool
+    repeats: int
+
+    def peak(self, dtype: str) -> dict:
+        sizes = (128, 256) if self.small else (1024, 2048, 4096)
+        conv_shape = (8, 8, 16) if self.small else (56, 80, 256)  # the paper's conv3_2 at 640x448
+        return compute_peak_gflops(dtype, sizes=sizes, conv_shape=conv_shape, repeats=self.repeats)
+
+    def bandwidth(self) -> dict:
+        return memory_bandwidth_gbs(size_mib=16 if self.small else 1024, repeats=self.repeats)
+
+    def before(self, record: dict, *, peak: bool, bandwidth: bool) -> None:
+        """Measures the limits asked for before the timed sections (kept from ``record`` otherwise), and logs them."""
+        if peak:  # the denominator of every fraction_of_peak; measured again after the timed sections
+            record["matmul_peak"] = {dtype: self.peak(dtype) for dtype in ("float32", "bfloat16")}
+        record["nominal_peak_float32_gflops"] = nominal_peak_gflops()
+        for dtype, r in record["matmul_peak"].items():
+            log(f"  compute peak {dtype}: {r['gflops']:.1f} GFLOP/s ({_peak_text(r)})")
+        if bandwidth:  # the roofline's other denominator
+            record["memory_bandwidth"] = self.bandwidth()
+            if not self.small:
+                record["onednn"] = onednn_kernels()
+        bw = record["memory_bandwidth"]
+        log(f"  memory bandwidth: {bw['gbs']:.1f} GB/s ({bw['probe']})")
+        if "onednn" in record:
+            log(f"  oneDNN: {record['onednn'].get('isa')}; bf16 on AMX: {record['onednn'].get('bf16_uses_amx')}")
+
+    def after(self, record: dict, *, peak: bool, bandwidth: bool) -> None:
+        """A shared host's speed drifts (up to 2x here): each limit is the better of its measurements before and
+        after the timed sections, so no figure is judged against a moment when the host was slow."""
+        if peak:
+            for dtype, first in record["matmul_peak"].items():
+                last = self.peak(dtype)
+                record["matmul_peak"][dtype] = _better(first, last, "gflops", f"compute peak {dtype}")
+        if bandwidth:
+            last = self.bandwidth()
+            record["memory_bandwidth"] = _better(record["memory_bandwidth"], last, "gbs", "memory bandwidth")
+
+
+def _inference_sections(
+    record: dict,
+    sections: tuple[str, ...],
+    paper_cfg: ExperimentConfig,
+    demo_cfg: ExperimentConfig,
+    *,
+    repeats: int,
+    window: int,
+) -> tuple[str, ...]:
+    """The inference section and those of :data:`INFERENCE_MODES` asked for, into ``record``; returns those modes."""
     if "inference" in sections:
         record["inference"] = [
             {"profile": name, **row}
@@ -100,22 +155,30 @@ def run_bench(
     modes = tuple(m for m in INFERENCE_MODES if m in sections)
     if modes:
         result = bench_inference_modes(
-            paper_cfg, modes=modes, steps=window, repeats=repeats, peaks=record["matmul_peak"], bandwidth=bw
+            paper_cfg,
+            modes=modes,
+            steps=window,
+            repeats=repeats,
+            peaks=record["matmul_peak"],
+            bandwidth=record["memory_bandwidth"],
         )
         for mode in modes:
             common = {k: v for k, v in result.items() if k not in INFERENCE_MODES}
             record[mode] = {"profile": "paper", **common, **result[mode]}
-    # A shared host's speed drifts (up to 2x here): each limit is the better of its measurements before and after
-    # the timed sections, so no figure is judged against a moment when the host was slow.
-    if measure_peak:
-        for dtype, first in record["matmul_peak"].items():
-            last = peak(dtype)
-            record["matmul_peak"][dtype] = _better(first, last, "gflops", f"compute peak {dtype}")
-    if measure_bandwidth and inference_sections:
-        last = memory_bandwidth_gbs(size_mib=bandwidth_mib, repeats=repeats)
-        record["memory_bandwidth"] = _better(record["memory_bandwidth"], last, "gbs", "memory bandwidth")
-    if measure_peak:
-        _set_fractions_of_peak(record, {"inference", "training", *modes} & set(sections))
+    return modes
+
+
+def _later_sections(
+    record: dict,
+    sections: tuple[str, ...],
+    paper_cfg: ExperimentConfig,
+    demo_cfg: ExperimentConfig,
+    *,
+    quick: bool,
+    small: bool,
+) -> None:
+    """The sections after the limits' second measurement, into ``record``: the input pipeline (against what the
+    fused network's training consumes), the training step in bf16 and with XLA, and the bf16 ATE."""
     if "pipeline" in sections:
         record["input_pipeline"] = {
             "paper_profile": bench_pipeline(
@@ -139,17 +202,6 @@ def run_bench(
         }
     if "bf16" in sections:
         record["bf16_ate"] = bench_bf16_ate(demo_cfg)
-    record["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    # When each section was measured (a run of some --sections keeps the others' figures and times).
-    measured = record.setdefault("measured", {})
-    names = (
-        *sections,
-        *(("matmul_peak",) if measure_peak else ()),
-        *(("memory_bandwidth",) if measure_bandwidth else ()),
-    )
-    measured.update({s: {"started": record["started"], "finished": record["finished"]} for s in names})
-    atomic_write_text(out, json.dumps(record, indent=2) + "\n")
-    return record
 
 
 def _peak_text(r: dict) -> str:

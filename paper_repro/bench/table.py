@@ -6,6 +6,21 @@ from paper_repro.bench.inference import INFERENCE_MODES
 
 
 def format_table(record: dict) -> str:
+    lines = [
+        *_machine_lines(record),
+        *_inference_lines(record),
+        *_inference_mode_lines(record),
+        *_training_lines(record),
+        *_pipeline_lines(record),
+        *_train_variant_lines(record),
+        *_renderer_lines(record),
+        *_bf16_ate_lines(record),
+    ]
+    return "\n".join(lines)
+
+
+def _machine_lines(record: dict) -> list[str]:
+    """The machine, its compute peaks, memory bandwidth and oneDNN kernels."""
     m = record["machine"]
     lines = [
         f"machine: {m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB, TF {m['tensorflow']}, "
@@ -21,6 +36,12 @@ def format_table(record: dict) -> str:
     if record.get("onednn"):
         o = record["onednn"]
         lines.append(f"oneDNN: {o.get('isa')}; bf16 kernels on AMX: {o.get('bf16_uses_amx')}")
+    return lines
+
+
+def _inference_lines(record: dict) -> list[str]:
+    """The inference section: one row per profile, modality, policy and mode."""
+    lines = []
     if record.get("inference"):
         lines.append("inference, batch 1, one step (frame pairs/s, fraction of the compute peak):")
     for r in record.get("inference", []):
@@ -32,6 +53,12 @@ def format_table(record: dict) -> str:
                 f"  {tag} {r['frame_pairs_per_s']:9.2f}  "
                 f"{r['fraction_of_peak']:6.1%}  ({r['gflop_per_pair']:.3g} GFLOP/pair)" + _limit_text(r)
             )
+    return lines
+
+
+def _inference_mode_lines(record: dict) -> list[str]:
+    """The sections of :data:`INFERENCE_MODES` (windowed, streamed): their rows and choice."""
+    lines = []
     for mode in INFERENCE_MODES:
         section = record.get(mode)
         if not section:
@@ -51,6 +78,12 @@ def format_table(record: dict) -> str:
             lines.append(
                 f"  choice: {c['dtype']} {c['layout']} {c['variant']}" + (" pipelined" if c.get("pipelined") else "")
             )
+    return lines
+
+
+def _training_lines(record: dict) -> list[str]:
+    """The training section: one optimizer step per modality."""
+    lines = []
     if record.get("training"):
         lines.append("training, one optimizer step at the paper profile:")
     for r in record.get("training", []):
@@ -61,18 +94,29 @@ def format_table(record: dict) -> str:
                 f"  {r['modality']:5s} {r['samples_per_s']:8.3f} samples/s  {r['median_s']:8.2f} s/step  "
                 f"peak RSS {r['peak_rss_gib']:5.1f} GiB  {r.get('fraction_of_peak', float('nan')):6.1%} of peak"
             )
+    return lines
+
+
+def _pipeline_lines(record: dict) -> list[str]:
+    """The input pipeline's warm and cold rates, against what training consumes."""
     p = record.get("input_pipeline")
-    if p:
-        lines.append(
-            f"input pipeline (640x448, fused inputs): warm {p['paper_profile']['warm_samples_per_s']:.1f} samples/s, "
-            f"cold decode {p['paper_profile']['cold_frames_per_s']:.1f} frames/s"
-            + (
-                f"; training consumes {p['training_consumes_samples_per_s']:.3f} samples/s "
-                f"(warm pipeline = {p['warm_over_consumption']:.0f}x)"
-                if "warm_over_consumption" in p
-                else ""
-            )
+    if not p:
+        return []
+    return [
+        f"input pipeline (640x448, fused inputs): warm {p['paper_profile']['warm_samples_per_s']:.1f} samples/s, "
+        f"cold decode {p['paper_profile']['cold_frames_per_s']:.1f} frames/s"
+        + (
+            f"; training consumes {p['training_consumes_samples_per_s']:.3f} samples/s "
+            f"(warm pipeline = {p['warm_over_consumption']:.0f}x)"
+            if "warm_over_consumption" in p
+            else ""
         )
+    ]
+
+
+def _train_variant_lines(record: dict) -> list[str]:
+    """The training step in mixed bfloat16 and with XLA, against the plain one."""
+    lines = []
     if record.get("train_bf16"):
         t = record["train_bf16"]
         lines.append(
@@ -87,32 +131,43 @@ def format_table(record: dict) -> str:
             for m, r in t["modalities"].items()
         )
         lines.append(f"training step with XLA ({t['profile']}): {steps}")
-    if record.get("renderer"):
-        r = record["renderer"]
-        lines.append(f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)")
-    if record.get("bf16_ate"):
-        b = record["bf16_ate"]
-        for n in b.get("networks", [b]):  # a record from before 2026-12-24: one network, the fused one
-            lines.append(
-                f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}, {n.get('modality', 'fused')}): "
-                f"{n['ate_rmse_m_float32']:.4f} m vs {n['ate_rmse_m_mixed_bfloat16']:.4f} m "
-                f"({n['relative_difference']:.2%})"
-                + (
-                    f", bfloat16 cast once {n['ate_rmse_m_bfloat16']:.4f} m ({n['relative_difference_bfloat16']:.2%})"
-                    if "ate_rmse_m_bfloat16" in n
-                    else ""
-                )
-                + (
-                    f"; metrics.json reports {n['metrics_json_ate_rmse_m']:.4f} m for this model"
-                    if n.get("metrics_json_ate_rmse_m") is not None
-                    else ""
-                )
-                + ("; its output is its prior (zero head): the same in every dtype" if n.get("output_is_prior") else "")
+    return lines
+
+
+def _renderer_lines(record: dict) -> list[str]:
+    if not record.get("renderer"):
+        return []
+    r = record["renderer"]
+    return [f"renderer: {r['frames_per_s']:.1f} frames/s (640x480, {r['workers']} workers)"]
+
+
+def _bf16_ate_lines(record: dict) -> list[str]:
+    """The ATE of each network in bfloat16 against float32 (and streamed against windowed poses)."""
+    if not record.get("bf16_ate"):
+        return []
+    lines = []
+    b = record["bf16_ate"]
+    for n in b.get("networks", [b]):  # a record from before 2026-12-24: one network, the fused one
+        lines.append(
+            f"bf16 vs float32 ATE ({b['experiment']}/{b['sequence']}, {n.get('modality', 'fused')}): "
+            f"{n['ate_rmse_m_float32']:.4f} m vs {n['ate_rmse_m_mixed_bfloat16']:.4f} m "
+            f"({n['relative_difference']:.2%})"
+            + (
+                f", bfloat16 cast once {n['ate_rmse_m_bfloat16']:.4f} m ({n['relative_difference_bfloat16']:.2%})"
+                if "ate_rmse_m_bfloat16" in n
+                else ""
             )
-            if n.get("streamed_max_abs_diff_vs_windowed"):
-                diffs = ", ".join(f"{k} {v:.1e}" for k, v in n["streamed_max_abs_diff_vs_windowed"].items())
-                lines.append(f"  streamed against windowed poses (max abs difference): {diffs}")
-    return "\n".join(lines)
+            + (
+                f"; metrics.json reports {n['metrics_json_ate_rmse_m']:.4f} m for this model"
+                if n.get("metrics_json_ate_rmse_m") is not None
+                else ""
+            )
+            + ("; its output is its prior (zero head): the same in every dtype" if n.get("output_is_prior") else "")
+        )
+        if n.get("streamed_max_abs_diff_vs_windowed"):
+            diffs = ", ".join(f"{k} {v:.1e}" for k, v in n["streamed_max_abs_diff_vs_windowed"].items())
+            lines.append(f"  streamed against windowed poses (max abs difference): {diffs}")
+    return lines
 
 
 def _limit_text(row: dict) -> str:
