@@ -35,8 +35,8 @@ from paper_repro.atomic import (
 )
 from paper_repro.config import SynthConfig, config_to_dict
 from paper_repro.synth.frames import FrameJob, frame_file, render_frames
-from paper_repro.synth.plan import STREAM_STAMPS, SynthError, plan_frames
-from paper_repro.synth.scene import scene_for
+from paper_repro.synth.plan import STREAM_STAMPS, FramePlan, SynthError, plan_frames
+from paper_repro.synth.scene import Scene, scene_for
 from paper_repro.synth.textures import TexturePhotos
 from paper_repro.tum.files import (
     DEPTH_UNITS_PER_M,
@@ -210,25 +210,9 @@ def _synthesize_locked(
     seed: int,
     force: bool,
 ) -> SynthResult:
-    if out_dir.exists() or out_dir.is_symlink():
-        existing = _read_metadata(out_dir) if out_dir.is_dir() else None
-        if existing is None:
-            # Not the kit's: never deleted, --force or not
-            raise SynthError(
-                f"{out_dir} already exists and is not a synthetic sequence (no {SYNTH_METADATA} written by "
-                "paper_repro synth); move it away or choose another output folder (--force replaces only "
-                "synthetic sequences)"
-            )
-        if existing.get("parameters") == params and not force:
-            return SynthResult(out_dir, existing["n_frames"], 0.0, 0.0, 0, reused=True)
-        if not force:
-            raise SynthError(f"{out_dir} already exists and was made with other parameters; pass --force to replace it")
-        foreign = _foreign_entry(out_dir)
-        if foreign is not None:
-            raise SynthError(
-                f"{out_dir / foreign}: not written by paper_repro synth; --force would delete it with the synthetic "
-                f"sequence {out_dir}: move it away first"
-            )
+    reused = _existing_folder(out_dir, params, force)
+    if reused is not None:
+        return reused
 
     started = time.perf_counter()
     plan = plan_frames(
@@ -256,29 +240,61 @@ def _synthesize_locked(
         write_frame_list(tmp / "rgb.txt", FrameList(plan.rgb_stamps_s, rgb_files), ["color images", note])
         write_frame_list(tmp / "depth.txt", FrameList(plan.depth_stamps_s, depth_files), ["depth maps", note])
         _copy_groundtruth_rows(source, tmp / "groundtruth.txt", plan.groundtruth.timestamps_s)
-        metadata = {
-            "generator": "paper_repro synth",
-            "parameters": params,
-            "camera": {
-                "name": camera,
-                "fx": intrinsics.fx,
-                "fy": intrinsics.fy,
-                "cx": intrinsics.cx,
-                "cy": intrinsics.cy,
-                "width": intrinsics.width,
-                "height": intrinsics.height,
-                "distortion": [0.0] * 5,
-                "note": "ideal pinhole without lens distortion; real TUM fr1/fr2 images are distorted "
-                f"(OpenCV k1 k2 p1 p2 k3 = {list(intrinsics.distortion)})",
-            },
-            "depth_units_per_m": DEPTH_UNITS_PER_M,
-            "n_frames": len(plan),
-            "span_s": [round(float(plan.rgb_stamps_s[0]), 6), round(float(plan.depth_stamps_s[-1]), 6)],
-            "scene": scene.describe(),
-            "texture_pool": {"name": photos.pool or None, "images": list(photos.names)},
-        }
+        metadata = _metadata(params, camera, plan, scene, photos)
         # Written last: a folder with synth.json is complete.
         atomic_write_text(tmp / SYNTH_METADATA, json.dumps(metadata, indent=1) + "\n")
     return SynthResult(
         out_dir, len(plan), time.perf_counter() - started, render_seconds, max(config.workers, 1), reused=False
     )
+
+
+def _existing_folder(out_dir: Path, params: dict, force: bool) -> SynthResult | None:
+    """An existing ``out_dir`` made with ``params``, reused (unless ``force``); None when there is none or ``force``
+    may replace it. Raises :class:`SynthError` for a folder not the kit's, one of other parameters (without
+    ``force``) and one holding an entry synth does not write."""
+    if out_dir.exists() or out_dir.is_symlink():
+        existing = _read_metadata(out_dir) if out_dir.is_dir() else None
+        if existing is None:
+            # Not the kit's: never deleted, --force or not
+            raise SynthError(
+                f"{out_dir} already exists and is not a synthetic sequence (no {SYNTH_METADATA} written by "
+                "paper_repro synth); move it away or choose another output folder (--force replaces only "
+                "synthetic sequences)"
+            )
+        if existing.get("parameters") == params and not force:
+            return SynthResult(out_dir, existing["n_frames"], 0.0, 0.0, 0, reused=True)
+        if not force:
+            raise SynthError(f"{out_dir} already exists and was made with other parameters; pass --force to replace it")
+        foreign = _foreign_entry(out_dir)
+        if foreign is not None:
+            raise SynthError(
+                f"{out_dir / foreign}: not written by paper_repro synth; --force would delete it with the synthetic "
+                f"sequence {out_dir}: move it away first"
+            )
+    return None
+
+
+def _metadata(params: dict, camera: str, plan: FramePlan, scene: Scene, photos: TexturePhotos) -> dict:
+    """The sequence's synth.json: its parameters, camera intrinsics, span, scene and texture pool."""
+    intrinsics = CAMERAS[camera]
+    return {
+        "generator": "paper_repro synth",
+        "parameters": params,
+        "camera": {
+            "name": camera,
+            "fx": intrinsics.fx,
+            "fy": intrinsics.fy,
+            "cx": intrinsics.cx,
+            "cy": intrinsics.cy,
+            "width": intrinsics.width,
+            "height": intrinsics.height,
+            "distortion": [0.0] * 5,
+            "note": "ideal pinhole without lens distortion; real TUM fr1/fr2 images are distorted "
+            f"(OpenCV k1 k2 p1 p2 k3 = {list(intrinsics.distortion)})",
+        },
+        "depth_units_per_m": DEPTH_UNITS_PER_M,
+        "n_frames": len(plan),
+        "span_s": [round(float(plan.rgb_stamps_s[0]), 6), round(float(plan.depth_stamps_s[-1]), 6)],
+        "scene": scene.describe(),
+        "texture_pool": {"name": photos.pool or None, "images": list(photos.names)},
+    }
