@@ -105,13 +105,14 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("atomic", "geometry", "log", "memory", "modalities", "native_stderr", "user_files"),
     ("reproducible", "tum"),
     ("texture_pools",),  # checked at config load: below the config, which imports it
+    ("variants",),  # the method variants: the config's deviations read them; no config or TensorFlow import
     ("config",),
     ("imu", "motion", "paths", "synth"),
     ("methods",),
     ("data", "models"),
     ("scoring",),  # running a network over a sequence, loading a trained one, scoring it
     ("baselines", "predict", "train"),
-    ("pretrain",),  # trains with train's Keras objects; train reads its encoders through train/pretrained_encoder
+    ("pretrain",),  # trains with train's Keras objects; train reads its encoders through variants/pretrained_encoders
     ("report",),
     ("bench",),
     ("cli",),

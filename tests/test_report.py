@@ -288,7 +288,7 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
     import dataclasses
 
     from paper_repro.config import load_experiment, method_deviations
-    from paper_repro.config.deviations import DEVIATIONS, paper_profile
+    from paper_repro.config.deviations import all_deviations, paper_profile
 
     paper = load_experiment(REPO / "experiments" / "paper.toml")
     assert method_deviations(paper) == [] and method_deviations(paper_profile()) == []
@@ -319,9 +319,8 @@ def test_table2_names_the_experiments_deviations_from_the_paper():
     assert "not the paper's 200" in lines["train.epochs = 8"]
     assert "train.window_stride = 4, fr3 = 8" in lines
     # every entry names its setting once; a pretrained encoder is one of them
-    assert len({d.key for d in DEVIATIONS}) == len(DEVIATIONS) and "train.pretrained_encoders" in {
-        d.key for d in DEVIATIONS
-    }
+    every = all_deviations()
+    assert len({d.key for d in every}) == len(every) and "train.pretrained_encoders" in {d.key for d in every}
     entries = [_entry("s", "synth_fr2_desk", "fused", 0, 0.2, "synthetic")]
     rows = build_rows(_record(entries))
     plain = render_markdown(_record(entries), rows, "m.json")

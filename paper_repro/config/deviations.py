@@ -1,29 +1,26 @@
 """The paper's method choices an experiment departs from, in words, for the reports (Table II's header, csv, tex).
 
 Every setting of the learned networks that differs from the paper's profile (``experiments/base.toml``: the paper's
-values, and its own choices where the paper is silent) is one line of :data:`DEVIATIONS`: the scale (resolution,
-CNN widths, LSTM sizes), the training (epochs, batch, window and its stride, the checkpoint rule, augmentation,
-pretrained encoders), calibration, and the selectable deviations of REPRODUCE.md section 7 (where fusion happens,
-where the fused network starts, pairs of frames further apart, keeping a network's start). A new deviation is one
-more entry there.
+values, and its own choices where the paper is silent) is one line of :func:`all_deviations`: the scale
+(resolution, CNN widths, LSTM sizes) and the training (epochs, batch, window and its stride, the checkpoint rule,
+augmentation) are :data:`DEVIATIONS` here; each method variant of REPRODUCE.md section 7
+(pretrained encoders, gain calibration, where fusion happens, where the fused network starts, pairs of frames further
+apart, the loss's scale) brings its own line from its module in :mod:`paper_repro.variants`. A new setting of the
+scale or the training is one more entry of :data:`DEVIATIONS`; a new variant is a module there.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from paper_repro.config.loader import load_experiment
 from paper_repro.config.schema import ExperimentConfig
+from paper_repro.variants import registry
+from paper_repro.variants.base import Deviation, Shown
 
 PAPER_PROFILE = Path(__file__).resolve().parents[2] / "experiments" / "base.toml"
-
-
-class Shown(str):
-    """A value shown as it is (not quoted as a TOML string)."""
 
 
 def _layers(layers) -> Any:
@@ -41,14 +38,8 @@ def _augment(c: ExperimentConfig) -> Any:
     return Shown(", ".join(f"{n} {getattr(a, n):g}" for n in names if getattr(a, n)) or "none")
 
 
-@dataclasses.dataclass(frozen=True)
-class Deviation:
-    key: str  # the setting(s), as a reader finds them in the config
-    value: Callable[[ExperimentConfig], Any]  # its value in an experiment; the paper profile's is the reference
-    text: str  # what it means; "{paper}" is the paper profile's value
-
-
-# One entry per setting of the learned networks a reader of Table II must know differs from the paper's.
+# One entry per setting of the learned networks a reader of Table II must know differs from the paper's, but the
+# variants' (paper_repro.variants: each brings its own, placed among these by its ``after``).
 DEVIATIONS: tuple[Deviation, ...] = (
     Deviation(
         "data.image_height x data.image_width",
@@ -114,11 +105,6 @@ DEVIATIONS: tuple[Deviation, ...] = (
         "the rotation term's weight in the loss, not the paper profile's {paper} (the paper is silent)",
     ),
     Deviation(
-        "train.loss_scale",
-        lambda c: c.train.loss_scale,
-        "each pose component's error over its training std in the loss, not in metres and radians ({paper})",
-    ),
-    Deviation(
         "train.checkpoint",
         lambda c: c.train.checkpoint,
         "the checkpoint of least validation loss is kept, not the last epoch's (the paper trains its epochs through)",
@@ -133,33 +119,12 @@ DEVIATIONS: tuple[Deviation, ...] = (
         _augment,
         "training-time augmentation (mirror, time reversal, photometric; the paper mentions {paper})",
     ),
-    Deviation(
-        "train.augment.frame_steps",
-        lambda c: c.train.augment.frame_steps,
-        "training pairs also span frames further apart than consecutive",
-    ),
-    Deviation(
-        "train.pretrained_encoders",
-        lambda c: getattr(c.train, "pretrained_encoders", ()),
-        "these encoders start from pretrained weights (paper-repro pretrain), not random ones",
-    ),
-    Deviation(
-        "calibrate.modalities",
-        lambda c: c.calibrate.modalities,
-        "these networks' per-pair motion is also divided by gains fitted on validation "
-        "(the _cal columns, beside the raw ones)",
-    ),
-    Deviation(
-        "model.rgbd_fusion",
-        lambda c: c.model.rgbd_fusion,
-        "RGB and depth are stacked into one CNN, not joined after two",
-    ),
-    Deviation(
-        "train.fused_init",
-        lambda c: c.train.fused_init,
-        "the fused network starts as the trained RGB-D network, not from the single encoders",
-    ),
 )
+
+
+def all_deviations() -> tuple[Deviation, ...]:
+    """Table II's deviations in order: :data:`DEVIATIONS` with the registered variants' lines among them."""
+    return registry.deviations(DEVIATIONS)
 
 
 @functools.lru_cache(maxsize=1)
@@ -182,10 +147,10 @@ def _shown(value) -> str:
 
 def method_deviations(cfg: ExperimentConfig) -> list[str]:
     """One line per setting of the learned networks where ``cfg`` departs from the paper's profile: the setting,
-    its value, and what it does (:data:`DEVIATIONS`)."""
+    its value, and what it does (:func:`all_deviations`)."""
     paper = paper_profile()
     lines = []
-    for d in DEVIATIONS:
+    for d in all_deviations():
         value, reference = d.value(cfg), d.value(paper)
         if value != reference:
             lines.append(f"{d.key} = {_shown(value)}: {d.text.format(paper=_shown(reference))}")

@@ -2,6 +2,6 @@
 
 :mod:`~paper_repro.pretrain.pairs` makes the frame pairs and their flow (numpy), :mod:`~paper_repro.pretrain.flow_net`
 the FlowNetS-style network around an encoder (Keras), :mod:`~paper_repro.pretrain.run` the command (files); the
-encoder files it writes are read back by :mod:`paper_repro.train.pretrained_encoder`. Importing
+encoder files it writes are read back through the variant :mod:`paper_repro.variants.pretrained_encoders`. Importing
 this package loads neither TensorFlow nor Keras.
 """

@@ -35,10 +35,10 @@ from paper_repro.train.keras_objects import (
     save_weights_atomically,
     tensorflow_disk_errors,
 )
-from paper_repro.train.pretrained_encoder import MANIFEST, WEIGHTS_NAME
 from paper_repro.train.run_folder import initial_epoch
 from paper_repro.tum.files import DEPTH_UNITS_PER_M
 from paper_repro.tum.layout import sequence_camera, sequence_dir
+from paper_repro.variants.pretrained_encoders import MANIFEST, WEIGHTS_NAME
 
 _logger = logging.getLogger(__name__)
 

@@ -19,7 +19,8 @@ in their per-epoch order, the validation windows), :mod:`~.validation` (the vali
 score, the weights kept), :mod:`~.networks` (building a network for an experiment; a trained one is loaded by
 :mod:`paper_repro.scoring.trained_network`), :mod:`~.run_folder` (what a run folder holds, the checks before
 resuming or skipping it, ``--force``'s removal), :mod:`~.keras_objects` (the loss and callbacks), :mod:`~.distribute`
-(devices, determinism, strategies), :mod:`~.pretrained_encoder` (the encoders of ``paper-repro pretrain``).
+(devices, determinism, strategies). The method variants' hooks (a pretrained encoder, a frame step, a loss option)
+come from :mod:`paper_repro.variants`.
 """
 
 from paper_repro.train.datasets import AUGMENT_KEY_STRIDE

@@ -10,16 +10,15 @@ import numpy as np
 from paper_repro import data
 from paper_repro.config import ExperimentConfig
 from paper_repro.data.pipeline import make_dataset
+from paper_repro.variants import registry as variants
 
 AUGMENT_KEY_STRIDE = 1 << 32  # keys of epoch e: e * stride + slot (an epoch has far fewer than 2^32 windows)
 
 
-FRAME_STEP_STREAM = 1  # frame steps draw from rng([seed, key, FRAME_STEP_STREAM]), not augment's rng([seed, key])
-
-
 def _augments(aug) -> bool:
-    """Whether any per-window transform is on (frame steps other than consecutive frames are drawn separately)."""
-    return any(getattr(aug, f.name) for f in dataclasses.fields(aug) if f.name != "frame_steps")
+    """Whether any per-window transform is on (a variant's setting under train.augment is the variant's own)."""
+    owned = variants.config_keys()
+    return any(getattr(aug, f.name) for f in dataclasses.fields(aug) if f"train.augment.{f.name}" not in owned)
 
 
 def window_source(cfg: ExperimentConfig, samples, caches, inputs: tuple[str, ...]) -> data.WindowSource:
@@ -51,7 +50,8 @@ def training_dataset(
     cfg: ExperimentConfig, source: data.WindowSource, windows, *, seed: int, initial: int, epochs: int, steps: int
 ):
     """The training windows of the epochs still to run (after ``initial``), each epoch in its order of (seed, epoch),
-    with each window's augmentation and frame step drawn from its key."""
+    with each window's augmentation and frame step (a variant's, :meth:`paper_repro.variants.Variant.frame_step`)
+    drawn from its key."""
     # Epochs still to run; a backup taken after the last epoch still needs a (never consumed) dataset.
     epochs_left = range(min(initial, epochs - 1), epochs)
     order = data.epoch_orders(len(windows), cfg.train.batch_size, seed, epochs_left, cfg.train.shuffle)
@@ -64,13 +64,6 @@ def training_dataset(
             rng = np.random.default_rng([seed, int(key)])
             return data.augment_window(arrays, rng, cfg.train.augment, cfg.train.rotation)
 
-    frame_step = None
-    steps_drawn = cfg.train.augment.frame_steps
-    if set(steps_drawn) != {1}:
-
-        def frame_step(key):  # its own stream of the window's key, apart from augment's draws
-            return int(np.random.default_rng([seed, int(key), FRAME_STEP_STREAM]).choice(steps_drawn))
-
     return make_dataset(
         source,
         windows,
@@ -79,5 +72,5 @@ def training_dataset(
         cfg.train.prefetch,
         augment=augment,
         keys=keys,
-        frame_step=frame_step,
+        frame_step=variants.frame_step(cfg, seed),
     )

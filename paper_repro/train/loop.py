@@ -37,7 +37,6 @@ from paper_repro.train.keras_objects import (
     tensorflow_disk_errors,
 )
 from paper_repro.train.networks import build_experiment_model, encoder_sources, inference_model, pretrained_sources
-from paper_repro.train.pretrained_encoder import load_pretrained_encoder
 from paper_repro.train.run_folder import (
     CHECKPOINT_MONITOR,
     best_so_far,
@@ -48,6 +47,7 @@ from paper_repro.train.run_folder import (
     scores_start,
 )
 from paper_repro.train.validation import BEST_WEIGHTS, keep_weights, score_start
+from paper_repro.variants import registry as variants
 
 _logger = logging.getLogger(__name__)
 
@@ -214,23 +214,21 @@ def _training_windows(cfg: ExperimentConfig, split: str, inputs: tuple[str, ...]
 
 
 def _compiled_model(cfg: ExperimentConfig, split: str, modality: str, seed: int, strategy, stats: dict):
-    """The network of ``modality`` under ``strategy``'s scope: its input statistics, its starting encoders (pretrained
-    or from the split's trained runs), compiled with the pose loss."""
+    """The network of ``modality`` under ``strategy``'s scope: its input statistics, its start (the variants', then
+    the encoders of the split's trained runs), compiled with the pose loss (and the variants' options of it)."""
     with strategy.scope():
         model = build_experiment_model(cfg, modality)
         models.set_input_statistics(model, **stats)
-        if (
-            modality in cfg.train.pretrained_encoders
-        ):  # train.pretrained_encoders: the encoder from paper-repro pretrain
-            _logger.info(f"started the {modality} encoder from {load_pretrained_encoder(cfg, model, modality)}")
+        for started in variants.start_network(cfg, model, modality):  # e.g. the encoder from paper-repro pretrain
+            _logger.info(started)
         if sources_of := pretrained_sources(cfg, modality):
             trained = {m: load_trained(cfg, split, m, seed) for m in sources_of}
             sources = {encoder: trained[m] for encoder, m in encoder_sources(cfg, modality).items()}
             models.initialize_from_pretrained(model, sources)
             _logger.info(f"initialised {modality} encoders from {', '.join(trained)} runs of seed {seed}")
-            if modality == "fused" and cfg.train.fused_init == "rgbd":
-                models.initialize_pose_from(model, trained["rgbd"])
-                _logger.info("started fused's pose LSTM and head as the rgbd run's (train.fused_init = \"rgbd\")")
+            for source, why in variants.pose_sources(cfg, modality):
+                models.initialize_pose_from(model, trained[source])
+                _logger.info(f"started {modality}'s pose LSTM and head as the {source} run's ({why})")
             # The source networks are copied; holding them through training would keep their weights in memory
             # (about 2.4 GiB for the paper profile's fused network).
             del sources, trained
@@ -240,7 +238,7 @@ def _compiled_model(cfg: ExperimentConfig, split: str, modality: str, seed: int,
             loss=PoseLoss(
                 cfg.train.rotation_weight,
                 cfg.train.composed_weight,
-                component_std=stats["pose_std"].tolist() if cfg.train.loss_scale == "standardized" else None,
+                **variants.loss_options(cfg, modality, stats),
             ),
             jit_compile=cfg.train.jit_compile,
         )

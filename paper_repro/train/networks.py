@@ -8,26 +8,17 @@ import dataclasses
 from paper_repro import models
 from paper_repro.config import DTypePolicy, ExperimentConfig
 from paper_repro.train.keras_objects import PoseLoss
+from paper_repro.variants import registry as variants
 
 # The paper's procedure: the single-modality networks first, their encoders the fusion networks' start.
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
-# model.rgbd_fusion = "early": the rgbd network's one RGB-D encoder trains from scratch and starts the fused one.
-EARLY_FUSION_SOURCES = {"rgbd": (), "fused": ("rgbd", "imu")}
-# train.fused_init = "rgbd": each fused encoder from the trained rgbd network (the IMU's from the imu one), by fusion.
-FUSED_FROM_RGBD = {
-    "late": {"rgb": "rgbd", "depth": "rgbd", "imu": "imu"},
-    "early": {"rgbd": "rgbd", "imu": "imu"},
-}
 
 
 def encoder_sources(cfg: ExperimentConfig, modality: str) -> dict[str, str]:
     """Each encoder of ``modality``'s network -> the trained network it is copied from (empty for a network trained
-    from scratch). With ``train.fused_init = "rgbd"`` and late fusion, the rgbd network holds the RGB and depth
-    encoders."""
-    if modality == "fused" and cfg.train.fused_init == "rgbd":
-        return dict(FUSED_FROM_RGBD[cfg.model.rgbd_fusion])
-    table = EARLY_FUSION_SOURCES if cfg.model.rgbd_fusion == "early" else PRETRAINED_SOURCES
-    return {m: m for m in table.get(modality, ())}
+    from scratch): the paper's procedure, as the active variants change it
+    (:meth:`paper_repro.variants.Variant.encoder_sources`: early fusion, the fused network started from rgbd)."""
+    return variants.encoder_sources(cfg, modality, {m: m for m in PRETRAINED_SOURCES.get(modality, ())})
 
 
 def pretrained_sources(cfg: ExperimentConfig, modality: str) -> tuple[str, ...]:

@@ -13,6 +13,7 @@ import numpy as np
 from paper_repro.config import ExperimentConfig, config_to_dict, load_experiment
 from paper_repro.errors import PaperReproError
 from paper_repro.train.networks import pretrained_sources
+from paper_repro.variants import registry as variants
 
 # What a run folder holds (see the paper_repro.train docstring); train --force deletes only folders holding
 # nothing else.
@@ -54,8 +55,8 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
     """What determines a run's training: data, IMU, model, train (but the seed list) and the split's sequences.
 
     With ``modality``, only what that network's training reads: its own epochs in place of ``epochs`` and
-    ``modality_epochs``, ``fused_init`` only for fused, ``checkpoint_start`` only where it applies
-    (:func:`scores_start`).
+    ``modality_epochs``, ``checkpoint_start`` only where it applies (:func:`scores_start`). Each method variant
+    adds its part or leaves out what the network does not read (:meth:`paper_repro.variants.Variant.training_key`).
     """
     d = config_to_dict(cfg)
     train_cfg = {k: v for k, v in d["train"].items() if k not in ("seeds", "runs_root")}
@@ -63,15 +64,11 @@ def training_settings(cfg: ExperimentConfig, split: str, modality: str | None = 
     data_cfg = {k: v for k, v in d["data"].items() if k != "cache_workers"}  # the cache's values do not depend on it
     if modality is not None:
         train_cfg["epochs"] = train_cfg.pop("modality_epochs").get(modality, train_cfg["epochs"])
-        if modality != "fused":
-            train_cfg.pop("fused_init")
         if not scores_start(cfg, modality):
             train_cfg.pop("checkpoint_start", None)
     model_cfg = dict(d["model"])
     settings = {"data": data_cfg, "imu": imu_cfg, "model": model_cfg, "train": train_cfg, "split": d["splits"][split]}
-    if modality is None or modality in cfg.train.pretrained_encoders:  # the encoder starts from [pretrain]'s weights
-        settings["pretrain"] = d.get("pretrain", {})
-    return settings
+    return variants.training_key(cfg, modality, settings, d)
 
 
 def check_same_training(cfg: ExperimentConfig, split: str, out: Path, modality: str | None = None) -> None:
