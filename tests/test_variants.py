@@ -122,7 +122,8 @@ def test_a_toy_variant_starts_the_network_and_sets_its_loss(toy, study, caplog):
 
     from paper_repro.train import loop
 
-    cfg = dataclasses.replace(study, name="toy")
+    # no XLA: an earlier test of this process may have turned TensorFlow's op determinism on
+    cfg = dataclasses.replace(study, name="toy", train=dataclasses.replace(study.train, jit_compile=False))
     stats = {"imu_mean": np.zeros(6), "imu_std": np.ones(6), "pose_mean": np.zeros(6), "pose_std": np.ones(6)}
     with caplog.at_level(logging.INFO, logger="paper_repro.train.loop"):
         model = loop._compiled_model(cfg, next(iter(cfg.splits)), "imu", 0, tf.distribute.get_strategy(), stats)
