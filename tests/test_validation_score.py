@@ -40,8 +40,8 @@ def test_the_split_and_the_modality_are_required():
 
 
 def test_only_the_splits_validation_sequences_are_scored(tmp_path, capsys):
-    import paper_repro.predict.sequence as sequence
-    import paper_repro.train.networks as networks
+    import paper_repro.scoring.sequence_estimate as sequence
+    import paper_repro.scoring.trained_network as networks
     import paper_repro.tum.files as files
     import paper_repro.tum.layout as layout
 

@@ -2,7 +2,7 @@
 sequences beside zero motion's -> ``results/<experiment>/generalisation.{json,md}``.
 
 A network that beats zero motion on its training rooms and loses to it on new ones has memorised its rooms; one
-that beats it on validation and test rooms measures motion. See :mod:`paper_repro.generalisation`.
+that beats it on validation and test rooms measures motion. See :mod:`paper_repro.scoring.pair_rpe`.
 """
 
 from __future__ import annotations
@@ -14,19 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from paper_repro.atomic import atomic_write_text, sha256_file
-from paper_repro.calibration import (
-    CALIBRATED_HEADER,
-    calibrated_trajectory,
-    calibration_path,
-    read_model_calibration,
-)
 from paper_repro.config import ROLES, load_experiment
 from paper_repro.errors import PaperReproError
-from paper_repro.evaluate import evaluate_trajectory
-from paper_repro.generalisation import generalisation_report
 from paper_repro.modalities import MODALITIES
 from paper_repro.paths import results_dir
 from paper_repro.predict import model_config_path, run_odometry
+from paper_repro.scoring.gains import CALIBRATED_HEADER, calibrated_trajectory, calibration_path, read_model_calibration
+from paper_repro.scoring.pair_rpe import generalisation_report
+from paper_repro.scoring.shipped_weights import trained_model_path
+from paper_repro.scoring.trajectory_errors import evaluate_trajectory
 from paper_repro.tum.files import Trajectory, read_groundtruth, read_trajectory, write_trajectory
 from paper_repro.user_files import (
     MODEL_CALIBRATION,
@@ -37,7 +33,6 @@ from paper_repro.user_files import (
     has_json_keys,
     sequence_inputs,
 )
-from paper_repro.weights import trained_model_path
 
 _logger = logging.getLogger(__name__)
 
@@ -187,6 +182,12 @@ def check_unseen_outputs(
         check_output(path, inputs, test, force=force, what=what)
 
 
+def _unseen_row(tag: str, path: Path, est: Trajectory, gt: Trajectory, max_diff_s: float, **first: str) -> dict:
+    """One row of the unseen record: ``first`` (the model, its calibration), the tag, the trajectory file and the
+    ATE and RPE of ``est`` against ``gt``, in that order."""
+    return {**first, "tag": tag, "trajectory": str(path), **evaluate_trajectory(gt, est, max_diff_s)}
+
+
 def unseen_report(
     model_files: list[Path],
     folder: Path,
@@ -229,28 +230,19 @@ def unseen_report(
         )
         est = read_trajectory(est_path)
         stamps = est.timestamps_s
-        rows.append(
-            {"model": str(model), "tag": tag, "trajectory": str(est_path), **evaluate_trajectory(gt, est, max_diff_s)}
-        )
+        rows.append(_unseen_row(tag, est_path, est, gt, max_diff_s, model=str(model)))
         if calibration_path(model).is_file():  # and calibrated by the gains fitted on its validation sequences
             cal_file = calibration_path(model)
             calibration, line = read_model_calibration(model, sha256_file(model), "")
             cal_est = calibrated_trajectory(est, calibration.gains)
             cal_path = write_trajectory(o["calibrated"], cal_est, header=[f"{est_path.name}: {line}"])
-            rows.append(
-                {
-                    "model": str(model),
-                    "calibration": str(cal_file),
-                    "tag": f"{tag}-cal",
-                    "trajectory": str(cal_path),
-                    **evaluate_trajectory(gt, cal_est, max_diff_s),
-                }
-            )
+            extra = {"model": str(model), "calibration": str(cal_file)}
+            rows.append(_unseen_row(f"{tag}-cal", cal_path, cal_est, gt, max_diff_s, **extra))
     if stamps is None:  # unreachable: model_files is not empty
         raise PaperReproError("no model given")
     zero = Trajectory.from_poses(stamps, np.tile(np.eye(4), (len(stamps), 1, 1)))
     zero_path = write_trajectory(out_dir / folder.name / "zero.txt", zero, header=[ZERO_HEADER])
-    zero_row = {"tag": "zero", "trajectory": str(zero_path), **evaluate_trajectory(gt, zero, max_diff_s)}
+    zero_row = _unseen_row("zero", zero_path, zero, gt, max_diff_s)
     record = {"sequence": str(folder), "models": rows, "zero": zero_row}
     path = atomic_write_text(out_dir / f"{folder.name}.json", json.dumps(record, indent=1) + "\n")
     lines = [

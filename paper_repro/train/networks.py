@@ -1,36 +1,24 @@
-"""The networks of an experiment: built untrained at its input size, or loaded from a trained run."""
+"""The networks of an experiment, built untrained at its input size (a trained one is loaded by
+:func:`paper_repro.scoring.trained_network.load_trained`)."""
 
 from __future__ import annotations
 
 import dataclasses
 
-import keras
-
-from paper_repro import models  # registers the kit's layers for load_model
+from paper_repro import models
 from paper_repro.config import DTypePolicy, ExperimentConfig
-from paper_repro.errors import PaperReproError
-from paper_repro.keras_training import PoseLoss
-from paper_repro.weights import trained_model_path
+from paper_repro.train.keras_objects import PoseLoss
+from paper_repro.variants import registry as variants
 
 # The paper's procedure: the single-modality networks first, their encoders the fusion networks' start.
 PRETRAINED_SOURCES = {"rgbd": ("rgb", "depth"), "fused": ("rgb", "depth", "imu")}
-# model.rgbd_fusion = "early": the rgbd network's one RGB-D encoder trains from scratch and starts the fused one.
-EARLY_FUSION_SOURCES = {"rgbd": (), "fused": ("rgbd", "imu")}
-# train.fused_init = "rgbd": each fused encoder from the trained rgbd network (the IMU's from the imu one), by fusion.
-FUSED_FROM_RGBD = {
-    "late": {"rgb": "rgbd", "depth": "rgbd", "imu": "imu"},
-    "early": {"rgbd": "rgbd", "imu": "imu"},
-}
 
 
 def encoder_sources(cfg: ExperimentConfig, modality: str) -> dict[str, str]:
     """Each encoder of ``modality``'s network -> the trained network it is copied from (empty for a network trained
-    from scratch). With ``train.fused_init = "rgbd"`` and late fusion, the rgbd network holds the RGB and depth
-    encoders."""
-    if modality == "fused" and cfg.train.fused_init == "rgbd":
-        return dict(FUSED_FROM_RGBD[cfg.model.rgbd_fusion])
-    table = EARLY_FUSION_SOURCES if cfg.model.rgbd_fusion == "early" else PRETRAINED_SOURCES
-    return {m: m for m in table.get(modality, ())}
+    from scratch): the paper's procedure, as the active variants change it
+    (:meth:`paper_repro.variants.Variant.encoder_sources`: early fusion, the fused network started from rgbd)."""
+    return variants.encoder_sources(cfg, modality, {m: m for m in PRETRAINED_SOURCES.get(modality, ())})
 
 
 def pretrained_sources(cfg: ExperimentConfig, modality: str) -> tuple[str, ...]:
@@ -51,7 +39,7 @@ def build_experiment_model(cfg: ExperimentConfig, modality: str, *, dtype_policy
 
 
 def pose_loss(rotation_weight: float):
-    """The training loss, :class:`paper_repro.keras_training.PoseLoss`."""
+    """The training loss, :class:`paper_repro.train.keras_objects.PoseLoss`."""
     return PoseLoss(rotation_weight)
 
 
@@ -63,15 +51,3 @@ def inference_model(model):
     for target, source in zip(clone.weights, model.weights, strict=True):
         target.assign(source)
     return clone
-
-
-def load_trained(cfg: ExperimentConfig, split: str, modality: str, seed: int):
-    """The trained ``model.keras`` of a run, or a clear error naming the run and how to make it."""
-    path = trained_model_path(cfg, split, modality, seed)  # runs/ first, then the shipped copy under results/
-    if not path.is_file():
-        target = {"rgb": "train-rgb", "depth": "train-depth", "imu": "train-imu"}.get(modality, f"train-{modality}")
-        raise PaperReproError(
-            f"no trained {modality} model at {path}; train it first: "
-            f"`paper-repro train --experiment <config> --split {split} --modality {modality}` (make {target})"
-        )
-    return keras.models.load_model(path, compile=False)
