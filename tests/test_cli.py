@@ -141,3 +141,27 @@ def test_every_set_flag_is_the_one_helper(monkeypatch):
     for name in with_set:
         (action,) = (a for a in commands[name]._actions if "--set" in a.option_strings)
         assert (action.dest, action.default, action.metavar) == ("overrides", [], "KEY=VALUE"), name
+
+
+def test_each_command_says_where_it_is_built_whether_it_loads_tensorflow(monkeypatch):
+    """One registry: a command's parser marks it (``set_defaults(tensorflow=True)``); main imports TensorFlow for
+    exactly the marked ones, and the light commands stay unmarked."""
+    import argparse
+
+    import paper_repro.cli as cli
+
+    marked = cli.tensorflow_commands()
+    assert {"pretrain", "train", "predict", "odometry", "calibrate", "unseen", "bench", "export-weights"} <= marked
+    assert not marked & {"config", "evaluate", "table2", "figure5", "check", "download", "synth", "budget"}
+    # a command added the same way is picked up with no second list to keep in step
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    sub.add_parser("toy").set_defaults(run=lambda args: 0, tensorflow=True)
+    assert cli.tensorflow_commands(parser) == marked | {"toy"}
+    # and main imports TensorFlow for a marked command only
+    imported: list[bool] = []
+    monkeypatch.setattr(cli, "import_tensorflow_quietly", lambda: imported.append(True))
+    monkeypatch.setattr(cli, "build_parser", lambda: parser)
+    assert cli.main(["toy"]) == 0 and imported == [True]
+    sub.add_parser("light").set_defaults(run=lambda args: 0)
+    assert cli.main(["light"]) == 0 and imported == [True]

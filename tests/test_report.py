@@ -274,11 +274,11 @@ def test_bench_table_shows_every_section():
 
 @pytest.mark.parametrize("experiment", ["demo", "study"])
 def test_table2_of_the_committed_results_regenerates_byte_for_byte(tmp_path, monkeypatch, experiment):
-    results = REPO / "results" / experiment
-    if not (results / "metrics.json").is_file():
-        pytest.skip(f"no committed results/{experiment}")
-    if "methods" not in json.loads((results / "metrics.json").read_text()):
-        pytest.skip(f"results/{experiment} predates the honest columns (metrics.json without 'methods'): regenerate")
+    results = REPO / "results" / experiment  # committed: a missing or stale metrics.json is a defect, not a skip
+    assert (results / "metrics.json").is_file(), f"no committed results/{experiment}/metrics.json"
+    assert "methods" in json.loads((results / "metrics.json").read_text()), (
+        f"results/{experiment} predates the honest columns (metrics.json without 'methods'): regenerate"
+    )
     monkeypatch.chdir(REPO)  # the committed tables name metrics.json by its path relative to the repository
     for path in write_table2(Path("results") / experiment / "metrics.json", tmp_path):
         assert path.read_bytes() == (results / path.name).read_bytes(), path.name

@@ -47,7 +47,7 @@ from paper_repro.errors import PaperReproError
 from paper_repro.log import configure_logging
 from paper_repro.native_stderr import held_stderr
 
-__all__ = ["COMMANDS", "EXIT_USAGE", "TENSORFLOW_COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "EXIT_USAGE", "build_parser", "main", "tensorflow_commands"]
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -116,6 +116,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def tensorflow_commands(parser: argparse.ArgumentParser | None = None) -> frozenset[str]:
+    """The commands that build or run a network, each marked where its parser is built
+    (``set_defaults(tensorflow=True)``): TensorFlow is imported quietly before they start."""
+    parser = parser or build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return frozenset(name for name, p in sub.choices.items() if p.get_default("tensorflow"))
+
+
 def import_tensorflow_quietly() -> None:
     """Import TensorFlow without its C++ notes (a no-op once imported)."""
     if "tensorflow" in sys.modules or os.environ.get("TF_CPP_MIN_LOG_LEVEL") == "0":
@@ -126,23 +134,6 @@ def import_tensorflow_quietly() -> None:
         import tensorflow  # noqa: F401
 
 
-# The commands that build or run a network: TensorFlow is imported (quietly) before they start.
-TENSORFLOW_COMMANDS = frozenset(
-    {
-        "pretrain",
-        "train",
-        "predict",
-        "odometry",
-        "calibrate",
-        "generalisation",
-        "unseen",
-        "model-summary",
-        "bench",
-        "export-weights",
-    }
-)
-
-
 def main(argv: list[str] | None = None) -> int:
     # TensorFlow's C++ notes (oneDNN, CPU features) would stand before the kit's own one-line errors and progress;
     # TF_CPP_MIN_LOG_LEVEL=0 in the environment brings them back (paper_repro/native_stderr.py).
@@ -151,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     configure_logging(logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
     try:
-        if args.command in TENSORFLOW_COMMANDS:
+        if getattr(args, "tensorflow", False):  # set where the command's parser is built
             import_tensorflow_quietly()
         return int(args.run(args) or 0)
     except PaperReproError as e:

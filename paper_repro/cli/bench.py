@@ -29,7 +29,7 @@ def add_bench(sub: argparse._SubParsersAction) -> None:
         help="small probes and one repeat (tests; with --set for a tiny network): not the machine's figures",
     )
     add_set_arg(p, "override a value of both")
-    p.set_defaults(run=_run_bench)
+    p.set_defaults(run=_run_bench, tensorflow=True)
 
 
 def _run_bench(args: argparse.Namespace) -> int:

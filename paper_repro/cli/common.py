@@ -145,8 +145,11 @@ def splits_and_seeds(cfg: ExperimentConfig, args: argparse.Namespace) -> tuple[l
     return splits, args.seed or list(cfg.train.seeds)
 
 
-def experiment_command(name: str, help: str, target: str) -> Callable[[argparse._SubParsersAction], None]:
-    """A subcommand that takes only --experiment/--set, calls ``module:function(cfg)`` and prints the path it wrote."""
+def experiment_command(
+    name: str, help: str, target: str, *, tensorflow: bool = False
+) -> Callable[[argparse._SubParsersAction], None]:
+    """A subcommand that takes only --experiment/--set, calls ``module:function(cfg)`` and prints the path it wrote;
+    ``tensorflow``: it loads networks (TensorFlow is imported quietly first, :func:`paper_repro.cli.main`)."""
     module, function = target.split(":")
 
     def run(args: argparse.Namespace) -> int:
@@ -158,6 +161,6 @@ def experiment_command(name: str, help: str, target: str) -> Callable[[argparse.
     def add(sub: argparse._SubParsersAction) -> None:
         p = sub.add_parser(name, help=help)
         add_experiment_args(p)
-        p.set_defaults(run=run)
+        p.set_defaults(run=run, tensorflow=tensorflow)
 
     return add

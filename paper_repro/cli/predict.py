@@ -2,7 +2,8 @@
 over any TUM folder), ``generalisation``, ``unseen`` (against zero motion) and ``baseline``.
 
 Each command imports its library module when it runs, not at start-up: most of them load TensorFlow, which
-``paper-repro`` imports quietly first, and only for the commands that need it (``cli.TENSORFLOW_COMMANDS``).
+``paper-repro`` imports quietly first, and only for the commands that mark themselves so
+(``set_defaults(tensorflow=True)``; :func:`paper_repro.cli.tensorflow_commands`).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def add_predict(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--modality", action="append", help="modality (repeatable; default: every modality with a trained model)"
     )
-    p.set_defaults(run=_run_predict)
+    p.set_defaults(run=_run_predict, tensorflow=True)
 
 
 def _run_predict(args: argparse.Namespace) -> int:
@@ -77,7 +78,7 @@ def add_odometry(sub: argparse._SubParsersAction) -> None:
         help="replace an existing --out file that paper-repro odometry did not write (never one of the inputs)",
     )
     add_cache_dir_arg(p)
-    p.set_defaults(run=_run_odometry)
+    p.set_defaults(run=_run_odometry, tensorflow=True)
 
 
 def _run_odometry(args: argparse.Namespace) -> int:
@@ -113,7 +114,7 @@ def add_calibrate(sub: argparse._SubParsersAction) -> None:
     )
     add_experiment_args(p)
     add_split_seed_args(p)
-    p.set_defaults(run=_run_calibrate)
+    p.set_defaults(run=_run_calibrate, tensorflow=True)
 
 
 def _run_calibrate(args: argparse.Namespace) -> int:
@@ -139,7 +140,7 @@ def add_generalisation(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--force", action="store_true", help="replace an existing --json file (or the .md beside it) not the kit's"
     )
-    p.set_defaults(run=_run_generalisation)
+    p.set_defaults(run=_run_generalisation, tensorflow=True)
 
 
 def _run_generalisation(args: argparse.Namespace) -> int:
@@ -176,7 +177,7 @@ def add_unseen(sub: argparse._SubParsersAction) -> None:
         help="replace existing files in --out that paper-repro unseen did not write (never one of the inputs)",
     )
     add_cache_dir_arg(p)
-    p.set_defaults(run=_run_unseen)
+    p.set_defaults(run=_run_unseen, tensorflow=True)
 
 
 def _run_unseen(args: argparse.Namespace) -> int:

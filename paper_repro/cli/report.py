@@ -68,6 +68,7 @@ add_export_weights = experiment_command(
     "export-weights",
     "copy the experiment's trained networks into results/<experiment>/weights/ with a sha256 manifest",
     "paper_repro.scoring.shipped_weights:export_weights",
+    tensorflow=True,
 )
 add_curves = experiment_command(
     "curves",

@@ -20,7 +20,7 @@ def add_train(sub: argparse._SubParsersAction) -> None:
     add_split_seed_args(p)
     p.add_argument("--modality", required=True, help="rgb | depth | imu | rgbd | fused")
     p.add_argument("--force", action="store_true", help="train again even if the run is complete")
-    p.set_defaults(run=_run_train)
+    p.set_defaults(run=_run_train, tensorflow=True)
 
 
 def _run_train(args: argparse.Namespace) -> int:
@@ -47,7 +47,7 @@ def add_pretrain(sub: argparse._SubParsersAction) -> None:
     add_experiment_args(p)
     p.add_argument("--modality", action="append", help="rgb | depth (default: pretrain.modalities)")
     p.add_argument("--force", action="store_true", help="pretrain again even if the encoder is there")
-    p.set_defaults(run=_run_pretrain)
+    p.set_defaults(run=_run_pretrain, tensorflow=True)
 
 
 def _run_pretrain(args: argparse.Namespace) -> int:
@@ -78,7 +78,7 @@ def add_model_summary(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--force", action="store_true", help="replace an existing --json file that paper-repro did not write"
     )
-    p.set_defaults(run=_run_model_summary)
+    p.set_defaults(run=_run_model_summary, tensorflow=True)
 
 
 def _run_model_summary(args: argparse.Namespace) -> int:
