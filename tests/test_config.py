@@ -2,11 +2,16 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import tomllib
 
 import pytest
+import tomli_w
 
 from paper_repro.cli import main
-from paper_repro.config import load_experiment, write_resolved
+from paper_repro.config import load_experiment, schema, synth_schema, write_resolved
+from paper_repro.config.added import ADDED_KEYS
+from paper_repro.config.dump import RESOLVED_MARK, dump_experiment
+from paper_repro.config.schema import INTERNAL
 from paper_repro.errors import ConfigError
 
 from .conftest import REPO
@@ -225,4 +230,94 @@ def test_every_shipped_runs_config_still_loads():
     written_before = [p for p in shipped if 'motion_prior = "none"' in p.read_text()]
     assert len(written_before) >= 45, "the old keys' path is exercised by the study's weights"
     for path in shipped:
+        load_experiment(path)
+
+
+# --------------------------------------------------------------------------------------------------------
+# No hyperparameter defaults in code (issue 41): every value from experiments/base.toml
+
+# The only config fields with a default in code, each with why it is structural, not a hyperparameter.
+CODE_DEFAULTS_ALLOWED: dict[str, str] = {
+    "SplitConfig.validation": "a split without validation sequences ([splits.*] entries omit it)",
+    "SplitConfig.window_stride": "0: the split takes train.window_stride (a per-split override, usually absent)",
+    "SynthSequenceConfig.follows": "a [[synth.sequences]] entry that follows no TUM sequence omits it",
+    "BaselineConfig.flow_finest_scale": "None, DIS's preset's own: TOML has no null, an absent key leaves it unset",
+    "BaselineConfig.flow_gradient_iterations": "None, as flow_finest_scale",
+    "BaselineConfig.flow_refinement_iterations": "None, as flow_finest_scale",
+    "BaselineConfig.prior_warp_finest_scale": "None: flow_finest_scale's, as flow_finest_scale",
+}
+
+
+def _config_dataclasses() -> list[type]:
+    return [
+        cls
+        for module in (schema, synth_schema)
+        for cls in vars(module).values()
+        if isinstance(cls, type) and dataclasses.is_dataclass(cls) and cls.__module__ == module.__name__
+    ]
+
+
+def test_no_config_field_has_a_code_default_outside_the_allowed_list():
+    with_default = {
+        f"{cls.__name__}.{f.name}"
+        for cls in _config_dataclasses()
+        for f in dataclasses.fields(cls)
+        if not f.metadata.get(INTERNAL)
+        and (f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING)
+    }
+    assert with_default == set(CODE_DEFAULTS_ALLOWED)
+
+
+@pytest.mark.parametrize(
+    ("section", "key"),
+    [("data", "cache_workers"), ("train", "pretrained_encoders"), ("synth", "motions"), ("budget", None)],
+)
+def test_a_profile_without_a_key_is_refused_naming_the_file_and_key(tmp_path, section, key):
+    text = (EXPERIMENTS / "base.toml").read_text()
+    if key is None:  # the whole table
+        start = text.index(f"\n[{section}]\n") + 1
+        text = text[:start] + text[text.index("\n[", start + 1) + 1 :]
+        missing = section
+    else:
+        start = text.index(f"\n{key} = ", text.index(f"\n[{section}]\n")) + 1
+        text = text[:start] + text[text.index("\n", start) + 1 :]
+        missing = f"{section}.{key}"
+    path = tmp_path / "nobase.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path)
+    assert str(info.value).startswith(f"{path}: missing key {missing!r}")
+
+
+def test_added_keys_name_schema_fields():
+    resolved = tomllib.loads(dump_experiment(load_experiment(EXPERIMENTS / "base.toml")))
+    for dotted in ADDED_KEYS:
+        node = resolved
+        for name in dotted.split("."):
+            assert isinstance(node, dict) and name in node, dotted
+            node = node[name]
+
+
+def test_a_resolved_config_of_before_the_added_keys_loads_with_what_its_run_had(tmp_path):
+    smoke = load_experiment(EXPERIMENTS / "smoke.toml")
+    tables = tomllib.loads(dump_experiment(smoke))
+    for dotted in ADDED_KEYS:  # every key added since the first runs, gone
+        *parents, key = dotted.split(".")
+        node = tables
+        for name in parents:
+            node = node.get(name, {})
+        node.pop(key, None)
+    path = tmp_path / "old.toml"
+    path.write_text(f"{RESOLVED_MARK}'smoke', written by paper_repro.\n" + tomli_w.dumps(tables))
+    old = load_experiment(path)
+    assert old.data.cache_workers == 1 and old.imu.bridge_max_gap_s == 0.0 and old.synth.motions == ()
+    assert old.synth.texture_pools.train == ("tum:*/rgb/*.png",)
+    assert old.train.augment.frame_steps == (1,) and old.train.augment.flip_prob == 0.0
+    assert (old.train.loss_scale, old.train.checkpoint, old.train.pretrained_encoders) == ("physical", "last", ())
+    assert old.budget.goal_ate_m == {} and old.calibrate.modalities == () and old.pretrain.modalities == ()
+    assert (old.model.rgbd_fusion, old.baseline.flow_preset) == ("late", "medium")
+    assert old.check.require_fused_below_zero is False
+    # Without the header the kit writes, it is a profile: the first key missing is refused.
+    path.write_text(path.read_text().split("\n", 1)[1])
+    with pytest.raises(ConfigError, match=rf"^{re.escape(str(path))}: missing key 'data.cache_workers'"):
         load_experiment(path)

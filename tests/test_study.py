@@ -30,8 +30,12 @@ def _window(rng, t=5, h=6, w=8, s=10) -> dict[str, np.ndarray]:
     }
 
 
+# The paper profile's augmentation: none (every key zero, consecutive frames)
+NO_AUGMENTATION: AugmentConfig = load_experiment(REPO / "experiments" / "base.toml").train.augment
+
+
 def _only(**kw) -> AugmentConfig:
-    return dataclasses.replace(AugmentConfig(), **kw)
+    return dataclasses.replace(NO_AUGMENTATION, **kw)
 
 
 def test_reverse_plays_the_window_backwards(rng):
@@ -84,7 +88,7 @@ def test_photometric_changes_rgb_only_and_is_seeded(rng):
     np.testing.assert_array_equal(b["rgb"], c["rgb"])
     for key in ("depth", "imu", "pose"):
         np.testing.assert_array_equal(b[key], a[key])
-    none = augment_window(a, np.random.default_rng(7), AugmentConfig(), "rotvec")
+    none = augment_window(a, np.random.default_rng(7), NO_AUGMENTATION, "rotvec")
     for key in a:
         np.testing.assert_array_equal(none[key], a[key])
 

@@ -16,6 +16,7 @@ from PIL import Image
 
 from paper_repro.cli import main
 from paper_repro.config import MotionConfig, load_experiment
+from paper_repro.config.dump import RESOLVED_MARK
 from paper_repro.errors import ConfigError
 from paper_repro.motion import motion_trajectory
 from paper_repro.report.check import CheckFailed, check_pools
@@ -145,11 +146,12 @@ def test_a_missing_pool_key_is_named(tmp_path):
 
 
 def test_a_config_written_before_the_pools_loads_and_check_refuses_it(tmp_path):
-    # results/*/config.toml of earlier runs have no [synth.texture_pools]: every room took every TUM frame.
+    # results/*/config.toml of earlier runs have no [synth.texture_pools]: every room took every TUM frame. (A
+    # profile without it is refused: only a resolved config, with the header the kit writes, loads so.)
     text = BASE.read_text()
     start = text.index("\n[synth.texture_pools]")
     path = tmp_path / "old.toml"
-    path.write_text(text[:start] + text[text.index("\n[synth.sensor]", start) :])
+    path.write_text(f"{RESOLVED_MARK}'old'\n" + text[:start] + text[text.index("\n[synth.sensor]", start) :])
     cfg = load_experiment(path, ['data.source="synthetic"'])
     assert cfg.synth.texture_pools.train == ("tum:*/rgb/*.png",)
     with pytest.raises((CheckFailed, ConfigError), match="in two texture pools"):

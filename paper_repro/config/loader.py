@@ -17,6 +17,7 @@ import typing
 from pathlib import Path
 from typing import Any, Literal
 
+from paper_repro.config.added import fill_added_keys
 from paper_repro.config.dump import RESOLVED_MARK
 from paper_repro.config.removed import drop_removed_keys
 from paper_repro.config.rules import check_array, check_experiment, check_value, choice
@@ -69,8 +70,10 @@ def _read_toml(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     except PermissionError:
         raise ConfigError(path, "cannot be read (permission denied)") from None
     # A key of a removed network variant is refused, but a resolved config a run wrote before the removal loads
-    # where the variant was off (paper_repro.config.removed).
-    data = drop_removed_keys(data, path, resolved=text.startswith(RESOLVED_MARK))
+    # where the variant was off (paper_repro.config.removed), and one written before a key existed loads with the
+    # value its run had (paper_repro.config.added); a profile that leaves a key out is refused at the build.
+    resolved = text.startswith(RESOLVED_MARK)
+    data = fill_added_keys(drop_removed_keys(data, path, resolved=resolved), resolved=resolved)
     parent = data.pop("base", None)
     if parent is None:
         return data

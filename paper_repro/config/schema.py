@@ -6,7 +6,12 @@ the config take, and ``SynthTexturePoolsConfig``, are importable from here too.
 
 Every hyperparameter lives in a TOML file, never in code: the dataclasses below declare only names and
 types, and ``experiments/base.toml`` gives every value (:mod:`paper_repro.config.loader` reads it,
-:mod:`paper_repro.config.rules` checks the ranges).
+:mod:`paper_repro.config.rules` checks the ranges). A profile that leaves a key out is refused naming the file and
+the key; a resolved ``config.toml`` of a run from before a key existed loads with the value its run had
+(:mod:`paper_repro.config.added`). The few code defaults left are structural, not hyperparameters: a split's
+optional ``validation`` and ``window_stride`` (0: ``train.window_stride``), a ``[[synth.sequences]]`` entry's
+optional ``follows``, and the ``| None`` keys of ``[baseline]``, which TOML (no null) leaves unset by omitting them
+(``tests/test_config.py`` pins the list).
 """
 
 from __future__ import annotations
@@ -53,7 +58,7 @@ class DataConfig:
     image_width: int
     depth_clip_m: float  # depth in metres clipped to [0, depth_clip_m]
     cache_dir: str  # on-disk cache of preprocessed frames
-    cache_workers: int = 1  # processes building a sequence's frame cache (the values do not depend on it)
+    cache_workers: int  # processes building a sequence's frame cache (the values do not depend on it)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,9 +76,8 @@ class IMUConfig:
     edge_trim_s: float  # samples this close to a segment's ends are omitted (spline end effects)
     check_bandwidth_hz: float  # imu-check: common low-pass of synthesised and real accelerometer
     check_max_offset_s: float  # imu-check: time offsets searched, +-
-    # prediction only: a ground-truth gap up to this long gets IMU synthesised from the motion interpolated across it.
-    # base.toml sets it; resolved configs written before the key existed load with 0 (no bridging).
-    bridge_max_gap_s: float = 0.0
+    # prediction only: a ground-truth gap up to this long gets IMU synthesised from the motion interpolated across it
+    bridge_max_gap_s: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,20 +99,16 @@ class AugmentConfig:
     The geometric ones transform the target with the images and the IMU, so the sample stays a true one.
     """
 
-    flip_prob: float = 0.0  # mirror left-right: images flipped, t_x, r_y, r_z, a_x, w_y, w_z negated
-    reverse_prob: float = 0.0  # play the window backwards: pairs and frames swapped, motion inverted, gyro negated
-    brightness: float = 0.0  # gain drawn from [1 - b, 1 + b] per window (all frames of it)
-    contrast: float = 0.0  # contrast about the window's mean drawn from [1 - c, 1 + c]
-    color: float = 0.0  # per-channel gain drawn from [1 - c, 1 + c]
-    noise_sigma: float = 0.0  # Gaussian noise per pixel, 8-bit levels
+    flip_prob: float  # mirror left-right: images flipped, t_x, r_y, r_z, a_x, w_y, w_z negated
+    reverse_prob: float  # play the window backwards: pairs and frames swapped, motion inverted, gyro negated
+    brightness: float  # gain drawn from [1 - b, 1 + b] per window (all frames of it)
+    contrast: float  # contrast about the window's mean drawn from [1 - c, 1 + c]
+    color: float  # per-channel gain drawn from [1 - c, 1 + c]
+    noise_sigma: float  # Gaussian noise per pixel, 8-bit levels
     # Pairs of frames this many 10 Hz frames apart, drawn uniformly per window (1: consecutive, the paper; the
     # target is the motion between the two frames; the IMU input of a k-step pair is its span's samples condensed
     # to the usual count, data.dataset.condense_imu).
-    frame_steps: tuple[int, ...] = (1,)
-
-
-def _no_augmentation() -> AugmentConfig:
-    return AugmentConfig()
+    frame_steps: tuple[int, ...]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,32 +127,32 @@ class TrainConfig:
     cpu_replicas: int  # logical CPU devices for "mirrored" on a machine without GPUs
     prefetch: int  # batches prepared ahead by tf.data
     runs_root: str  # runs/<experiment>/<split>/<modality>/seed<k>/
-    augment: AugmentConfig = dataclasses.field(default_factory=_no_augmentation)
-    # + composed_weight * the same on the window's composed motion (keras_training.PoseLoss); 0 in configs before it
-    composed_weight: float = 0.0
+    augment: AugmentConfig
+    # + composed_weight * the same on the window's composed motion (keras_training.PoseLoss)
+    composed_weight: float
     # "physical": the errors in metres and radians (the paper's loss, DeepVO's); "standardized": each component's
     # error over the training targets' std (TartanVO's normalisation), so translation weighs as rotation does
-    loss_scale: LossScale = "physical"
+    loss_scale: LossScale
     # "last": keep the last epoch's weights; "best_validation": the epoch of least validation loss (needs the
     # split's validation sequences)
-    checkpoint: Checkpoint = "last"
+    checkpoint: Checkpoint
     # Epochs of one modality where it differs from ``epochs`` (e.g. the fused network, which starts from trained
     # encoders); empty: every modality trains ``epochs``
-    modality_epochs: dict[str, int] = dataclasses.field(default_factory=dict)
+    modality_epochs: dict[str, int]
     # Where the fused network starts. "encoders" (the paper): every encoder from its trained single-modality
     # network, the pose LSTM and head fresh. "rgbd" (a deviation): as the trained rgbd network, its encoders,
     # pose LSTM and head, the IMU's inputs to the pose LSTM at zero, plus the trained IMU encoder
-    fused_init: FusedInit = "encoders"
+    fused_init: FusedInit
     # Compile the training step with XLA (Keras' ``jit_compile``). Keras' own "auto" leaves XLA off on a machine
     # without accelerators; on the study's 2-core CPUs a step ran 15-25 % faster with it (REPRODUCE.md section 11)
-    jit_compile: bool = False
+    jit_compile: bool
     # With checkpoint = "best_validation", for a network that starts from trained ones (rgbd, fused): the
     # starting weights are kept if their validation ATE is not above the best epoch's (training then never leaves
     # such a network worse on the validation trajectories than it started)
-    checkpoint_start: bool = False
+    checkpoint_start: bool
     # Encoders of the single-modality networks started from ``paper-repro pretrain``'s weights (``pretrain.out_dir``;
     # a deviation): "rgb", "depth". Empty (the paper): every network from random weights
-    pretrained_encoders: tuple[str, ...] = ()
+    pretrained_encoders: tuple[str, ...]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,10 +178,6 @@ class PretrainConfig:
     noise_sigma: float  # Gaussian noise per pixel, 8-bit levels (rgb) or this / 255 * 10 m (depth: none if 0)
 
 
-def _no_pretraining() -> PretrainConfig:
-    return PretrainConfig((), "", (1,), False, 4, 32, (1.0,), 0, 1, 1e-3, 0, 0.0, 0.0, 0.0)
-
-
 @dataclasses.dataclass(frozen=True)
 class PredictConfig:
     results_root: str  # results/<experiment>/...
@@ -200,21 +196,22 @@ class BaselineConfig:
     # outliers, residuals below the floor alike, then prior_iterations Gauss-Newton steps on the exact rigid model,
     # after prior_warps passes against the second frame warped back, DIS at prior_warp_finest_scale there, none:
     # flow_finest_scale's); "flow_depth_gyro" then puts each pair through the gyro gate at gyro_gate_deg.
-    # Resolved configs written before the keys existed load with these defaults (base.toml's).
-    flow_depth_image_height: int = 64
-    flow_depth_image_width: int = 96
-    flow_preset: FlowPreset = "medium"
-    flow_finest_scale: int | None = None
-    flow_gradient_iterations: int | None = None
-    flow_refinement_iterations: int | None = None
-    prior_min_depth_m: float = 0.1
-    prior_border_px: int = 3
-    prior_reweights: int = 3
-    prior_residual_floor_px: float = 0.3
-    prior_iterations: int = 16
-    prior_warps: int = 1
-    prior_warp_finest_scale: int | None = None
-    gyro_gate_deg: float = 4.0
+    # The four ``| None`` keys default to None, the preset's (or flow_finest_scale's) own: TOML has no null, so an
+    # absent key is how a config leaves one unset (and the resolved config.toml omits it).
+    flow_depth_image_height: int
+    flow_depth_image_width: int
+    flow_preset: FlowPreset
+    flow_finest_scale: int | None = dataclasses.field(default=None, kw_only=True)
+    flow_gradient_iterations: int | None = dataclasses.field(default=None, kw_only=True)
+    flow_refinement_iterations: int | None = dataclasses.field(default=None, kw_only=True)
+    prior_min_depth_m: float
+    prior_border_px: int
+    prior_reweights: int
+    prior_residual_floor_px: float
+    prior_iterations: int
+    prior_warps: int
+    prior_warp_finest_scale: int | None = dataclasses.field(default=None, kw_only=True)
+    gyro_gate_deg: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,7 +234,7 @@ class CheckConfig:
     opencv_max_ate_m: float  # reproduce-check: the OpenCV baseline's ATE must stay below this
     # Whether the fused network's ATE (median over seeds) must be below zero motion's on every synthetic test
     # sequence (a failure if not); false: the comparison is reported as a line only.
-    require_fused_below_zero: bool = False
+    require_fused_below_zero: bool
 
 
 @dataclasses.dataclass(frozen=True)
@@ -252,10 +249,6 @@ class BudgetConfig:
     seed: int  # of the perturbations (with the sequence's name)
 
 
-def _no_budget() -> BudgetConfig:
-    return BudgetConfig({}, (0.01, 5.0), (1e-4, 0.1), 16, 16, 0)
-
-
 @dataclasses.dataclass(frozen=True)
 class CalibrateConfig:
     """``paper-repro calibrate``: gains of each network's per-pair motion fitted on its split's validation sequences
@@ -264,10 +257,6 @@ class CalibrateConfig:
 
     modalities: tuple[str, ...]  # the networks calibrated; none: no calibration (the paper)
     min_gain: float  # a component whose fitted gain is below this keeps a divisor of 1
-
-
-def _no_calibration() -> CalibrateConfig:
-    return CalibrateConfig((), 0.2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -298,8 +287,8 @@ class ModelConfig:
     # Where the rgbd and fused networks join RGB and depth: "late" (the paper: two CNNs, features joined after
     # conv6) or "early" (a deviation: one CNN, rgb_layers, on both stacked; its rgbd network trains from scratch and
     # initialises the fused one). early_depth_scale: depth in metres x this beside the mean-subtracted RGB levels.
-    rgbd_fusion: RGBDFusion = "late"
-    early_depth_scale: float = 1.0
+    rgbd_fusion: RGBDFusion
+    early_depth_scale: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -318,12 +307,9 @@ class ExperimentConfig:
     figure5: Figure5Config
     check: CheckConfig
     model: ModelConfig
-    # Resolved configs written before [budget] existed (results/*/config.toml) load with no goals.
-    budget: BudgetConfig = dataclasses.field(default_factory=_no_budget)
-    # And those written before [calibrate] existed with no calibration.
-    calibrate: CalibrateConfig = dataclasses.field(default_factory=_no_calibration)
-    # And those written before [pretrain] existed with no pretraining.
-    pretrain: PretrainConfig = dataclasses.field(default_factory=_no_pretraining)
+    budget: BudgetConfig
+    calibrate: CalibrateConfig
+    pretrain: PretrainConfig
     # The file it was loaded from (not a config key: never read from TOML nor written); errors name it.
     path: Path | None = dataclasses.field(default=None, compare=False, repr=False, metadata={INTERNAL: True})
 

@@ -86,8 +86,8 @@ class SynthTexturePoolsConfig:
 
 
 def legacy_texture_pools() -> SynthTexturePoolsConfig:
-    # Resolved configs written before [synth.texture_pools] existed: every room was textured from every TUM frame
-    # under synth.textures, test-sequence frames included (what they rendered; check refuses it).
+    # What resolved configs written before [synth.texture_pools] existed load with (paper_repro.config.added): every
+    # room was textured from every TUM frame under synth.textures, test-sequence frames included (check refuses it).
     every_frame = ("tum:*/rgb/*.png",)
     return SynthTexturePoolsConfig(every_frame, every_frame, every_frame)
 
@@ -104,6 +104,6 @@ class SynthConfig:
     scene: SynthSceneConfig
     sensor: SynthSensorConfig
     sequences: tuple[SynthSequenceConfig, ...]
-    motions: tuple[MotionConfig, ...] = ()
+    motions: tuple[MotionConfig, ...]
     # The pool of each role: a sequence's room is textured from the pool of its role (synth.sequences[].role).
-    texture_pools: SynthTexturePoolsConfig = dataclasses.field(default_factory=legacy_texture_pools)
+    texture_pools: SynthTexturePoolsConfig
