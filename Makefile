@@ -40,7 +40,7 @@ venv: $(STAMP)  ## create .venv and install the kit with its test tools (idempot
 test: $(STAMP)  ## run the test suite (every tier)
 	$(PY) -m pytest -q
 
-test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no training, no rendering of sequences)
+test-fast: $(STAMP)  ## the fast tier: every test not marked slow (no training; renders only sequences of a few seconds)
 	$(PY) -m pytest -q -m "not slow"
 
 # Off the fast tier: one pytest run per plant (tools/plant_bugs.py; minutes). PLANTS="ck1 sp3" runs some of them.
