@@ -159,19 +159,55 @@ def pretrain_encoder(
             f"{cfg.path}: pretrain.scale_weights has {len(p.scale_weights)} values; the flow network predicts at "
             f"{len(strides)} strides {strides} (coarse to fine), one weight each"
         )
-    fine_to_coarse = sorted(strides)
     start = time.monotonic()
     train_names = training_sequence_names(cfg)
     val_names = validation_sequence_names(cfg)
     _logger.info(f"pretrain {modality}: reading {len(train_names)} training and {len(val_names)} validation sequences")
-    pairs = {} if pairs is None else pairs
+    train_pairs, val_pairs = _cached_pairs(cfg, train_names, val_names, sorted(strides), {} if pairs is None else pairs)
+    initial, val_ds = _fit_flow_network(cfg, modality, network, strides, train_pairs, val_pairs)
+    result: dict[str, Any] = {
+        "modality": modality,
+        "train_sequences": list(train_names),
+        "validation_sequences": list(val_names),
+    }
+    if val_ds is not None:
+        scores = network.evaluate(val_ds, return_dict=True, verbose=0)
+        result["validation_epe_px"] = float(scores.get(f"flow{strides[-1]}_loss", scores["loss"]))
+        result["validation_zero_flow_epe_px"] = zero_flow_epe_px(val_pairs)
+    result.update(
+        {
+            "train_pairs": int(train_pairs.n_pairs),
+            "train_zero_flow_epe_px": zero_flow_epe_px(train_pairs),
+            "epochs": int(p.epochs),
+            "resumed_from_epoch": int(initial),
+            "seconds_this_process": round(time.monotonic() - start, 1),
+            "cpu": cpu_model_name(),
+            "cores": os.cpu_count(),
+            "image_size": [cfg.data.image_height, cfg.data.image_width],
+            "output_strides": strides,
+        }
+    )
+    _write_pretrained(cfg, encoder, weights_path, summary_path, result)
+    return result
+
+
+def _cached_pairs(cfg: ExperimentConfig, train_names, val_names, fine_to_coarse: list[int], pairs: PairCache):
+    """The (training, validation) flow pairs at these target strides, built once per set of strides."""
+    p = cfg.pretrain
     key = tuple(fine_to_coarse)
     if key not in pairs:
         pairs[key] = (
             load_flow_pairs(cfg, train_names, both_ways=p.both_ways, strides=fine_to_coarse),
             load_flow_pairs(cfg, val_names, both_ways=False, strides=fine_to_coarse) if val_names else None,
         )
-    train_pairs, val_pairs = pairs[key]
+    return pairs[key]
+
+
+def _fit_flow_network(cfg: ExperimentConfig, modality: str, network, strides, train_pairs: FlowPairs, val_pairs):
+    """Fit the flow network over ``pretrain.epochs`` (resuming after the backup's epoch); returns the epoch it
+    resumed after and the validation dataset (None without validation pairs)."""
+    p = cfg.pretrain
+    out = Path(p.out_dir)
     rgb_mean = train_pairs.rgb.reshape(-1, 3).mean(axis=0)
     steps = train_pairs.n_pairs // p.batch_size
     if steps == 0:
@@ -186,10 +222,10 @@ def pretrain_encoder(
     order = np.concatenate([orders[e] for e in left])
     keys = np.concatenate([e * train_pairs.n_pairs + np.arange(steps * p.batch_size) for e in left])
     train_ds = _dataset(train_pairs, modality, order, keys, cfg, rgb_mean, train=True)
-    fit_kwargs = {}
+    val_ds = None
     if val_pairs is not None:
         val_order = np.arange(val_pairs.n_pairs)
-        fit_kwargs["validation_data"] = _dataset(val_pairs, modality, val_order, val_order, cfg, rgb_mean, train=False)
+        val_ds = _dataset(val_pairs, modality, val_order, val_order, cfg, rgb_mean, train=False)
     network.compile(
         optimizer=keras.optimizers.Adam(p.learning_rate),
         loss=[MaskedEPE() for _ in strides],
@@ -215,38 +251,21 @@ def pretrain_encoder(
                 AtomicBackupAndRestore(str(backup), delete_checkpoint=True),
             ],
             verbose=2,
-            **fit_kwargs,
+            **({"validation_data": val_ds} if val_ds is not None else {}),
         )
-    result: dict[str, Any] = {
-        "modality": modality,
-        "train_sequences": list(train_names),
-        "validation_sequences": list(val_names),
-    }
-    finest = f"flow{strides[-1]}_loss"
-    if val_pairs is not None:
-        scores = network.evaluate(fit_kwargs["validation_data"], return_dict=True, verbose=0)
-        result["validation_epe_px"] = float(scores.get(finest, scores["loss"]))
-        result["validation_zero_flow_epe_px"] = zero_flow_epe_px(val_pairs)
-    result.update(
-        {
-            "train_pairs": int(train_pairs.n_pairs),
-            "train_zero_flow_epe_px": zero_flow_epe_px(train_pairs),
-            "epochs": int(p.epochs),
-            "resumed_from_epoch": int(initial),
-            "seconds_this_process": round(time.monotonic() - start, 1),
-            "cpu": cpu_model_name(),
-            "cores": os.cpu_count(),
-            "image_size": [cfg.data.image_height, cfg.data.image_width],
-            "output_strides": strides,
-        }
-    )
+    return initial, val_ds
+
+
+def _write_pretrained(cfg: ExperimentConfig, encoder, weights_path: Path, summary_path: Path, result: dict) -> None:
+    """The encoder's weights, its summary (with the weights' sha256), the resolved config and the manifest."""
+    out = Path(cfg.pretrain.out_dir)
     save_encoder_weights(encoder, weights_path)
     result["weights_sha256"] = sha256_file(weights_path)
     atomic_write_text(summary_path, json.dumps(result, indent=2) + "\n")
     write_resolved(cfg, out / "config.toml")
     write_manifest(out)
     _logger.info(
-        f"pretrain {modality}: wrote {weights_path}"
+        f"pretrain {result['modality']}: wrote {weights_path}"
         + (
             f"; validation EPE {result['validation_epe_px']:.3f} px (zero flow "
             f"{result['validation_zero_flow_epe_px']:.3f} px)"
@@ -254,7 +273,6 @@ def pretrain_encoder(
             else ""
         )
     )
-    return result
 
 
 def save_encoder_weights(encoder, path: Path) -> Path:
