@@ -222,36 +222,13 @@ def run_odometry(
     cfg = _with_cache_dir(cfg, overrides, cache_dir, default_cache_dir)
     model = load_model_file(model_file)
     fallback = load_model_file(fallback_model_file) if fallback_model_file is not None else None
-    for m, f in ((model, model_file), (fallback, fallback_model_file)):
-        if m is not None and (m.image_height, m.image_width) != (cfg.data.image_height, cfg.data.image_width):
-            raise PaperReproError(
-                f"{f}: built for {m.image_width}x{m.image_height} frames, but {config_file} preprocesses "
-                f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
-            )
-    if fallback is not None and fallback.modality != "rgbd":
-        raise PaperReproError(
-            f"{fallback_model_file}: a {fallback.modality} network; expected an rgbd network as the fallback"
-        )
-    if not folder.is_dir():
-        raise PaperReproError(f"{folder}: no such sequence folder")
-    if "imu" in model.input_names and not (folder / "imu.txt").is_file():
-        raise PaperReproError(
-            f"{folder / 'imu.txt'}: missing; the {model.modality} network reads the IMU "
-            f"(synthesise it with `paper-repro imu {folder}`)"
-        )
-    samples = data.load_prediction_samples(folder, cfg, name=folder.name, with_imu="imu" in model.input_names)
-    cache = None
-    needs_frames = {"rgb", "depth"} & set(model.input_names)
-    if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
-        cache = data.frame_cache_of(samples, cfg)
-    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
+    _check_odometry_inputs(cfg, config_file, folder, model, model_file, fallback, fallback_model_file)
+    source = _odometry_source(cfg, folder, model, fallback)
     policy = inference_policy(model, cfg.predict.dtype_policy)
     model = inference_model(model, policy)
     if fallback is not None and policy != fallback.dtype_policy.name:
         fallback = inference_model(fallback, policy)
     fallback_name = f"the rgbd network {fallback_model_file}" if fallback is not None else ""
-    if cache is not None and not needs_frames:
-        source = dataclasses.replace(source, caches=[cache])
     prediction = predict_sequence(cfg, model, source, fallback, fallback_name)
     model_sha = sha256_file(model_file)
     header = [
@@ -273,3 +250,38 @@ def run_odometry(
     write_prediction(out, prediction, header)
     _logger.info(f"wrote {out} ({len(prediction.trajectory)} poses)")
     return PredictResult(out, len(prediction.trajectory))
+
+
+def _check_odometry_inputs(cfg, config_file: Path, folder: Path, model, model_file, fallback, fallback_model_file):
+    """The networks' frame size against the config's, the fallback an rgbd network, the folder and its IMU there."""
+    for m, f in ((model, model_file), (fallback, fallback_model_file)):
+        if m is not None and (m.image_height, m.image_width) != (cfg.data.image_height, cfg.data.image_width):
+            raise PaperReproError(
+                f"{f}: built for {m.image_width}x{m.image_height} frames, but {config_file} preprocesses "
+                f"to {cfg.data.image_width}x{cfg.data.image_height}; use the config the model was trained with"
+            )
+    if fallback is not None and fallback.modality != "rgbd":
+        raise PaperReproError(
+            f"{fallback_model_file}: a {fallback.modality} network; expected an rgbd network as the fallback"
+        )
+    if not folder.is_dir():
+        raise PaperReproError(f"{folder}: no such sequence folder")
+    if "imu" in model.input_names and not (folder / "imu.txt").is_file():
+        raise PaperReproError(
+            f"{folder / 'imu.txt'}: missing; the {model.modality} network reads the IMU "
+            f"(synthesise it with `paper-repro imu {folder}`)"
+        )
+
+
+def _odometry_source(cfg, folder: Path, model, fallback) -> data.WindowSource:
+    """The folder's windows for ``model``; the frame cache is built where the network reads frames, or where the
+    rgbd fallback estimates the pairs with no IMU."""
+    samples = data.load_prediction_samples(folder, cfg, name=folder.name, with_imu="imu" in model.input_names)
+    cache = None
+    needs_frames = {"rgb", "depth"} & set(model.input_names)
+    if needs_frames or (fallback is not None and "imu" in model.input_names and not samples.pair_has_imu.all()):
+        cache = data.frame_cache_of(samples, cfg)
+    source = data.WindowSource([samples], [cache if needs_frames else None], cfg.train.window, model.input_names)
+    if cache is not None and not needs_frames:
+        source = dataclasses.replace(source, caches=[cache])
+    return source
