@@ -102,7 +102,7 @@ def test_library_code_logs_instead_of_printing():
 # ``if TYPE_CHECKING:`` are not run and are not counted. A package not listed here fails the test: place it.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("paper_repro", "errors"),
-    ("atomic", "geometry", "log", "memory", "modalities", "native_stderr", "user_files"),
+    ("arg_types", "atomic", "geometry", "log", "memory", "modalities", "native_stderr", "user_files"),
     ("reproducible", "tum"),
     ("texture_pools",),  # checked at config load: below the config, which imports it
     ("variants",),  # the method variants: the config's deviations read them; no config or TensorFlow import

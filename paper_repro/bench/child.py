@@ -12,19 +12,9 @@ import argparse
 import json
 from pathlib import Path
 
+from paper_repro.arg_types import positive_int
 from paper_repro.bench.training import training_step_figures
 from paper_repro.modalities import MODALITIES
-
-
-def _positive_int(text: str) -> int:
-    """``--repeats``: an integer >= 1, refused as the command line refuses one (bench sits below cli/)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer. Received: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1. Received: {text!r}")
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--experiment", required=True, type=Path, help="the profile, e.g. experiments/paper.toml")
     p.add_argument("--modality", required=True, choices=MODALITIES, help="the network to train")
-    p.add_argument("--repeats", type=_positive_int, default=3, help="timed steps after one warm-up (default 3)")
+    p.add_argument("--repeats", type=positive_int, default=3, help="timed steps after one warm-up (default 3)")
     return p
 
 

@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from paper_repro.arg_types import non_negative_int as non_negative_int
+from paper_repro.arg_types import positive_int as positive_int
 from paper_repro.config import ExperimentConfig, load_experiment
 
 if TYPE_CHECKING:
@@ -39,24 +41,6 @@ def positive_float(text: str) -> float:
 
 def non_negative_float(text: str) -> float:
     return _number(text, lo=0.0)
-
-
-def _integer(text: str, *, lo: int) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer. Received: {text!r}") from None
-    if value < lo:
-        raise argparse.ArgumentTypeError(f"expected an integer >= {lo}. Received: {text!r}")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    return _integer(text, lo=0)
-
-
-def positive_int(text: str) -> int:
-    return _integer(text, lo=1)
 
 
 class Parser(argparse.ArgumentParser):
